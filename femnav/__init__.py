@@ -5,6 +5,7 @@ matched noise is computed from the linear PDE for the desirability Ψ on a
 body-fitted mesh of the free space (see ``femnav.solve``).
 """
 
+from ._version import __version__
 from .errors import (FemnavError, FemnavWarning, GeometryError, MeshError, ProblemError,
                      SceneError, SolverError)
 from .geometry import Shape, World, box, disc, ellipse, polygon, rectangle, star
@@ -23,9 +24,9 @@ from .cspace_mesh import solve_cspace
 from .simulate import (Descent, FeynmanKac, RolloutDomain, Rollouts, descend, feynman_kac,
                        simulate)
 
-__version__ = "0.1.0"
 
 __all__ = [
+    "__version__",
     "FemnavError", "FemnavWarning", "GeometryError", "MeshError", "ProblemError",
     "SceneError", "SolverError",
     "Shape", "World", "box", "disc", "ellipse", "polygon", "rectangle", "star",

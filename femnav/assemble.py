@@ -36,7 +36,7 @@ __all__ = ["assemble", "assemble_parts", "enforce_m_matrix", "dirichlet_data", "
 
 
 def _quad_points(basis):
-    x = basis.global_coordinates().value  # (d, nel, nqp)
+    x = np.asarray(basis.global_coordinates())  # (d, nel, nqp)
     return x.reshape(x.shape[0], -1).T, x.shape[1:]
 
 
@@ -191,7 +191,7 @@ def wave_vectors(problem, x, grad, qdof):
 
 
 def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: bool = True,
-             parts=None, wave=None):
+             parts=None, wave=None, monotone: bool = False):
     """Matrix of the operator ``−½∇·Σ∇ − f·∇ + q/λ`` (all DOFs, before Dirichlet).
 
     Parameters
@@ -206,6 +206,9 @@ def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: 
         From :func:`assemble_parts` (assembled when not given).
     wave : (n, d) float, optional
         Plane-wave vectors for :func:`fitted_reaction` (P1 with lumping).
+    monotone : bool
+        Remove every positive off-diagonal entry (:func:`enforce_m_matrix`
+        without a cap): an M-matrix on any mesh, first-order where it acts.
 
     Returns
     -------
@@ -225,10 +228,12 @@ def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: 
     if upwind and parts["C"] is not None:
         Cabs = abs(parts["C"])
         A = enforce_m_matrix(A, cap=Cabs.maximum(Cabs.T))
+    if monotone:
+        A = enforce_m_matrix(A)
     return A
 
 
-def enforce_m_matrix(A, cap=None):
+def enforce_m_matrix(A, cap=None, where=None):
     """Add the least symmetric zero-row-sum diffusion making off-diagonals ≤ 0.
 
     ``d_ij = max(0, a_ij, a_ji)`` for ``i ≠ j`` (at most ``cap_ij`` when a cap is
@@ -243,6 +248,8 @@ def enforce_m_matrix(A, cap=None):
         upwinded: a positive entry of the diffusion matrix itself (3D meshes, or a
         mesh not Delaunay in the Σ⁻¹ metric) is left alone — removing it would add
         O(1) artificial diffusion, an inconsistent scheme.
+    where : (n,) bool, optional
+        Only pairs with an end in ``where`` are corrected (a local repair).
 
     Returns
     -------
@@ -251,6 +258,8 @@ def enforce_m_matrix(A, cap=None):
     A = sp.csr_matrix(A)
     C = A.tocoo()
     off = C.row != C.col
+    if where is not None:
+        off &= where[C.row] | where[C.col]
     Apos = sp.csr_matrix((np.maximum(C.data[off], 0.0), (C.row[off], C.col[off])), shape=A.shape)
     if Apos.nnz == 0 or Apos.max() <= 0:
         return A

@@ -1,4 +1,5 @@
-"""The ``femnav`` command: ``femnav demo``, ``femnav solve SCENE.toml``, ``femnav compare``.
+"""The ``femnav`` command: ``femnav demo``, ``femnav solve SCENE.toml``, ``femnav compare``,
+``femnav info``; also ``python -m femnav``.
 
 Exit codes: 0 success, 2 bad input (a :class:`~femnav.FemnavError`, message on
 stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace).
@@ -100,8 +101,48 @@ def _cmd_compare(args):
     return 0
 
 
+# what each backend brings and under which licence (the wrapper's and, where it
+# differs, that of the code it wraps); ``femnav info`` prints it with the versions
+BACKENDS = (
+    ("numpy", "arrays", "BSD-3-Clause"),
+    ("scipy", "sparse matrices, SuperLU, graphs", "BSD-3-Clause"),
+    ("scikit-fem", "finite-element assembly", "BSD-3-Clause"),
+    ("manifold3d", "2D/3D CSG", "Apache-2.0"),
+    ("triangle", "2D mesher (default)",
+     "wrapper LGPL-3.0; Triangle's C code: free for research, not for commercial use"),
+    ("tetgen", "3D mesher", "wrapper MIT; TetGen's C++ code: AGPL-3.0"),
+    ("pyamg", "algebraic multigrid", "MIT"),
+    ("meshio", "mesh files (VTK, gmsh)", "MIT"),
+    ("trimesh", "STL files", "MIT"),
+    ("matplotlib", "figures", "matplotlib licence (PSF-based)"),
+)
+
+
+def _cmd_info(args):
+    import platform
+    from importlib import metadata
+
+    from ._version import __version__
+
+    print(f"femnav {__version__} (MIT)")
+    print(f"Python {platform.python_version()} ({platform.python_implementation()}, "
+          f"{platform.system()} {platform.machine()})")
+    width = max(len(n) for n, _, _ in BACKENDS)
+    for name, role, licence in BACKENDS:
+        try:
+            version = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            version = "not installed"
+        print(f"  {name:<{width}}  {version:<12} {role}; {licence}")
+    return 0
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="femnav", description=__doc__.splitlines()[0])
+    from ._version import __version__
+
+    p = argparse.ArgumentParser(prog="femnav", description="Optimal navigation functions "
+                                "for noisy robots by finite elements.")
+    p.add_argument("--version", action="version", version=f"femnav {__version__}")
     p.add_argument("--verbose", action="store_true", help="show the traceback on failure")
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="solve the built-in corridor world")
@@ -123,7 +164,9 @@ def build_parser():
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--h", type=float, help="mesh size / grid spacing (overrides the scene)")
     c.add_argument("--methods", help="comma-separated subset of femnav,grid_fdm,rimon_koditschek")
-    for q in (d, s, c):
+    i = sub.add_parser("info", help="print femnav's version, Python and each backend's "
+                                    "version and licence")
+    for q in (d, s, c, i):
         q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
     return p
 
@@ -134,7 +177,8 @@ def main(argv=None):
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    cmd = {"demo": _cmd_demo, "solve": _cmd_solve, "compare": _cmd_compare}[args.command]
+    cmd = {"demo": _cmd_demo, "solve": _cmd_solve, "compare": _cmd_compare,
+           "info": _cmd_info}[args.command]
     try:
         return cmd(args)
     except FemnavError as exc:

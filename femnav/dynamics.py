@@ -71,7 +71,6 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from matplotlib.path import Path
 
 from .errors import FemnavWarning, MeshError, ProblemError
 from .problem import NavigationProblem, _psd, _spd
@@ -238,6 +237,8 @@ def grid_mesh(world, h):
     ny = len(gy)
     cx, cy = np.meshgrid(0.5 * (gx[1:] + gx[:-1]), 0.5 * (gy[1:] + gy[:-1]), indexing="ij")
     centres = np.c_[cx.ravel(), cy.ravel()]
+    from matplotlib.path import Path  # heavy: imported where used
+
     count = sum(Path(p, closed=False).contains_points(centres).astype(int) for p in polys)
     i, j = np.divmod(np.flatnonzero(count % 2 == 1), ny - 1)
     a, b, c, e = i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1

@@ -26,6 +26,7 @@ from typing import Mapping
 import manifold3d as m3d
 import numpy as np
 
+from ._compat import nonzero_section
 from .errors import GeometryError, positive_number
 
 __all__ = [
@@ -167,7 +168,7 @@ class Shape:
         ``segment_length``."""
         op, a = self.op, self.args
         if op == "polygon":
-            return m3d.CrossSection([np.asarray(a[0], dtype=float)], m3d.FillRule.NonZero)
+            return nonzero_section([np.asarray(a[0], dtype=float)])
         if op == "conic":
             c, M = np.asarray(a[0]), np.asarray(a[1])
             rmax = np.linalg.svd(M, compute_uv=False)[0]

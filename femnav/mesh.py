@@ -17,14 +17,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import skfem
 import triangle as tr
-from matplotlib.path import Path
 from scipy.spatial import cKDTree
 
 from .errors import MeshError
 from .geometry import World
 
 __all__ = ["WorldMesh", "mesh_world", "load_mesh", "p2_mesh", "simplex_mesh", "facet_index",
-           "with_named_boundaries", "components_without_goal", "DEFAULT_MAX_ELEMENTS"]
+           "with_named_boundaries", "components_without_goal", "delaunay_flips", "DEFAULT_MAX_ELEMENTS"]
 
 DEFAULT_MAX_ELEMENTS = 5_000_000
 _EQ_AREA = math.sqrt(3) / 4  # area of the equilateral triangle of unit side
@@ -146,6 +145,8 @@ def _hole_points(vertices, segments, polys):
     if "triangles" not in t or len(t["triangles"]) == 0:
         raise MeshError("Triangle failed to triangulate the free-space outline")
     c = t["vertices"][t["triangles"]].mean(axis=1)
+    from matplotlib.path import Path  # heavy: imported where used
+
     count = np.zeros(len(c), int)
     for p in polys:
         count += Path(p, closed=False).contains_points(c)
@@ -265,6 +266,10 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     for ci in np.unique(bc[bc >= 0]):
         nodes = np.unique(bseg[bc == ci])
         p[nodes] = curves[ci].project(p[nodes])
+    # the projection moves boundary vertices off Triangle's Delaunay positions:
+    # flip back to a (constrained) Delaunay mesh in the Σ-metric, so every edge
+    # with an interior end keeps a non-positive P1 stiffness entry
+    tri, n_flips = delaunay_flips(p @ T.T, tri)
     mesh = simplex_mesh(p, tri)
     fidx = facet_index(mesh, bseg)
     if np.any(fidx < 0):
@@ -279,7 +284,7 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     keep = bc >= 0
     times["facets"] = time.perf_counter() - t0
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices,
-             "estimated_elements": est, "seconds": times}
+             "estimated_elements": est, "delaunay_flips": n_flips, "seconds": times}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      fidx[keep], bc[keep], curves, stats)
 
@@ -347,6 +352,66 @@ def with_named_boundaries(mesh, boundaries):
         if hasattr(mesh, a):
             setattr(out, a, getattr(mesh, a))
     return out
+
+
+def delaunay_flips(p, tri, max_rounds: int = 1000):
+    """Lawson edge flips until every interior edge of ``tri`` is locally Delaunay.
+
+    Parameters
+    ----------
+    p : (n, 2) float
+        Vertex positions in the metric in which Delaunay is wanted.
+    tri : (nt, 3) int
+        Triangles; all of one orientation.
+
+    Returns
+    -------
+    tri : (nt, 3) int
+        The flipped triangles (same orientation; boundary edges unchanged).
+    n_flips : int
+
+    Notes
+    -----
+    An edge shared by two triangles is locally Delaunay when the angles
+    opposite it sum to at most π, i.e. ``cot α + cot β ≥ 0``: exactly the
+    condition for its P1 stiffness entry ``−(cot α + cot β)/2`` of the
+    Laplacian to be ≤ 0. Flipping terminates (Lawson) and ends in the
+    constrained Delaunay triangulation with the boundary edges fixed.
+    """
+    tri = np.array(tri, dtype=np.int64, copy=True)
+    n_flips = 0
+    for _ in range(max_rounds):
+        nt = len(tri)
+        loc = np.arange(3)
+        a = tri[:, (loc + 1) % 3].ravel()  # edge opposite local vertex i: (i+1, i+2)
+        b = tri[:, (loc + 2) % 3].ravel()
+        o = tri.ravel()
+        key = np.minimum(a, b) * (len(p) + 1) + np.maximum(a, b)
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+        pair = np.flatnonzero(ks[1:] == ks[:-1])
+        e1, e2 = order[pair], order[pair + 1]
+
+        def cot(e):
+            u, v = p[a[e]] - p[o[e]], p[b[e]] - p[o[e]]
+            cross = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+            return np.einsum("ij,ij->i", u, v) / np.maximum(cross, 1e-300)
+
+        viol = cot(e1) + cot(e2)
+        bad = np.flatnonzero(viol < -1e-10)
+        if len(bad) == 0:
+            return tri, n_flips
+        used = np.zeros(nt, bool)
+        for k in bad[np.argsort(viol[bad])]:
+            t1, t2 = e1[k] // 3, e2[k] // 3
+            if used[t1] or used[t2]:
+                continue
+            used[t1] = used[t2] = True
+            o1, o2, va, vb = o[e1[k]], o[e2[k]], a[e1[k]], b[e1[k]]
+            tri[t1] = (o1, va, o2)  # quad o1 → a → o2 → b keeps the orientation
+            tri[t2] = (o1, o2, vb)
+            n_flips += 1
+    raise MeshError(f"internal: Delaunay flips did not finish in {max_rounds} rounds")
 
 
 def _tri_area(p, t):

@@ -17,7 +17,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import dijkstra
-from .assemble import (assemble, assemble_parts, dirichlet_data, make_basis, smooth_nodal,
+from .assemble import (assemble, assemble_parts, dirichlet_data, enforce_m_matrix, make_basis,
+                       smooth_nodal,
                        wave_vectors)
 from .errors import FemnavWarning, SolverError
 from .mesh import WorldMesh, components_without_goal, mesh_world
@@ -223,11 +224,14 @@ def scaled_solve(A, interior, bdofs, phi, W, lam, *, solver="auto", tol=1e-10, m
     return x, info
 
 
+REPAIR_LIMIT = 0.05  # largest share of DOFs monotone="auto" may make first-order
+
+
 def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           mesh: WorldMesh | None = None, goal_h: float | None = None, solver: str = "auto",
           tol: float = 1e-10, max_elements: int | None = None, fitted: bool = True,
           max_sweeps: int = 6, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
-          maxiter: int = 500, amg: str = "auto"):
+          maxiter: int = 500, amg: str = "auto", monotone: bool | str = "auto"):
     """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
 
     Parameters
@@ -258,6 +262,21 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         Iteration limit of the AMG-Krylov solve.
     amg : {"auto", "air", "rs", "sa"}
         Multigrid of the scaled nonsymmetric solve (see :func:`scaled_solve`).
+    monotone : {"auto", True, False}
+        P1 only. ``True``: remove every positive off-diagonal entry of the
+        matrix by adding the least symmetric zero-row-sum diffusion
+        (:func:`enforce_m_matrix` without a cap). Guarantees the maximum
+        principle (Ψ > 0, no interior extremum) on any mesh, at the price of
+        an inconsistent diffusion where entries were removed (measured on the
+        3D shell: L2 rate 2.1 → 1.2 for Laplace, 2.2 → 0.3 screened).
+        ``"auto"``: only where a solve lost positivity, the 1-ring of the
+        offending DOFs is repaired that way and the solve repeated (a
+        :class:`FemnavWarning` says how many DOFs; more than
+        ``REPAIR_LIMIT`` = 5 % of the DOFs is an error). ``False``: raise a
+        :class:`SolverError` instead. 2D meshes made by femnav are Delaunay in
+        the Σ⁻¹ metric, so their P1 diffusion needs no repair; 3D
+        tetrahedral meshes are not (about a quarter of their off-diagonals
+        are positive).
 
     Returns
     -------
@@ -294,7 +313,11 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     t0 = time.perf_counter()
     basis = make_basis(mesh, order)
     parts = assemble_parts(problem, basis, lumped=order == 1)
-    A = assemble(problem, basis, lumped=order == 1, upwind=order == 1, parts=parts)
+    if monotone not in ("auto", True, False):
+        raise SolverError(f"monotone={monotone!r} must be 'auto', True or False")
+    repair = np.zeros(basis.N, bool) if monotone == "auto" and order == 1 else None
+    A = assemble(problem, basis, lumped=order == 1, upwind=order == 1, parts=parts,
+                 monotone=monotone is True and order == 1)
     bdofs, phi = dirichlet_data(problem, mesh, basis)
     if len(bdofs) == 0:
         raise SolverError("the mesh has no boundary DOFs; nothing fixes the solution")
@@ -323,18 +346,33 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
             from .recover import average_gradient
 
             g = smooth_nodal(mesh.mesh, average_gradient(mesh.mesh.p.T, mesh.mesh.t.T, W))
-            A = assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]))
+            A = assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]),
+                         monotone=monotone is True)
+            if repair is not None and repair.any():
+                A = enforce_m_matrix(A, where=repair)
             # the graph estimate (sweep 0) or the last V with the old directions can be
             # far from this matrix's solution where κh ≫ 1; its max-plus bound is not
             W = np.minimum(W, max_plus_bound(A, bdofs, phi, lam))
-        Phi, info = scaled_solve(A, interior, bdofs, phi, W, lam, solver=solver, tol=tol,
-                                 maxiter=maxiter, amg=amg, dim3=problem.dim == 3)
-        bad = ~(np.isfinite(Phi) & (Phi > 0))
+        for _attempt in range(6):
+            Phi, info = scaled_solve(A, interior, bdofs, phi, W, lam, solver=solver, tol=tol,
+                                     maxiter=maxiter, amg=amg, dim3=problem.dim == 3)
+            bad = ~(np.isfinite(Phi) & (Phi > 0))
+            if repair is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
+                break
+            ring = np.zeros(n, bool)
+            ring[interior[bad]] = True
+            ring |= (abs(A) @ ring.astype(float)) > 0
+            if not np.any(ring & ~repair) or (repair | ring).sum() > REPAIR_LIMIT * n:
+                break  # nothing left to repair, or too much for a local repair: raise
+            repair |= ring
+            A = enforce_m_matrix(A, where=repair)
         if np.any(bad):
+            hint = ("use order=1 (maximum principle) or refine the mesh" if order == 2 else
+                    "the matrix is not an M-matrix on this mesh (3D or loaded meshes); pass "
+                    "monotone=True to enforce the maximum principle, or refine the mesh")
             raise SolverError(
                 f"the solve lost positivity at {bad.sum()} of {len(Phi)} DOFs "
-                f"(min Φ = {np.nanmin(Phi):.3g}); use order=1 (maximum principle) "
-                "or refine the mesh")
+                f"(min Φ = {np.nanmin(Phi):.3g}); {hint}")
         logphi = np.log(Phi)
         W = W.copy()
         W[interior] -= lam * logphi
@@ -344,6 +382,12 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                 not fit or (sweep > 0 and change <= fit_rtol * max(np.ptp(W), lam))):
             break
     V = W
+    if repair is not None and repair.any():
+        info["monotone_repaired"] = int(repair.sum())
+        warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
+                      f"positivity; repaired the maximum principle at {int(repair.sum())} of {n} "
+                      "DOFs (first-order there); refine the mesh or pass monotone=True",
+                      FemnavWarning, stacklevel=2)
     info["sweeps"] = len(history)
     info["sweep_change"] = history
     timing["solve"] = time.perf_counter() - t0

@@ -66,7 +66,7 @@ def shell_mesh(h):
 
 
 def l2_error(basis, psi, alpha):
-    X = basis.global_coordinates().value
+    X = np.asarray(basis.global_coordinates())
     ex = shell_exact(np.sqrt((X**2).sum(axis=0)), alpha)
     return np.sqrt(Functional(lambda w: (w.u - w.ex) ** 2).assemble(
         basis, u=basis.interpolate(psi), ex=ex))
@@ -321,24 +321,3 @@ def test_gradient_path_reaches_goal_and_export(tmp_path):
     assert np.allclose(m.point_data["V"], field.V[:field.mesh.nvertices])
 
 
-def test_room_example(monkeypatch):
-    """examples/ex05_room.py (coarse): every path reaches the door through free space."""
-    import importlib.util
-    from pathlib import Path
-
-    monkeypatch.setenv("FEMNAV_EXAMPLES_COARSE", "1")
-    path = Path(__file__).resolve().parents[1] / "examples" / "ex05_room.py"
-    spec = importlib.util.spec_from_file_location("ex05_room_coarse", path)
-    ex = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ex)
-    assert set(ex.BOUNDARY_NAMES) == set(ex.WORLD.part_names)
-    assert ex.PATHS_REACHED == 1.0
-    assert ex.MIN_CLEARANCE > 0.0
-    for p in ex.PATHS:  # V decreases along every path, which stays in free space
-        v = ex.FIELD.value(p[:-1])
-        assert np.all(np.diff(v) < 0) and np.all(ex.WORLD.part_at(p[:-1]) == -1)
-    # 0 < V < φ_wall at the starts, and a start further from the door costs more
-    assert np.all((ex.V_AT_STARTS > 0) & (ex.V_AT_STARTS < 20.0))
-    d = np.linalg.norm(ex.STARTS - ex.GOAL_CENTER, axis=1)
-    rank = lambda a: np.argsort(np.argsort(a))  # noqa: E731
-    assert np.corrcoef(rank(d), rank(ex.V_AT_STARTS))[0, 1] > 0.7

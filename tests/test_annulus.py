@@ -19,7 +19,7 @@ HS = (0.2, 0.1, 0.05)
 
 def l2_error(field, kappa, phi_b):
     basis = field.basis
-    X = basis.global_coordinates().value
+    X = np.asarray(basis.global_coordinates())
     r = np.sqrt(X[0] ** 2 + X[1] ** 2)
     ex = np.exp(annulus_log_psi(np.clip(r, A, B), A, B, 0.0, phi_b, field.lam, kappa))
     uh = basis.interpolate(field.psi)

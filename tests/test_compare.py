@@ -44,6 +44,7 @@ def sphere_run(tmp_path_factory):
     return res, md, png
 
 
+@pytest.mark.slow
 def test_femnav_cost_not_worse_than_rimon_koditschek(sphere_run):
     """femnav's u* is optimal: its mean cost J may not exceed φ_κ's beyond 3 SE."""
     res = sphere_run[0]

@@ -169,19 +169,3 @@ def test_theta_independent_screened_annulus():
     assert np.abs(f.gradient(P)[:, 2]).max() < 1e-10
 
 
-def test_example_coarse(monkeypatch):
-    """examples/ex06_grasping.py (paper grid): paths grasp, noise success above 1 − V."""
-    monkeypatch.setenv("FEMNAV_EXAMPLES_COARSE", "1")
-    path = Path(__file__).resolve().parents[1] / "examples" / "ex06_grasping.py"
-    spec = importlib.util.spec_from_file_location("ex06_grasping_coarse", path)
-    ex = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ex)
-    R = ex.RESULTS
-    assert R["grids"][0]["h_theta_deg"] == 20 and R["grids"][0]["h"] == 0.25
-    assert R["descent"]["fraction_goal"] == 1.0 and R["descent"]["collisions"] == 0
-    assert R["c_obstacle"]["max_mismatch_distance"] <= R["c_obstacle"]["resolution"]
-    n = R["noise"]
-    # V ≥ P(failure) when failing costs 1 and succeeding 0 (plus running costs ≥ 0)
-    assert n["success"] >= n["success_lower_bound"] - 3 * n["success_se"]
-    assert n["timeout"] == 0 and 0 < R["far_path"]["V_start"] < 1
-    assert R["far_path"]["reason"] == "goal"

@@ -172,6 +172,7 @@ def test_double_integrator_converges():
     assert np.allclose(f.control(STARTS), -f.gradient(STARTS)[:, 1:])  # u* = −R⁻¹Gᵀ∇V
 
 
+@pytest.mark.slow
 def test_double_integrator_certificate():
     """E[∫(q + ½u*²)dt + φ] = V(x0) within 3 SE + 2|V_h − V_2h| (the discretisation
     error estimate of a scheme of order ≥ 0.6; measured order ≈ 0.75, and dt = 4e-3
@@ -197,25 +198,3 @@ def test_double_integrator_certificate():
     assert abs(V_fk - fk.value[0]) <= 3 * se_v + tol_fk, (str(fk), tol_fk)
 
 
-def test_river_example(monkeypatch):
-    """ex07 (coarse): the optimal heading turns upstream, by about atan(c̄/u_x)."""
-    import importlib
-    import sys
-    from pathlib import Path
-
-    monkeypatch.setenv("FEMNAV_EXAMPLES_COARSE", "1")
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
-    sys.modules.pop("ex07_river", None)
-    ex = importlib.import_module("ex07_river")
-    calm, river = ex.HEADING_DEG
-    assert abs(calm) < 1.0 and river > 10.0
-    assert abs(river - ex.PREDICTED_HEADING_DEG) < 5.0
-    assert ex.UPSTREAM_SHIFT[0] < 0.02 and ex.UPSTREAM_SHIFT[1] > 0.1
-    assert ex.TRACK_PARTS == ("dock", "dock")
-    (m0, s0), (m1, s1) = ex.UY_TRACK
-    assert abs(m0) < 0.01 and m1 < -0.3 and s1 < 0.2 * abs(m1)  # u_y ≈ const (y is cyclic)
-    assert ex.V_START[1] > ex.V_START[0]  # the current costs
-    c = ex.CERTIFICATE
-    assert np.all(c.mean_cost >= c.value - 3 * c.cost_stderr)  # no policy beats V
-    near = 2  # the start next to the dock: Ψ is not tiny
-    assert abs(c.psi_mc[near] - c.psi[near]) <= 3 * c.psi_stderr[near] + 0.01

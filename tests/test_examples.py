@@ -13,13 +13,14 @@ their ``RESULTS``, once they define one, is checked like the others').
 import runpy
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 FILES = sorted(p.name for p in EXAMPLES.glob("ex*.py"))
 
 
-def check_ex01(r):
+def check_ex01(r, ns):
     """Point goal in open space: V matches the (normalised) fundamental solutions."""
     assert r["kappa"] == pytest.approx(1.0)  # κ = √(2α/(λσ²)) with α = 1, λ = 1, σ² = 2
     for pde in ("laplace", "screened", "screened_annulus"):
@@ -33,7 +34,7 @@ def check_ex01(r):
     assert r["screened_wall_effect"] < 1e-3  # the far wall does not matter for r ≤ 6
 
 
-def check_ex02(r):
+def check_ex02(r, ns):
     """Corridors: width 1.5 is avoided, width 2 is taken from starts near it."""
     assert r["frac_narrow_1.5"] <= 0.1
     assert r["frac_narrow_2.0"] >= 0.2 and r["frac_narrow_2.0"] >= r["frac_narrow_1.5"] + 0.15
@@ -62,7 +63,7 @@ def check_ex02(r):
         > r["p_success_capped_narrow1.5"]
 
 
-def check_ex03(r):
+def check_ex03(r, ns):
     """Maze: runs 1, 3, 4 share the harmonic measure; V scales with λ where it is not flat."""
     assert r["logP_spread_34"] < 1e-6 and r["logP_spread_13"] < 1e-6
     assert r["scale_43"] == pytest.approx(0.46 / 0.4, rel=1e-3)
@@ -78,7 +79,7 @@ def check_ex03(r):
     assert r["reached_min_time"] < 1.0
 
 
-def check_ex04(r):
+def check_ex04(r, ns):
     """Minimum time: V/√(2αR) is the geodesic distance within a few percent."""
     lams = sorted(float(k.rsplit("_", 1)[1]) for k in r if k.startswith("rel_err_mean_"))
     assert len(lams) >= 3
@@ -92,7 +93,7 @@ def check_ex04(r):
     assert r[f"common_rel_err_mean_{lams[-2]}"] < r[f"common_rel_err_mean_{lams[-1]}"]
 
 
-def check_ex07(r):
+def check_ex07(r, ns):
     """River: the optimal heading turns upstream by about the current's angle."""
     assert abs(r["heading_deg_calm"]) < 2
     assert r["heading_deg_current"] > 10
@@ -102,14 +103,14 @@ def check_ex07(r):
         assert abs(m - v) <= 3 * se + 0.1 * v  # certificate, with a coarse-mesh allowance
 
 
-def check_ex08(r):
+def check_ex08(r, ns):
     """Double integrator: the certificate holds and beats the navigation function + PD."""
     assert all(r["cert_holds"])
     assert all(o < p for o, p in zip(r["opt_cost"], r["pd_cost"]))
     assert r["tracks_reaching_goal"] == 1.0
 
 
-def check_ex05(r):
+def check_ex05(r, ns):
     """3D room: every gradient path from a free start reaches the door, V decreasing."""
     assert r["n_starts"] >= 6 and r["paths_reached"] == 1.0
     assert r["v_along_monotone"] == 1.0
@@ -117,12 +118,60 @@ def check_ex05(r):
     assert {"wall", "door"} <= set(r["boundary_names"]) and len(r["boundary_names"]) >= 5
 
 
+def check_ex05_paths(r, ns):
+    """3D room, from the module: V decreases along every path, which stays in free space;
+    0 < V < φ_wall at the starts, and a start further from the door costs more."""
+    check_ex05(r, ns)
+    world, field = ns["WORLD"], ns["FIELD"]
+    assert set(ns["BOUNDARY_NAMES"]) == set(world.part_names)
+    for p in ns["PATHS"]:
+        v = field.value(p[:-1])
+        assert np.all(np.diff(v) < 0) and np.all(world.part_at(p[:-1]) == -1)
+    v0 = ns["V_AT_STARTS"]
+    assert np.all((v0 > 0) & (v0 < 20.0))
+    d = np.linalg.norm(ns["STARTS"] - ns["GOAL_CENTER"], axis=1)
+    rank = lambda a: np.argsort(np.argsort(a))  # noqa: E731
+    assert np.corrcoef(rank(d), rank(v0))[0, 1] > 0.7
+
+
+def check_ex06(r, ns):
+    """SE(2) grasping (paper grid): paths grasp, noise success above 1 − V."""
+    assert r["grids"][0]["h_theta_deg"] == 20 and r["grids"][0]["h"] == 0.25
+    assert r["descent"]["fraction_goal"] == 1.0 and r["descent"]["collisions"] == 0
+    assert r["c_obstacle"]["max_mismatch_distance"] <= r["c_obstacle"]["resolution"]
+    n = r["noise"]
+    # V ≥ P(failure) when failing costs 1 and succeeding 0 (plus running costs ≥ 0)
+    assert n["success"] >= n["success_lower_bound"] - 3 * n["success_se"]
+    assert n["timeout"] == 0 and 0 < r["far_path"]["V_start"] < 1
+    assert r["far_path"]["reason"] == "goal"
+
+
+def check_ex07_module(r, ns):
+    """River, from the module: heading, upstream shift, tracks, certificate, Feynman–Kac."""
+    check_ex07(r, ns)
+    calm, river = ns["HEADING_DEG"]
+    assert abs(calm) < 1.0 and river > 10.0
+    assert abs(river - ns["PREDICTED_HEADING_DEG"]) < 5.0
+    assert ns["UPSTREAM_SHIFT"][0] < 0.02 and ns["UPSTREAM_SHIFT"][1] > 0.1
+    assert ns["TRACK_PARTS"] == ("dock", "dock")
+    (m0, s0), (m1, s1) = ns["UY_TRACK"]
+    assert abs(m0) < 0.01 and m1 < -0.3 and s1 < 0.2 * abs(m1)  # u_y ≈ const (y is cyclic)
+    assert ns["V_START"][1] > ns["V_START"][0]  # the current costs
+    c = ns["CERTIFICATE"]
+    assert np.all(c.mean_cost >= c.value - 3 * c.cost_stderr)  # no policy beats V
+    near = 2  # the start next to the dock: Ψ is not tiny
+    assert abs(c.psi_mc[near] - c.psi[near]) <= 3 * c.psi_stderr[near] + 0.01
+
+
 #: Examples not yet binding RESULTS; remove a name once its example does.
 LEGACY = set()
 
-CHECKS = {"ex01_free_space.py": check_ex01, "ex05_room.py": check_ex05, "ex02_corridors.py": check_ex02,
+CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
           "ex03_maze.py": check_ex03, "ex04_minimum_time.py": check_ex04,
-          "ex07_river.py": check_ex07, "ex08_double_integrator.py": check_ex08}
+          "ex05_room.py": check_ex05_paths, "ex06_grasping.py": check_ex06,
+          "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08}
+#: the slowest examples (seconds in coarse mode, measured): marked ``slow``
+SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py"}
 
 
 def _figures(name):
@@ -131,7 +180,8 @@ def _figures(name):
     return {p.name: p.stat().st_mtime_ns for p in (EXAMPLES / "figures").glob(f"{prefix}_*")}
 
 
-@pytest.mark.parametrize("name", FILES)
+@pytest.mark.parametrize("name", [pytest.param(f, marks=pytest.mark.slow) if f in SLOW else f
+                                  for f in FILES])
 def test_example(name, monkeypatch):
     monkeypatch.setenv("FEMNAV_EXAMPLES_COARSE", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
@@ -145,7 +195,7 @@ def test_example(name, monkeypatch):
         f"{name} must bind its named numbers in a module-level RESULTS dict")
     assert all(isinstance(key, str) for key in results), list(results)
     if name in CHECKS:
-        CHECKS[name](results)
+        CHECKS[name](results, ns)
 
 
 def test_every_checked_example_exists():

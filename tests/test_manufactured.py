@@ -68,7 +68,7 @@ def test_manufactured_rate(order, rate):
     for h in hs:
         field = fn.solve(problem, h=h, order=order)
         basis = field.basis
-        X = basis.global_coordinates().value
+        X = np.asarray(basis.global_coordinates())
         ex = np.exp(u(X.reshape(2, -1).T)).reshape(X.shape[1:])
         uh = basis.interpolate(field.psi)
         errs.append(np.sqrt(Functional(lambda w: (w.u - w.ex) ** 2).assemble(basis, u=uh, ex=ex)))

@@ -102,8 +102,8 @@ def test_dynamic_range_screened(solver):
     tiny = Vex / lam > 745  # Ψ below the smallest subnormal double
     assert tiny.sum() > 1000
     assert np.all(np.isfinite(field.V)) and np.all(field.psi >= 0)
-    rel = np.abs(field.V - Vex) / Vex
-    assert rel[tiny].max() <= 0.01, rel[tiny].max()
+    rel = np.abs(field.V[tiny] - Vex[tiny]) / Vex[tiny]
+    assert rel.max() <= 0.01, rel.max()
     # and at arbitrary points, not only at nodes
     pts = np.c_[np.linspace(0.9, 1.45, 50), np.zeros(50)]
     Vp = -lam * annulus_log_psi(np.linalg.norm(pts, axis=1), A_IN, B_OUT, 0.0, 2000.0, lam, kappa)

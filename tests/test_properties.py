@@ -19,6 +19,7 @@ import os
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -75,6 +76,7 @@ def scenario(draw):
     return obs, goal, sigma, lam, alpha, costs, seed
 
 
+@pytest.mark.slow
 @given(scenario())
 def test_random_worlds(sc):
     obs, goal, sigma, lam, alpha, costs, seed = sc

@@ -1,0 +1,7 @@
+"""``python -m femnav``: the same command line as ``femnav``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,27 @@
+"""The one place where femnav adapts to differences between dependency releases.
+
+manifold3d 4.0 removed ``FillRule``: a non-zero-winding cross-section is
+``CrossSection.non_zero(contours)`` there and ``CrossSection(contours,
+FillRule.NonZero)`` in 3.x. Every other manifold3d call femnav makes has the
+same signature in 3.x and 4.x.
+"""
+
+from __future__ import annotations
+
+__all__ = ["nonzero_section"]
+
+
+def nonzero_section(contours):
+    """A ``manifold3d.CrossSection`` filled by the non-zero winding rule.
+
+    Parameters
+    ----------
+    contours : list of (M, 2) float
+        Closed polygonal contours (either orientation).
+    """
+    import manifold3d as m3d
+
+    cs = m3d.CrossSection
+    if hasattr(cs, "non_zero"):  # manifold3d >= 4
+        return cs.non_zero(contours)
+    return cs(contours, m3d.FillRule.NonZero)  # manifold3d 3.x

@@ -135,7 +135,7 @@ def plot(path):
     """V along r (FEM samples and the exact curves) and the error against r."""
     import matplotlib.pyplot as plt
 
-    from femnav.plot import save_figure
+    from femnav.io import save_figure
 
     r = np.geomspace(EPS, B, 400)
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))

@@ -5,12 +5,12 @@ Problem (paper, Sec. VI-B). A point robot ``dx = u dt + σ dω`` with Σ = 2I an
 square; the goal costs 0, the obstacles and the wall 20. A band of obstacles
 at 3.5 ≤ y ≤ 6.5 leaves two corridors, 3 long: a wide one (width 3, centred at
 x = 2.5) and a narrow one (width 1.5 or 2.0, centred at x = 7.5); the goal is a
-disc of radius 0.5 at (5, 9). The world (:func:`femnav.worlds.two_corridor_world`)
+disc of radius 0.5 at (5, 9). The world (:func:`femnav.geometry.two_corridor_world`)
 is mirror-symmetric about x = 5 except for the corridor widths, so a start
 below the band sees both corridors at the same path length from its mirror
 image: which corridor V prefers is decided by the widths, i.e. by the noise
 (a corridor is narrow or wide relative to Σ). (The demo world
-:func:`femnav.worlds.corridor_world` puts the narrow corridor on the straight
+:func:`femnav.geometry.corridor_world` puts the narrow corridor on the straight
 route to a goal in the corner; there nearly every start takes it, whatever the
 width, because path length dominates.)
 
@@ -60,7 +60,7 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.worlds import CORRIDOR_PARAMETERS, two_corridor_world
+from femnav.geometry import CORRIDOR_PARAMETERS, two_corridor_world
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
@@ -146,7 +146,7 @@ def plot(path):
     """The two V fields side by side with the gradient paths from the start row."""
     import matplotlib.pyplot as plt
 
-    from femnav.plot import plot_field, plot_paths, save_figure
+    from femnav.io import plot_field, plot_paths, save_figure
 
     fig, axes = plt.subplots(1, 2, figsize=(12.5, 5.6))
     vmax = max(float(np.max(f.V)) for f in FIELDS.values())

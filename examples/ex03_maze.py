@@ -1,7 +1,7 @@
 """Example 3: navigation functions in a maze for four noise and cost settings.
 
 Problem (paper, Sec. VI-C, Fig. 2). A point robot ``dx = u dt + σ dω`` with
-R = λΣ⁻¹ moves in the maze of :func:`femnav.worlds.maze_world` (a 10 × 10
+R = λΣ⁻¹ moves in the maze of :func:`femnav.geometry.maze_world` (a 10 × 10
 square, two partitions leaving the left and the right wall in turn, a stub, a
 square block and a round pillar); the goal is the quarter disc of radius 0.6
 at the origin corner, cost 0; obstacles and the wall cost 20. Four runs on one
@@ -62,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.worlds import MAZE_COSTS, maze_world
+from femnav.geometry import MAZE_COSTS, maze_world
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
@@ -147,7 +147,7 @@ def plot(path):
     """The four V fields of the paper's Fig. 2 with gradient-flow paths."""
     import matplotlib.pyplot as plt
 
-    from femnav.plot import plot_field, plot_paths, save_figure
+    from femnav.io import plot_field, plot_paths, save_figure
 
     fig, axes = plt.subplots(2, 2, figsize=(11.5, 10.5))
     for ax, name in zip(axes.ravel(), RUNS):

@@ -1,7 +1,7 @@
 """Example 4: the minimum-time limit in the maze against an eikonal solver.
 
 Problem (paper, Sec. IV-B and Fig. 2, top right). In the maze of
-:func:`femnav.worlds.maze_world` (goal: quarter disc of radius 0.6 at the
+:func:`femnav.geometry.maze_world` (goal: quarter disc of radius 0.6 at the
 origin, cost 0; obstacles and wall cost 20) a point robot ``dx = u dt + σ dω``
 (G = I, Σ = σ²I = 2I) pays a time cost α = 100 and ½uᵀRu with the matched
 R = λ/σ² (scalar). For small noise the screened PDE's value approaches
@@ -49,7 +49,7 @@ import skfmm
 from scipy.interpolate import RegularGridInterpolator
 
 import femnav as fn
-from femnav.worlds import MAZE_COSTS, maze_world
+from femnav.geometry import MAZE_COSTS, maze_world
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
@@ -128,7 +128,7 @@ def plot(path):
     """Level sets of V/c (λ = 0.04) over the geodesic distance, and the error against d."""
     import matplotlib.pyplot as plt
 
-    from femnav.plot import plot_world, save_figure
+    from femnav.io import plot_world, save_figure
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.6))
     lam = 0.04

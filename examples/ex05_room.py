@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-import femnav.geometry3d as g3
-from femnav.mesh3d import mesh_world3d
+import femnav.geometry as g3
+from femnav.mesh import mesh_world3d
 
 HERE = Path(__file__).resolve().parent
 MESHES = HERE.parent / "meshes"

@@ -29,7 +29,7 @@ closed-loop track — std ≪ mean: conserved); ``MEAN_CURRENT_TRACK`` (time
 average of the current met along the track); ``UPSTREAM_SHIFT`` (largest
 upstream displacement of the −∇V gradient path, i.e. of the heading lines);
 ``TRACK_ARRIVAL`` (where the closed-loop track reaches the dock);
-``TRACK_PARTS``; ``CERTIFICATE`` (:func:`femnav.dynamics.certify` at
+``TRACK_PARTS``; ``CERTIFICATE`` (:func:`femnav.paths.certify` at
 ``CERT_STARTS`` with current: closed-loop cost vs V, Feynman–Kac Ψ vs Ψ_h);
 all of them as plain numbers in ``RESULTS``.
 
@@ -42,8 +42,7 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.dynamics import certify, trajectory
-from femnav.simulate import descend
+from femnav.paths import certify, descend, trajectory
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")

@@ -15,7 +15,7 @@ elliptic in v and a transport in p. Boundary data where the process can exit
 (see :mod:`femnav.dynamics`): on ``v = ±2`` everywhere; on ``p = 0`` where
 v ≤ 0 and on ``p = 4`` where v ≥ 0; on the goal box's v-faces, its left face
 where v ≥ 0 and its right face where v ≤ 0; no condition elsewhere. The mesh
-is the structured right-triangle grid of :func:`femnav.dynamics.grid_mesh`
+is the structured right-triangle grid of :func:`femnav.mesh.grid_mesh`
 (the P1 matrix is then an M-matrix; a generic triangulation loses positivity).
 The optimal feedback is ``u* = −R⁻¹Gᵀ∇V = −∂_v V``.
 
@@ -24,7 +24,7 @@ goal interval (2.9, 3.1) and the walls (φ = 10), solved exactly (Ψ piecewise
 linear), gives V_pos(p); a PD controller ``u = −k_p V_pos'(p) − k_d v`` tracks
 it (the classical navigation function with damping). Gains from a grid search
 (lowest mean cost over the starts, no timeouts); both controllers run with the
-same noise and the same rollout code (:func:`femnav.dynamics.rollouts`).
+same noise and the same rollout code (:func:`femnav.paths.rollouts`).
 
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: grid (0.025, 0.05) and fewer
 paths, else (0.0125, 0.025)): ``LAM``, ``N_TRIANGLES``, ``V_STARTS`` (V at
@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.dynamics import certify, grid_mesh, rollouts, trajectory
+from femnav.mesh import grid_mesh
+from femnav.paths import certify, rollouts, trajectory
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
@@ -136,8 +137,8 @@ def plot_phase(path):
     """V in the phase plane, the exit-rule boundary and noise-free closed-loop tracks."""
     import matplotlib.pyplot as plt
 
-    from femnav.assemble import dirichlet_data
     from femnav.io import atomic_path
+    from femnav.pde import dirichlet_data
 
     p, v = np.linspace(0, P_MAX, 321), np.linspace(-V_MAX, V_MAX, 161)
     P, Vv = np.meshgrid(p, v)

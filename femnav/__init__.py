@@ -2,39 +2,69 @@
 
 The value ``V = −λ log Ψ`` of a stochastic optimal control problem with
 matched noise is computed from the linear PDE for the desirability Ψ on a
-body-fitted mesh of the free space (see ``femnav.solve``).
+body-fitted mesh of the free space (see :func:`femnav.solve`).
+
+``import femnav`` is fast: the public names below are loaded from their
+modules on first use (PEP 562), so that the command line and a plain import
+pull in none of the heavy dependencies (matplotlib, pyamg, TetGen, trimesh,
+meshio) until they are needed.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from ._version import __version__
-from .errors import (FemnavError, FemnavWarning, GeometryError, MeshError, ProblemError,
-                     SceneError, SolverError)
-from .geometry import Shape, World, box, disc, ellipse, polygon, rectangle, star
-from .mesh import WorldMesh, load_mesh, mesh_world
-from .problem import NO_CONDITION, Condition, NavigationProblem
-from .solve import solve
-from .field import NavigationField
-from .scene import load_scene, parse_scene
-from .worlds import corridor_world, maze_world, two_corridor_world
-from .compare import compare
-from .dynamics import certify, from_dynamics, grid_mesh
-from .cspace import CSpace, RigidRobot
-from .geometry3d import Solid, World3D, ball, box3, capsule, cylinder, mesh_from_file
-from .mesh3d import mesh_world3d
-from .cspace_mesh import solve_cspace
-from .simulate import (Descent, FeynmanKac, RolloutDomain, Rollouts, descend, feynman_kac,
-                       simulate)
+
+# public name -> module that defines it (relative to femnav)
+_LAZY = {
+    **dict.fromkeys(["FemnavError", "FemnavWarning", "GeometryError", "MeshError",
+                     "ProblemError", "SceneError", "SolverError"], ".errors"),
+    **dict.fromkeys(["Shape", "World", "box", "disc", "ellipse", "polygon", "rectangle", "star",
+                     "Solid", "World3D", "ball", "box3", "capsule", "cylinder", "mesh_from_file",
+                     "corridor_world", "maze_world", "two_corridor_world"], ".geometry"),
+    **dict.fromkeys(["WorldMesh", "load_mesh", "mesh_world", "mesh_world3d", "grid_mesh"],
+                    ".mesh"),
+    "NavigationField": ".field",
+    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics", "solve"],
+                    ".pde"),
+    **dict.fromkeys(["Descent", "FeynmanKac", "RolloutDomain", "Rollouts", "descend",
+                     "feynman_kac", "simulate", "certify"], ".paths"),
+    **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
+    "compare": ".baselines",
+    **dict.fromkeys(["load_scene", "parse_scene"], ".io"),
+}
+
+__all__ = ["__version__", *_LAZY]
 
 
-__all__ = [
-    "__version__",
-    "FemnavError", "FemnavWarning", "GeometryError", "MeshError", "ProblemError",
-    "SceneError", "SolverError",
-    "Shape", "World", "box", "disc", "ellipse", "polygon", "rectangle", "star",
-    "WorldMesh", "load_mesh", "mesh_world",
-    "NavigationProblem", "solve", "NavigationField",
-    "load_scene", "parse_scene", "corridor_world", "two_corridor_world", "maze_world",
-    "compare", "NO_CONDITION", "Condition", "certify", "from_dynamics", "grid_mesh",
-    "CSpace", "RigidRobot", "solve_cspace",
-    "Solid", "World3D", "ball", "box3", "capsule", "cylinder", "mesh_from_file", "mesh_world3d",
-    "descend", "simulate", "feynman_kac", "Descent", "Rollouts", "FeynmanKac", "RolloutDomain",
-]
+def __getattr__(name: str):
+    """Load a public name from its module on first access."""
+    try:
+        module = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'femnav' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+
+if TYPE_CHECKING:  # static analysers and IDEs see the real names
+    from .baselines import compare
+    from .cspace import CSpace, RigidRobot, solve_cspace
+    from .errors import (FemnavError, FemnavWarning, GeometryError, MeshError, ProblemError,
+                         SceneError, SolverError)
+    from .field import NavigationField
+    from .geometry import (Shape, Solid, World, World3D, ball, box, box3, capsule,
+                           corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
+                           polygon, rectangle, star, two_corridor_world)
+    from .io import load_scene, parse_scene
+    from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d
+    from .paths import (Descent, FeynmanKac, RolloutDomain, Rollouts, certify, descend,
+                        feynman_kac, simulate)
+    from .pde import NO_CONDITION, Condition, NavigationProblem, from_dynamics, solve

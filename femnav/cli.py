@@ -31,8 +31,8 @@ def _report(field, stages, out=sys.stdout):
 
 
 def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None):
-    from .plot import plot_field, save_figure
-    from .solve import solve
+    from .io import plot_field, save_figure
+    from .pde import solve
 
     stages = {}
     t = time.perf_counter()
@@ -61,8 +61,8 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
 
 
 def _cmd_demo(args):
-    from .problem import NavigationProblem
-    from .worlds import CORRIDOR_PARAMETERS, corridor_world
+    from .geometry import CORRIDOR_PARAMETERS, corridor_world
+    from .pde import NavigationProblem
 
     out = Path(args.out)
     if not out.is_dir():
@@ -78,7 +78,7 @@ def _cmd_demo(args):
 
 
 def _cmd_solve(args):
-    from .scene import load_scene
+    from .io import load_scene
 
     scene = load_scene(args.scene)
     h = args.h if args.h is not None else scene.h
@@ -92,7 +92,8 @@ def _cmd_solve(args):
 
 
 def _cmd_compare(args):
-    from .compare import METHODS, run_compare_cli
+    from .baselines import METHODS
+    from .io import run_compare_cli
 
     methods = tuple(m.strip() for m in args.methods.split(",")) if args.methods else METHODS
     run_compare_cli(args.scene, args.output, args.plot, n_paths=args.paths, seed=args.seed,

@@ -7,10 +7,10 @@ straight-sided P2 would stall at 2 (geometry error O(h²)).
 
 import numpy as np
 import pytest
+from exact import annulus_log_psi
 from skfem import Functional
 
 import femnav as fn
-from exact import annulus_log_psi
 
 A, B = 0.5, 2.0
 WORLD = fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), A)})

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.compare import COLUMNS, compare, rk_world, run_compare_cli
+from femnav.baselines import COLUMNS, compare, rk_world
+from femnav.io import run_compare_cli
 
 SCENE = """
 [domain]

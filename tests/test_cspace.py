@@ -1,14 +1,12 @@
 """Configuration spaces with rotation (femnav.cspace): exact geometry, the periodic
 θ mesh, the solve against exact solutions, and gradient paths around a nut."""
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
+from exact import annulus_log_psi
 
 import femnav as fn
-from exact import annulus_log_psi
 from femnav.cspace import TWO_PI, CSpace, RigidRobot, solve_cspace
 from femnav.mesh import mesh_world
 

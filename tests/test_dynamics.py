@@ -18,9 +18,17 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.assemble import assemble, assemble_parts, dirichlet_data, make_basis
-from femnav.dynamics import certify, from_dynamics, grid_mesh, rollouts
-from femnav.problem import NO_CONDITION, Condition
+from femnav.mesh import grid_mesh
+from femnav.paths import certify, rollouts
+from femnav.pde import (
+    NO_CONDITION,
+    Condition,
+    assemble,
+    assemble_parts,
+    dirichlet_data,
+    from_dynamics,
+    make_basis,
+)
 
 BOX = fn.World(fn.box((0, 0), (2, 2)), goals={"goal": fn.disc((1.5, 1.5), 0.2)})
 

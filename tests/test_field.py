@@ -5,9 +5,9 @@ import warnings
 import numpy as np
 import pytest
 import skfem
+from exact import annulus_log_psi
 
 import femnav as fn
-from exact import annulus_log_psi
 from femnav.field import NavigationField
 from femnav.mesh import WorldMesh
 
@@ -164,7 +164,7 @@ def test_gradient_is_from_V_not_psi():
 
 def test_three_d_queries_on_a_tet_mesh():
     """Queries are dimension-agnostic: a linear V on a tet mesh is reproduced exactly."""
-    from femnav.geometry3d import World3D, ball, box3
+    from femnav.geometry import World3D, ball, box3
 
     world = World3D(box3((0, 0, 0), (1, 1, 1)), goals={"g": ball((0.8, 0.8, 0.8), 0.1)})
     problem = fn.NavigationProblem(world, sigma=1.0, lam=1.0)

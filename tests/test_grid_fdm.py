@@ -1,11 +1,11 @@
-"""The paper's grid finite-difference method (femnav.baselines.grid_fdm)."""
+"""The paper's grid finite-difference method (femnav.baselines)."""
 
 import numpy as np
 import pytest
+from exact import annulus_log_psi
 
 import femnav as fn
-from exact import annulus_log_psi
-from femnav.baselines.grid_fdm import GridField, grid_parts, solve_grid
+from femnav.baselines import GridField, grid_parts, solve_grid
 
 A, B = 0.5, 2.0
 ANNULUS = fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), A)})

@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from exact import annulus_log_psi
 
 import femnav as fn
-from exact import annulus_log_psi
 
 MESHES = Path(__file__).resolve().parents[1] / "meshes"
 

@@ -13,11 +13,11 @@ import importlib
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
-import femnav as fn
 from exact import annulus_log_psi
 
-S = importlib.import_module("femnav.assemble")
+import femnav as fn
+
+S = importlib.import_module("femnav.pde")
 
 WORLD = fn.World(
     fn.box((0, 0), (4, 3)),

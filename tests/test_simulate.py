@@ -17,8 +17,14 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.plot import plot_field, plot_paths, plot_quiver, plot_rollouts, plot_streamlines
-from femnav.simulate import RolloutDomain, descend, feynman_kac, simulate
+from femnav.io import (
+    plot_field,
+    plot_paths,
+    plot_quiver,
+    plot_rollouts,
+    plot_streamlines,
+)
+from femnav.paths import RolloutDomain, descend, feynman_kac, simulate
 
 PSI_DT_TOL = 0.01  # stated time-step tolerance on Ψ at dt <= 4e-3 (measured < 0.005)
 COST_DT_TOL = 0.02  # ... on the mean cost at dt = 4e-3 (measured 0.013 ± 0.003)
@@ -193,7 +199,7 @@ def test_paths_and_rollouts_in_3d():
     import skfem
 
     from femnav.field import NavigationField
-    from femnav.geometry3d import World3D, ball, box3
+    from femnav.geometry import World3D, ball, box3
     from femnav.mesh import WorldMesh
 
     world = World3D(box3((0, 0, 0), (1, 1, 1)), goals={"g": ball((0.8, 0.8, 0.8), 0.1)})

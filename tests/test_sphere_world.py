@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.special import expit
 
-from femnav.baselines.sphere_world import (
+from femnav.baselines import (
     SphereWorld,
     beta,
     find_kappa,

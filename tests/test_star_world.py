@@ -3,14 +3,16 @@
 import numpy as np
 import pytest
 
-from femnav.baselines.sphere_world import find_kappa, gradient_descent, navigation_function
-from femnav.baselines.star_world import (
+from femnav.baselines import (
     StarObstacle,
     StarWorld,
     boundary_points,
     ellipse_obstacle,
+    find_kappa,
+    gradient_descent,
     h_jacobian,
     h_lambda,
+    navigation_function,
     polygon_star_obstacle,
     star_log_ratio,
     star_navigation_function,

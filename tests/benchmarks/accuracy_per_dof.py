@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.baselines.grid_fdm import solve_grid
+from femnav.baselines import solve_grid
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from exact import annulus_log_psi  # noqa: E402

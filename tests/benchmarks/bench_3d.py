@@ -4,7 +4,7 @@ Run:  python tests/benchmarks/bench_3d.py [--quick] [--route refine|tetgen|both]
       [--h H] [--amg auto|rs|sa|air] [--profile]
 
 1. Meshing throughput: the furnished room of ``examples/ex05_room.py``
-   meshed by :func:`femnav.mesh3d.mesh_world3d` at a few h; prints tets,
+   meshed by :func:`femnav.mesh.mesh_world3d` at a few h; prints tets,
    TetGen seconds and tets/s (TetGen alone, and the whole mesher).
 2. A P1 problem on the same room (screened, α = 0.5) with about 1e6 unknowns,
    mesh + assemble + solve + V through ``femnav.solve`` (``solver="auto"``:
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.mesh3d import mesh_world3d
+from femnav.mesh import mesh_world3d
 
 ROOT = Path(__file__).resolve().parents[2]
 

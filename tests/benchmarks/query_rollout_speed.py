@@ -22,8 +22,8 @@ import time
 import numpy as np
 
 import femnav as fn
-from femnav.simulate import simulate
-from femnav.worlds import CORRIDOR_PARAMETERS
+from femnav.geometry import CORRIDOR_PARAMETERS
+from femnav.paths import simulate
 
 
 def median_time(fn_, repeats, cpu=False):

@@ -21,8 +21,11 @@ import skfem
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
 
-from femnav.locate import PointLocator, interpolate_p1  # noqa: E402
-from femnav.recover import recover_gradient  # noqa: E402
+from femnav.field import (  # noqa: E402
+    PointLocator,
+    interpolate_p1,
+    recover_gradient,  # noqa: E402
+)
 
 
 def _median_time(fn, repeat):

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 import femnav as fn
-from femnav.worlds import corridor_world
+from femnav.geometry import corridor_world
 
 
 def main():

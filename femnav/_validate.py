@@ -1,0 +1,69 @@
+"""One validator per kind of input; each raises the exception class its caller names.
+
+Every public function of femnav checks its arguments through these, so the same
+bad input gives the same message everywhere. No femnav imports but :mod:`errors`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import GeometryError, ProblemError, positive_number
+
+__all__ = ["finite", "spd", "psd", "points", "positive_number"]
+
+
+def finite(name, value, minimum=None, strict=False, error=ProblemError):
+    """``float(value)``, finite (and ≥ / > ``minimum``), else ``error`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name}={value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise error(f"{name}={value!r} must be finite")
+    if minimum is not None and (v <= minimum if strict else v < minimum):
+        raise error(f"{name}={value!r} must be {'>' if strict else '>='} {minimum}")
+    return v
+
+
+def spd(name, value, d, semidefinite=False, error=ProblemError):
+    """A symmetric (d, d) matrix from a scalar or matrix: positive definite, or with
+    ``semidefinite`` positive semi-definite and nonzero."""
+    try:
+        S = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise error(f"{name}={value!r} is not a number or matrix") from None
+    if S.ndim == 0:
+        S = float(S) * np.eye(d)
+    if S.shape != (d, d):
+        raise error(f"{name} must be a scalar or a ({d}, {d}) matrix, got shape {S.shape}")
+    if not np.all(np.isfinite(S)):
+        raise error(f"{name}={S.tolist()} must be finite")
+    if not np.allclose(S, S.T, rtol=1e-12, atol=1e-14 * max(np.abs(S).max(), 1e-300)):
+        raise error(f"{name}={S.tolist()} is not symmetric")
+    ev = np.linalg.eigvalsh(S)
+    if semidefinite:
+        if ev[-1] <= 0 or ev[0] < -1e-12 * ev[-1]:
+            raise error(f"{name}={S.tolist()} is not positive semi-definite and nonzero "
+                               f"(eigenvalues {ev.tolist()})")
+    elif ev[0] <= 1e-12 * max(ev[-1], 0) or ev[-1] <= 0:
+        raise error(f"{name}={S.tolist()} is not positive definite "
+                           f"(eigenvalues {ev.tolist()})")
+    return S
+
+
+def psd(name, value, d, error=ProblemError):
+    """:func:`spd` accepting a singular (positive semi-definite) matrix ≠ 0."""
+    return spd(name, value, d, semidefinite=True, error=error)
+
+
+def points(x, d, name="x", error=GeometryError):
+    """``x`` as a float ``(N, d)`` array and whether it was one ``(d,)`` point."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1 and x.shape[0] == d:
+        return x[None], True
+    if x.ndim != 2 or x.shape[1] != d:
+        raise error(f"{name}: expected points of shape (N, {d}) or ({d},), got {x.shape}")
+    return x, False

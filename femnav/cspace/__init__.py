@@ -1,0 +1,26 @@
+"""SE(2) configuration spaces of rigid polygon robots: exact C-obstacles, periodic meshes, the C-space field.
+
+Modules here are private; this package's public names are the ones below."""
+
+from ._space import RigidRobot, CSpace, TWO_PI
+from ._mesh import CSpaceMesh, mesh_cspace, grid_triangles, extrude
+from ._field import CSpaceField
+from ._solve import solve_cspace, DIRECT_LIMIT_3D
+from ._paths import PosePath, PoseRollouts, descend, rollout
+
+__all__ = [
+    "RigidRobot",
+    "CSpace",
+    "TWO_PI",
+    "CSpaceMesh",
+    "mesh_cspace",
+    "grid_triangles",
+    "extrude",
+    "CSpaceField",
+    "solve_cspace",
+    "DIRECT_LIMIT_3D",
+    "PosePath",
+    "PoseRollouts",
+    "descend",
+    "rollout",
+]

@@ -1,0 +1,619 @@
+"""Configuration spaces with rotation: a rigid planar robot among obstacles.
+
+A pose is ``(x, y, θ)``: a point ``p`` of the robot's own frame sits at
+``R(θ) p + (x, y)`` (θ in radians, counter-clockwise, periodic with period
+2π); the frame's origin is the robot's *reference point*.
+
+The parts of the configuration space (touching is not overlapping; sets of
+measure zero, such as exact contact, may fall either way):
+
+* ``wall``: the reference point leaves the domain (a box, or the free space of
+  a 2D :class:`~femnav.World` whose obstacles and goals then are θ-independent
+  parts of the C-space, meshed body-fitted);
+* one C-obstacle per obstacle: poses where the robot's interior meets the
+  obstacle's interior;
+* the C-goal (``goal_name``, default ``"grasp"``): collision-free poses whose
+  grasp region (robot frame) *overlaps* the target (``goal_rule="overlap"``,
+  the paper's definition) or *contains* it (``goal_rule="contain"``; convex
+  grasp region). The target is an obstacle's name (the usual grasp: the nut is
+  both) or a Shape of its own.
+
+Two independent exact computations:
+
+* per pose, any θ (:meth:`CSpace.collides`, :meth:`~CSpace.in_goal`,
+  :meth:`~CSpace.classify`, :meth:`~CSpace.clearance`,
+  :meth:`~CSpace.segment_free`): polygon tests in the workspace (a proper edge
+  crossing, or a vertex strictly inside the other polygon), vectorised;
+* per θ slice (:meth:`~CSpace.slice`, :meth:`~CSpace.label_slice`): the
+  C-obstacle slice is ``∪ O_i ⊕ (−R(θ) A_j)`` over convex pieces (obstacles
+  and robot parts are triangulated when not convex), each Minkowski sum the
+  convex hull of the pairwise vertex differences; points are tested against
+  the hulls exactly (CrossSection unions are used only for plots and
+  distances, at Clipper's 1e−8 precision).
+
+Units. θ and (x, y) have different units; the mesh, Σ, R and ∇V live in the
+scaled coordinates ``z = (x, y, s)``, ``s = ℓ_θ θ``. The default ℓ_θ is the
+robot radius r (largest distance of a robot point from the reference point):
+then a C-space step ``Δz`` moves no robot point by more than
+``|Δ(x, y)| + |Δs|``, so Euclidean distances in z bound workspace motion.
+
+Paths: :func:`descend` (gradient flow, exact collision certificate along each
+step by conservative advancement) and :func:`rollout` (closed-loop
+Euler–Maruyama, exact exit tests). Meshes, the solve and the field are in
+:mod:`femnav.cspace_mesh` (re-exported here).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import manifold3d as m3d
+import numpy as np
+
+from ..errors import GeometryError, positive_number
+from ..geometry import Shape, World
+from ..geometry import polygon as _polygon
+
+__all__ = ["RigidRobot", "CSpace", "TWO_PI"]
+
+TWO_PI = 2.0 * math.pi
+_CHUNK = 2048  # poses per vectorised batch
+
+
+# -- polygons ---------------------------------------------------------------
+def _contours(obj, seg, name):
+    """Closed contours of a Shape or a vertex array (outer CCW, holes CW)."""
+    if isinstance(obj, Shape):
+        if obj.op == "polygon":  # exact vertices, no Clipper rounding
+            return [np.asarray(obj.args[0], float)]
+        if obj.op == "affine" and obj.args[0].op == "polygon":
+            _, A, b = obj.args
+            p = np.asarray(obj.args[0].args[0], float) @ A.T + b
+            return [p if np.linalg.det(A) > 0 else p[::-1]]
+        polys = [np.asarray(p, float) for p in obj.section(seg).to_polygons()]
+    else:
+        try:
+            polys = [np.asarray(_polygon(obj).args[0], float)]
+        except GeometryError as exc:
+            raise GeometryError(f"{name}: {exc}") from None
+    if not polys:
+        raise GeometryError(f"{name} is empty")
+    return polys
+
+
+def _edges(contours):
+    """Edge starts and ends ``(m, 2)`` of closed contours."""
+    return np.vstack(contours), np.vstack([np.roll(c, -1, axis=0) for c in contours])
+
+
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _is_convex(p):
+    e = np.roll(p, -1, axis=0) - p
+    return bool(np.all(_cross(e, np.roll(e, -1, axis=0)) >= -1e-12 * np.ptp(p) ** 2))
+
+
+def _hull(pts):
+    """Convex hull (CCW, Andrew's monotone chain) of ``pts : (m, 2)``."""
+    pts = np.unique(np.asarray(pts, float), axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def half(P):
+        h = []
+        for p in P:
+            while len(h) >= 2 and _cross(h[-1] - h[-2], p - h[-2]) <= 0:
+                h.pop()
+            h.append(p)
+        return h[:-1]
+    return np.array(half(pts) + half(pts[::-1]))
+
+
+def _inside(pts, a, b):
+    """Even-odd membership of ``pts : (N, k, 2)`` in contours with edges ``a, b : (N|1, m, 2)``."""
+    py, px = pts[:, :, None, 1], pts[:, :, None, 0]
+    ax, ay, bx, by = a[:, None, :, 0], a[:, None, :, 1], b[:, None, :, 0], b[:, None, :, 1]
+    cond = (ay > py) != (by > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xint = ax + (py - ay) * (bx - ax) / (by - ay)
+    return ((cond & (px < xint)).sum(axis=2) % 2) == 1
+
+
+def _crossing(pa, pb, qa, qb):
+    """Whether any edge ``pa→pb : (N, m1, 2)`` properly crosses any ``qa→qb : (N|1, m2, 2)``."""
+    pa, pb, qa, qb = pa[:, :, None], pb[:, :, None], qa[:, None], qb[:, None]
+    d1, d2 = _cross(qb - qa, pa - qa), _cross(qb - qa, pb - qa)
+    d3, d4 = _cross(pb - pa, qa - pa), _cross(pb - pa, qb - pa)
+    return ((d1 * d2 < 0) & (d3 * d4 < 0)).any(axis=(1, 2))
+
+
+def _seg_dist(p, a, b):
+    """Distance from points ``p`` to segments ``a→b`` (broadcasting, last axis 2)."""
+    e = b - a
+    t = np.clip(np.sum((p - a) * e, axis=-1) / np.maximum(np.sum(e * e, axis=-1), 1e-300), 0, 1)
+    return np.linalg.norm(p - a - t[..., None] * e, axis=-1)
+
+
+def _convex_pieces(contours):
+    """Convex CCW polygons whose union is the region (triangles unless it is convex)."""
+    if len(contours) == 1 and _is_convex(contours[0]):
+        return [contours[0]]
+    import triangle as tr
+
+    n = [len(c) for c in contours]
+    start = np.cumsum(n) - n
+    seg = np.concatenate([np.c_[np.arange(k) + s, (np.arange(k) + 1) % k + s]
+                          for k, s in zip(n, start)])
+    out = tr.triangulate({"vertices": np.vstack(contours), "segments": seg}, "pQ")
+    tri = out["vertices"][out["triangles"]]
+    a, b = _edges(contours)
+    keep = _inside(tri.mean(axis=1)[None], a[None], b[None])[0]
+    return [t if _cross(t[1] - t[0], t[2] - t[0]) > 0 else t[::-1] for t in tri[keep]]
+
+
+def _rot(theta):
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def _posed(P, poses):
+    """Robot-frame points ``P : (m, 2)`` at ``poses : (N, 3)`` → ``(N, m, 2)``."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    return np.stack([c * P[:, 0] - s * P[:, 1] + poses[:, :1],
+                     s * P[:, 0] + c * P[:, 1] + poses[:, 1:2]], axis=-1)
+
+
+def _in_convex(pts, C):
+    """Strict membership of ``pts : (n, 2)`` in the CCW convex polygon ``C``."""
+    lo, hi = C.min(axis=0), C.max(axis=0)
+    out = np.zeros(len(pts), bool)
+    cand = np.flatnonzero(np.all((pts > lo) & (pts < hi), axis=1))
+    if cand.size and len(C) >= 3:
+        e = np.roll(C, -1, axis=0) - C
+        out[cand] = np.all(_cross(e[None], pts[cand, None] - C[None]) > 0, axis=1)
+    return out
+
+
+class _Region:
+    """Contours of one part, its edges and its convex pieces."""
+
+    def __init__(self, obj, seg, name):
+        self.contours = _contours(obj, seg, name)
+        self.a, self.b = _edges(self.contours)
+        self.pieces = _convex_pieces(self.contours)
+        self.center = 0.5 * (self.a.min(axis=0) + self.a.max(axis=0))  # bounding circle
+        self.rad = float(np.linalg.norm(self.a - self.center, axis=1).max())
+
+
+# -- robot --------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class RigidRobot:
+    """A rigid planar robot: polygons in its own frame (origin = reference point).
+
+    Parameters
+    ----------
+    parts : sequence of Shape or (n, 2) float
+        The body, any number of parts (they may overlap).
+    grasp : Shape or (n, 2) float, optional
+        Grasp region in the robot frame (for a C-goal with a target).
+    segment_length : float, optional
+        Chord length for curved shapes (default: robot radius / 100).
+    """
+
+    parts: tuple
+    grasp: object = None
+    segment_length: float | None = None
+
+    def __post_init__(self):
+        one = isinstance(self.parts, (Shape, np.ndarray))
+        parts = (self.parts,) if one else tuple(self.parts)
+        if not parts:
+            raise GeometryError("RigidRobot parts is empty: give at least one polygon")
+        object.__setattr__(self, "parts", parts)
+        coarse = [_Region(p, 1e-2, f"parts[{i}]") for i, p in enumerate(parts)]
+        r0 = max(np.linalg.norm(np.vstack(c.contours), axis=1).max() for c in coarse)
+        seg = self.segment_length or max(r0, 1e-9) / 100
+        body = [_Region(p, seg, f"parts[{i}]") for i, p in enumerate(parts)]
+        object.__setattr__(self, "body", tuple(body))
+        object.__setattr__(self, "grasp_region",
+                           None if self.grasp is None else _Region(self.grasp, seg, "grasp"))
+        object.__setattr__(self, "radius", float(max(
+            np.linalg.norm(np.vstack(c.contours), axis=1).max() for c in body)))
+        ea, eb = _edges([c for r in body for c in r.contours])
+        object.__setattr__(self, "edges", (ea, eb, np.cumsum([0] + [len(r.a) for r in body])))
+
+    @property
+    def pieces(self):
+        """Convex pieces of the body (robot frame), a list of CCW ``(m, 2)`` arrays."""
+        return [p for r in self.body for p in r.pieces]
+
+
+# -- configuration space --------------------------------------------------------
+def _poses(poses):
+    x = np.asarray(poses, dtype=float)
+    single = x.ndim == 1
+    x = np.atleast_2d(x)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise GeometryError(f"poses: expected shape (N, 3) or (3,) of (x, y, θ), "
+                            f"got {np.shape(poses)}")
+    return x, single
+
+
+@dataclass(frozen=True, eq=False)
+class CSpace:
+    """The configuration space ``(x, y, θ)`` of a rigid robot; usable as the world
+    of a :class:`~femnav.NavigationProblem` (``dim = 3``, parts by name).
+
+    Parameters
+    ----------
+    robot : RigidRobot
+    domain : ((xmin, ymin), (xmax, ymax)) or World
+        Box for the reference point (its edge is ``"wall"``), or a 2D World for
+        the reference point whose parts become θ-independent C-space parts.
+    obstacles : dict of str to Shape
+        Workspace obstacles the robot body must not overlap.
+    target : str or Shape, optional
+        The object to grasp: an obstacle's name, or a separate Shape.
+    goal_rule : {"overlap", "contain"}
+    goal_name : str
+        Name of the C-goal part.
+    ell : float, optional
+        ℓ_θ of the scaled coordinate ``s = ℓ_θ θ``; default the robot radius.
+    segment_length : float, optional
+        Chords of curved obstacles (default: robot radius / 100).
+    """
+
+    robot: RigidRobot
+    domain: object
+    obstacles: Mapping = field(default_factory=dict)
+    target: object = None
+    goal_rule: str = "overlap"
+    goal_name: str = "grasp"
+    ell: float | None = None
+    segment_length: float | None = None
+
+    dim = 3
+
+    def __post_init__(self):
+        if not isinstance(self.robot, RigidRobot):
+            raise GeometryError(f"robot must be a RigidRobot, got {type(self.robot).__name__}")
+        if self.goal_rule not in ("overlap", "contain"):
+            raise GeometryError(f"goal_rule={self.goal_rule!r} must be 'overlap' or 'contain'")
+        seg = self.segment_length or self.robot.radius / 100
+        world = self.domain if isinstance(self.domain, World) else None
+        if world is None:
+            try:
+                lo, hi = (np.asarray(v, float).reshape(2) for v in self.domain)
+            except (TypeError, ValueError):
+                raise GeometryError(f"domain={self.domain!r} must be ((xmin, ymin), (xmax, ymax)) "
+                                    "or a World") from None
+            if not np.all(np.isfinite(np.r_[lo, hi])) or np.any(hi <= lo):
+                raise GeometryError(f"domain={self.domain!r}: upper must exceed lower")
+            bounds = (lo[0], lo[1], hi[0], hi[1])
+        else:
+            bounds = tuple(world.domain.bounds())
+        obs = {}
+        for name, s in dict(self.obstacles).items():
+            if not isinstance(s, Shape):
+                raise GeometryError(f"obstacles[{name!r}] must be a femnav Shape")
+            obs[name] = _Region(s, seg, f"obstacles[{name!r}]")
+        tgt = None
+        if self.target is not None:
+            if isinstance(self.target, str):
+                if self.target not in obs:
+                    raise GeometryError(f"target={self.target!r} names no obstacle; "
+                                        f"obstacles are {sorted(obs)}")
+                tgt = obs[self.target]
+            else:
+                tgt = _Region(self.target, seg, "target")
+            if self.robot.grasp_region is None:
+                raise GeometryError("a target needs a robot with a grasp region "
+                                    "(RigidRobot grasp=...)")
+            if self.goal_rule == "contain" and len(self.robot.grasp_region.pieces) != 1:
+                raise GeometryError("goal_rule='contain' needs a convex grasp region")
+        if world is None and tgt is None:
+            raise GeometryError("the C-space has no goal: give a target (with a grasp region) "
+                                "or a World domain with goals")
+        names = ["wall"] + (list(world.obstacles) + list(world.goals) if world else []) + list(obs)
+        names += [self.goal_name] if tgt is not None else []
+        bad = [n for n in obs if n in ("wall", "goal")] + (
+            [self.goal_name] if tgt is not None and self.goal_name in ("wall", "obstacle") else [])
+        if bad or len(set(names)) != len(names):
+            raise GeometryError(f"part names {names} must be unique, and an obstacle may not be "
+                                "called 'wall' or 'goal' nor the goal 'wall' or 'obstacle'")
+        ell = self.robot.radius if self.ell is None else positive_number("ell", self.ell,
+                                                                           GeometryError)
+        for k, v in dict(world=world, bounds=bounds, _obs=obs, _target=tgt, ell=ell,
+                         part_names=tuple(names)).items():
+            object.__setattr__(self, k, v)
+
+    # -- names, units ----------------------------------------------------------
+    def part_class(self, name):
+        """``"wall"``, ``"obstacle"`` or ``"goal"`` of a part name."""
+        if name == "wall":
+            return "wall"
+        if name == self.goal_name and self._target is not None:
+            return "goal"
+        if self.world is not None and name in self.world.part_names:
+            return self.world.part_class(name)
+        return "obstacle"
+
+    @property
+    def scale(self):
+        b = self.bounds
+        return max(b[2] - b[0], b[3] - b[1], TWO_PI * self.ell)
+
+    def to_scaled(self, poses, wrap=True):
+        """``z = (x, y, ℓ_θ θ)`` of ``poses : (N, 3)``, θ taken modulo 2π when ``wrap``."""
+        p, _ = _poses(poses)
+        th = np.mod(p[:, 2], TWO_PI) if wrap else p[:, 2]
+        return np.column_stack([p[:, :2], self.ell * th])
+
+    def from_scaled(self, z):
+        """Poses ``(N, 3)`` of scaled points ``z : (N, 3)``."""
+        z = np.atleast_2d(np.asarray(z, float))
+        return np.column_stack([z[:, :2], z[:, 2] / self.ell])
+
+    def motion_bound(self, a, b):
+        """Bound ``|Δ(x, y)| + r |Δθ|`` (Δθ wrapped to [−π, π], r the robot radius)
+        on how far any robot point moves between poses ``a, b : (N, 3)`` → ``(N,)``."""
+        a, b = np.atleast_2d(a), np.atleast_2d(b)
+        dth = np.abs(np.mod(b[:, 2] - a[:, 2] + math.pi, TWO_PI) - math.pi)
+        return np.linalg.norm(b[:, :2] - a[:, :2], axis=1) + self.robot.radius * dth
+
+    # -- exact tests at poses ----------------------------------------------------
+    def _overlap(self, parts, obst, poses, contain=False):
+        """Whether the robot-frame regions ``parts`` at ``poses`` overlap ``obst``
+        (``contain``: whether the single region contains it)."""
+        out = np.zeros(len(poses), bool)
+        if parts is self.robot.body:
+            ra, rb, cut = self.robot.edges
+        else:
+            ra, rb = _edges([c for r in parts for c in r.contours])
+            cut = np.cumsum([0] + [len(r.a) for r in parts])
+        for c in range(0, len(poses), _CHUNK):
+            P = poses[c:c + _CHUNK]
+            pa, pb = _posed(ra, P), _posed(rb, P)
+            hit = _crossing(pa, pb, obst.a[None], obst.b[None])
+            if contain:
+                inside = _inside(np.broadcast_to(obst.a, (len(P),) + obst.a.shape), pa, pb)
+                out[c:c + _CHUNK] = ~hit & inside.all(axis=1)
+                continue
+            hit |= _inside(pa, obst.a[None], obst.b[None]).any(axis=1)
+            for i, j in zip(cut[:-1], cut[1:]):  # obstacle vertices in each part
+                rest = np.flatnonzero(~hit)
+                if rest.size == 0:
+                    break
+                hit[rest] = _inside(np.broadcast_to(obst.a, (rest.size,) + obst.a.shape),
+                                    pa[rest, i:j], pb[rest, i:j]).any(axis=1)
+            out[c:c + _CHUNK] = hit
+        return out
+
+    def collision_index(self, poses):
+        """``(N,) int``: index into ``obstacles`` of the first obstacle the robot
+        overlaps at each pose, −1 if none."""
+        p, _ = _poses(poses)
+        out = np.full(len(p), -1)
+        for k, reg in enumerate(self._obs.values()):
+            near = np.flatnonzero((out < 0) & (np.linalg.norm(p[:, :2] - reg.center, axis=1)
+                                               < reg.rad + self.robot.radius))
+            out[near[self._overlap(self.robot.body, reg, p[near])]] = k
+        return out
+
+    def collides(self, poses):
+        """Whether the robot overlaps an obstacle at ``poses : (N, 3)`` → ``(N,) bool``."""
+        p, single = _poses(poses)
+        out = self.collision_index(p) >= 0
+        return bool(out[0]) if single else out
+
+    def _grasped(self, p):
+        out = np.zeros(len(p), bool)
+        if self._target is not None:
+            G, T = self.robot.grasp_region, self._target
+            near = np.flatnonzero(np.linalg.norm(p[:, :2] - T.center, axis=1)
+                                  < T.rad + np.linalg.norm(G.a, axis=1).max())
+            out[near] = self._overlap([G], T, p[near], contain=self.goal_rule == "contain")
+        return out
+
+    def in_goal(self, poses):
+        """Whether ``poses : (N, 3)`` are in the C-goal (grasp rule and collision-free,
+        reference point in free space) or a θ-independent goal → ``(N,) bool``."""
+        p, single = _poses(poses)
+        out = np.array([self.part_class(self.part_names[i]) == "goal" if i >= 0 else False
+                        for i in self.classify(p)])
+        return bool(out[0]) if single else out
+
+    def classify(self, poses, collision_free=False):
+        """Part of each pose: index into :attr:`part_names`, −1 if free (exact).
+
+        The reference point's part comes first (``wall`` outside the domain, a
+        World's obstacle or goal); then a robot collision (not tested when the
+        caller knows the poses are ``collision_free``); then the C-goal.
+        """
+        p, single = _poses(poses)
+        if self.world is not None:
+            out = np.asarray(self.world.part_at(p[:, :2]), int)
+        else:
+            b = self.bounds
+            ins = (p[:, 0] > b[0]) & (p[:, 0] < b[2]) & (p[:, 1] > b[1]) & (p[:, 1] < b[3])
+            out = np.where(ins, -1, 0)
+        free = np.flatnonzero(out < 0)
+        if free.size and self._obs and not collision_free:
+            ci = self.collision_index(p[free])
+            hit = ci >= 0
+            names = list(self._obs)
+            out[free[hit]] = [self.part_names.index(names[i]) for i in ci[hit]]
+            free = free[~hit]
+        if free.size and self._target is not None:
+            out[free[self._grasped(p[free])]] = self.part_names.index(self.goal_name)
+        return int(out[0]) if single else out
+
+    def clearance(self, poses, per_obstacle=False, collision_free=False):
+        """Distance between the robot body and the obstacles, 0 where they overlap.
+
+        Returns ``(N,)`` (smallest over obstacles) or ``(N, n_obstacles)``; inf
+        without obstacles. ``collision_free``: the caller knows there is no
+        overlap (skips that test).
+        """
+        p, single = _poses(poses)
+        out = np.full((len(p), max(len(self._obs), 1)), np.inf)
+        ra, rb, _ = self.robot.edges
+        for k, reg in enumerate(self._obs.values()):
+            for c in range(0, len(p), _CHUNK):
+                P = p[c:c + _CHUNK]
+                pa, pb = _posed(ra, P), _posed(rb, P)
+                d1 = _seg_dist(pa[:, :, None], reg.a[None, None], reg.b[None, None])
+                d1 = d1.min(axis=(1, 2))
+                d2 = _seg_dist(reg.a[None, :, None], pa[:, None], pb[:, None]).min(axis=(1, 2))
+                out[c:c + _CHUNK, k] = np.minimum(d1, d2)
+            if not collision_free:
+                out[self._overlap(self.robot.body, reg, p), k] = 0.0
+        if not per_obstacle:
+            out = out.min(axis=1)
+        return out[0] if single else out
+
+    def _clearance_bound(self, p):
+        """Lower bound of :meth:`clearance` from bounding circles ``(N,)``."""
+        d = [np.linalg.norm(p[:, :2] - r.center, axis=1) - r.rad - self.robot.radius
+             for r in self._obs.values()]
+        return np.maximum(np.min(d, axis=0), 0.0)
+
+    def segment_free(self, start, end, max_iter=200, start_free=False):
+        """Exact certificate that the straight motion ``start → end`` (both ``(N, 3)``,
+        θ interpolated linearly, not wrapped) never overlaps an obstacle.
+
+        Conservative advancement: between two poses no robot point moves more than
+        ``M = |Δ(x, y)| + r |Δθ|`` (r the robot radius), so from a pose with
+        clearance c the next ``c / M`` of the motion is free. Every pose checked
+        after the start is certified free, so only the start is tested for overlap
+        (not even that when the caller knows it is ``start_free``).
+
+        Returns
+        -------
+        free : (N,) bool
+            False on a contact, or when ``max_iter`` steps did not certify the motion.
+        tau : (N,) float
+            Fraction of the motion certified free (1 when free).
+        min_clearance : (N,) float
+            Smallest clearance at the poses checked (a lower bound; exact where it
+            is below the remaining motion).
+        """
+        a, b = np.atleast_2d(start).astype(float), np.atleast_2d(end).astype(float)
+        n = len(a)
+        free, tau, cmin = np.ones(n, bool), np.zeros(n), np.full(n, np.inf)
+        if not self._obs:
+            return free, np.ones(n), cmin
+        M = (np.linalg.norm(b[:, :2] - a[:, :2], axis=1)
+             + self.robot.radius * np.abs(b[:, 2] - a[:, 2]))
+        eps = 1e-10 * self.scale
+        if not start_free:
+            free = ~self.collides(a)
+            cmin[~free] = 0.0
+        act = np.flatnonzero(free)
+        for _ in range(max_iter):
+            if act.size == 0:
+                break
+            x = a[act] + tau[act, None] * (b[act] - a[act])
+            c = self._clearance_bound(x)  # cheap lower bound; exact where it matters
+            need = np.flatnonzero(c < M[act] * (1 - tau[act]))
+            c[need] = self.clearance(x[need], collision_free=True)  # certified poses
+            cmin[act] = np.minimum(cmin[act], c)
+            hit = c <= eps
+            free[act[hit]] = False
+            tau[act] = np.where(hit, tau[act], tau[act] + c / np.maximum(M[act], 1e-300))
+            act = act[~hit & (tau[act] < 1)]
+        free[act] = False  # not certified within max_iter
+        return free, np.where(free, 1.0, np.minimum(tau, 1.0)), cmin
+
+    # -- exact θ slices ----------------------------------------------------------
+    def _slice_pieces(self, theta):
+        """Convex pieces of the C-obstacle (per obstacle) and C-goal candidates at θ."""
+        R = _rot(theta)
+        rob = [(-(A @ R.T)) for A in self.robot.pieces]
+        co = {name: [_hull((O[:, None] + B[None]).reshape(-1, 2)) for O in reg.pieces for B in rob]
+              for name, reg in self._obs.items()}
+        goal = []
+        if self._target is not None:
+            G = self.robot.grasp_region
+            if self.goal_rule == "overlap":
+                goal = [_hull((T[:, None] - (Gp @ R.T)[None]).reshape(-1, 2))
+                        for T in self._target.pieces for Gp in G.pieces]
+            else:  # t with R^T(v − t) ∈ G for every target vertex v: halfplanes
+                goal = ("contain", R, _hull(np.vstack(self._target.contours)), G.pieces[0])
+        return co, goal
+
+    def label_slice(self, xy, theta):
+        """Exact part of the poses ``(x, y, θ)`` for ``xy : (n, 2)`` at one θ, robot parts only.
+
+        Returns ``(n,) int``: index into :attr:`part_names` of the C-obstacle
+        (first obstacle) or the C-goal, −1 otherwise (the wall and World parts
+        are not labelled: they are mesh boundaries).
+        """
+        xy = np.asarray(xy, float)
+        co, goal = self._slice_pieces(theta)
+        out = np.full(len(xy), -1)
+        for name, pieces in co.items():
+            k = self.part_names.index(name)
+            for C in pieces:
+                out[(out < 0) & _in_convex(xy, C)] = k
+        if self._target is not None:
+            if self.goal_rule == "overlap":
+                g = np.zeros(len(xy), bool)
+                for C in goal:
+                    g |= _in_convex(xy, C)
+            else:
+                _, R, V, G = goal
+                u = (V[None] - xy[:, None]) @ R  # R^T(v − t), (n, nv, 2)
+                e = np.roll(G, -1, axis=0) - G
+                g = np.all(_cross(e[None, None], u[:, :, None] - G[None, None]) > 0, axis=(1, 2))
+            out[(out < 0) & g] = self.part_names.index(self.goal_name)
+        return out
+
+    def slice(self, theta):
+        """The exact slice at θ as CrossSections (Clipper precision 1e−8).
+
+        Returns
+        -------
+        dict
+            ``"obstacle"`` (all C-obstacles), ``"goal"`` (the C-goal, clipped to
+            the domain box), ``"free"`` and ``"by_obstacle"`` (name → C-obstacle).
+        """
+        co, goal = self._slice_pieces(theta)
+        cs = lambda polys: (m3d.CrossSection.batch_boolean(  # noqa: E731
+            [m3d.CrossSection([P]) for P in polys if len(P) >= 3], m3d.OpType.Add)
+            if polys else m3d.CrossSection())
+        allco = cs([P for p in co.values() for P in p])
+        b = self.bounds
+        box = m3d.CrossSection.square((b[2] - b[0], b[3] - b[1])).translate((b[0], b[1]))
+        if self._target is None:
+            g = m3d.CrossSection()
+        elif self.goal_rule == "overlap":
+            g = cs(goal)
+        else:
+            _, R, V, G = goal
+            base = m3d.CrossSection([-(G @ R.T)])
+            g = m3d.CrossSection.batch_boolean([base.translate(tuple(v)) for v in V],
+                                               m3d.OpType.Intersect)
+        return {"obstacle": allco, "goal": (g - allco) ^ box, "free": box - allco - g,
+                "by_obstacle": {name: cs(p) for name, p in co.items()}}
+
+    def slice_distance(self, poses, which="obstacle"):
+        """Distance from each pose's (x, y) to the boundary of the exact slice
+        ``slice(θ)[which]`` at its own θ → ``(N,)`` (a workspace translation).
+
+        For a free pose and ``which="obstacle"`` it equals :meth:`clearance`.
+        """
+        p, single = _poses(poses)
+        out = np.full(len(p), np.inf)
+        for th in np.unique(p[:, 2]):
+            sel = np.flatnonzero(p[:, 2] == th)
+            polys = self.slice(float(th))[which].to_polygons()
+            if polys:
+                a, b = _edges([np.asarray(q) for q in polys])
+                out[sel] = _seg_dist(p[sel, None, :2], a[None], b[None]).min(axis=1)
+        return out[0] if single else out
+

@@ -1,0 +1,16 @@
+"""The navigation field: point location, gradient recovery and the one field class (V, ∇V, u* at any point).
+
+Modules here are private; this package's public names are the ones below."""
+
+from ._locate import PointLocator, interpolate_p1, p1_cell_gradients
+from ._recover import average_gradient, recover_gradient
+from ._navigation import NavigationField
+
+__all__ = [
+    "PointLocator",
+    "interpolate_p1",
+    "p1_cell_gradients",
+    "average_gradient",
+    "recover_gradient",
+    "NavigationField",
+]

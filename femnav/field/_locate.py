@@ -1,0 +1,314 @@
+"""Point location and P1 evaluation on simplex meshes (triangles, tetrahedra).
+
+:class:`PointLocator` buckets the simplices into a uniform grid (CSR arrays)
+once and precomputes every simplex's inverse affine map.  A query tests the
+simplex containing its grid cell's centre, walks up to ``_WALK`` steps across
+the face of the most negative barycentric and, failing that, tests every
+simplex that can meet the grid cell, keeping the one whose smallest barycentric
+is largest: points on shared edges, faces and nodes are found.  Points in no
+simplex get cell ``-1`` and NaN barycentrics, never an error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import GeometryError
+from ._recover import _affine_maps, _check_mesh, _check_nodal, _grads, p1_cell_gradients
+
+__all__ = ["PointLocator", "interpolate_p1", "p1_cell_gradients"]
+
+_CHUNK = 1 << 15  # points per vectorised batch (keeps temporaries in cache)
+_SMALL = 4  # batches up to this size take the pure-python path
+_WALK = 3  # neighbour steps tried before testing all candidates of a grid cell
+
+
+def _neighbours(t):
+    """``(n_cells, d+1) int``: simplex across the face opposite each vertex, -1 on
+    the boundary."""
+    k = t.shape[1]
+    faces = np.sort(np.stack([np.delete(t, i, axis=1) for i in range(k)], 1), 2).reshape(-1, k - 1)
+    order = np.lexsort(faces.T[::-1])
+    f = faces[order]
+    same = np.flatnonzero((f[1:] == f[:-1]).all(axis=1))
+    nbr = np.full(faces.shape[0], -1, dtype=np.intp)
+    nbr[order[same]], nbr[order[same + 1]] = order[same + 1] // k, order[same] // k
+    return nbr.reshape(-1, k)
+
+
+def interpolate_p1(t, cells, bary, values):
+    """Evaluate P1 nodal values at located points.
+
+    Parameters
+    ----------
+    t : (n_cells, d+1) int
+        Simplices.
+    cells : (N,) int
+        Containing simplex of every point, ``-1`` outside.
+    bary : (N, d+1) float
+        Barycentric coordinates in ``cells``.
+    values : (n_nodes,) or (n_nodes, k) float
+        Nodal values.
+
+    Returns
+    -------
+    out : (N,) or (N, k) float
+        Interpolated values, NaN for points outside.
+    """
+    values, cells, bary = np.asarray(values, dtype=float), np.asarray(cells), np.asarray(bary)
+    outside = cells < 0
+    nodes = t[np.where(outside, 0, cells)]
+    b = bary if values.ndim == 1 else bary[:, :, None]
+    acc = b[:, 0] * values[nodes[:, 0]]
+    for j in range(1, nodes.shape[1]):
+        acc += b[:, j] * values[nodes[:, j]]
+    if outside.any():
+        acc[outside] = np.nan
+    return acc
+
+
+class PointLocator:
+    """Locate points in a triangle (2-D) or tetrahedron (3-D) mesh.
+
+    Parameters
+    ----------
+    p : (n_nodes, d) float
+        Node coordinates, ``d`` = 2 or 3.
+    t : (n_cells, d+1) int
+        Simplices; zero-volume ones are ignored (they contain no point).
+    tol : float, optional
+        A point is in a simplex when all its barycentrics are ``>= -tol``.
+    grid_factor : float, optional
+        Grid spacing over the mean simplex bounding-box size.
+
+    Attributes
+    ----------
+    p : (n_nodes, d) float
+        Read-only copy of the nodes.
+    t : (n_cells, d+1) int
+        Read-only copy of the simplices.
+    dim : int
+        ``d``.
+    """
+
+    def __init__(self, p, t, *, tol=1e-10, grid_factor=0.5):
+        p, t = _check_mesh(p, t)
+        d = self.dim = p.shape[1]
+        if not (np.isfinite(tol) and tol >= 0):
+            raise GeometryError(f"tol: expected a finite float >= 0, got {tol!r}")
+        if not (np.isfinite(grid_factor) and grid_factor > 0):
+            raise GeometryError(f"grid_factor: expected a float > 0, got {grid_factor!r}")
+        self.p, self.t, self._tol = p.copy(), t.copy(), float(tol)
+        self.p.flags.writeable = self.t.flags.writeable = False
+        v0, self._tinv, _, self._degenerate = _affine_maps(p, t)
+        if self._degenerate.all():
+            raise GeometryError("t: all simplices have zero volume")
+        # one column per simplex: v0 (d rows), then tinv row-major (d*d rows)
+        self._geo = np.ascontiguousarray(np.hstack([v0, self._tinv.reshape(-1, d * d)]).T)
+        self._nbr = _neighbours(t)
+        self._nbr[self._degenerate[self._nbr] & (self._nbr >= 0)] = -1  # never walk into them
+        self._build_grid(np.flatnonzero(~self._degenerate), float(grid_factor))
+
+    def _build_grid(self, live, factor):
+        d, xs = self.dim, self.p[self.t[live]]
+        bmin, bmax = xs.min(axis=1), xs.max(axis=1)
+        size = (bmax - bmin).max(axis=1)
+        pad = (4 * self._tol + 1e-12) * size[:, None]
+        lo, hi = self.p.min(axis=0), self.p.max(axis=0)
+        h = max(factor * float(size.mean()), 1e-12 * float((hi - lo).max()))
+        while True:  # shift by an irrational fraction of h (no alignment with
+            origin = lo - 0.381966 * h  # structured meshes); cap for sparse meshes
+            shape = (np.floor((hi - origin) / h) + 1).astype(np.intp)
+            if np.prod(shape.astype(float)) <= 8 * live.size + 64:
+                break
+            h *= 1.25
+        strides = np.r_[np.cumprod(shape[:0:-1])[::-1], 1].astype(np.intp)
+        i0 = np.clip(np.floor((bmin - pad - origin) / h), 0, shape - 1).astype(np.intp)
+        ext = np.clip(np.floor((bmax + pad - origin) / h), 0, shape - 1).astype(np.intp) - i0 + 1
+        cnt = np.prod(ext, axis=1)
+        rem = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        flat = np.zeros_like(rem)
+        for k in range(d - 1, -1, -1):
+            nk = np.repeat(ext[:, k], cnt)
+            flat += (np.repeat(i0[:, k], cnt) + rem % nk) * strides[k]
+            rem //= nk
+        n_grid = int(np.prod(shape))
+        csr = sp.coo_matrix((np.ones(flat.size, dtype=np.int8), (flat, np.repeat(live, cnt))),
+                            shape=(n_grid, self.t.shape[0])).tocsr()  # counting sort
+        owner = csr.indices.astype(np.intp)
+        flat = np.repeat(np.arange(n_grid), np.diff(csr.indptr))
+        # barycentrics of the grid-cell centres: drop simplices that cannot meet
+        # the cell (|lam_i(x) - lam_i(centre)| <= |grad lam_i|_1 h/2 in the cell)
+        # and remember, per cell, the simplex containing its centre best
+        grad_l1 = np.hstack([np.abs(self._tinv.sum(axis=1)).sum(1)[:, None],
+                             np.abs(self._tinv).sum(axis=2)])
+        key, keep = np.empty(flat.size), np.empty(flat.size, dtype=bool)
+        for s in range(0, flat.size, _CHUNK):
+            rem, own, centre = flat[s:s + _CHUNK].copy(), owner[s:s + _CHUNK], [None] * d
+            for k in range(d - 1, -1, -1):
+                centre[k] = origin[k] + (rem % shape[k] + 0.5) * h
+                rem //= shape[k]
+            lam, key[s:s + _CHUNK] = self._bary(centre, own)
+            keep[s:s + _CHUNK] = np.all([lam[i] + 0.5 * h * (1 + 1e-6) * grad_l1[own, i]
+                                         >= -2 * self._tol for i in range(d + 1)], axis=0)
+        flat, owner, key = flat[keep], owner[keep], key[keep]
+        self._offsets = np.zeros(n_grid + 1, dtype=np.intp)
+        np.cumsum(np.bincount(flat, minlength=n_grid), out=self._offsets[1:])
+        starts = np.flatnonzero(np.r_[True, flat[1:] != flat[:-1]])
+        win = np.flatnonzero(key == np.repeat(np.maximum.reduceat(key, starts),
+                                              np.diff(np.r_[starts, flat.size])))
+        win = win[np.r_[True, flat[win[1:]] != flat[win[:-1]]]]
+        self._first = np.full(n_grid, -1, dtype=np.intp)
+        self._first[flat[win]] = owner[win]
+        self._cells, self._origin, self._inv_h = owner, origin, 1.0 / h
+        self._shape, self._strides = shape, strides
+        self._py = (origin.tolist(), 1.0 / h, shape.astype(float).tolist(), strides.tolist())
+
+    def _bary(self, xc, cand):
+        """Barycentrics (list of d+1 ``(K,)``) of points ``xc`` (d arrays ``(K,)``)
+        in simplices ``cand : (K,)``, and their minimum ``(K,)``."""
+        d, g = self.dim, np.take(self._geo, cand, axis=1)
+        dx = [xc[k] - g[k] for k in range(d)]
+        lam = [None]
+        for i in range(d):
+            acc = g[d + i * d] * dx[0]
+            for k in range(1, d):
+                acc += g[d + i * d + k] * dx[k]
+            lam.append(acc)
+        acc = lam[1] + lam[2]
+        if d == 3:
+            acc += lam[3]
+        lam[0] = np.subtract(1.0, acc, out=acc)
+        mn = np.minimum(lam[0], lam[1])
+        for i in range(2, d + 1):
+            np.minimum(mn, lam[i], out=mn)
+        return lam, mn
+
+    def locate(self, x):
+        """Find the simplex containing each point.
+
+        Parameters
+        ----------
+        x : (N, d) or (d,) float
+            Query points; one point of shape ``(d,)`` counts as ``N = 1``.
+
+        Returns
+        -------
+        cells : (N,) int
+            Containing simplex, ``-1`` outside the mesh (and for NaN/inf).
+        bary : (N, d+1) float
+            Barycentric coordinates in ``cells``, NaN rows outside.
+        """
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1 and x.shape[0] == self.dim:
+            x = x[None]
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise GeometryError(f"x: expected shape (N, {self.dim}) or ({self.dim},), "
+                                f"got {x.shape}")
+        if x.shape[0] <= _SMALL:
+            return self._locate_small(x)
+        cells = np.full(x.shape[0], -1, dtype=np.intp)
+        bary = np.full((x.shape[0], self.dim + 1), np.nan)
+        for s in range(0, x.shape[0], _CHUNK):
+            self._locate_chunk(x[s:s + _CHUNK], cells[s:s + _CHUNK], bary[s:s + _CHUNK])
+        return cells, bary
+
+    def _locate_chunk(self, x, cells_out, bary_out):
+        s = (x - self._origin) * self._inv_h
+        pts = np.flatnonzero(((s >= 0) & (s < self._shape)).all(axis=1))  # NaN: False
+        cur = self._first[s[pts].astype(np.intp) @ self._strides]
+        pts, cur, stuck = pts[cur >= 0], cur[cur >= 0], []
+        for step in range(_WALK + 1):  # preferred simplex, then walk
+            lam, mn = self._bary(x[pts].T, cur)
+            hit = mn >= 0
+            cells_out[pts[hit]] = cur[hit]
+            bary_out[pts[hit]] = np.column_stack([lm[hit] for lm in lam])
+            miss = np.flatnonzero(~hit)
+            if step == _WALK or miss.size == 0:
+                stuck.append(pts[miss])
+                break
+            face = np.zeros(miss.size, dtype=np.intp)
+            for i in range(self.dim, 0, -1):
+                face[lam[i][miss] == mn[miss]] = i
+            nxt = self._nbr[cur[miss], face]
+            stuck.append(pts[miss[nxt < 0]])
+            pts, cur = pts[miss[nxt >= 0]], nxt[nxt >= 0]
+        pts = np.concatenate(stuck)
+        if pts.size == 0:
+            return
+        # all candidates of the grid cell, keep the one with the largest min barycentric
+        g = s[pts].astype(np.intp) @ self._strides
+        start = self._offsets[g]
+        cnt = self._offsets[g + 1] - start
+        seg = np.cumsum(cnt) - cnt
+        rep = np.repeat(np.arange(pts.size), cnt)
+        cand = self._cells[np.arange(rep.size) + np.repeat(start - seg, cnt)]
+        lam, mn = self._bary(x[pts].T[:, rep], cand)
+        best = np.maximum.reduceat(mn, seg)[rep]
+        win = np.flatnonzero((mn == best) & (best >= -self._tol))
+        win = win[np.r_[True, rep[win[1:]] != rep[win[:-1]]]] if win.size else win
+        cells_out[pts[rep[win]]] = cand[win]
+        bary_out[pts[rep[win]]] = np.column_stack([lm[win] for lm in lam])
+
+    def _locate_small(self, x):
+        """Pure-python twin of ``_locate_chunk`` (same arithmetic, same choices)."""
+        d, (origin, inv_h, shape, strides), rd = self.dim, self._py, range(self.dim)
+
+        def bary(row, gr):
+            dx = [row[k] - gr[k] for k in rd]
+            lam = [sum([gr[d + i * d + k] * dx[k] for k in rd]) for i in rd]
+            return [1.0 - sum(lam)] + lam
+
+        cells, out = [], []
+        for row in x.tolist():
+            s = [(row[k] - origin[k]) * inv_h for k in rd]
+            inside = all(0.0 <= s[k] < shape[k] for k in rd)  # False for NaN
+            g = sum(int(s[k]) * strides[k] for k in rd) if inside else -1
+            c = int(self._first[g]) if inside else -1
+            bc, bl = -1, None
+            for step in range(_WALK + 1 if c >= 0 else 0):
+                lam = bary(row, self._geo[:, c].tolist())
+                mn = min(lam)
+                if mn >= 0:
+                    bc, bl = c, lam
+                    break
+                face = lam.index(mn, 1) if mn in lam[1:] else 0
+                c = int(self._nbr[c, face]) if step < _WALK else -1
+                if c < 0:
+                    break
+            if bc < 0 and inside and self._first[g] >= 0:  # all candidates of the cell
+                cand = self._cells[self._offsets[g]:self._offsets[g + 1]].tolist()
+                lams = [bary(row, gr) for gr in self._geo[:, cand].T.tolist()]
+                mins = [min(lam) for lam in lams]
+                if max(mins) >= -self._tol:
+                    bc = mins.index(max(mins))
+                    bc, bl = cand[bc], lams[bc]
+            cells.append(bc)
+            out.append(bl if bc >= 0 else [np.nan] * (d + 1))
+        return np.array(cells, dtype=np.intp), np.array(out, dtype=float).reshape(-1, d + 1)
+
+    def contains(self, x):
+        """``(N,) bool``: whether each point of ``x : (N, d)`` lies in the mesh."""
+        return self.locate(x)[0] >= 0
+
+    def interpolate(self, x, values):
+        """Evaluate P1 nodal ``values : (n_nodes,) or (n_nodes, k)`` at
+        ``x : (N, d)``; returns ``(N,)`` or ``(N, k)`` with NaN outside."""
+        values = _check_nodal(values, self.p.shape[0], "values")
+        return interpolate_p1(self.t, *self.locate(x), values)
+
+    def cell_gradients(self, u):
+        """``(n_cells, d)`` P1 gradients of ``u : (n_nodes,)`` (NaN on zero-volume cells)."""
+        grad = _grads(self.t, self._tinv, _check_nodal(u, self.p.shape[0], "u", vector=False))
+        grad[self._degenerate] = np.nan
+        return grad
+
+    def gradient(self, x, u):
+        """Piecewise-constant P1 gradient ``(N, d)`` of ``u : (n_nodes,)`` at
+        ``x : (N, d)``, NaN rows outside."""
+        u = _check_nodal(u, self.p.shape[0], "u", vector=False)
+        cells = self.locate(x)[0]
+        out = np.full((cells.size, self.dim), np.nan)
+        out[cells >= 0] = _grads(self.t[cells[cells >= 0]], self._tinv[cells[cells >= 0]], u)
+        return out

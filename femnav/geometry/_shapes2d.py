@@ -1,0 +1,493 @@
+"""2D shapes as values and the :class:`World` they make up.
+
+A :class:`Shape` is an immutable recipe (primitive, boolean or transform)
+that is turned into a :class:`manifold3d.CrossSection` only when a mesh is
+made, at a resolution chosen from the mesh size ``h``: curved primitives get
+chords of length about ``h`` so their geometric error stays O(h²). Shapes
+also remember their curved primitives (images of the unit circle under an
+affine map) so that a P2 mesh can put its boundary nodes back on the true
+curve.
+
+Examples
+--------
+>>> import femnav as fn
+>>> room = fn.box((0, 0), (10, 10))
+>>> pillar = fn.disc((3, 4), 1.0) | fn.rectangle((3, 3.5), (6, 4.5))
+>>> world = fn.World(room, obstacles={"pillar": pillar},
+...                  goals={"dock": fn.disc((9, 9), 0.3)})
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import manifold3d as m3d
+import numpy as np
+
+from .._compat import nonzero_section
+from ..errors import GeometryError, positive_number
+
+__all__ = [
+    "CLASS_NAMES",
+    "Shape",
+    "Conic",
+    "World",
+    "WorldParts",
+    "box",
+    "rectangle",
+    "disc",
+    "ellipse",
+    "polygon",
+    "star",
+]
+
+CLASS_NAMES = ("wall", "obstacle", "goal")
+
+
+def _finite_vector(name, value, size=2):
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise GeometryError(f"{name}={value!r} is not a {size}-vector of numbers") from None
+    if arr.size != size:
+        raise GeometryError(f"{name}={value!r} must have {size} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise GeometryError(f"{name}={value!r} must be finite")
+    return arr
+
+
+def _positive(name, value):
+    return positive_number(name, value, GeometryError)
+
+
+def _tup(a):
+    a = np.asarray(a, dtype=float)
+    return tuple(float(v) for v in a) if a.ndim == 1 else tuple(_tup(r) for r in a)
+
+
+@dataclass(frozen=True)
+class Conic:
+    """The curve ``{c + M u : |u| = 1}``: an affine image of the unit circle.
+
+    Parameters
+    ----------
+    center : (2,) float
+    matrix : (2, 2) float
+        Invertible.
+    """
+
+    center: tuple
+    matrix: tuple
+
+    def _arrays(self):
+        return np.asarray(self.center), np.asarray(self.matrix)
+
+    def transformed(self, A, b):
+        """Image under ``x -> A x + b``."""
+        c, M = self._arrays()
+        return Conic(_tup(A @ c + b), _tup(A @ M))
+
+    def residual(self, x):
+        """``| |M⁻¹(x − c)| − 1 |`` for points ``x : (N, 2)`` → ``(N,)``."""
+        c, M = self._arrays()
+        u = np.linalg.solve(M, (np.atleast_2d(x) - c).T).T
+        return np.abs(np.linalg.norm(u, axis=1) - 1.0)
+
+    def project(self, x):
+        """Radial projection of ``x : (N, 2)`` onto the curve → ``(N, 2)``."""
+        c, M = self._arrays()
+        u = np.linalg.solve(M, (np.atleast_2d(x) - c).T).T
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        return u @ M.T + c
+
+    @property
+    def is_circle(self):
+        _, M = self._arrays()
+        s = np.linalg.svd(M, compute_uv=False)
+        return abs(s[0] - s[1]) <= 1e-12 * s[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """An immutable 2D region: a primitive, a boolean or a transform of shapes.
+
+    Build shapes with :func:`box`, :func:`rectangle`, :func:`disc`,
+    :func:`ellipse`, :func:`polygon` and :func:`star`; combine them with
+    ``a | b`` (union), ``a - b`` (difference), ``a & b`` (intersection) and the
+    methods :meth:`translate`, :meth:`rotate`, :meth:`scale`, :meth:`offset`.
+    The region is realised as a :class:`manifold3d.CrossSection` by
+    :meth:`section`.
+    """
+
+    op: str
+    args: tuple = field(repr=False)
+    params: Mapping = field(default_factory=dict, repr=False)
+
+    # -- operators -----------------------------------------------------
+    def __or__(self, other):
+        return Shape("union", (self, _as_shape(other)))
+
+    def __sub__(self, other):
+        return Shape("difference", (self, _as_shape(other)))
+
+    def __and__(self, other):
+        return Shape("intersection", (self, _as_shape(other)))
+
+    def translate(self, offset):
+        """Shift by ``offset : (2,)``."""
+        return Shape("affine", (self, np.eye(2), _finite_vector("offset", offset)))
+
+    def rotate(self, degrees, about=(0.0, 0.0)):
+        """Rotate counter-clockwise by ``degrees`` about the point ``about``."""
+        a = math.radians(float(degrees))
+        R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        c = _finite_vector("about", about)
+        return Shape("affine", (self, R, c - R @ c))
+
+    def scale(self, factor):
+        """Scale about the origin by a scalar or per-axis ``(sx, sy)`` factor."""
+        f = np.broadcast_to(np.asarray(factor, dtype=float), (2,))
+        for v in f:
+            _positive("scale factor", v)
+        return Shape("affine", (self, np.diag(f), np.zeros(2)))
+
+    def offset(self, delta):
+        """Grow (``delta > 0``) or shrink the region by ``delta`` (round joins).
+
+        Use it to grow an obstacle by the robot's radius.
+        """
+        d = float(delta)
+        if not math.isfinite(d):
+            raise GeometryError(f"offset delta={delta!r} must be finite")
+        return Shape("offset", (self, d))
+
+    # -- realisation ---------------------------------------------------
+    def section(self, segment_length: float) -> m3d.CrossSection:
+        """Realise as a CrossSection whose curved parts use chords of about
+        ``segment_length``."""
+        op, a = self.op, self.args
+        if op == "polygon":
+            return nonzero_section([np.asarray(a[0], dtype=float)])
+        if op == "conic":
+            c, M = np.asarray(a[0]), np.asarray(a[1])
+            rmax = np.linalg.svd(M, compute_uv=False)[0]
+            n = max(12, int(math.ceil(2 * math.pi * rmax / segment_length)))
+            circle = m3d.CrossSection.circle(1.0, n)
+            return circle.transform(np.hstack([M, c[:, None]]))
+        if op in ("union", "difference", "intersection"):
+            x, y = (s.section(segment_length) for s in a)
+            return {"union": x + y, "difference": x - y, "intersection": x ^ y}[op]
+        if op == "affine":
+            child, A, b = a
+            smin = np.linalg.svd(A, compute_uv=False)[-1]
+            return child.section(segment_length / smin).transform(np.hstack([A, b[:, None]]))
+        if op == "offset":
+            child, d = a
+            n = max(12, int(math.ceil(2 * math.pi * abs(d) / segment_length)))
+            return child.section(segment_length).offset(d, m3d.JoinType.Round, 2.0, n)
+        raise AssertionError(op)  # pragma: no cover
+
+    def curves(self) -> tuple:
+        """The curved primitives whose arcs may appear on the boundary."""
+        op, a = self.op, self.args
+        if op == "conic":
+            return (Conic(_tup(a[0]), _tup(a[1])),)
+        if op in ("union", "difference", "intersection"):
+            return a[0].curves() + a[1].curves()
+        if op == "affine":
+            return tuple(c.transformed(a[1], a[2]) for c in a[0].curves())
+        if op == "offset":
+            out = []
+            for c in a[0].curves():
+                if c.is_circle:
+                    cc, M = c._arrays()
+                    r = np.linalg.svd(M, compute_uv=False)[0]
+                    if r + a[1] > 0:
+                        out.append(Conic(_tup(cc), _tup(np.eye(2) * (r + a[1]))))
+            return tuple(out)
+        return ()
+
+    def area(self, segment_length: float | None = None) -> float:
+        """Area of the region (curves realised at ``segment_length``)."""
+        return self.section(segment_length or self._default_segment()).area()
+
+    def bounds(self, segment_length: float | None = None):
+        """``(xmin, ymin, xmax, ymax)`` of the realised region."""
+        return tuple(self.section(segment_length or self._default_segment()).bounds())
+
+    def _default_segment(self):
+        b = self.section(1e9).bounds()  # coarse realisation for the size only
+        return max(b[2] - b[0], b[3] - b[1], 1e-300) / 200.0
+
+
+def _as_shape(other):
+    if not isinstance(other, Shape):
+        raise GeometryError(f"cannot combine a Shape with {type(other).__name__} {other!r}")
+    return other
+
+
+def rectangle(lower, upper) -> Shape:
+    """Axis-aligned rectangle with corners ``lower : (2,)`` and ``upper : (2,)``."""
+    lo, hi = _finite_vector("lower", lower), _finite_vector("upper", upper)
+    if np.any(hi <= lo):
+        raise GeometryError(
+            f"rectangle upper={tuple(hi)} must exceed lower={tuple(lo)} in both coordinates"
+        )
+    pts = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    return Shape("polygon", (pts,), {"kind": "rectangle", "lower": lo, "upper": hi})
+
+
+def box(lower, upper) -> Shape:
+    """The domain box with corners ``lower`` and ``upper`` (same as :func:`rectangle`)."""
+    return rectangle(lower, upper)
+
+
+def disc(center, radius) -> Shape:
+    """Disc of ``radius > 0`` about ``center : (2,)``."""
+    c, r = _finite_vector("center", center), _positive("radius", radius)
+    return Shape("conic", (c, np.eye(2) * r), {"kind": "disc", "center": c, "radius": r})
+
+
+def ellipse(center, semi_axes, angle=0.0) -> Shape:
+    """Ellipse with ``semi_axes = (a, b)`` rotated by ``angle`` degrees."""
+    c = _finite_vector("center", center)
+    ax = _finite_vector("semi_axes", semi_axes)
+    for v in ax:
+        _positive("semi_axes", v)
+    t = math.radians(float(angle))
+    R = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+    return Shape("conic", (c, R @ np.diag(ax)),
+                 {"kind": "ellipse", "center": c, "semi_axes": ax, "angle": float(angle)})
+
+
+def _segments_cross(p):
+    """True when the closed polygon ``p : (n, 2)`` has two non-adjacent edges that meet."""
+    n = len(p)
+    a, b = p, np.roll(p, -1, axis=0)
+    i, j = np.triu_indices(n, k=2)
+    keep = ~((i == 0) & (j == n - 1))
+    i, j = i[keep], j[keep]
+
+    def orient(p0, p1, p2):
+        return np.sign((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
+                       - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))
+
+    o1, o2 = orient(a[i], b[i], a[j]), orient(a[i], b[i], b[j])
+    o3, o4 = orient(a[j], b[j], a[i]), orient(a[j], b[j], b[i])
+    return bool(np.any((o1 != o2) & (o3 != o4) & (o1 * o2 <= 0) & (o3 * o4 <= 0)))
+
+
+def polygon(vertices) -> Shape:
+    """Simple polygon from ``vertices : (n, 2)`` (n ≥ 3, either orientation)."""
+    try:
+        p = np.asarray(vertices, dtype=float)
+    except (TypeError, ValueError):
+        raise GeometryError(f"polygon vertices={vertices!r} are not numbers") from None
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+        raise GeometryError(
+            f"polygon vertices must be an (n, 2) array with n >= 3, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise GeometryError("polygon vertices must be finite")
+    if _segments_cross(p):
+        raise GeometryError("polygon vertices describe a self-intersecting polygon; "
+                            "give a simple polygon or combine shapes with | and -")
+    area2 = np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+    scale = np.ptp(p, axis=0).max()
+    if abs(area2) <= 1e-12 * scale**2:
+        raise GeometryError("polygon vertices enclose zero area (degenerate polygon)")
+    if area2 < 0:
+        p = p[::-1]
+    return Shape("polygon", (p,), {"kind": "polygon", "vertices": p})
+
+
+def star(center, r_outer, r_inner, n_points, angle=0.0) -> Shape:
+    """Star polygon with ``n_points`` tips at ``r_outer`` and notches at ``r_inner``.
+
+    The first tip points in direction ``angle`` (degrees).
+    """
+    c = _finite_vector("center", center)
+    ro, ri = _positive("r_outer", r_outer), _positive("r_inner", r_inner)
+    if ri >= ro:
+        raise GeometryError(f"star r_inner={ri} must be smaller than r_outer={ro}")
+    if int(n_points) != n_points or n_points < 2:
+        raise GeometryError(f"star n_points={n_points!r} must be an integer >= 2")
+    n = int(n_points)
+    th = math.radians(float(angle)) + np.pi * np.arange(2 * n) / n
+    r = np.where(np.arange(2 * n) % 2 == 0, ro, ri)
+    pts = c + np.c_[r * np.cos(th), r * np.sin(th)]
+    return Shape("polygon", (pts,), {"kind": "star", "center": c, "r_outer": ro,
+                                     "r_inner": ri, "n_points": n, "angle": float(angle)})
+
+
+def _check_names(kind, parts, cls):
+    if parts is None:
+        return {}
+    if not isinstance(parts, Mapping):
+        raise GeometryError(f"{kind} must be a mapping name -> {cls.__name__}, "
+                            f"got {type(parts).__name__}")
+    out = {}
+    for name, shape in parts.items():
+        if not isinstance(name, str) or not name:
+            raise GeometryError(f"{kind} name {name!r} must be a non-empty string")
+        if name in CLASS_NAMES and name != kind.rstrip("s"):
+            raise GeometryError(f"{kind} name {name!r} is reserved; choose another name")
+        if not isinstance(shape, cls):
+            raise GeometryError(f"{kind}[{name!r}] must be a femnav {cls.__name__}, "
+                                f"got {type(shape).__name__}")
+        out[name] = shape
+    return out
+
+
+class WorldParts:
+    """Named boundary parts of a world: checks and names shared by 2D and 3D worlds.
+
+    Subclasses are frozen dataclasses with ``domain``, ``obstacles``, ``goals``.
+    """
+
+    def _init_parts(self, cls):
+        if not isinstance(self.domain, cls):
+            raise GeometryError(f"domain must be a femnav {cls.__name__}, "
+                                f"got {type(self.domain).__name__}")
+        obs = _check_names("obstacles", self.obstacles, cls)
+        goals = _check_names("goals", self.goals, cls)
+        if not goals:
+            raise GeometryError(f"goals is empty: a {type(self).__name__} needs at least one "
+                                "goal region")
+        both = set(obs) & set(goals)
+        if both:
+            raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")
+        object.__setattr__(self, "obstacles", obs)
+        object.__setattr__(self, "goals", goals)
+
+    @property
+    def part_names(self):
+        """All boundary part names: ``"wall"``, the obstacles', the goals'."""
+        return ("wall",) + tuple(self.obstacles) + tuple(self.goals)
+
+    def part_class(self, name):
+        """``"wall"``, ``"obstacle"`` or ``"goal"`` for a part name."""
+        if name == "wall":
+            return "wall"
+        return "obstacle" if name in self.obstacles else "goal"
+
+
+@dataclass(frozen=True, eq=False)
+class World(WorldParts):
+    """A domain with named obstacles and goal regions.
+
+    Parameters
+    ----------
+    domain : Shape
+        The region the robot may move in; its edge is the part ``"wall"``.
+    obstacles : dict of str to Shape
+        Removed from the domain; overlapping obstacles are fine and parts
+        outside the domain are clipped.
+    goals : dict of str to Shape
+        At least one; each must lie inside the domain and not inside an obstacle.
+
+    Raises
+    ------
+    GeometryError
+        When a goal lies outside the domain or inside an obstacle, when no free
+        space is left, or on a malformed part.
+    """
+
+    domain: Shape
+    obstacles: Mapping = field(default_factory=dict)
+    goals: Mapping = field(default_factory=dict)
+
+    def __post_init__(self):
+        self._init_parts(Shape)
+        self.validate()
+
+    dim = 2
+
+    @property
+    def scale(self):
+        """Size of the domain (largest side of its bounding box)."""
+        b = self.domain.section(1e9).bounds()
+        return max(b[2] - b[0], b[3] - b[1])
+
+    def sections(self, segment_length, goal_segment_length=None):
+        """Realise domain, obstacle union, goal union and free space."""
+        dom = self.domain.section(segment_length)
+        empty = m3d.CrossSection()
+        obs = m3d.CrossSection.batch_boolean(
+            [s.section(segment_length) for s in self.obstacles.values()], m3d.OpType.Add
+        ) if self.obstacles else empty
+        gseg = goal_segment_length or segment_length
+        gl = m3d.CrossSection.batch_boolean(
+            [s.section(gseg) for s in self.goals.values()], m3d.OpType.Add)
+        free = dom - obs - gl
+        return dom, obs, gl, free
+
+    def part_at(self, x, segment_length=None):
+        """Which part each point is in: index into :attr:`part_names`, or −1 if free.
+
+        Goals take precedence over obstacles, obstacles over the wall (index 0,
+        meaning outside the domain). Curves are realised with chords of
+        ``segment_length`` (default: domain size / 2000).
+
+        Parameters
+        ----------
+        x : (N, 2) float
+
+        Returns
+        -------
+        (N,) int
+        """
+        from matplotlib.path import Path
+
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        seg = segment_length or self.scale / 2000
+
+        def inside(shape):
+            count = np.zeros(len(x), int)
+            for p in shape.section(seg).to_polygons():
+                count += Path(np.asarray(p), closed=False).contains_points(x)
+            return count % 2 == 1
+
+        out = np.where(inside(self.domain), -1, 0)
+        names = self.part_names
+        for name, s in self.obstacles.items():
+            out[(out == -1) & inside(s)] = names.index(name)
+        for name, s in self.goals.items():
+            out[inside(s)] = names.index(name)
+        return out
+
+    def free_space(self, segment_length=None) -> m3d.CrossSection:
+        """The free space (domain − obstacles − goals) as a CrossSection."""
+        return self.sections(segment_length or self.scale / 200)[3]
+
+    def validate(self, segment_length=None):
+        """Check the world; raise :class:`GeometryError` naming the bad part."""
+        seg = segment_length or self.scale / 200
+        dom = self.domain.section(seg)
+        area = dom.area()
+        if not area > 0:
+            raise GeometryError("domain is empty (zero area)")
+        tol = 1e-9 * area
+        obs = m3d.CrossSection.batch_boolean(
+            [s.section(seg) for s in self.obstacles.values()], m3d.OpType.Add
+        ) if self.obstacles else m3d.CrossSection()
+        for name, g in self.goals.items():
+            gs = g.section(seg)
+            if not gs.area() > 0:
+                raise GeometryError(f"goals[{name!r}] is empty (zero area)")
+            outside = (gs - dom).area()
+            if outside > 1e-6 * gs.area():
+                raise GeometryError(
+                    f"goals[{name!r}] lies (partly) outside the domain: "
+                    f"{outside / gs.area():.0%} of its area; move it inside the domain")
+            if (gs - obs).area() <= 1e-6 * gs.area():
+                raise GeometryError(
+                    f"goals[{name!r}] lies inside an obstacle; move it into free space")
+        for name, o in self.obstacles.items():
+            if not o.section(seg).area() > 0:
+                raise GeometryError(f"obstacles[{name!r}] is empty (zero area)")
+        free = self.sections(seg)[3]
+        if free.area() <= tol:
+            raise GeometryError("no free space is left: the obstacles and goals cover the domain")
+        return True

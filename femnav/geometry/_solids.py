@@ -1,0 +1,517 @@
+"""3D solids as values and the :class:`World3D` they make up.
+
+A :class:`Solid` is an immutable recipe (primitive, boolean, transform or
+offset) realised as a :class:`manifold3d.Manifold` only when needed, at a
+resolution ``h``: curved primitives get facets of edge length about ``h``.
+Balls, cylinders and capsules are kept as affine images of canonical
+surfaces (:class:`Surface`), so point tests are exact and a P2 mesh can put
+its boundary nodes back on the true surface. Obstacles may also come from
+STL/OBJ/PLY files (:func:`mesh_from_file`), checked to be closed and
+consistently oriented.
+
+Examples
+--------
+>>> import femnav.geometry3d as g3
+>>> room = g3.box3((0, 0, 0), (6, 4, 3))
+>>> table = g3.box3((1, 1, 0), (2.5, 2, 0.8)) | g3.cylinder((3, 3, 0), 0.3, 1.2)
+>>> world = g3.World3D(room, obstacles={"table": table},
+...                    goals={"door": g3.ball((5.5, 3.5, 1.0), 0.3)})
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import manifold3d as m3d
+import numpy as np
+
+from ..errors import GeometryError
+from ._shapes2d import WorldParts, _finite_vector, _positive, _tup
+
+__all__ = ["Solid", "Surface", "World3D", "box3", "ball", "cylinder", "capsule",
+           "mesh_from_file", "winding_number"]
+
+_PRIMS = ("ellipsoid", "cylinder", "capsule")
+
+
+def _segments(radius, h):
+    return max(12, int(math.ceil(2 * math.pi * radius / h)))
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A curved surface ``{c + M u : u on a canonical surface}``.
+
+    ``kind`` is ``"sphere"`` (``|u| = 1``), ``"cylinder"`` (``|u_xy| = 1``,
+    ``|u_z| ≤ 1``, flat caps) or ``"capsule"`` (distance 1 from the segment
+    ``u_z ∈ [−length, length]`` of the u_z axis).
+    """
+
+    kind: str
+    center: tuple
+    matrix: tuple
+    length: float = 0.0
+
+    def transformed(self, A, b):
+        """Image under ``x -> A x + b``."""
+        c, M = np.asarray(self.center), np.asarray(self.matrix)
+        return Surface(self.kind, _tup(A @ c + b), _tup(A @ M), self.length)
+
+    def _canon(self, x):
+        c, M = np.asarray(self.center), np.asarray(self.matrix)
+        return np.linalg.solve(M, (np.atleast_2d(x) - c).T).T
+
+    def _axis_point(self, u):
+        """Nearest point of the canonical axis (sphere: the origin) to ``u : (N, 3)``."""
+        q = np.zeros_like(u)
+        if self.kind != "sphere":
+            q[:, 2] = np.clip(u[:, 2], -self.length, self.length) if self.kind == "capsule" \
+                else u[:, 2]
+        return q
+
+    def inside(self, x):
+        """``(N,) bool``: points ``x : (N, 3)`` in the solid bounded by the surface."""
+        u = self._canon(x)
+        r = np.linalg.norm(u - self._axis_point(u), axis=1)
+        ok = r <= 1.0
+        return ok & (np.abs(u[:, 2]) <= 1.0) if self.kind == "cylinder" else ok
+
+    def residual(self, x):
+        """Distance from the surface in canonical units, ``x : (N, 3)`` → ``(N,)``."""
+        u = self._canon(x)
+        return np.abs(np.linalg.norm(u - self._axis_point(u), axis=1) - 1.0)
+
+    def project(self, x):
+        """Radial projection of ``x : (N, 3)`` onto the (curved part of the) surface."""
+        u = self._canon(x)
+        q = self._axis_point(u)
+        d = u - q
+        u = q + d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+        return u @ np.asarray(self.matrix).T + np.asarray(self.center)
+
+    def curved(self, normals):
+        """Which facets with unit ``normals : (F, 3)`` lie on the curved part
+        (False for the flat caps of a cylinder) → ``(F,) bool``."""
+        if self.kind != "cylinder":
+            return np.ones(len(normals), bool)
+        nu = normals @ np.asarray(self.matrix)
+        nu /= np.linalg.norm(nu, axis=1, keepdims=True)
+        return np.abs(nu[:, 2]) < 0.7
+
+
+def winding_number(x, vertices, faces, chunk: int = 2_000_000):
+    """Generalised winding number of a closed triangle surface at points.
+
+    Parameters
+    ----------
+    x : (N, 3) float
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        Outward oriented.
+
+    Returns
+    -------
+    (N,) float
+        ≈ 1 inside, ≈ 0 outside.
+    """
+    x = np.atleast_2d(np.asarray(x, float))
+    out = np.zeros(len(x))
+    tri = vertices[faces]
+    step = max(1, chunk // max(len(faces), 1))
+    for s in range(0, len(x), step):
+        a, b, c = (tri[None, :, k] - x[s:s + step, None] for k in range(3))
+        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
+        det = np.einsum("nfk,nfk->nf", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("nfk,nfk->nf", a, b) * lc
+               + np.einsum("nfk,nfk->nf", b, c) * la + np.einsum("nfk,nfk->nf", c, a) * lb)
+        out[s:s + step] = np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Solid:
+    """An immutable 3D region: a primitive, a boolean, a transform or an offset.
+
+    Build solids with :func:`box3`, :func:`ball`, :func:`cylinder`,
+    :func:`capsule` and :func:`mesh_from_file`; combine them with ``a | b``,
+    ``a - b``, ``a & b`` and :meth:`translate`, :meth:`rotate`,
+    :meth:`scale`, :meth:`offset`. :meth:`manifold` realises the solid.
+    """
+
+    op: str
+    args: tuple = field(repr=False)
+    params: Mapping = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "_cache", {})
+
+    # -- operators -------------------------------------------------------
+    def __or__(self, other):
+        return Solid("union", (self, _as_solid(other)))
+
+    def __sub__(self, other):
+        return Solid("difference", (self, _as_solid(other)))
+
+    def __and__(self, other):
+        return Solid("intersection", (self, _as_solid(other)))
+
+    def affine(self, A, b):
+        """Image under ``x -> A x + b`` (``A : (3, 3)`` invertible, ``b : (3,)``)."""
+        A, b = np.asarray(A, float), _finite_vector("offset", b, 3)
+        if not abs(np.linalg.det(A)) > 0:
+            raise GeometryError(f"affine matrix {A.tolist()} is singular")
+        if self.op in _PRIMS:
+            s = self.args[0].transformed(A, b)
+            return Solid(self.op, (s,), self.params)
+        return Solid("affine", (self, A, b))
+
+    def translate(self, offset):
+        """Shift by ``offset : (3,)``."""
+        return self.affine(np.eye(3), offset)
+
+    def rotate(self, degrees, axis=(0.0, 0.0, 1.0), about=(0.0, 0.0, 0.0)):
+        """Rotate by ``degrees`` (right-hand rule) about ``axis : (3,)`` through ``about``."""
+        k = _finite_vector("axis", axis, 3)
+        if not np.linalg.norm(k) > 0:
+            raise GeometryError(f"rotation axis={tuple(k)} must be non-zero")
+        k = k / np.linalg.norm(k)
+        t = math.radians(float(degrees))
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
+        R[np.abs(R) < 1e-15] = 0.0  # exact quarter turns: faces stay on the planes they meet
+        c = _finite_vector("about", about, 3)
+        return self.affine(R, c - R @ c)
+
+    def scale(self, factor):
+        """Scale about the origin by a scalar or per-axis ``(sx, sy, sz)`` factor."""
+        f = np.broadcast_to(np.asarray(factor, dtype=float), (3,))
+        for v in f:
+            _positive("scale factor", v)
+        return self.affine(np.diag(f), np.zeros(3))
+
+    def offset(self, delta):
+        """Grow (``delta > 0``) or shrink the solid by ``delta``.
+
+        Exact for balls and capsules (and their rigid motions / uniform
+        scalings). Otherwise a Minkowski sum with (difference of) a faceted
+        ball of radius ``|delta|`` with facets of size about the realisation
+        ``h`` (manifold3d; fast for convex solids, slow for non-convex ones
+        with many faces). Such a solid has no exact curved surface.
+        """
+        d = float(delta)
+        if not math.isfinite(d):
+            raise GeometryError(f"offset delta={delta!r} must be finite")
+        if d == 0:
+            return self
+        if self.op in ("ellipsoid", "capsule"):
+            s = self.args[0]
+            M = np.asarray(s.matrix)
+            sv = np.linalg.svd(M, compute_uv=False)
+            if sv[0] - sv[-1] <= 1e-12 * sv[0]:
+                r = sv[0]
+                if r + d <= 0:
+                    raise GeometryError(f"offset delta={d} removes the whole {self.op} "
+                                        f"of radius {r}")
+                surf = Surface(s.kind, s.center, _tup(M * (r + d) / r), s.length * r / (r + d))
+                return Solid(self.op, (surf,), self.params)
+        return Solid("offset", (self, d))
+
+    # -- realisation -----------------------------------------------------
+    def manifold(self, h: float, _leaves: dict | None = None) -> m3d.Manifold:
+        """Realise as a Manifold with curved facets of edge length about ``h``.
+
+        ``_leaves`` (internal): when a dict is given, every primitive is
+        marked with ``as_original()`` and ``_leaves[original_id]`` records
+        its :class:`Surface` (or None for flat / file primitives).
+        """
+        if _leaves is None and h in self._cache:
+            return self._cache[h]
+        op, a = self.op, self.args
+        if op in _PRIMS:
+            s = a[0]
+            M, c = np.asarray(s.matrix), np.asarray(s.center)
+            r = np.linalg.svd(M[:, :2] if op == "cylinder" else M, compute_uv=False)[0]
+            n = _segments(r, h)
+            if op == "ellipsoid":
+                out = m3d.Manifold.sphere(1.0, n)
+            elif op == "cylinder":
+                out = m3d.Manifold.cylinder(2.0, 1.0, 1.0, n, True)
+            else:
+                ball_ = m3d.Manifold.sphere(1.0, n)
+                out = m3d.Manifold.batch_hull([ball_.translate([0, 0, -s.length]),
+                                               ball_.translate([0, 0, s.length])])
+            out = out.transform(np.hstack([M, c[:, None]]))
+        elif op == "box":
+            lo, hi = a
+            out = m3d.Manifold.cube(list(hi - lo)).translate(list(lo))
+        elif op == "mesh":
+            out = m3d.Manifold(m3d.Mesh64(vert_properties=a[0], tri_verts=a[1]))
+        elif op in ("union", "difference", "intersection"):
+            x, y = (s.manifold(h, _leaves) for s in a)
+            out = {"union": x + y, "difference": x - y, "intersection": x ^ y}[op]
+        elif op == "affine":
+            child, A, b = a
+            smax = np.linalg.svd(A, compute_uv=False)[0]
+            out = child.manifold(h / smax, _leaves).transform(np.hstack([A, b[:, None]]))
+        elif op == "offset":
+            child, d = a
+            tool = m3d.Manifold.sphere(abs(d), _segments(abs(d), h))
+            base = child.manifold(h)
+            out = base.minkowski_sum(tool) if d > 0 else base.minkowski_difference(tool)
+        else:  # pragma: no cover
+            raise AssertionError(op)
+        if _leaves is not None and op not in ("union", "difference", "intersection", "affine"):
+            out = out.as_original()
+            _leaves[out.original_id()] = self.args[0] if op in _PRIMS else None
+        if _leaves is None:
+            self._cache[h] = out
+        return out
+
+    def contains(self, x, h: float | None = None):
+        """``(N,) bool``: exact point-in-solid test for ``x : (N, 3)``.
+
+        Exact for primitives and file meshes (winding number); a general
+        offset is tested on its realisation at ``h`` (default size / 200).
+        """
+        x = np.atleast_2d(np.asarray(x, float))
+        op, a = self.op, self.args
+        if op in _PRIMS:
+            return a[0].inside(x)
+        if op == "box":
+            return np.all((x >= a[0]) & (x <= a[1]), axis=1)
+        if op == "union":
+            return a[0].contains(x, h) | a[1].contains(x, h)
+        if op == "difference":
+            return a[0].contains(x, h) & ~a[1].contains(x, h)
+        if op == "intersection":
+            return a[0].contains(x, h) & a[1].contains(x, h)
+        if op == "affine":
+            return a[0].contains((x - a[2]) @ np.linalg.inv(a[1]).T, h)
+        if op == "mesh":
+            V, F = a
+        else:
+            g = self.manifold(h or self.size() / 200).to_mesh64()
+            V, F = np.asarray(g.vert_properties)[:, :3], np.asarray(g.tri_verts, np.int64)
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        out = np.zeros(len(x), bool)
+        box = np.all((x >= lo) & (x <= hi), axis=1)
+        out[box] = winding_number(x[box], V, F) > 0.5
+        return out
+
+    def bounds(self, h: float | None = None):
+        """``(xmin, ymin, zmin, xmax, ymax, zmax)`` of the realised solid."""
+        return tuple(self.manifold(h or 1e9).bounding_box())
+
+    def size(self) -> float:
+        """Largest side of the (coarsely realised) bounding box."""
+        b = np.asarray(self.bounds())
+        return float(max(np.max(b[3:] - b[:3]), 1e-300))
+
+    def volume(self, h: float | None = None) -> float:
+        """Volume of the realised solid (facets of size ``h``, default size / 100)."""
+        return self.manifold(h or self.size() / 100).volume()
+
+
+def _as_solid(other):
+    if not isinstance(other, Solid):
+        raise GeometryError(f"cannot combine a Solid with {type(other).__name__} {other!r}")
+    return other
+
+
+def box3(lower, upper) -> Solid:
+    """Axis-aligned box with corners ``lower : (3,)`` and ``upper : (3,)``."""
+    lo, hi = _finite_vector("lower", lower, 3), _finite_vector("upper", upper, 3)
+    if np.any(hi <= lo):
+        raise GeometryError(f"box3 upper={tuple(hi)} must exceed lower={tuple(lo)} "
+                            "in all three coordinates")
+    return Solid("box", (lo, hi), {"kind": "box"})
+
+
+def ball(center, radius) -> Solid:
+    """Ball of ``radius > 0`` about ``center : (3,)``."""
+    c, r = _finite_vector("center", center, 3), _positive("radius", radius)
+    return Solid("ellipsoid", (Surface("sphere", _tup(c), _tup(r * np.eye(3))),), {"kind": "ball"})
+
+
+def _frame(axis):
+    """Rotation whose third column is the unit vector ``axis``."""
+    k = axis / np.linalg.norm(axis)
+    e = np.eye(3)[np.argmin(np.abs(k))]
+    u = np.cross(k, e)
+    u /= np.linalg.norm(u)
+    return np.c_[u, np.cross(k, u), k]
+
+
+def cylinder(p0, radius, height, axis=(0.0, 0.0, 1.0)) -> Solid:
+    """Solid cylinder of ``radius`` whose axis runs from ``p0 : (3,)`` (centre of
+    the bottom cap) a distance ``height`` along ``axis : (3,)``."""
+    p = _finite_vector("p0", p0, 3)
+    r, L = _positive("radius", radius), _positive("height", height)
+    k = _finite_vector("axis", axis, 3)
+    if not np.linalg.norm(k) > 0:
+        raise GeometryError(f"cylinder axis={tuple(k)} must be non-zero")
+    Q = _frame(k)
+    M = Q @ np.diag([r, r, L / 2])
+    c = p + Q[:, 2] * L / 2
+    return Solid("cylinder", (Surface("cylinder", _tup(c), _tup(M)),), {"kind": "cylinder"})
+
+
+def capsule(p0, p1, radius) -> Solid:
+    """Capsule: the points within ``radius`` of the segment ``p0``–``p1`` (``(3,)``
+    each), the convex hull of two balls."""
+    a, b = _finite_vector("p0", p0, 3), _finite_vector("p1", p1, 3)
+    r = _positive("radius", radius)
+    L = np.linalg.norm(b - a)
+    if L == 0:
+        return ball(a, r)
+    M = _frame(b - a) * r
+    return Solid("capsule", (Surface("capsule", _tup((a + b) / 2), _tup(M), L / 2 / r),),
+                 {"kind": "capsule"})
+
+
+def mesh_from_file(path) -> Solid:
+    """A solid bounded by the closed triangle surface in an STL, OBJ or PLY file.
+
+    Raises
+    ------
+    GeometryError
+        Naming the file when it cannot be read, is empty, is not watertight
+        (open edges), has inconsistent winding or is not a valid 2-manifold.
+        An inside-out (consistently inverted) surface is flipped.
+    """
+    import trimesh
+
+    p = Path(path)
+    if not p.is_file():
+        raise GeometryError(f"mesh file {str(p)!r} does not exist")
+    try:
+        tm = trimesh.load(p, force="mesh", process=True)
+    except Exception as exc:
+        raise GeometryError(f"cannot read mesh file {str(p)!r}: {exc}") from None
+    if not isinstance(tm, trimesh.Trimesh) or len(tm.faces) == 0:
+        raise GeometryError(f"mesh file {str(p)!r} holds no triangles")
+    tm.merge_vertices()
+    tm.update_faces(tm.nondegenerate_faces())
+    if not tm.is_watertight:
+        edges = trimesh.grouping.group_rows(tm.edges_sorted, require_count=1)
+        raise GeometryError(f"mesh file {str(p)!r} is not watertight: {len(edges)} open "
+                            "edges (holes in the surface); close the surface before use")
+    if not tm.is_winding_consistent:
+        raise GeometryError(f"mesh file {str(p)!r} has inconsistent triangle winding "
+                            "(some faces point inwards); fix the normals")
+    if tm.volume < 0:
+        tm.invert()
+    V = np.ascontiguousarray(tm.vertices, dtype=np.float64)
+    V32 = V.astype(np.float32)
+    if np.array_equal(V32.astype(np.float64), V):  # float32 data (STL): restore the short
+        V = np.array([float(str(v)) for v in V32.ravel()]).reshape(V.shape)  # decimals
+    F = np.ascontiguousarray(tm.faces, dtype=np.uint64)
+    man = m3d.Manifold(m3d.Mesh64(vert_properties=V, tri_verts=F))
+    if man.status() != m3d.Error.NoError or man.is_empty():
+        raise GeometryError(f"mesh file {str(p)!r} is not a valid closed 2-manifold "
+                            f"(manifold3d: {man.status().name})")
+    return Solid("mesh", (V, F), {"kind": "mesh", "path": str(p)})
+
+
+@dataclass(frozen=True, eq=False)
+class World3D(WorldParts):
+    """A 3D domain with named obstacles and goal regions (see :class:`~femnav.World`).
+
+    Parameters
+    ----------
+    domain : Solid
+        Its surface is the part ``"wall"``.
+    obstacles : dict of str to Solid
+        Removed from the domain; overlaps and parts outside the domain are fine.
+    goals : dict of str to Solid
+        At least one; each inside the domain and not inside an obstacle.
+
+    Raises
+    ------
+    GeometryError
+        Goal outside the domain or inside an obstacle, no free space left,
+        malformed or empty parts.
+    """
+
+    domain: Solid
+    obstacles: Mapping = field(default_factory=dict)
+    goals: Mapping = field(default_factory=dict)
+
+    dim = 3
+
+    def __post_init__(self):
+        self._init_parts(Solid)
+        self.validate()
+
+    @property
+    def scale(self):
+        """Size of the domain (largest side of its bounding box)."""
+        return self.domain.size()
+
+    def solids(self, h, goal_h=None):
+        """Realise domain, obstacle union, goal union and free space (Manifolds)."""
+        dom = self.domain.manifold(h)
+        obs = m3d.Manifold.batch_boolean([s.manifold(h) for s in self.obstacles.values()],
+                                         m3d.OpType.Add) if self.obstacles else m3d.Manifold()
+        gl = m3d.Manifold.batch_boolean([s.manifold(goal_h or h) for s in self.goals.values()],
+                                        m3d.OpType.Add)
+        return dom, obs, gl, dom - obs - gl
+
+    def free_space(self, h=None) -> m3d.Manifold:
+        """The free space (domain − obstacles − goals) as a Manifold."""
+        return self.solids(h or self.scale / 100)[3]
+
+    def part_at(self, x, h=None):
+        """Part each point is in: index into :attr:`part_names`, or −1 if free.
+
+        Goals beat obstacles, obstacles beat the wall (0 = outside the domain).
+
+        Parameters
+        ----------
+        x : (N, 3) float
+
+        Returns
+        -------
+        (N,) int
+        """
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        if x.shape[1:] != (3,):
+            raise GeometryError(f"x must have shape (N, 3), got {x.shape}")
+        out = np.where(self.domain.contains(x, h), -1, 0)
+        names = self.part_names
+        for name, s in self.obstacles.items():
+            sel = out == -1
+            out[np.flatnonzero(sel)[s.contains(x[sel], h)]] = names.index(name)
+        for name, s in self.goals.items():
+            out[s.contains(x, h)] = names.index(name)
+        return out
+
+    def validate(self, h=None):
+        """Check the world; raise :class:`GeometryError` naming the bad part."""
+        h = h or self.scale / 100
+        dom = self.domain.manifold(h)
+        vol = dom.volume()
+        if not vol > 0:
+            raise GeometryError("domain is empty (zero volume)")
+        for name, o in self.obstacles.items():
+            if not o.manifold(h).volume() > 0:
+                raise GeometryError(f"obstacles[{name!r}] is empty (zero volume)")
+        obs = self.solids(h)[1]
+        for name, g in self.goals.items():
+            gs = g.manifold(h)
+            gv = gs.volume()
+            if not gv > 0:
+                raise GeometryError(f"goals[{name!r}] is empty (zero volume)")
+            outside = (gs - dom).volume()
+            if outside > 1e-6 * gv:
+                raise GeometryError(f"goals[{name!r}] lies (partly) outside the domain: "
+                                    f"{outside / gv:.0%} of its volume; move it inside")
+            if (gs - obs).volume() <= 1e-6 * gv:
+                raise GeometryError(f"goals[{name!r}] lies inside an obstacle; "
+                                    "move it into free space")
+        if self.solids(h)[3].volume() <= 1e-9 * vol:
+            raise GeometryError("no free space is left: the obstacles and goals fill the domain")
+        return True

@@ -1,0 +1,34 @@
+"""Files, scenes and figures: VTK/npz output, TOML scenes, plots.
+
+Modules here are private; this package's public names are the ones below."""
+
+from ._files import atomic_path, save_field, field_to_meshio
+from ._scene import Scene, load_scene, parse_scene, shape_from_spec
+from ._report import run_compare_cli
+from ._plots import (
+    plot_field,
+    plot_world,
+    plot_paths,
+    plot_rollouts,
+    plot_quiver,
+    plot_streamlines,
+    save_figure,
+)
+
+__all__ = [
+    "run_compare_cli",
+    "atomic_path",
+    "save_field",
+    "field_to_meshio",
+    "Scene",
+    "load_scene",
+    "parse_scene",
+    "shape_from_spec",
+    "plot_field",
+    "plot_world",
+    "plot_paths",
+    "plot_rollouts",
+    "plot_quiver",
+    "plot_streamlines",
+    "save_figure",
+]

@@ -1,0 +1,103 @@
+"""Writing results: VTK export through meshio, always atomically.
+
+Every file is written to a temporary name in the destination folder and
+renamed over the destination only when complete, so a failure never leaves a
+half-written file and never destroys an earlier one.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FemnavError
+
+__all__ = ["atomic_path", "save_field", "field_to_meshio"]
+
+
+@contextmanager
+def atomic_path(path):
+    """Context manager giving a temporary path beside ``path``; renamed on success.
+
+    Examples
+    --------
+    >>> with atomic_path("out.png") as tmp:      # doctest: +SKIP
+    ...     fig.savefig(tmp)
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FemnavError(f"output folder {str(folder)!r} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
+                               dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def field_to_meshio(field):
+    """The field as a :class:`meshio.Mesh`: triangles (or tets) plus boundary facets.
+
+    Point data: ``Psi``, ``V``, ``grad_V`` (3 components); cell data ``part``
+    (−1 on cells, the part index on boundary facets) and, for each part name,
+    ``part:<name>`` (1 on that part's facets).
+    """
+    import meshio
+
+    mesh = field.mesh
+    nv = mesh.nvertices
+    d = mesh.dim()
+    p = mesh.p[:, :nv].T
+    pts = np.c_[p, np.zeros((nv, 3 - d))] if d < 3 else p
+    V = field.V[:nv]
+    g = field.nodal_gradient if field.order == 1 else field.gradient(p)
+    g3 = np.c_[g, np.zeros((nv, 3 - d))] if d < 3 else g
+    cell_type = {2: "triangle", 3: "tetra"}[d]
+    facet_type = {2: "line", 3: "triangle"}[d]
+    names = list(mesh.boundaries)
+    fac, part = [], []
+    for k, name in enumerate(names):
+        f = mesh.boundaries[name]
+        fac.append(mesh.facets[:, f].T)
+        part.append(np.full(len(f), k))
+    cells = [(cell_type, mesh.t.T)]
+    cdata = [np.full(mesh.nelements, -1)]
+    if fac:
+        cells.append((facet_type, np.vstack(fac)))
+        cdata.append(np.concatenate(part))
+    # VTU keeps no field data, so each name also gets a 0/1 cell array "part:<name>"
+    cell_data = {"part": cdata}
+    for k, n in enumerate(names):
+        cell_data[f"part:{n}"] = [(c == k).astype(np.int8) for c in cdata]
+    return meshio.Mesh(
+        pts, cells,
+        point_data={"Psi": np.exp(-V / field.lam), "V": V, "grad_V": g3},
+        cell_data=cell_data,
+    )
+
+
+def save_field(field, path):
+    """Write ``field`` to ``path`` (``.vtu`` or any meshio format), atomically."""
+    import meshio
+
+    m = field_to_meshio(field)
+    path = Path(path)
+    if not path.suffix:
+        raise FemnavError(f"output path {str(path)!r} needs a file extension such as .vtu")
+    with atomic_path(path) as tmp:
+        try:
+            meshio.write(tmp, m, file_format=None if path.suffix != ".vtu" else "vtu")
+        except FemnavError:
+            raise
+        except Exception as exc:
+            raise FemnavError(f"cannot write {str(path)!r}: {exc}") from exc

@@ -1,0 +1,37 @@
+"""Body-fitted simplex meshes of a world's free space with named boundaries: Triangle (2D), TetGen (3D), structured grids, readers.
+
+Modules here are private; this package's public names are the ones below."""
+
+from ._triangle import (
+    WorldMesh,
+    mesh_world,
+    load_mesh,
+    p2_mesh,
+    simplex_mesh,
+    facet_index,
+    with_named_boundaries,
+    components_without_goal,
+    delaunay_flips,
+    outward_normals,
+    DEFAULT_MAX_ELEMENTS,
+)
+from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME
+from ._grids import grid_mesh
+
+__all__ = [
+    "WorldMesh",
+    "mesh_world",
+    "load_mesh",
+    "p2_mesh",
+    "simplex_mesh",
+    "facet_index",
+    "with_named_boundaries",
+    "components_without_goal",
+    "delaunay_flips",
+    "outward_normals",
+    "DEFAULT_MAX_ELEMENTS",
+    "mesh_world3d",
+    "p2_mesh3d",
+    "TETS_PER_VOLUME",
+    "grid_mesh",
+]

@@ -1,0 +1,434 @@
+"""Body-fitted tetrahedral meshes of a 3D world's free space with named boundaries.
+
+Pipeline: every primitive of every part is realised by manifold3d (curved
+facets of size ≈ h) and marked with ``as_original()``; the free space
+``domain − obstacles − goals`` is one boolean, and each of its surface
+triangles carries the original ID of the primitive it came from
+(``MeshGL.run_original_id``; ``run_index`` counts ``tri_verts`` entries), so
+its part is known exactly — no distance guessing. TetGen (the ``tetgen``
+wheel, AGPL-3) then makes a quality constrained-Delaunay mesh (radius-edge
+ratio ≤ 2, dihedral angles ≥ 10°, volume ≤ that of the regular tetrahedron
+of edge h) and hands the facet markers back on every refined boundary face.
+``refine=k`` meshes at 2^k·h with TetGen and splits every tet into 8, k times
+(new boundary vertices projected onto the exact curved surfaces): several
+times faster for large meshes.
+Closed cavities (obstacles or goals that do not touch the wall) get one hole
+point each, found by casting a ray from a cavity face into the cavity.
+
+For an anisotropic Σ the mesh is made in ``y = T x`` with ``T = (Σ/s)^{-1/2}``
+(``s = det(Σ)^{1/3}``), where Σ is isotropic, and mapped back: a mesh that is
+Delaunay in the Σ⁻¹ metric has fewer positive off-diagonals in the P1 matrix
+of ``Tr(Σ∇²)``. Unlike 2D, 3D Delaunay does not make that matrix an M-matrix:
+about a quarter of its off-diagonals are positive on TetGen meshes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import manifold3d as m3d
+import numpy as np
+import skfem
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import MeshError
+from ..geometry import World3D
+from ._triangle import (
+    DEFAULT_MAX_ELEMENTS,
+    WorldMesh,
+    simplex_mesh,
+    with_named_boundaries,
+)
+
+__all__ = ["mesh_world3d", "p2_mesh3d", "TETS_PER_VOLUME"]
+
+TETS_PER_VOLUME = 1.9  # measured: TetGen tets per regular-tet volume of edge h
+_REG_TET = 1.0 / (6.0 * math.sqrt(2.0))  # volume of the regular tetrahedron of unit edge
+
+
+def _metric(sigma):
+    """``T = (Σ/s)^{-1/2}`` with ``det T = 1`` (identity for isotropic or None)."""
+    if sigma is None:
+        return np.eye(3)
+    S = np.asarray(sigma, float)
+    S = S * np.eye(3) if S.ndim == 0 else S
+    if S.shape != (3, 3):
+        raise MeshError(f"sigma must be a scalar or a (3, 3) matrix, got shape {S.shape}")
+    w, Q = np.linalg.eigh(S)
+    if not w[0] > 0:
+        raise MeshError(f"sigma={S.tolist()} is not positive definite")
+    w = w / np.cbrt(w.prod())
+    return Q @ np.diag(w ** -0.5) @ Q.T
+
+
+def _free_surface(world, h, goal_h):
+    """Free-space Manifold, its surface ``V, F``, leaf index per triangle, leaf info."""
+    leaves, part_of, surf_of = {}, {}, {}
+    names = world.part_names
+    parts = [("wall", world.domain, h)] + [(n, s, h) for n, s in world.obstacles.items()] \
+        + [(n, s, goal_h) for n, s in world.goals.items()]
+    mans = []
+    for name, solid, hh in parts:
+        before = set(leaves)
+        man = solid.manifold(hh, leaves)
+        if world.part_class(name) == "goal" and goal_h < h:
+            man = man.refine_to_length(goal_h)
+        mans.append(man)
+        for oid in set(leaves) - before:
+            part_of[oid] = names.index(name)
+    free = m3d.Manifold.batch_boolean(mans, m3d.OpType.Subtract)
+    if free.status() != m3d.Error.NoError:
+        raise MeshError(f"the boolean domain − obstacles − goals failed: {free.status().name}")
+    g = free.to_mesh64()
+    V = np.asarray(g.vert_properties, dtype=float)[:, :3]
+    F = np.asarray(g.tri_verts, dtype=np.int64)
+    if len(F) == 0:
+        raise MeshError("the free space is empty; nothing to mesh")
+    run = np.asarray(g.run_index, dtype=np.int64) // 3
+    ids = np.asarray(g.run_original_id, dtype=np.int64)
+    tri_id = np.repeat(ids, np.diff(run))
+    unknown = set(np.unique(tri_id).tolist()) - set(part_of)
+    if unknown:
+        raise MeshError(f"internal: surface triangles with unknown original IDs {unknown}")
+    order = sorted(part_of)
+    leaf_index = {oid: k for k, oid in enumerate(order)}
+    leaf = np.array([leaf_index[i] for i in tri_id.tolist()], dtype=np.int64)
+    for oid in order:
+        surf_of[leaf_index[oid]] = leaves[oid]
+    leaf_part = np.array([part_of[oid] for oid in order])
+    return free, V, F, leaf, leaf_part, [surf_of[k] for k in range(len(order))]
+
+
+def _check_slivers(world, V, F, part):
+    """Raise a clear :class:`MeshError` on free-space edges ≪ the world size
+    (near-coincident faces of two parts leave gaps or slivers TetGen cannot mesh)."""
+    L = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).min(axis=1)
+    tiny = L < 1e-6 * world.scale
+    if np.any(tiny):
+        names = sorted({world.part_names[k] for k in np.unique(part[tiny])})
+        raise MeshError(f"the free-space surface has {tiny.sum()} triangles with edges as short "
+                        f"as {L.min():.2g} on parts {names}: faces that nearly (not exactly) "
+                        "coincide leave slivers; make them overlap or meet exactly")
+
+
+def _ray_first_hit(o, d, tri):
+    """Smallest ``t > 0`` with ``o + t d`` on a triangle of ``tri : (m, 3, 3)`` (inf if none)."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-300
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = o - tri[:, 0]
+    u = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ d) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9 * np.linalg.norm(e1, axis=1))
+    return t[hit].min() if hit.any() else np.inf
+
+
+def _hole_points(V, F):
+    """One point inside every closed cavity of the surface ``V, F`` (outward oriented)."""
+    n = len(V)
+    adj = coo_matrix((np.ones(2 * len(F)), (np.r_[F[:, 0], F[:, 1]], np.r_[F[:, 1], F[:, 2]])),
+                     shape=(n, n))
+    _, comp = connected_components(adj, directed=False)
+    tc = comp[F[:, 0]]
+    tri = V[F]
+    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    vol6 = np.einsum("ij,ij->i", tri[:, 0], cr)
+    shell_vol = np.bincount(tc, vol6)
+    holes = []
+    for s in np.flatnonzero(shell_vol < 0):
+        sel = np.flatnonzero(tc == s)
+        k = sel[np.argmax(np.linalg.norm(cr[sel], axis=1))]
+        nrm = cr[k] / np.linalg.norm(cr[k])
+        c = tri[k].mean(axis=0)
+        t = _ray_first_hit(c, nrm, np.delete(tri, k, axis=0))
+        if np.isfinite(t):
+            holes.append(c + 0.5 * t * nrm)
+    return np.array(holes).reshape(-1, 3)
+
+
+def _match_facets(mesh, faces):
+    """Index in ``faces : (k, 3)`` of every boundary facet of ``mesh`` (−1 if none)."""
+    bf = mesh.boundary_facets()
+    fv = np.sort(mesh.facets[:, bf].T, axis=1)
+    fs = np.sort(faces, axis=1)
+    uniq = np.unique(fv)
+    nb = np.int64(len(uniq) + 1)
+
+    def key(a):
+        i = np.searchsorted(uniq, a)
+        i = np.where(uniq[np.minimum(i, len(uniq) - 1)] == a, i, len(uniq))
+        return (i[:, 0] * nb + i[:, 1]) * nb + i[:, 2]
+
+    kb, kf = key(fv), key(fs)
+    order = np.argsort(kf)
+    pos = np.minimum(np.searchsorted(kf[order], kb), len(kf) - 1)
+    found = kf[order][pos] == kb
+    return bf, np.where(found, order[pos], -1)
+
+
+_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))
+
+
+def _refine(p, t, faces, fleaf):
+    """Red refinement: every tet into 8 (shortest inner diagonal), every face into 4."""
+    n = np.int64(len(p))
+    E = np.sort(t[:, _EDGES], axis=2).astype(np.int64)
+    uk, inv = np.unique(E[..., 0] * n + E[..., 1], return_inverse=True)
+    m = n + inv.reshape(-1, 6)
+    p = np.vstack([p, 0.5 * (p[uk // n] + p[uk % n])])
+    m01, m12, m02, m03, m13, m23 = m.T
+    kids = [np.c_[t[:, 0], m01, m02, m03], np.c_[t[:, 1], m01, m12, m13],
+            np.c_[t[:, 2], m02, m12, m23], np.c_[t[:, 3], m03, m13, m23]]
+    cases = [(m02, m13, (m01, m12, m23, m03)), (m12, m03, (m01, m02, m23, m13)),
+             (m01, m23, (m12, m02, m03, m13))]
+    dl = np.stack([np.linalg.norm(p[a] - p[b], axis=1) for a, b, _ in cases])
+    best = np.argmin(dl, axis=0)
+    octa = np.empty((4, len(t), 4), np.int64)
+    for c, (a, b, ring) in enumerate(cases):
+        sel = best == c
+        for k in range(4):
+            octa[k, sel] = np.c_[a, b, ring[k], ring[(k + 1) % 4]][sel]
+    t = np.vstack(kids + list(octa))
+    f = np.sort(faces, axis=1).astype(np.int64)
+    mid = [n + np.searchsorted(uk, f[:, i] * n + f[:, j]) for i, j in ((0, 1), (1, 2), (0, 2))]
+    a, b, c = f.T
+    faces = np.vstack([np.c_[a, mid[0], mid[2]], np.c_[b, mid[0], mid[1]],
+                       np.c_[c, mid[2], mid[1]], np.c_[mid[0], mid[1], mid[2]]])
+    return p, t, faces, np.tile(fleaf, 4)
+
+
+def _orient(p, t):
+    """Make every tet positively oriented; return ``t`` and ``|det|`` (6 × the volumes)."""
+    e = p[t[:, 1:]] - p[t[:, :1]]
+    det = np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2]))
+    neg = det < 0
+    t[neg, 0], t[neg, 1] = t[neg, 1], t[neg, 0].copy()
+    return t, np.abs(det)
+
+
+def _facet_normals(p, faces):
+    fp = p[faces]
+    nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
+    return nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
+    """Project vertices ≥ ``first_new`` that lie only on one curved surface onto it
+    (``t`` positively oriented). A move that would flatten a tet to under 1e-3 of
+    its volume is undone, so boundary slivers keep their vertices."""
+    own = np.array([-1 if s is None else k for k, s in enumerate(leaf_surf)])[fleaf]
+    curved = np.zeros(len(faces), bool)
+    for k, s in enumerate(leaf_surf):
+        sel = np.flatnonzero(fleaf == k)
+        if s is not None and sel.size:
+            curved[sel] = s.curved(_facet_normals(p, faces[sel]))
+    v, o = faces.ravel(), np.repeat(own, 3)
+    order = np.lexsort((o, v))  # per vertex: the smallest and largest owner
+    vs, os_ = v[order], o[order]
+    st = np.flatnonzero(np.r_[True, vs[1:] != vs[:-1]])
+    en = np.r_[st[1:], len(vs)] - 1
+    verts, lo, hi = vs[st], os_[st], os_[en]
+    anyc = np.zeros(len(p), bool)
+    anyc[v[np.repeat(curved, 3)]] = True
+    ok = (lo == hi) & (lo >= 0) & anyc[verts] & (verts >= first_new)
+    q = p.copy()
+    for k, s in enumerate(leaf_surf):
+        sel = verts[ok & (lo == k)]
+        if sel.size:
+            q[sel] = s.project(p[sel])
+    moved = np.zeros(len(p), bool)
+    moved[verts[ok]] = True
+    near = np.flatnonzero(moved[t].any(axis=1))  # only tets touching a moved vertex
+    tn = t[near]
+
+    def det6(x):
+        e = x[tn[:, 1:]] - x[tn[:, :1]]
+        return np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2]))
+
+    d0 = det6(p)
+    for _ in range(10):  # undo the moves that flatten or invert a tet (boundary slivers)
+        bad = np.unique(tn[det6(q) <= 1e-3 * d0])
+        bad = bad[moved[bad]]
+        if not bad.size:
+            return q
+        q[bad], moved[bad] = p[bad], False
+    raise MeshError("projecting refined boundary vertices onto curved surfaces inverted "
+                    "tetrahedra; use a smaller refine or a finer h")
+
+
+def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma=None,
+                 refine: int = 0, min_ratio: float = 2.0, min_dihedral: float = 10.0,
+                 max_elements: int = DEFAULT_MAX_ELEMENTS) -> WorldMesh:
+    """Mesh the free space of a :class:`~femnav.geometry3d.World3D` with quality tets.
+
+    Parameters
+    ----------
+    world : World3D
+    h : float
+        Target edge length: tet volumes ≤ that of the regular tet of edge h
+        (in the Σ-metric); curved surfaces get facets of about h.
+    goal_h : float, optional
+        Finer surface size on the goals; TetGen grades the mesh away from them.
+    sigma : float or (3, 3) float, optional
+        Constant SPD diffusion; when anisotropic the mesh is made in the
+        coordinates where Σ is isotropic.
+    refine : int
+        TetGen meshes at size ``h·2^refine``, then each tet is split into 8
+        that many times (new boundary vertices projected onto the exact
+        curved surfaces). Much faster than TetGen for large meshes; the
+        tets stay within three similarity classes of TetGen's (no longer
+        Delaunay).
+    min_ratio, min_dihedral : float
+        TetGen quality bounds (radius-edge ratio, degrees).
+    max_elements : int
+        Budget; the tet count is estimated first (volume / h³; features much
+        smaller than h add more) and :class:`MeshError` raised above it.
+
+    Returns
+    -------
+    WorldMesh
+        ``.mesh`` a :class:`skfem.MeshTet` with ``boundaries[name]`` for each
+        part; ``curve_facets``/``curve_index``/``curves``: the boundary
+        facets of primitives with an exact :class:`~femnav.geometry3d.Surface`
+        (used by :func:`p2_mesh3d`).
+
+    Raises
+    ------
+    MeshError
+        Bad ``h``, budget exceeded or a TetGen failure.
+    """
+    import tetgen
+
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise MeshError(f"h={h!r} must be a finite number > 0")
+    if goal_h is not None and not (math.isfinite(goal_h) and goal_h > 0):
+        raise MeshError(f"goal_h={goal_h!r} must be a finite number > 0")
+    if int(refine) != refine or refine < 0:
+        raise MeshError(f"refine={refine!r} must be an integer >= 0")
+    goal_h = min(goal_h or h, h)
+    H, GH = h * 2 ** refine, goal_h * 2 ** refine
+    times = {}
+    t0 = time.perf_counter()
+    T = _metric(sigma)
+    smin = np.linalg.svd(T, compute_uv=False)[-1]
+    free, V, F, leaf, leaf_part, leaf_surf = _free_surface(world, H, GH)
+    vmax = _REG_TET * (H * smin) ** 3
+    est = TETS_PER_VOLUME * free.volume() / vmax  # det T = 1
+    if GH < H:
+        goal_leaves = np.flatnonzero(np.isin(leaf_part, [world.part_names.index(g)
+                                                         for g in world.goals]))
+        est += 4.0 * np.isin(leaf, goal_leaves).sum() * (1 + math.log2(H / GH))
+    est *= 8 ** refine
+    if est > max_elements:
+        raise MeshError(f"h={h:g} would give about {est:.3g} tetrahedra, more than "
+                        f"max_elements={max_elements}; use a larger h or raise max_elements")
+    _check_slivers(world, V, F, leaf_part[leaf])
+    holes = _hole_points(V, F)
+    times["surface"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    try:
+        tg = tetgen.TetGen(V @ T.T, F.astype(np.int32), (leaf + 1).astype(np.int32))
+        for x in holes @ T.T:
+            tg.add_hole(x)
+        node, elem, _, _ = tg.tetrahedralize(
+            quality=True, minratio=float(min_ratio), mindihedral=float(min_dihedral),
+            maxvolume=float(vmax), fixedvolume=True, steinerleft=-1)
+        faces = np.asarray(tg.trifaces, dtype=np.int64)
+        fleaf = np.asarray(tg.triface_markers, dtype=np.int64).ravel() - 1
+    except (RuntimeError, ValueError) as exc:
+        raise MeshError(f"TetGen failed on the free-space surface ({len(F)} triangles): "
+                        f"{exc}. Parts that touch in a point or an edge, or slivers thinner "
+                        "than h, are the usual cause: move or offset them slightly, or "
+                        "try another h") from None
+    times["tetgen"] = time.perf_counter() - t0
+    if len(elem) == 0:
+        raise MeshError("TetGen returned no tetrahedra; check that the world has free space")
+    n_tetgen = len(elem)
+    p = np.asarray(node, float) @ np.linalg.inv(T).T
+    t, det = _orient(p, np.asarray(elem, dtype=np.int64)[:, :4].copy())
+    if abs(det.sum() / 6 - free.volume()) > 1e-4 * free.volume():  # TetGen merges facets
+        # closer than 0.1° to coplanar (same part), which moves the surface very slightly
+        raise MeshError(f"internal: the tetrahedra fill volume {det.sum() / 6:.6g} but the "
+                        f"free space has {free.volume():.6g} (a cavity was meshed or lost)")
+    if refine:
+        t0 = time.perf_counter()
+        for _ in range(refine):
+            nold = len(p)
+            p, t, faces, fleaf = _refine(p, t, faces, fleaf)
+            t, _ = _orient(p, t)
+            p = _snap_vertices(p, t, faces, fleaf, leaf_surf, nold)
+        times["refine"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    mesh = simplex_mesh(p, t)
+    bf, idx = _match_facets(mesh, faces)
+    bleaf = np.where(idx >= 0, fleaf[np.maximum(idx, 0)], -1)
+    if np.any(bleaf < 0):
+        raise MeshError(f"{np.sum(bleaf < 0)} of {len(bf)} boundary facets carry no part name")
+    part = leaf_part[bleaf]
+    boundaries = {name: bf[part == k] for k, name in enumerate(world.part_names)
+                  if np.any(part == k)}
+    mesh = with_named_boundaries(mesh, boundaries)
+    ci = np.cumsum([s is not None for s in leaf_surf]) - 1
+    on_surf = np.array([s is not None for s in leaf_surf])[bleaf]
+    curves = tuple(s for s in leaf_surf if s is not None)
+    times["facets"] = time.perf_counter() - t0
+    stats = {"n_elements": int(mesh.nelements), "n_vertices": int(mesh.nvertices),
+             "n_tetgen": n_tetgen, "estimated_elements": float(est),
+             "n_surface_triangles": len(F), "n_holes": len(holes), "seconds": times}
+    return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
+                     bf[on_surf], ci[bleaf[on_surf]], curves, stats)
+
+
+def p2_mesh3d(wm: WorldMesh) -> skfem.MeshTet2:
+    """Quadratic (isoparametric) tet mesh with boundary nodes on the exact surfaces.
+
+    A P2 node (vertex or edge midpoint) is projected onto a curved
+    :class:`~femnav.geometry3d.Surface` when all its boundary facets belong
+    to that surface's primitive and one of them is on its curved part
+    (a cylinder's rim moves radially and stays in the cap plane); nodes
+    shared with other parts stay put, so flat faces stay flat.
+
+    Parameters
+    ----------
+    wm : WorldMesh
+        From :func:`mesh_world3d`.
+
+    Returns
+    -------
+    skfem.MeshTet2
+        Same elements, facet numbering and named boundaries as ``wm.mesh``.
+    """
+    m = wm.mesh
+    M = skfem.MeshTet2.from_mesh(m)
+    doflocs = M.doflocs.copy()
+    if len(wm.curve_facets):
+        bf = m.boundary_facets()
+        owner = np.full(m.facets.shape[1], -1)
+        owner[bf] = len(wm.curves)  # other boundary: a pseudo-surface
+        owner[wm.curve_facets] = wm.curve_index
+        curved = np.zeros(m.facets.shape[1], bool)
+        for k, s in enumerate(wm.curves):
+            f = wm.curve_facets[wm.curve_index == k]
+            curved[f] = s.curved(_facet_normals(m.p.T, m.facets[:, f].T))
+        dof_f = np.concatenate([m.facets[:, bf].ravel(),
+                                M.dofs.edge_dofs[0][m.f2e[:, bf]].ravel()])
+        fac = np.tile(bf, 6)
+        n = M.doflocs.shape[1]
+        lo, hi, anyc = np.full(n, np.iinfo(np.int64).max), np.full(n, -2), np.zeros(n, bool)
+        np.minimum.at(lo, dof_f, owner[fac])
+        np.maximum.at(hi, dof_f, owner[fac])
+        anyc[dof_f[curved[fac]]] = True
+        for k, s in enumerate(wm.curves):
+            d = np.flatnonzero((lo == k) & (hi == k) & anyc)
+            doflocs[:, d] = s.project(doflocs[:, d].T).T
+    M = replace(M, doflocs=doflocs)
+    return M.with_boundaries(dict(m.boundaries)) if m.boundaries else M

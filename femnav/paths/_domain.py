@@ -1,0 +1,237 @@
+"""The rollout domain: mesh locator, boundary distances and exit classification.
+
+Shared by :func:`femnav.descend.descend`, :func:`femnav.simulate.simulate` and the
+comparison and certificate code: it is built once per mesh.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .._simplex import safe_inv as _safe_inv
+from ..errors import ProblemError
+from ..field._locate import PointLocator, _neighbours
+
+__all__ = ["RolloutDomain", "boundary_crossing"]
+
+
+def _closest(x, F):
+    """Closest points ``(K, d)`` to ``x : (K, d)`` on the facets ``F : (K, d, d)``
+    (segments in 2-D, triangles in 3-D)."""
+    def seg(a, b):
+        e = b - a
+        t = np.clip(np.einsum("kd,kd->k", x - a, e) / np.einsum("kd,kd->k", e, e), 0, 1)
+        return a + t[:, None] * e
+    if x.shape[1] == 2:
+        return seg(F[:, 0], F[:, 1])
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    y = x - np.einsum("kd,kd->k", x - a, n)[:, None] * n
+    inside = np.ones(len(x), bool)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("kd,kd->k", np.cross(v - u, y - u), n) >= 0
+    cand = np.stack([y, seg(a, b), seg(b, c), seg(c, a)], 1)
+    dist = np.linalg.norm(cand - x[:, None], axis=2)
+    dist[:, 0] = np.where(inside, dist[:, 0], np.inf)
+    return cand[np.arange(len(x)), dist.argmin(axis=1)]
+
+
+@dataclass(frozen=True, eq=False)
+class RolloutDomain:
+    """The meshed free space as rollouts see it: a locator and boundary distances.
+
+    Attributes
+    ----------
+    locator : PointLocator
+    t : (n_cells, d+1) int
+    table : (n_vertices, 4) float
+        Per vertex: distance to the boundary, to obstacles and walls, to goals;
+        column 3 is filled by :meth:`noise_table`.
+    normals : (n_vertices, d) float
+        Unit normal of each vertex's nearest boundary facet.
+    facets : (n_facets, d, d) float
+        Boundary facets (vertex coordinates) ...
+    facet_part : (n_facets,) int
+        ... and the index of their part in ``part_names``.
+    tree : scipy.spatial.cKDTree
+        Of the facet centroids.
+    part_names : tuple of str
+    part_classes : tuple of str
+    h : float
+        Mean edge length.
+    world : World
+    """
+
+    locator: PointLocator
+    t: np.ndarray
+    table: np.ndarray
+    normals: np.ndarray
+    facets: np.ndarray
+    facet_part: np.ndarray
+    tree: cKDTree
+    part_names: tuple
+    part_classes: tuple
+    h: float
+    world: object
+    geo: np.ndarray
+    nbr: np.ndarray
+
+    @classmethod
+    def from_mesh(cls, wmesh, world, locator=None):
+        """Build from a :class:`~femnav.mesh.WorldMesh` of ``world``."""
+        m = wmesh.mesh
+        nv, d = m.nvertices, m.dim()
+        p, t = m.p.T[:nv], np.ascontiguousarray(m.t.T, dtype=np.intp)
+        locator = locator or PointLocator(p, t)
+        names = list(world.part_names) + [n for n in m.boundaries if n not in world.part_names]
+        classes = [world.part_class(n) if n in world.part_names else
+                   wmesh.part_class.get(n, "obstacle") for n in names]
+        fids = [np.asarray(f, int) for f in m.boundaries.values()]
+        F = p[m.facets.T[np.concatenate(fids)]]
+        fpart = np.concatenate([np.full(len(f), names.index(n)) for n, f in
+                                zip(m.boundaries, fids)])
+        goal = np.array([classes[i] == "goal" for i in fpart])
+        e = F[:, 1] - F[:, 0]
+        nrm = (np.c_[-e[:, 1], e[:, 0]] if d == 2 else np.cross(e, F[:, 2] - F[:, 0]))
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        table, normals = np.full((nv, 4), np.inf), np.zeros((nv, d))
+        for col, sel in ((1, ~goal), (2, goal)):
+            if sel.any():
+                table[:, col], j = _nearest(p, F[sel])
+                closer = table[:, col] <= table[:, 0]
+                table[closer, 0], normals[closer] = table[closer, col], nrm[sel][j[closer]]
+        table[:, 3] = 0.0
+        vol = np.abs(np.linalg.det(p[t[:, 1:]] - p[t[:, :1]])) / math.factorial(d)
+        h = float((vol.mean() * (4 / math.sqrt(3) if d == 2 else 6 * math.sqrt(2))) ** (1 / d))
+        v0 = p[t[:, 0]]
+        tinv = _safe_inv((p[t[:, 1:]] - v0[:, None]).transpose(0, 2, 1))  # NaN: degenerate
+        geo = np.ascontiguousarray(np.column_stack([v0, tinv.reshape(len(t), -1)]))
+        return cls(locator, t, table, normals, F, fpart, cKDTree(F.mean(axis=1)), tuple(names),
+                   tuple(classes), h, world, geo, _neighbours(t))
+
+    @classmethod
+    def for_problem(cls, problem, h=None):
+        """Mesh ``problem.world`` (mesh size ``h``, default domain size / 100)."""
+        h = h or problem.world.scale / 100
+        if problem.dim == 3:
+            from ..mesh import mesh_world3d as mesher
+        else:
+            from ..mesh import mesh_world as mesher
+        return cls.from_mesh(mesher(problem.world, h), problem.world)
+
+    def nearest_part(self, x):
+        """Part index ``(N,)`` of the boundary facet nearest to each ``x : (N, d)``."""
+        return self.facet_part[_nearest(x, self.facets, self.tree)[1]]
+
+    def project(self, x):
+        """Nearest boundary points ``(N, d)`` of ``x : (N, d)`` and their part ``(N,)``."""
+        j = _nearest(x, self.facets, self.tree)[1]
+        return _closest(x, self.facets[j]), self.facet_part[j]
+
+    def noise_table(self, sigma):
+        """The table with column 3 = ``nᵀΣn`` of the nearest facet's normal."""
+        tab = self.table.copy()
+        tab[:, 3] = np.einsum("na,ab,nb->n", self.normals, sigma, self.normals)
+        return tab
+
+    def interpolate(self, table, cells, bary):
+        """``(K, table columns)`` P1 interpolation at located points (cells ≥ 0)."""
+        return _interp(table, self.t, cells, bary)
+
+    def relocate(self, x, cells):
+        """Locate ``x : (K, d)`` trying the previous ``cells : (K,)`` and a neighbour first.
+
+        Returns ``cells (K,)`` and ``bary (K, d+1)`` as :meth:`PointLocator.locate`
+        (faster than it when most points stay in their simplex).
+        """
+        return self._relocate(x, cells)[:2]
+
+    def _relocate(self, x, cells):
+        """:meth:`relocate` and the fraction of points still in their previous simplex."""
+        cells, bary, mn = self._bary(x, cells)
+        miss = np.flatnonzero(~(mn >= 0))  # NaN: a miss
+        if miss.size:
+            # one step across the face with the most negative barycentric
+            nb = self.nbr[cells[miss], np.argmin(bary[miss], axis=1)]
+            ok = nb >= 0
+            c2, b2, m2 = self._bary(x[miss[ok]], nb[ok])
+            hit = m2 >= 0
+            cells[miss[ok][hit]], bary[miss[ok][hit]] = c2[hit], b2[hit]
+            rest = np.concatenate([miss[~ok], miss[ok][~hit]])
+            if rest.size:
+                cells[rest], bary[rest] = self.locator.locate(x[rest])
+        return cells, bary, 1.0 - miss.size / max(len(x), 1)
+
+    def _bary(self, x, cells):
+        d = x.shape[1]
+        g = np.take(self.geo, cells, axis=0)
+        dx = [x[:, k] - g[:, k] for k in range(d)]
+        lam = [sum(g[:, d + i * d + k] * dx[k] for k in range(d)) for i in range(d)]
+        lam.insert(0, 1.0 - sum(lam))
+        mn = lam[0]
+        for li in lam[1:]:
+            mn = np.minimum(mn, li)
+        return cells.copy(), np.column_stack(lam), mn
+
+    def classify(self, x):
+        """Part index of points outside the mesh: ``world.part_at``, else nearest facet."""
+        if len(x) == 0:
+            return np.zeros(0, int)
+        part = np.asarray(self.world.part_at(x), int)
+        free = part < 0
+        part[free] = self.nearest_part(x[free])
+        return part
+
+
+def _interp(table, t, cells, bary):
+    """P1 interpolation of nodal ``table : (n_nodes, C)`` at located points → ``(K, C)``."""
+    return np.einsum("kjc,kj->kc", np.take(table, np.take(t, cells, axis=0), axis=0), bary)
+
+
+def _nearest(p, F, tree=None):
+    """Distance ``(n,)`` from ``p : (n, d)`` to the nearest facet of ``F`` and its index
+    (exact among the 8 facets with the nearest centroids)."""
+    if len(p) == 0:
+        return np.zeros(0), np.zeros(0, int)
+    k = min(8, len(F))
+    _, j = (tree or cKDTree(F.mean(axis=1))).query(p, k=k)
+    j = j.reshape(len(p), k)
+    pr = np.repeat(p, k, axis=0)
+    dist = np.linalg.norm(pr - _closest(pr, F[j.ravel()]), axis=1).reshape(-1, k)
+    a = dist.argmin(axis=1)
+    r = np.arange(len(p))
+    return dist[r, a], j[r, a]
+
+
+def boundary_crossing(locator, a, b, n=12):
+    """Points ``(k, d)`` on the segments ``a → b`` (a inside, b outside) at the mesh
+    boundary, by ``n`` bisections."""
+    lo, hi = a.copy(), b.copy()
+    for _ in range(n):
+        mid = 0.5 * (lo + hi)
+        ins = locator.locate(mid)[0] >= 0
+        lo[ins], hi[~ins] = mid[ins], mid[~ins]
+    return 0.5 * (lo + hi)
+
+
+def _points(x, d, name="x0"):
+    x = np.asarray(x, dtype=float)
+    single = x.ndim == 1
+    x = np.atleast_2d(x)
+    if x.ndim != 2 or x.shape[1] != d:
+        raise ProblemError(f"{name}: expected shape (N, {d}) or ({d},), got {np.shape(x)}")
+    return x, single
+
+
+def _apply_G(G, x, u):
+    """``G(x) u`` for ``u : (K, m)`` → ``(K, d)``; ``G = None`` is the identity."""
+    if G is None:
+        return u
+    if callable(G):
+        return np.einsum("ndm,nm->nd", np.asarray(G(x), dtype=float), u)
+    return u @ np.asarray(G).T

@@ -1,0 +1,54 @@
+"""The navigation problem and its PDE: parameters, from_dynamics, weak forms, assembly and the one solve driver.
+
+Modules here are private; this package's public names are the ones below."""
+
+from ._problem import NavigationProblem, DEFAULT_COSTS, NO_CONDITION, Condition
+from ._dynamics import from_dynamics
+from ._assemble import (
+    assemble,
+    assemble_parts,
+    enforce_m_matrix,
+    dirichlet_data,
+    exit_vertices,
+    fitted_reaction,
+    wave_vectors,
+    smooth_nodal,
+    make_basis,
+    p1_diffusion_and_mass,
+    P1Basis,
+)
+from ._driver import (
+    solve,
+    scaled_solve,
+    estimate_value,
+    max_plus_bound,
+    DIRECT_LIMIT,
+    DIRECT_LIMIT_3D,
+    SYMMETRIC_SPREAD,
+)
+
+__all__ = [
+    "NavigationProblem",
+    "DEFAULT_COSTS",
+    "NO_CONDITION",
+    "Condition",
+    "from_dynamics",
+    "assemble",
+    "assemble_parts",
+    "enforce_m_matrix",
+    "dirichlet_data",
+    "exit_vertices",
+    "fitted_reaction",
+    "wave_vectors",
+    "smooth_nodal",
+    "make_basis",
+    "p1_diffusion_and_mass",
+    "P1Basis",
+    "solve",
+    "scaled_solve",
+    "estimate_value",
+    "max_plus_bound",
+    "DIRECT_LIMIT",
+    "DIRECT_LIMIT_3D",
+    "SYMMETRIC_SPREAD",
+]

@@ -1,0 +1,382 @@
+"""Assembly of the discrete operator and its Dirichlet data (scikit-fem).
+
+Discretisation (P1, the default):
+
+* diffusion ``½ Σ∇Ψ·∇v`` on a mesh that is Delaunay in the Σ⁻¹ metric, so its
+  off-diagonal entries are ≤ 0;
+* reaction ``(q/λ) Ψ v`` lumped at the vertices; where κh is not small the
+  lumped weights are *fitted* to plane waves along ∇V (:func:`fitted_reaction`);
+* drift ``−(f·∇Ψ) v`` with discrete upwinding: wherever the assembled matrix
+  has a positive off-diagonal pair, the smallest symmetric, zero-row-sum
+  artificial diffusion that removes it is added (Kuzmin's algebraic upwinding).
+
+The result is an M-matrix with non-negative row sums, so the discrete maximum
+principle holds: Ψ > 0 and V has no interior local minimum. P2 uses plain
+Galerkin (consistent mass, no upwinding): higher order on smooth problems but
+no maximum principle — Ψ can undershoot near steep layers (κh ≳ 1 or mesh
+Péclet ≳ 1), in which case :func:`femnav.solve` raises rather than return a
+negative Ψ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import skfem
+from skfem import BilinearForm, asm
+
+from ..errors import ProblemError
+from ..mesh import WorldMesh, outward_normals, p2_mesh
+from ._problem import NavigationProblem
+
+__all__ = ["assemble", "assemble_parts", "enforce_m_matrix", "dirichlet_data", "exit_vertices",
+                      "fitted_reaction", "wave_vectors", "smooth_nodal", "make_basis",
+           "p1_diffusion_and_mass", "P1Basis"]
+
+
+def _quad_points(basis):
+    x = np.asarray(basis.global_coordinates())  # (d, nel, nqp)
+    return x.reshape(x.shape[0], -1).T, x.shape[1:]
+
+
+def p1_diffusion_and_mass(mesh, S):
+    """P1 matrices on a simplex mesh without quadrature: ``½∫Σ∇u·∇v`` and the lumped mass.
+
+    Exact for P1 (the gradients are constant per cell); the same matrices as
+    scikit-fem's assembly with the vertex rule, about 5× faster on large meshes.
+
+    Parameters
+    ----------
+    mesh : skfem.MeshTri or skfem.MeshTet
+    S : (d, d) float
+
+    Returns
+    -------
+    D : (n, n) csr_matrix
+    m : (n,) float
+        Lumped mass (volume / (d + 1) summed over the cells at each vertex).
+    """
+    p, t = mesh.p.T, mesh.t.T
+    d = p.shape[1]
+    J = (p[t[:, 1:]] - p[t[:, :1]]).transpose(0, 2, 1)
+    det = np.linalg.det(J)
+    # a zero-volume cell (a sliver where two parts touch) contributes nothing
+    flat = np.abs(det) <= 1e-13 * np.abs(det).max()
+    J[flat] = np.eye(d)
+    Jinv = np.linalg.inv(J)
+    Jinv[flat] = 0.0
+    det[flat] = 0.0
+    G = np.concatenate([-Jinv.sum(axis=1, keepdims=True), Jinv], axis=1)  # (nc, d+1, d)
+    vol = np.abs(det) / np.prod(np.arange(1, d + 1))
+    K = (G @ (0.5 * S)) @ G.transpose(0, 2, 1) * vol[:, None, None]  # batched, not einsum
+    n = mesh.nvertices
+    rows = np.repeat(t, d + 1, axis=1).ravel()
+    cols = np.tile(t, (1, d + 1)).ravel()
+    D = sp.csr_matrix((K.ravel(), (rows, cols)), shape=(n, n))
+    D.sum_duplicates()
+    m = np.bincount(t.ravel(), np.repeat(vol / (d + 1), d + 1), minlength=n)
+    return D, m
+
+
+def assemble_parts(problem: NavigationProblem, basis, *, lumped: bool = True):
+    """The three parts of the operator ``−½∇·Σ∇ − f·∇ + q/λ`` (all DOFs).
+
+    Returns
+    -------
+    dict
+        ``"D"`` diffusion (symmetric), ``"M"`` reaction (lumped for P1 when
+        ``lumped``, else consistent; ``None`` when q = 0), ``"C"`` convection
+        (``None`` without drift), ``"q"`` q/λ at the DOFs (or ``None``); all
+        ``(n, n)`` csr matrices.
+    """
+    S = problem.sigma
+    d = S.shape[0]
+    mesh = basis.mesh
+    has_q = problem.q is not None or problem.alpha > 0
+    parts = {"D": None, "M": None, "C": None, "q": None}
+    if has_q:
+        parts["q"] = problem.state_cost(basis.doflocs.T) / problem.lam
+    if basis.elem.maxdeg == 1 and lumped:
+        parts["D"], m = p1_diffusion_and_mass(mesh, S)
+        if has_q:  # vertex rule: q/λ at the vertices times the lumped mass
+            parts["M"] = sp.diags(m * parts["q"]).tocsr()
+    else:
+        @BilinearForm
+        def diffusion(u, v, w):
+            return 0.5 * sum(S[a, b] * u.grad[b] * v.grad[a] for a in range(d) for b in range(d))
+
+        @BilinearForm
+        def reaction(u, v, w):
+            return w.qv * u * v
+
+        cb = getattr(basis, "cell_basis", basis)
+        parts["D"] = asm(diffusion, cb).tocsr()
+        if has_q:
+            X, shp = _quad_points(cb)
+            qv = problem.state_cost(X).reshape(shp) / problem.lam
+            parts["M"] = asm(reaction, cb, qv=qv).tocsr()
+    if problem.drift is not None:
+        X, shp = _quad_points(basis)
+        f = problem.drift_at(X)
+        fk = {f"f{k}": f[:, k].reshape(shp) for k in range(d)}
+
+        @BilinearForm
+        def convection(u, v, w):
+            return -sum(w[f"f{k}"] * u.grad[k] for k in range(d)) * v
+
+        parts["C"] = asm(convection, getattr(basis, "cell_basis", basis), **fk).tocsr()
+    return parts
+
+
+def fitted_reaction(D, x, k, fallback):
+    """Lumped reaction fitted to plane waves: exact for ``Ψ = exp(−kᵢ·x)`` near node i.
+
+    ``rᵢ = Σⱼ Kᵢⱼ (exp(−kᵢ·(xⱼ − xᵢ)) − 1)`` with ``Kᵢⱼ = −Dᵢⱼ`` the diffusion
+    weights. For ``½kᵀΣk = q/λ`` this equals the lumped mass times q/λ up to
+    O(|k|²h²) (P1 reproduces quadratics in the mean), and for ``|k|h ≫ 1`` it
+    keeps the exact decay ``exp(−|k|h)`` per element that plain lumping loses
+    (lumping decays like ``(|k|h)⁻²``). Rows with ``k = 0`` take ``fallback``.
+
+    Parameters
+    ----------
+    D : (n, n) sparse
+    x : (n, d) float
+    k : (n, d) float
+    fallback : (n,) float
+
+    Returns
+    -------
+    (n,) float
+    """
+    C = D.tocoo()
+    off = C.row != C.col
+    i, j, K = C.row[off], C.col[off], -C.data[off]
+    arg = -np.einsum("nd,nd->n", k[i], x[j] - x[i])
+    r = np.bincount(i, K * np.expm1(np.minimum(arg, 700.0)), minlength=len(x))
+    use = np.any(k != 0, axis=1) & (r > 0)
+    return np.where(use, r, fallback)
+
+
+def smooth_nodal(mesh, g):
+    """One smoothing pass of nodal values: vertex → cell mean → volume-weighted vertex mean.
+
+    Parameters
+    ----------
+    mesh : skfem.Mesh (simplices)
+    g : (n_vertices, k) float
+
+    Returns
+    -------
+    (n_vertices, k) float
+    """
+    p, t = mesh.p.T, mesh.t.T
+    d = p.shape[1]
+    vol = np.abs(np.linalg.det(p[t[:, 1:]] - p[t[:, :1]]))
+    E = sp.csr_matrix((np.ones(t.size), (np.repeat(np.arange(len(t)), d + 1), t.ravel())),
+                      shape=(len(t), len(p)))
+    ge = (E @ g) / (d + 1)
+    return (E.T @ (ge * vol[:, None])) / (E.T @ vol)[:, None]
+
+
+def wave_vectors(problem, x, grad, qdof):
+    """Plane-wave vectors ``k`` along ``grad`` with ``½kᵀΣk = q/λ`` (0 where grad ≈ 0)."""
+    S = problem.sigma
+    gs = np.einsum("na,ab,nb->n", grad, S, grad)
+    scale = np.sqrt(2 * problem.lam * np.maximum(qdof, 0))  # |∇V|_Σ of the eikonal
+    ok = gs > (1e-3 * scale) ** 2
+    k = np.zeros_like(grad)
+    k[ok] = grad[ok] * np.sqrt(2 * qdof[ok] / np.maximum(gs[ok], 1e-300))[:, None]
+    return k
+
+
+def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: bool = True,
+             parts=None, wave=None, monotone: bool = False):
+    """Matrix of the operator ``−½∇·Σ∇ − f·∇ + q/λ`` (all DOFs, before Dirichlet).
+
+    Parameters
+    ----------
+    problem : NavigationProblem
+    basis : skfem.CellBasis
+    lumped : bool
+        Lumped reaction (vertex quadrature); P1 only.
+    upwind : bool
+        Apply :func:`enforce_m_matrix` (P1).
+    parts : dict, optional
+        From :func:`assemble_parts` (assembled when not given).
+    wave : (n, d) float, optional
+        Plane-wave vectors for :func:`fitted_reaction` (P1 with lumping).
+    monotone : bool
+        Remove every positive off-diagonal entry (:func:`enforce_m_matrix`
+        without a cap): an M-matrix on any mesh, first-order where it acts.
+
+    Returns
+    -------
+    A : (n, n) scipy.sparse.csr_matrix
+    """
+    parts = parts or assemble_parts(problem, basis, lumped=lumped)
+    A = parts["D"]
+    if parts["M"] is not None:
+        if wave is not None:
+            M = parts["M"].diagonal()
+            A = A + sp.diags(fitted_reaction(parts["D"], basis.doflocs.T, wave, M))
+        else:
+            A = A + parts["M"]
+    if parts["C"] is not None:
+        A = A + parts["C"]
+    A = A.tocsr()
+    if upwind and parts["C"] is not None:
+        Cabs = abs(parts["C"])
+        A = enforce_m_matrix(A, cap=Cabs.maximum(Cabs.T))
+    if monotone:
+        A = enforce_m_matrix(A)
+    return A
+
+
+def enforce_m_matrix(A, cap=None, where=None):
+    """Add the least symmetric zero-row-sum diffusion making off-diagonals ≤ 0.
+
+    ``d_ij = max(0, a_ij, a_ji)`` for ``i ≠ j`` (at most ``cap_ij`` when a cap is
+    given); ``A ← A − D + diag(D 1)``.
+
+    Parameters
+    ----------
+    A : (n, n) sparse
+    cap : (n, n) sparse, optional
+        Upper bound of the added diffusion per pair. :func:`assemble` passes the
+        size of the convection entries, so only what the drift causes is
+        upwinded: a positive entry of the diffusion matrix itself (3D meshes, or a
+        mesh not Delaunay in the Σ⁻¹ metric) is left alone — removing it would add
+        O(1) artificial diffusion, an inconsistent scheme.
+    where : (n,) bool, optional
+        Only pairs with an end in ``where`` are corrected (a local repair).
+
+    Returns
+    -------
+    (n, n) scipy.sparse.csr_matrix
+    """
+    A = sp.csr_matrix(A)
+    C = A.tocoo()
+    off = C.row != C.col
+    if where is not None:
+        off &= where[C.row] | where[C.col]
+    Apos = sp.csr_matrix((np.maximum(C.data[off], 0.0), (C.row[off], C.col[off])), shape=A.shape)
+    if Apos.nnz == 0 or Apos.max() <= 0:
+        return A
+    D = Apos.maximum(Apos.T)
+    if cap is not None:
+        D = D.minimum(cap)
+    D.eliminate_zeros()
+    return (A - D + sp.diags(np.asarray(D.sum(axis=1)).ravel())).tocsr()
+
+
+def exit_vertices(problem: NavigationProblem, mesh, facets):
+    """Vertices of boundary ``facets`` where the process can leave the domain.
+
+    A vertex qualifies when, for the outward normal n of one of its facets in
+    ``facets``, ``nᵀΣn > 0`` (the diffusion acts across the boundary) or
+    ``f·n ≥ 0`` at the vertex (the drift does not enter the domain) — Fichera's
+    condition for where a degenerate diffusion needs boundary data.
+
+    Returns
+    -------
+    (k,) int
+    """
+    facets = np.asarray(facets, int)
+    if facets.size == 0:
+        return np.zeros(0, int)
+    n = outward_normals(mesh, facets)
+    S = problem.sigma
+    diffuse = np.einsum("ka,ab,kb->k", n, S, n) > 1e-12 * np.linalg.eigvalsh(S)[-1]
+    verts = mesh.facets[:, facets]  # (d, k)
+    active = np.repeat(diffuse[None], len(verts), axis=0)
+    if problem.drift is not None:
+        x = mesh.p.T[verts.ravel()]
+        f = problem.drift_at(x).reshape(len(verts), len(facets), -1)
+        fn = np.einsum("jkd,kd->jk", f, n)
+        active |= fn >= -1e-12 * max(np.abs(f).max(), 1e-300)
+    else:
+        active[:] = True
+    return np.unique(verts[active])
+
+
+def dirichlet_data(problem: NavigationProblem, wm: WorldMesh, basis):
+    """Boundary DOFs and their cost φ (the smallest of the parts a DOF touches).
+
+    With ``problem.dirichlet == "exit"`` (P1 only) a part imposes φ only at its
+    :func:`exit_vertices`; a degenerate problem's :data:`~femnav.NO_CONDITION`
+    and :class:`~femnav.Condition` costs impose nothing where their mask is
+    False. DOFs on which no part imposes a value stay unknowns.
+
+    Returns
+    -------
+    dofs : (nb,) int
+    phi : (nb,) float
+    """
+    n = basis.N
+    phi = np.full(n, np.inf)
+    x = basis.doflocs.T
+    p1 = basis.elem.maxdeg == 1
+    exit_rule = getattr(problem, "dirichlet", "all") == "exit"
+    if exit_rule and not p1:
+        raise ProblemError("dirichlet='exit' needs order=1 (P1)")
+    partial = getattr(problem, "degenerate", False)
+    for name, facets in wm.mesh.boundaries.items():
+        if exit_rule:
+            dofs = exit_vertices(problem, wm.mesh, facets)
+        else:
+            # P1: the DOFs of a facet are its vertices (skfem's get_dofs is slow at 1e6)
+            dofs = np.unique(wm.mesh.facets[:, facets]) if p1 else basis.get_dofs(facets).all()
+        cost = problem.dirichlet_cost if partial else problem.boundary_cost
+        phi[dofs] = np.fmin(phi[dofs], cost(name, x[dofs]))  # NaN: not imposed here
+    dofs = np.flatnonzero(np.isfinite(phi))
+    return dofs, phi[dofs]
+
+
+class P1Basis:
+    """P1 Lagrange basis on a simplex mesh whose scikit-fem ``CellBasis`` is built lazily.
+
+    The DOFs are the vertices, so ``N``, ``doflocs`` and ``element_dofs`` need no
+    quadrature; building the ``CellBasis`` (quadrature values of all basis
+    functions, ~5 s at 1e6 vertices) happens only when an attribute of it is
+    used (e.g. ``interpolate``, or the drift assembly).
+    """
+
+    def __init__(self, mesh, elem):
+        self.mesh, self.elem = mesh, elem
+        self._cb = None
+
+    @property
+    def N(self):
+        return self.mesh.nvertices
+
+    @property
+    def doflocs(self):
+        return self.mesh.p
+
+    @property
+    def element_dofs(self):
+        return self.mesh.t
+
+    @property
+    def cell_basis(self):
+        if self._cb is None:
+            self._cb = skfem.CellBasis(self.mesh, self.elem)
+        return self._cb
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name in ("mesh", "elem", "_cb"):
+            raise AttributeError(name)
+        return getattr(self.cell_basis, name)
+
+
+def make_basis(wm: WorldMesh, order: int):
+    """P1 or (isoparametric) P2 Lagrange basis on a triangle or tetrahedron mesh."""
+    tet = isinstance(wm.mesh, skfem.MeshTet)
+    if order == 1:
+        return P1Basis(wm.mesh, skfem.ElementTetP1() if tet else skfem.ElementTriP1())
+    if tet:
+        from ..mesh import p2_mesh3d
+
+        m = p2_mesh3d(wm) if len(wm.curve_facets) else wm.mesh
+        return skfem.CellBasis(m, skfem.ElementTetP2(), intorder=4)
+    return skfem.CellBasis(p2_mesh(wm), skfem.ElementTriP2(), intorder=4)

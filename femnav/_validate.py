@@ -12,7 +12,8 @@ import numpy as np
 
 from .errors import GeometryError, ProblemError, positive_number
 
-__all__ = ["finite", "spd", "psd", "points", "positive_number"]
+__all__ = ["finite", "spd", "psd", "points", "positive_number", "count", "seed_sequence",
+           "matched_noise_residual"]
 
 
 def finite(name, value, minimum=None, strict=False, error=ProblemError):
@@ -67,3 +68,45 @@ def points(x, d, name="x", error=GeometryError):
     if x.ndim != 2 or x.shape[1] != d:
         raise error(f"{name}: expected points of shape (N, {d}) or ({d},), got {x.shape}")
     return x, False
+
+
+def count(name, value, minimum=1, error=ProblemError):
+    """``int(value)`` for a whole number ≥ ``minimum`` (numpy integers too; not bool)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise error(f"{name}={value!r} must be a whole number >= {minimum}")
+    if value < minimum:
+        raise error(f"{name}={value!r} must be >= {minimum}")
+    return int(value)
+
+
+def seed_sequence(seed, name="seed", error=ProblemError):
+    """``np.random.SeedSequence`` from ``None``, a whole number ≥ 0 or a SeedSequence.
+
+    femnav's convention everywhere: ``seed=0`` by default (reproducible), ``None``
+    for fresh entropy.
+    """
+    if seed is None or isinstance(seed, np.random.SeedSequence):
+        return np.random.SeedSequence(seed) if seed is None else seed
+    return np.random.SeedSequence(count(name, seed, 0, error))
+
+
+def matched_noise_residual(G, R, lam, sigma):
+    """Relative mismatch ``‖λ G R⁻¹ Gᵀ − Σ‖_F / ‖Σ‖_F`` of the matched-noise condition.
+
+    Parameters
+    ----------
+    G : (d, m) float
+    R : (m, m) float, SPD
+    lam : float
+    sigma : (d, d) float
+
+    Returns
+    -------
+    float
+        0 when the noise is matched exactly; the one measure every check uses
+        (each caller keeps its own threshold and action).
+    """
+    G = np.asarray(G, float)
+    A = lam * G @ np.linalg.solve(np.asarray(R, float), G.T)
+    S = np.asarray(sigma, float)
+    return float(np.linalg.norm(A - S) / max(np.linalg.norm(S), 1e-300))

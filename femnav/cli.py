@@ -2,7 +2,9 @@
 ``femnav info``; also ``python -m femnav``.
 
 Exit codes: 0 success, 2 bad input (a :class:`~femnav.FemnavError`, message on
-stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace).
+stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace),
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Every output path is checked
+before any work; an interrupted or terminated run leaves no temporary file.
 """
 
 from __future__ import annotations
@@ -13,16 +15,23 @@ import time
 import traceback
 from pathlib import Path
 
-__all__ = ["main", "EXIT_BAD_INPUT", "EXIT_INTERNAL"]
+__all__ = ["main", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_TERMINATED"]
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class _Terminated(BaseException):
+    """Raised by the SIGTERM handler so that ``finally`` blocks clean up."""
 
 
 def _report(field, stages, out=sys.stdout):
     st = field.info["mesh"]
     info = field.info
-    print(f"  mesh      {st['n_elements']} triangles, {st['n_vertices']} vertices, "
+    cells = "tetrahedra" if field.mesh.dim() == 3 else "triangles"
+    print(f"  mesh      {st['n_elements']} {cells}, {st['n_vertices']} vertices, "
           f"P{field.order}, {field.basis.N} DOFs", file=out)
     print(f"  solver    {info['solver']}, {info.get('iterations', '-')} iteration(s), "
           f"residual {info.get('residual', float('nan')):.1e}, {info['sweeps']} sweep(s)",
@@ -69,6 +78,7 @@ def _cmd_demo(args):
         from .errors import FemnavError
 
         raise FemnavError(f"--out {str(out)!r} is not an existing folder")
+    _check_outputs(out / "demo.vtu", out / "demo.png")
     problem = NavigationProblem(corridor_world(1.5), **CORRIDOR_PARAMETERS)
     print("femnav demo: the paper's two-corridor world (Navigation PDE, "
           "Σ = 2I, λ = 1, narrow corridor 1.5)")
@@ -80,6 +90,7 @@ def _cmd_demo(args):
 def _cmd_solve(args):
     from .io import load_scene
 
+    _check_outputs(args.output, args.plot)
     scene = load_scene(args.scene)
     h = args.h if args.h is not None else scene.h
     order = args.order if args.order is not None else scene.order
@@ -92,18 +103,22 @@ def _cmd_solve(args):
 
 
 def _cmd_compare(args):
-    from .baselines import METHODS
-    from .io import run_compare_cli
+    from .io import check_output_path, run_compare_cli
 
-    methods = tuple(m.strip() for m in args.methods.split(",")) if args.methods else METHODS
+    check_output_path(args.output, (".md",), "table")
+    _check_outputs(None, args.plot)
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    kw = {} if args.starts is None else {"x0": _parse_starts(args.starts)}
     run_compare_cli(args.scene, args.output, args.plot, n_paths=args.paths, seed=args.seed,
-                    methods=methods, h=args.h)
+                    methods=methods, h=args.h, **kw)
     print(f"  wrote     {args.output}" + (f", {args.plot}" if args.plot else ""))
     return 0
 
 
 # what each backend brings and under which licence (the wrapper's and, where it
 # differs, that of the code it wraps); ``femnav info`` prints it with the versions
+METHODS_DEFAULT = ("femnav", "grid_fdm", "rimon_koditschek")  # = femnav.baselines.METHODS
+
 BACKENDS = (
     ("numpy", "arrays", "BSD-3-Clause"),
     ("scipy", "sparse matrices, SuperLU, graphs", "BSD-3-Clause"),
@@ -138,35 +153,98 @@ def _cmd_info(args):
     return 0
 
 
+def _check_outputs(field_path, figure_path):
+    """Fail before any work when an output cannot be written (ending, folder, rights)."""
+    from .io import FIELD_FORMATS, FIGURE_FORMATS, check_output_path
+
+    if field_path is not None:
+        check_output_path(field_path, FIELD_FORMATS, "output")
+    if figure_path is not None:
+        check_output_path(figure_path, FIGURE_FORMATS, "--plot")
+
+
+def _parse_starts(text):
+    """``"x,y;x,y"`` → ``(K, d)`` float array of start points."""
+    import numpy as np
+
+    from .errors import FemnavError
+
+    try:
+        rows = [[float(v) for v in item.split(",")] for item in text.split(";") if item.strip()]
+        arr = np.array(rows, dtype=float)
+    except ValueError:
+        raise FemnavError(f"--starts {text!r}: expected points 'x,y;x,y;...'") from None
+    if arr.ndim != 2 or arr.shape[0] == 0 or not np.isfinite(arr).all():
+        raise FemnavError(f"--starts {text!r}: expected points 'x,y;x,y;...' of one dimension")
+    return arr
+
+
+def _positive_float(text):
+    """argparse type: a finite number > 0 (the message names the value)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return v
+
+
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return v
+
+
 def build_parser():
     from ._version import __version__
 
-    p = argparse.ArgumentParser(prog="femnav", description="Optimal navigation functions "
-                                "for noisy robots by finite elements.")
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = argparse.ArgumentParser(prog="femnav", formatter_class=fmt,
+                                description="Optimal navigation functions for noisy robots "
+                                "by finite elements.")
     p.add_argument("--version", action="version", version=f"femnav {__version__}")
     p.add_argument("--verbose", action="store_true", help="show the traceback on failure")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="solve the built-in corridor world")
+    d = sub.add_parser("demo", help="solve the built-in corridor world", formatter_class=fmt,
+                       description="Solve the paper's two-corridor world (Sigma = 2I, "
+                       "lambda = 1) and write demo.vtu and demo.png.")
     d.add_argument("--out", default=".", help="folder for demo.vtu and demo.png")
-    d.add_argument("--h", type=float, default=0.1, help="mesh size (default 0.1)")
-    d.add_argument("--order", type=int, choices=(1, 2), default=1)
-    s = sub.add_parser("solve", help="solve a scene file")
+    d.add_argument("--h", type=_positive_float, default=0.1, help="mesh size")
+    d.add_argument("--order", type=int, choices=(1, 2), default=1, help="element order")
+    s = sub.add_parser("solve", help="solve a scene file", formatter_class=fmt,
+                       description="Solve the navigation problem of a TOML scene file and "
+                       "write V, Psi and grad V for ParaView.")
     s.add_argument("scene", help="scene file (.toml)")
-    s.add_argument("-o", "--output", required=True, help="output .vtu file")
-    s.add_argument("--plot", help="also write a figure (.png)")
-    s.add_argument("--h", type=float, help="mesh size (overrides the scene)")
-    s.add_argument("--order", type=int, choices=(1, 2), help="element order")
-    c = sub.add_parser("compare", help="compare femnav, the paper's grid method and "
-                                       "Rimon–Koditschek on a scene")
+    s.add_argument("-o", "--output", required=True, help="output field file (.vtu, .vtk)")
+    s.add_argument("--plot", help="also write a figure (.png, .pdf, .svg)")
+    s.add_argument("--h", type=_positive_float, help="mesh size (default: the scene's)")
+    s.add_argument("--order", type=int, choices=(1, 2), help="element order "
+                   "(default: the scene's)")
+    c = sub.add_parser("compare", formatter_class=fmt,
+                       help="compare femnav, the paper's grid method and Rimon-Koditschek",
+                       description="Compare femnav, the paper's grid method and "
+                       "Rimon-Koditschek on a scene under the same noisy rollouts.")
     c.add_argument("scene", help="scene file (.toml)")
     c.add_argument("-o", "--output", required=True, help="output Markdown table (.md)")
-    c.add_argument("--plot", help="also write the side-by-side figure (.png)")
-    c.add_argument("--paths", type=int, default=200, help="rollouts per start and method")
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--h", type=float, help="mesh size / grid spacing (overrides the scene)")
-    c.add_argument("--methods", help="comma-separated subset of femnav,grid_fdm,rimon_koditschek")
-    i = sub.add_parser("info", help="print femnav's version, Python and each backend's "
-                                    "version and licence")
+    c.add_argument("--plot", help="also write the side-by-side figure (.png, .pdf, .svg)")
+    c.add_argument("--paths", type=_positive_int, default=200,
+                   help="rollouts per start and method")
+    c.add_argument("--seed", type=int, default=0, help="random seed")
+    c.add_argument("--h", type=_positive_float,
+                   help="mesh size / grid spacing (default: the scene's)")
+    c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: random free points)")
+    c.add_argument("--methods", default=",".join(METHODS_DEFAULT),
+                   help="comma-separated subset of the methods")
+    i = sub.add_parser("info", formatter_class=fmt,
+                       help="print femnav's version, Python and each backend's version and "
+                       "licence")
     for q in (d, s, c, i):
         q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
     return p
@@ -176,12 +254,31 @@ def main(argv=None):
     """Entry point of the ``femnav`` command; returns the exit code."""
     from .errors import FemnavError
 
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
     cmd = {"demo": _cmd_demo, "solve": _cmd_solve, "compare": _cmd_compare,
            "info": _cmd_info}[args.command]
+
+    def _on_term(signum, frame):
+        raise _Terminated()
+
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_term)
+    except ValueError:  # not the main thread (e.g. called from a worker): leave SIGTERM alone
+        pass
     try:
         return cmd(args)
+    except KeyboardInterrupt:
+        _cleanup()
+        print("femnav: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        _cleanup()
+        print("femnav: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except FemnavError as exc:
         if args.verbose:
             traceback.print_exc()
@@ -193,6 +290,16 @@ def main(argv=None):
         print(f"femnav: internal error ({type(exc).__name__}): {exc}; "
               "rerun with --verbose and report it", file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _cleanup():
+    """Remove temporary files of writes cut short (only if the io layer was loaded)."""
+    io = sys.modules.get("femnav.io")
+    if io is not None:
+        io.remove_live_temporaries()
 
 
 if __name__ == "__main__":  # pragma: no cover

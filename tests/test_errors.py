@@ -89,7 +89,7 @@ def test_scene_errors(text, match):
 
 
 def test_unreadable_scene(tmp_path):
-    with pytest.raises(fn.SceneError, match="cannot read"):
+    with pytest.raises(fn.SceneError, match="does not exist"):
         fn.load_scene(tmp_path / "nope.toml")
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"\xff\xfe\x00garbage")

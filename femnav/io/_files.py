@@ -16,7 +16,44 @@ import numpy as np
 
 from ..errors import FemnavError
 
-__all__ = ["atomic_path", "save_field", "field_to_meshio"]
+__all__ = ["atomic_path", "save_field", "field_to_meshio", "check_output_path", "FIELD_FORMATS",
+           "remove_live_temporaries",
+           "FIGURE_FORMATS"]
+
+#: file endings ``save_field`` writes (meshio formats that take triangles/tets + data)
+FIELD_FORMATS = (".vtu", ".vtk", ".xdmf")
+#: file endings ``save_figure`` writes (matplotlib's common raster and vector formats)
+FIGURE_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff",
+                  ".webp")
+
+# temporary files of writes in progress: removed if a termination signal ends the process
+_LIVE_TEMPS: set = set()
+
+
+def check_output_path(path, formats, what="output"):
+    """Check before any work that ``path`` can be written: known ending, existing
+    writable folder, not a directory. Returns the ``Path``; raises :class:`FemnavError`.
+
+    The folder is tested by creating (and removing) a temporary file in it, which is
+    the only test that also catches read-only and pseudo file systems (``/proc``).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise FemnavError(f"{what} {str(path)!r} is an existing directory; give a file name")
+    if path.suffix.lower() not in formats:
+        raise FemnavError(f"{what} {str(path)!r}: unknown file ending {path.suffix!r}; "
+                          f"use one of {', '.join(formats)}")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FemnavError(f"{what} {str(path)!r}: folder {str(folder)!r} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".femnav-check.", dir=folder)
+        os.close(fd)
+        os.remove(tmp)
+    except OSError as exc:
+        raise FemnavError(f"{what} {str(path)!r}: cannot write in folder {str(folder)!r} "
+                          f"({exc.strerror or exc})") from None
+    return path
 
 
 @contextmanager
@@ -32,9 +69,13 @@ def atomic_path(path):
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise FemnavError(f"output folder {str(folder)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
-                               dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=folder)
+    except OSError as exc:
+        raise FemnavError(f"cannot write in folder {str(folder)!r} ({exc.strerror or exc})") \
+            from None
     os.close(fd)
+    _LIVE_TEMPS.add(tmp)
     try:
         yield tmp
         os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
@@ -43,6 +84,18 @@ def atomic_path(path):
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+    finally:
+        _LIVE_TEMPS.discard(tmp)
+
+
+def remove_live_temporaries():
+    """Remove the temporary files of writes still in progress (signal handlers call this)."""
+    for tmp in list(_LIVE_TEMPS):
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+        _LIVE_TEMPS.discard(tmp)
 
 
 def field_to_meshio(field):
@@ -90,13 +143,12 @@ def save_field(field, path):
     """Write ``field`` to ``path`` (``.vtu`` or any meshio format), atomically."""
     import meshio
 
+    path = check_output_path(path, FIELD_FORMATS, "field file")
     m = field_to_meshio(field)
-    path = Path(path)
-    if not path.suffix:
-        raise FemnavError(f"output path {str(path)!r} needs a file extension such as .vtu")
     with atomic_path(path) as tmp:
         try:
-            meshio.write(tmp, m, file_format=None if path.suffix != ".vtu" else "vtu")
+            meshio.write(tmp, m, file_format={".vtu": "vtu", ".vtk": "vtk",
+                                              ".xdmf": "xdmf"}[path.suffix.lower()])
         except FemnavError:
             raise
         except Exception as exc:

@@ -159,8 +159,10 @@ def plot_rollouts(rollouts, ax=None, *, max_paths=200, lw=0.5, alpha=0.5, exits=
 
 
 def save_figure(fig, path, **kw):
-    """Save a figure atomically (temporary file, then rename)."""
-    from ._files import atomic_path
+    """Save a figure atomically (temporary file, then rename); ``path`` ends in one of
+    :data:`~femnav.io.FIGURE_FORMATS`."""
+    from ._files import FIGURE_FORMATS, atomic_path, check_output_path
 
+    check_output_path(path, FIGURE_FORMATS, "figure")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=str(path).rsplit(".", 1)[-1], **kw)

@@ -35,6 +35,10 @@ Format (see ``examples/corridor.toml``)::
     order = 1            # 1 or 2
     goal_h = 0.05        # optional
 
+Limits (so that no scene can make femnav hang or run out of memory while
+reading it): a scene file is a regular file of at most :data:`MAX_SCENE_BYTES`;
+shapes nest at most :data:`MAX_DEPTH` deep; booleans are not numbers.
+
 Shapes: ``box`` / ``rectangle`` {lower, upper}; ``disc`` {center, radius};
 ``ellipse`` {center, semi_axes, angle}; ``polygon`` {vertices}; ``star``
 {center, r_outer, r_inner, n_points, angle}; transforms ``translate`` [dx, dy],
@@ -53,10 +57,15 @@ except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib
 
 from ..errors import FemnavError, SceneError
-from ..geometry import _shapes2d as geo
+from .. import geometry as geo
 from ..pde import NavigationProblem
 
-__all__ = ["Scene", "load_scene", "parse_scene", "shape_from_spec"]
+__all__ = ["Scene", "load_scene", "parse_scene", "shape_from_spec", "MAX_SCENE_BYTES", "MAX_DEPTH"]
+
+#: largest scene file read (bytes); a scene is a description, not data
+MAX_SCENE_BYTES = 1 << 20
+#: deepest nesting of boolean shapes
+MAX_DEPTH = 32
 
 _SHAPES = {
     "box": (geo.box, ("lower", "upper")),
@@ -90,27 +99,53 @@ class _Ctx:
         self.lines = text.splitlines()
         self.source = source
 
-    def error(self, where, msg):
-        key = where.split(".")[-1]
-        line = None
-        pat = re.compile(rf"(^|[\s{{,\[.]){re.escape(key)}\s*[=\]]")
-        head = where.split(".")[0]
-        start = 0
+    def line_of(self, where):
+        """Line number of the key ``where`` (dotted, with ``[i]`` list indices): its
+        table's header (the longest ``[a.b]`` prefix of it), then the first line below
+        that header, and before the next one, that names the remaining keys."""
+        keys = [k for k in re.split(r"\.|\[\d+\]", where) if k]
+        start, used = 0, 0
         for i, ln in enumerate(self.lines):
-            if ln.strip().startswith("[") and head in ln:
-                start = i
-                break
-        for i in list(range(start, len(self.lines))) + list(range(0, start)):
-            if pat.search(self.lines[i]):
-                line = i + 1
-                break
+            st = ln.strip()
+            if st.startswith("[") and "]" in st:
+                head = [k.strip().strip('"') for k in st.strip("[]").split("]")[0].split(".")]
+                if keys[:len(head)] == head and len(head) > used:
+                    start, used = i, len(head)
+        rest = keys[used:]
+        if not rest:
+            return start + 1 if used else None
+        end = next((i for i in range(start + 1, len(self.lines))
+                    if self.lines[i].strip().startswith("[") and used), len(self.lines))
+        for key in (rest[-1], rest[0]):
+            pat = re.compile(rf"(^|[\s{{,]){re.escape(key)}\s*=")
+            for i in range(start, end):
+                if pat.search(self.lines[i]):
+                    return i + 1
+        return start + 1 if used else None
+
+    def error(self, where, msg):
+        line = self.line_of(where)
         loc = f"{self.source}, line {line}" if line else self.source
         return SceneError(f"{loc}: {where}: {msg}")
 
 
-def shape_from_spec(spec, where="shape", ctx=None):
+def _no_bools(value, where, ctx):
+    """TOML booleans are not numbers: reject them anywhere inside a shape's arguments."""
+    if isinstance(value, bool):
+        raise ctx.error(where, f"{value!r} is a boolean; expected a number")
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            _no_bools(v, where, ctx)
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _no_bools(v, f"{where}.{k}", ctx)
+
+
+def shape_from_spec(spec, where="shape", ctx=None, depth=0):
     """Build a :class:`~femnav.geometry.Shape` from a scene table."""
     ctx = ctx or _Ctx("", "<scene>")
+    if depth > MAX_DEPTH:
+        raise ctx.error(where, f"shapes nest more than {MAX_DEPTH} deep")
     if not isinstance(spec, dict):
         raise ctx.error(where, f"must be a table with one shape key, got {spec!r}")
     kinds = [k for k in spec if k in _SHAPES or k in _BOOLS]
@@ -128,7 +163,8 @@ def shape_from_spec(spec, where="shape", ctx=None):
             parts = spec[kind]
             if not isinstance(parts, list) or len(parts) < 2:
                 raise ctx.error(w, "must be a list of at least two shapes")
-            shapes = [shape_from_spec(s, f"{w}[{i}]", ctx) for i, s in enumerate(parts)]
+            shapes = [shape_from_spec(s, f"{w}[{i}]", ctx, depth + 1)
+                      for i, s in enumerate(parts)]
             out = shapes[0]
             for s in shapes[1:]:
                 out = (out | s if kind == "union" else out - s if kind == "difference"
@@ -143,20 +179,28 @@ def shape_from_spec(spec, where="shape", ctx=None):
             bad = [k for k in args if k not in keys]
             if bad:
                 raise ctx.error(f"{w}.{bad[0]}", f"unknown key; accepted: {list(keys)}")
+            _no_bools(args, w, ctx)
             out = fn(**args)
-        for t in _TRANSFORMS:
-            if t in spec:
-                v = spec[t]
-                if t == "rotate":
-                    out = out.rotate(**v) if isinstance(v, dict) else out.rotate(v)
-                else:
-                    out = getattr(out, t)(v)
     except SceneError:
         raise
     except FemnavError as exc:
         raise ctx.error(w, str(exc)) from None
     except TypeError as exc:
         raise ctx.error(w, f"bad arguments: {exc}") from None
+    for t in _TRANSFORMS:
+        if t not in spec:
+            continue
+        v, wt = spec[t], f"{where}.{t}"
+        _no_bools(v, wt, ctx)
+        try:
+            if t == "rotate" and isinstance(v, dict):
+                out = out.rotate(**v)
+            else:
+                out = getattr(out, t)(v)
+        except FemnavError as exc:
+            raise ctx.error(wt, str(exc)) from None
+        except (TypeError, ValueError) as exc:
+            raise ctx.error(wt, f"bad value {v!r}: {exc}") from None
     return out
 
 
@@ -180,6 +224,9 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{source}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(f"{source}: tables or arrays nest too deep (shapes nest at most "
+                         f"{MAX_DEPTH} deep)") from None
     for k in data:
         if k not in _TOP:
             raise ctx.error(k, f"unknown top-level key; accepted: {sorted(_TOP)}")
@@ -210,10 +257,23 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
 
 
 def load_scene(path) -> Scene:
-    """Read a scene file; see the module docstring for the format."""
+    """Read a scene file; see the module docstring for the format and the limits."""
+    if not isinstance(path, (str, Path)):
+        raise SceneError(f"scene path {path!r} must be a file name (str or Path)")
     path = Path(path)
+    if not path.is_file():
+        what = "does not exist" if not path.exists() else "is not a regular file"
+        raise SceneError(f"scene file {str(path)!r} {what}")
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"cannot read scene file {str(path)!r}: {exc}") from None
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SCENE_BYTES + 1)
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file {str(path)!r}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_SCENE_BYTES:
+        raise SceneError(f"scene file {str(path)!r} is larger than {MAX_SCENE_BYTES} bytes; "
+                         "a scene describes a world (use mesh_from_file for large geometry)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"scene file {str(path)!r} is not UTF-8 text: {exc}") from None
     return parse_scene(text, str(path))

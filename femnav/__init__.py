@@ -34,6 +34,7 @@ _LAZY = {
     **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
     "compare": ".baselines",
     **dict.fromkeys(["load_scene", "parse_scene"], ".io"),
+    "sweep": ".studies",
 }
 
 __all__ = ["__version__", *_LAZY]
@@ -68,3 +69,4 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .paths import (Descent, FeynmanKac, RolloutDomain, Rollouts, certify, descend,
                         feynman_kac, simulate)
     from .pde import NO_CONDITION, Condition, NavigationProblem, from_dynamics, solve
+    from .studies import sweep

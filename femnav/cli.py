@@ -1,5 +1,5 @@
 """The ``femnav`` command: ``femnav demo``, ``femnav solve SCENE.toml``, ``femnav compare``,
-``femnav info``; also ``python -m femnav``.
+``femnav sweep``, ``femnav info``; also ``python -m femnav``.
 
 Exit codes: 0 success, 2 bad input (a :class:`~femnav.FemnavError`, message on
 stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace),
@@ -59,6 +59,12 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
         t0 = time.perf_counter()
         fig, ax = plt.subplots(figsize=(6.4, 5.6))
         plot_field(field, ax)
+        if field.mesh.dim() == 2:
+            from .io import plot_paths
+
+            starts = _sample_starts(field, 5)
+            if len(starts):
+                plot_paths(field.descend(starts), ax, color="w", lw=1.2)
         ax.set_title(title)
         save_figure(fig, png, dpi=120, bbox_inches="tight")
         plt.close(fig)
@@ -153,6 +159,113 @@ def _cmd_info(args):
     return 0
 
 
+class _SceneProblems:
+    """``make_problem`` of ``femnav sweep``: the scene's problem with some parameters
+    replaced (``lam``, ``sigma``, ``alpha``, ``cost.<part or class>``); picklable."""
+
+    def __init__(self, problem):
+        self.problem = problem
+
+    def __call__(self, **kw):
+        from dataclasses import replace
+
+        costs = dict(self.problem.costs)
+        plain = {}
+        for key, value in kw.items():
+            if key.startswith("cost."):
+                costs[key[5:]] = value
+            else:
+                plain[key] = value
+        return replace(self.problem, costs=costs, **plain)
+
+
+class _MeasureAt:
+    """``measure`` of ``femnav sweep``: V at the start points and V's range."""
+
+    def __init__(self, starts):
+        self.starts = starts
+
+    def __call__(self, field, rng):
+        import numpy as np
+
+        out = {"V_min": float(np.min(field.V)), "V_max": float(np.max(field.V))}
+        if self.starts is not None:
+            for x, v in zip(self.starts, field.value(self.starts)):
+                out["V(" + ",".join(f"{c:g}" for c in x) + ")"] = float(v)
+        return out
+
+
+_SWEEP_PARAMS = {"lam": float, "sigma": float, "alpha": float, "h": float, "order": int}
+
+
+def _parse_param(text):
+    """``name=v1,v2,...`` → (name, [values]) for ``femnav sweep --param``."""
+    from .errors import FemnavError
+
+    name, sep, values = text.partition("=")
+    name = name.strip()
+    if not sep or not values.strip():
+        raise FemnavError(f"--param {text!r}: expected name=v1,v2,...")
+    kind = _SWEEP_PARAMS.get(name, float if name.startswith("cost.") else None)
+    if kind is None:
+        raise FemnavError(f"--param {text!r}: unknown parameter {name!r}; accepted: "
+                          f"{sorted(_SWEEP_PARAMS)} and cost.<part or class>")
+    try:
+        return name, [kind(v) for v in values.split(",") if v.strip()]
+    except ValueError:
+        raise FemnavError(f"--param {text!r}: values must be {kind.__name__}s") from None
+
+
+def _cmd_sweep(args):
+    from .io import atomic_path, check_output_path, load_scene
+    from .studies import sweep
+
+    check_output_path(args.output, (".csv",), "table")
+    params = dict(_parse_param(t) for t in args.param)
+    scene = load_scene(args.scene)
+    solve_kw = {"order": scene.order}
+    if scene.h is not None:
+        solve_kw["h"] = scene.h
+    if scene.goal_h is not None:
+        solve_kw["goal_h"] = scene.goal_h
+    starts = _parse_starts(args.starts) if args.starts else None
+    client = "serial" if args.scheduler == "serial" else (args.scheduler or None)
+    n = 1
+    for v in params.values():
+        n *= len(v)
+    print(f"femnav sweep {args.scene}: {n} combination(s) of {', '.join(params)} "
+          f"on {'this process' if client == 'serial' else client or 'a local dask cluster'}")
+    table = sweep(_SceneProblems(scene.problem), params, solve=solve_kw,
+                  measure=_MeasureAt(starts), client=client, seed=args.seed)
+    with atomic_path(args.output) as tmp:
+        table.to_csv(tmp, index=False)
+    print(table.to_string(index=False))
+    print(f"  wrote     {args.output}")
+    return 0
+
+
+def _sample_starts(field, k):
+    """Up to ``k`` free points spread over the field's bounding box, V below its maximum."""
+    import numpy as np
+
+    lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
+    g = np.linspace(0.1, 0.9, 7)
+    cand = lo + (hi - lo) * np.array([[a, b] for a in g for b in g])
+    v = field.value(cand)
+    ok = np.isfinite(v) & (v < 0.9 * np.nanmax(field.V))
+    cand, v = cand[ok], v[ok]
+    if len(cand) == 0:
+        return cand
+    order = np.argsort(-v)  # the costliest starts: the longest, most telling paths
+    picked = [cand[order[0]]]
+    for i in order[1:]:  # spread them out
+        if len(picked) == k:
+            break
+        if min(np.linalg.norm(cand[i] - q) for q in picked) > 0.25 * np.linalg.norm(hi - lo):
+            picked.append(cand[i])
+    return np.array(picked)
+
+
 def _check_outputs(field_path, figure_path):
     """Fail before any work when an output cannot be written (ending, folder, rights)."""
     from .io import FIELD_FORMATS, FIGURE_FORMATS, check_output_path
@@ -242,10 +355,23 @@ def build_parser():
     c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: random free points)")
     c.add_argument("--methods", default=",".join(METHODS_DEFAULT),
                    help="comma-separated subset of the methods")
+    w = sub.add_parser("sweep", formatter_class=fmt, help="solve a scene for every "
+                       "combination of parameters (on dask.distributed)",
+                       description="Solve a scene for every combination of parameters, one "
+                       "task each on a dask.distributed cluster, and write a CSV table.")
+    w.add_argument("scene", help="scene file (.toml)")
+    w.add_argument("--param", action="append", required=True, metavar="NAME=V1,V2,...",
+                   help="a parameter and its values (lam, sigma, alpha, h, order, "
+                   "cost.<part or class>); repeat for a product")
+    w.add_argument("-o", "--output", required=True, help="output table (.csv)")
+    w.add_argument("--scheduler", help="dask scheduler address, or 'serial' to run here "
+                   "(default: a local cluster, one worker per core)")
+    w.add_argument("--starts", help="also record V at these points 'x,y;x,y;...'")
+    w.add_argument("--seed", type=int, default=0, help="root of the tasks' random streams")
     i = sub.add_parser("info", formatter_class=fmt,
                        help="print femnav's version, Python and each backend's version and "
                        "licence")
-    for q in (d, s, c, i):
+    for q in (d, s, c, w, i):
         q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
     return p
 
@@ -259,7 +385,7 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     cmd = {"demo": _cmd_demo, "solve": _cmd_solve, "compare": _cmd_compare,
-           "info": _cmd_info}[args.command]
+           "sweep": _cmd_sweep, "info": _cmd_info}[args.command]
 
     def _on_term(signum, frame):
         raise _Terminated()

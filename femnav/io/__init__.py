@@ -13,6 +13,7 @@ from ._plots import (
     plot_rollouts,
     plot_quiver,
     plot_streamlines,
+    plot_slices,
     save_figure,
 )
 
@@ -35,5 +36,6 @@ __all__ = [
     "plot_rollouts",
     "plot_quiver",
     "plot_streamlines",
+    "plot_slices",
     "save_figure",
 ]

@@ -5,16 +5,19 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["plot_field", "plot_world", "plot_paths", "plot_rollouts", "plot_quiver",
-           "plot_streamlines", "save_figure"]
+           "plot_streamlines", "plot_slices", "save_figure"]
+
+OBSTACLE_COLOR, GOAL_COLOR = "0.35", "tab:green"
 
 
 def _polys(shape, seg):
     return [np.asarray(p) for p in shape.section(seg).to_polygons()]
 
 
-def plot_world(world, ax=None, *, obstacle_color="0.35", goal_color="tab:green"):
-    """Draw the domain edge, the obstacles (clipped to the domain) and the goals; returns the
-    axes."""
+def plot_world(world, ax=None, *, obstacle_color=OBSTACLE_COLOR, goal_color=GOAL_COLOR,
+               legend=True, units=""):
+    """Draw the domain edge, the obstacles (clipped to the domain) and the goals, with axis
+    labels and a legend entry for each kind; returns the axes."""
     import matplotlib.pyplot as plt
     from matplotlib.patches import PathPatch
     from matplotlib.path import Path
@@ -42,16 +45,43 @@ def plot_world(world, ax=None, *, obstacle_color="0.35", goal_color="tab:green")
         c = np.mean(np.vstack(_polys(s, seg)), axis=0)
         ax.plot(*c, marker="*", color="gold", ms=12, mec="k", zorder=4)
     ax.set_aspect("equal")
+    _label_axes(ax, units)
+    if legend:
+        _legend(ax, obstacle_color, goal_color, bool(world.obstacles))
     return ax
+
+
+def _label_axes(ax, units=""):
+    u = f" [{units}]" if units else ""
+    ax.set_xlabel("x" + u)
+    ax.set_ylabel("y" + u)
+
+
+def _legend(ax, obstacle_color=OBSTACLE_COLOR, goal_color=GOAL_COLOR, obstacles=True):
+    """Legend with goal / obstacle patches and whatever labelled lines the axes hold."""
+    from matplotlib.patches import Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    kinds = [Patch(facecolor=goal_color, edgecolor="k", label="goal")]
+    if obstacles:
+        kinds.append(Patch(facecolor=obstacle_color, edgecolor="k", label="obstacle"))
+    keep = [(h, lab) for h, lab in zip(handles, labels) if lab not in ("goal", "obstacle")]
+    ax.legend(handles=kinds + [h for h, _ in keep], loc="upper left", fontsize=7,
+              framealpha=0.85)
 
 
 def plot_field(field, ax=None, *, levels=30, cmap="viridis", colorbar=True, lines=True):
     """Filled contours of V on the (P1 vertices of the) mesh with the world on top; returns
-    the axes."""
+    the axes. A 3D field is drawn as its middle horizontal slice (see
+    :func:`plot_slices` for several)."""
     import matplotlib.pyplot as plt
     import matplotlib.tri as mtri
 
     ax = ax or plt.gca()
+    if field.mesh.dim() == 3:
+        lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
+        plot_slices(field, z=[0.5 * (lo[2] + hi[2])], axes=[ax], colorbar=colorbar)
+        return ax
     m = field.mesh
     tri = mtri.Triangulation(m.p[0], m.p[1], m.t.T)
     V = field.V[: m.nvertices]
@@ -95,6 +125,60 @@ def plot_quiver(field, ax=None, *, n=25, color="w", normalize=True):
     return ax
 
 
+def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=True):
+    """Horizontal slices ``z = const`` of a 3D field: V where free, obstacles grey, goals
+    green; returns the figure.
+
+    Parameters
+    ----------
+    field : NavigationField
+        A 3D field.
+    z : sequence of float, optional
+        Slice heights (default: three through the domain).
+    axes : sequence of Axes, optional
+        One per slice (default: a new figure).
+    n : int
+        Grid points along the longer horizontal side.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
+    if z is None:
+        z = lo[2] + (hi[2] - lo[2]) * np.array([0.2, 0.5, 0.8])
+    if axes is None:
+        fig, axes = plt.subplots(1, len(z), figsize=(4.2 * len(z), 3.6), squeeze=False,
+                                 layout="constrained")
+        axes = axes[0]
+    fig = axes[0].figure
+    span = hi[:2] - lo[:2]
+    nx, ny = (np.maximum(2, np.round(n * span / span.max()))).astype(int)
+    X, Y = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny))
+    world = field.problem.world
+    vmin, vmax = np.nanmin(field.V), np.nanmax(field.V)
+    for ax, zk in zip(axes, z):
+        pts = np.c_[X.ravel(), Y.ravel(), np.full(X.size, zk)]
+        V = field.value(pts).reshape(X.shape)
+        im = ax.pcolormesh(X, Y, V, cmap=cmap, vmin=vmin, vmax=vmax, shading="auto")
+        part = world.part_at(pts).reshape(X.shape)
+        kind = np.full(X.shape, np.nan)
+        for k, name in enumerate(world.part_names):
+            cls = world.part_class(name)
+            if cls in ("obstacle", "goal"):
+                kind[part == k] = 0.0 if cls == "obstacle" else 1.0
+        ax.pcolormesh(X, Y, np.ma.masked_invalid(kind), shading="auto", vmin=0, vmax=1,
+                      cmap=ListedColormap([OBSTACLE_COLOR, GOAL_COLOR]))
+        ax.set_aspect("equal")
+        ax.set_title(f"z = {zk:.3g}", fontsize=9)
+        _label_axes(ax)
+        if ax is not axes[0]:
+            ax.set_ylabel("")
+    if colorbar:
+        fig.colorbar(im, ax=list(axes), label="V (cost-to-go)", shrink=0.85)
+    _legend(axes[0], obstacles=bool(world.obstacles))
+    return fig
+
+
 def _as_paths(paths):
     """Arrays ``(k, 2)`` from arrays, a :class:`~femnav.simulate.Descent` or a list of them,
     or :class:`~femnav.simulate.Rollouts` with recorded paths."""
@@ -107,24 +191,37 @@ def _as_paths(paths):
     return [p.path if hasattr(p, "path") else np.asarray(p) for p in paths]
 
 
-def plot_paths(paths, ax=None, *, color="r", lw=1.0, alpha=1.0, start_marker=True):
-    """Overlay paths: ``(k, 2)`` arrays, :func:`~femnav.simulate.descend` results or
-    recorded :class:`~femnav.simulate.Rollouts`; returns the axes."""
+def plot_paths(paths, ax=None, *, color="r", lw=1.0, alpha=1.0, start_marker=True,
+               label="gradient path"):
+    """Overlay paths: ``(k, 2)`` arrays, :func:`~femnav.descend` results or recorded
+    :class:`~femnav.Rollouts`, with one legend entry for the paths and one for their starts;
+    returns the axes."""
     import matplotlib.pyplot as plt
 
     ax = ax or plt.gca()
-    for p in _as_paths(paths):
+    for i, p in enumerate(_as_paths(paths)):
         p = np.asarray(p)
-        ax.plot(p[:, 0], p[:, 1], color=color, lw=lw, alpha=alpha, zorder=5)
+        ax.plot(p[:, 0], p[:, 1], color=color, lw=lw, alpha=alpha, zorder=5,
+                label=label if i == 0 else None)
         if start_marker:
-            ax.plot(*p[0], "o", color=color, ms=3, zorder=6)
+            ax.plot(*p[0], "o", color=color, ms=4, mec="k", mew=0.5, zorder=6,
+                    label="start" if i == 0 else None)
+    _refresh_legend(ax)
     return ax
+
+
+def _refresh_legend(ax):
+    """Redraw a legend made by :func:`plot_world` so that it lists what was added since."""
+    leg = ax.get_legend()
+    if leg is not None:
+        texts = [t.get_text() for t in leg.get_texts()]
+        _legend(ax, obstacles="obstacle" in texts)
 
 
 _OUTCOME_COLORS = {"goal": "tab:blue", "collision": "tab:red", "timeout": "tab:orange"}
 
 
-def plot_rollouts(rollouts, ax=None, *, max_paths=200, lw=0.5, alpha=0.5, exits=True,
+def plot_rollouts(rollouts, ax=None, *, max_paths=12, lw=0.6, alpha=0.7, exits=True,
                   colors=None):
     """Recorded rollout paths coloured by outcome, and the exit points; returns the axes.
 
@@ -133,7 +230,8 @@ def plot_rollouts(rollouts, ax=None, *, max_paths=200, lw=0.5, alpha=0.5, exits=
     rollouts : Rollouts
         From :func:`~femnav.simulate.simulate` (``record=`` to have paths).
     max_paths : int
-        Draw at most this many paths.
+        Draw at most this many (representative) paths; the exit points of all paths
+        show where the rest ended.
     exits : bool
         Mark every exit point (all paths, recorded or not).
     colors : dict, optional
@@ -143,18 +241,22 @@ def plot_rollouts(rollouts, ax=None, *, max_paths=200, lw=0.5, alpha=0.5, exits=
 
     ax = ax or plt.gca()
     colors = {**_OUTCOME_COLORS, **(colors or {})}
+    seen = set()
     for i, p in enumerate((rollouts.paths or [])[:max_paths]):
-        ax.plot(p[:, 0], p[:, 1], color=colors[rollouts.outcome[i]], lw=lw, alpha=alpha,
-                zorder=5)
+        out = rollouts.outcome[i]
+        ax.plot(p[:, 0], p[:, 1], color=colors[out], lw=lw, alpha=alpha, zorder=5,
+                label=None if out in seen else f"noisy path ({out})")
+        seen.add(out)
     if exits:
         for name in ("goal", "collision"):
             sel = rollouts.outcome == name
             if sel.any():
                 e = rollouts.exit_point[sel]
                 ax.plot(e[:, 0], e[:, 1], ".", ms=2, color=colors[name], zorder=6,
-                        label=f"{name} ({sel.mean():.1%})")
+                        label=f"exit at {name} ({sel.mean():.1%})")
     x0 = rollouts.x0
-    ax.plot(x0[:, 0], x0[:, 1], "o", color="k", ms=4, zorder=7)
+    ax.plot(x0[:, 0], x0[:, 1], "o", color="k", ms=4, zorder=7, label="start")
+    _refresh_legend(ax)
     return ax
 
 

@@ -43,7 +43,8 @@ Coarse mode (``FEMNAV_EXAMPLES_COARSE=1``, used by
 the tests): h = 0.5 and goal_h = 0.05 instead of h = 0.2 and goal_h = 0.01.
 
 Run ``python examples/ex01_free_space.py`` to print the numbers and write
-``examples/figures/ex01_free_space.png``.
+``FIGURES/ex01_free_space.png`` (``FIGURES`` is ``--figures DIR``, default
+``./femnav_figures``; ``--figures examples/figures`` regenerates the gallery).
 """
 
 import os
@@ -167,7 +168,9 @@ def plot(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot(out / "ex01_free_space.png")
     for k, v in RESULTS.items():

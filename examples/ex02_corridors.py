@@ -51,7 +51,8 @@ the tests): h = 0.25, 19 starts (step 0.5), 100 rollouts per start, instead
 of h = 0.1, 39 starts and 400 rollouts.
 
 Run ``python examples/ex02_corridors.py`` to print the numbers and write
-``examples/figures/ex02_corridors.png``.
+``FIGURES/ex02_corridors.png`` (``FIGURES`` is ``--figures DIR``, default
+``./femnav_figures``; ``--figures examples/figures`` regenerates the gallery).
 """
 
 import os
@@ -167,7 +168,9 @@ def plot(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot(out / "ex02_corridors.png")
     for k, v in RESULTS.items():

@@ -53,7 +53,8 @@ Coarse mode (``FEMNAV_EXAMPLES_COARSE=1``, used by
 the tests): h = 0.2.
 
 Run ``python examples/ex03_maze.py`` to print the numbers and write
-``examples/figures/ex03_maze.png``.
+``FIGURES/ex03_maze.png`` (``FIGURES`` is ``--figures DIR``, default
+``./femnav_figures``; ``--figures examples/figures`` regenerates the gallery).
 """
 
 import os
@@ -168,7 +169,9 @@ def plot(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot(out / "ex03_maze.png")
     for k, v in RESULTS.items():

@@ -38,7 +38,8 @@ Coarse mode (``FEMNAV_EXAMPLES_COARSE=1``, used by
 the tests): h = 0.15, grid spacing 0.02, λ = 0.16, 0.04, 0.01.
 
 Run ``python examples/ex04_minimum_time.py`` to print the numbers and write
-``examples/figures/ex04_minimum_time.png``.
+``FIGURES/ex04_minimum_time.png`` (``FIGURES`` is ``--figures DIR``, default
+``./femnav_figures``; ``--figures examples/figures`` regenerates the gallery).
 """
 
 import os
@@ -181,7 +182,9 @@ def plot(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot(out / "ex04_minimum_time.png")
     for k, v in RESULTS.items():

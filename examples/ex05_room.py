@@ -23,7 +23,8 @@ Named results (``FEMNAV_EXAMPLES_COARSE=1``: h = 0.35, else h = 0.2):
 ``PATH_LENGTHS``, ``V_AT_STARTS``, ``MIN_CLEARANCE`` (smallest distance of a
 path point from the room walls).
 
-Run ``python examples/ex05_room.py`` for figures ``examples/figures/ex05_room_*.png``.
+Run ``python examples/ex05_room.py`` for figures ``FIGURES/ex05_room_*.png`` (``FIGURES`` is ``--figures DIR``, default
+``./femnav_figures``; ``--figures examples/figures`` regenerates the gallery).
 """
 
 import os
@@ -199,7 +200,9 @@ def plot_paths(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot_slices(out / "ex05_room_slices.png")
     plot_paths(out / "ex05_room_paths.png")

@@ -3,7 +3,7 @@
 Modules here are private; this package's public names are the ones below."""
 
 from ._files import (FIELD_FORMATS, FIGURE_FORMATS, atomic_path, check_output_path,
-                     field_to_meshio, remove_live_temporaries, save_field)
+                     field_to_meshio, figure_dir, remove_live_temporaries, save_field)
 from ._scene import Scene, load_scene, parse_scene, shape_from_spec
 from ._report import run_compare_cli
 from ._plots import (
@@ -18,6 +18,7 @@ from ._plots import (
 )
 
 __all__ = [
+    "figure_dir",
     "FIELD_FORMATS",
     "FIGURE_FORMATS",
     "check_output_path",

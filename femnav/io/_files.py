@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import FemnavError
 
 __all__ = ["atomic_path", "save_field", "field_to_meshio", "check_output_path", "FIELD_FORMATS",
-           "remove_live_temporaries",
+           "remove_live_temporaries", "figure_dir",
            "FIGURE_FORMATS"]
 
 #: file endings ``save_field`` writes (meshio formats that take triangles/tets + data)
@@ -28,6 +28,25 @@ FIGURE_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif"
 
 # temporary files of writes in progress: removed if a termination signal ends the process
 _LIVE_TEMPS: set = set()
+
+
+def figure_dir(argv=None, default: str = "femnav_figures") -> Path:
+    """The folder an example writes its figures to: ``--figures DIR`` on its command line,
+    else ``./femnav_figures`` (created). The tracked gallery is regenerated on purpose
+    only: ``python examples/exNN_*.py --figures examples/figures``."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(add_help=False)
+    ap.add_argument("--figures", default=default)
+    args, _ = ap.parse_known_args(sys.argv[1:] if argv is None else argv)
+    out = Path(args.figures)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FemnavError(f"--figures {str(out)!r}: cannot create the folder "
+                          f"({exc.strerror or exc})") from None
+    return out
 
 
 def check_output_path(path, formats, what="output"):

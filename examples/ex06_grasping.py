@@ -152,17 +152,18 @@ FAR_PATH = FIELD.descend(FAR_POSE)
 
 _noisy = random_free_poses(N_STARTS, seed=2)
 _t0 = time.perf_counter()
-_roll = FIELD.rollout(_noisy, n_paths=1, dt=1e-3, t_max=20.0, seed=3, record=True)
+_roll = FIELD.simulate(_noisy, n_paths=1, dt=1e-3, t_max=20.0, seed=3, record=True)
 _V0 = FIELD.value(_noisy)
+_success = _roll.fraction("goal")  # pooled over the starts
 NOISE = {"starts": len(_noisy), "dt": 1e-3,
-         "success": _roll.success,
-         "success_se": float(np.sqrt(_roll.success * (1 - _roll.success) / len(_noisy))),
+         "success": _success,
+         "success_se": float(np.sqrt(_success * (1 - _success) / len(_noisy))),
          "aligned": float(np.mean(aligned(np.array(
              [p[-1] for p, o in zip(_roll.paths, _roll.outcome) if o == "goal"])))),
          "success_lower_bound": float(1 - _V0.mean()),
-         "collision": float(np.mean(_roll.outcome == "collision")),
-         "wall": float(np.mean(_roll.outcome == "wall")),
-         "timeout": float(np.mean(_roll.outcome == "timeout")),
+         "collision": _roll.fraction("collision"),
+         "wall": _roll.fraction("wall"),
+         "timeout": _roll.fraction("timeout"),
          "mean_cost": float(np.mean(_roll.cost[_roll.outcome != "timeout"])),
          "mean_V": float(_V0.mean()),
          "seconds": time.perf_counter() - _t0}

@@ -1,5 +1,7 @@
 """The paper's grid finite-difference method (femnav.baselines)."""
 
+import importlib
+
 import numpy as np
 import pytest
 from exact import annulus_log_psi
@@ -133,3 +135,37 @@ def test_errors_name_the_field():
     assert g.info["cross"] == "central" and np.all(np.isfinite(g.V))
     with pytest.raises(fn.SolverError, match="no free node"):
         solve_grid(p, 10.0)
+
+
+def test_estimate_is_the_taxicab_eikonal_distance(monkeypatch):
+    """The scaling W comes from femnav.pde.estimate_value on the grid matrix: with
+    Σ = I (a 4-neighbour stencil), q = α and every φ = 0 it is √(2αλ)·h times the
+    taxicab distance to the nearest Dirichlet node (scipy's distance transform)."""
+    from scipy.ndimage import distance_transform_cdt
+
+    grid_mod = importlib.import_module("femnav.baselines._grid_fdm")
+    seen = {}
+    real = grid_mod.sweep_solve
+
+    def spy(A, interior, bdofs, phi, W, lam, **kw):
+        seen["W"] = np.array(W)
+        return real(A, interior, bdofs, phi, W, lam, **kw)
+
+    monkeypatch.setattr(grid_mod, "sweep_solve", spy)
+    world = fn.World(fn.box((0, 0), (4, 3)), obstacles={"block": fn.rectangle((1, 1), (2, 2))},
+                     goals={"dock": fn.rectangle((3, 2), (3.5, 2.5))})
+    lam, alpha, h = 0.5, 3.0, 0.1
+    p = fn.NavigationProblem(world, sigma=1.0, lam=lam, alpha=alpha,
+                             costs={"goal": 0.0, "obstacle": 0.0, "wall": 0.0})
+    g = solve_grid(p, h)
+    steps = distance_transform_cdt(g.free, metric="taxicab")[g.free]
+    W = seen["W"][: g.free.sum()]  # the unknowns come first, in np.nonzero(free) order
+    assert steps.max() >= 8
+    np.testing.assert_allclose(W, np.sqrt(2 * alpha * lam) * h * steps, rtol=1e-9)
+
+
+def test_max_sweeps_is_checked():
+    p = fn.NavigationProblem(ANNULUS)
+    for bad in (0, -1, 2.5, "3"):
+        with pytest.raises(fn.ProblemError, match="max_sweeps"):
+            solve_grid(p, 0.2, max_sweeps=bad)

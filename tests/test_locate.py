@@ -285,3 +285,47 @@ def test_bad_queries_raise():
         loc.gradient(np.zeros((2, 2)), np.zeros((len(p), 2)))
     with pytest.raises(GeometryError, match="tol"):
         PointLocator(p, t, tol=-1.0)
+
+
+@pytest.mark.parametrize("kind", ["square", "tet"])
+def test_simplex_module_geometry_facts(kind):
+    """femnav._simplex: barycentrics reproduce the point and sum to 1, volumes add up
+    to the unit square/cube, ∇λ of a linear field is exact, facet normals are
+    orthogonal to the facets, orient makes every det positive."""
+    from femnav import _simplex as sx
+
+    m, p, t = _mesh(kind)
+    d = p.shape[1]
+    assert abs(sx.volumes(p, t).sum() - 1.0) < 1e-12
+    v0, tinv, det, bad = sx.affine_maps(p, t)
+    assert not bad.any()
+    rng = np.random.default_rng(0)
+    w = rng.dirichlet(np.ones(d + 1), len(t))
+    x = np.einsum("nk,nkd->nd", w, p[t])
+    np.testing.assert_allclose(sx.barycentric(x, v0, tinv), w, atol=1e-12)
+    a = rng.normal(size=d)
+    np.testing.assert_allclose(sx.cell_gradients(t, tinv, p @ a), np.tile(a, (len(t), 1)),
+                               atol=1e-12)
+    lg = sx.lambda_gradients(p, t)
+    np.testing.assert_allclose(np.einsum("nk,nkd->nd", (p @ a)[t], lg), np.tile(a, (len(t), 1)),
+                               atol=1e-12)
+    np.testing.assert_allclose(sx.interpolate_p1(t, np.arange(len(t)), w, p @ a), x @ a,
+                               atol=1e-12)
+    tt = t.copy()
+    tt[::2, [0, 1]] = tt[::2, [1, 0]]
+    tt, vol = sx.orient(p, tt)
+    assert np.all(sx.signed_volumes(p, tt) > 0) and np.allclose(vol, np.abs(det))
+    faces = t[:, :d]
+    n = sx.facet_normals(p, faces)
+    for k in range(1, d):
+        assert np.abs(np.einsum("nd,nd->n", n, p[faces[:, k]] - p[faces[:, 0]])).max() < 1e-12
+    q, s = sx.closest_on_segment(np.array([[0.5, 2.0], [-1.0, 0.0]]), np.zeros(2),
+                                 np.array([1.0, 0.0]))
+    np.testing.assert_allclose(q, [[0.5, 0.0], [0.0, 0.0]])
+    np.testing.assert_allclose(s, [0.5, 0.0])
+    nb = sx.neighbours(t)
+    c, i = np.nonzero(nb >= 0)
+    face = np.array([np.delete(t[a], b) for a, b in zip(c, i)])
+    assert np.all(np.isin(face, t[nb[c, i]]).reshape(len(c), d).all(axis=1))
+    assert np.all((nb[nb[c, i]] == c[:, None]).any(axis=1))  # symmetric
+    assert (nb < 0).sum() == len(m.boundary_facets())

@@ -124,16 +124,50 @@ def test_load_mesh_errors(tmp_path):
 
 @pytest.mark.parametrize("kind", ["tri", "tet"])
 def test_fast_facets_match_scikit_fem(kind):
-    """simplex_mesh's facets, t2f and f2t are scikit-fem's own arrays, only built faster."""
+    """femnav's facets, t2f and f2t are scikit-fem's own arrays, only built faster, and
+    kept beside the mesh: nothing is written into the scikit-fem mesh."""
     import skfem
 
-    from femnav.mesh import simplex_mesh, with_named_boundaries
+    from femnav.mesh import WorldMesh, mesh_entities, simplex_mesh, with_named_boundaries
 
     m0 = skfem.MeshTri.init_circle(5) if kind == "tri" else skfem.MeshTet().refined(3)
     m = simplex_mesh(m0.p.T, m0.t.T)
+    before = set(vars(m))
+    wm = WorldMesh(m, {}, entities=mesh_entities(m))
     ref = type(m0)(m0.p, m0.t)
     for a in ("facets", "t2f", "f2t"):
-        assert np.array_equal(getattr(m, a), getattr(ref, a)), a
-    named = with_named_boundaries(m, {"all": m.boundary_facets()})
-    assert named._facets is m._facets and np.array_equal(named.boundaries["all"],
-                                                         ref.boundary_facets())
+        assert np.array_equal(getattr(wm, a), getattr(ref, a)), a
+    assert set(vars(m)) == before  # no cached skfem attribute was set
+    assert np.array_equal(wm.boundary_facets(), ref.boundary_facets())
+    named = with_named_boundaries(m, {"all": wm.boundary_facets()})
+    assert np.array_equal(named.boundaries["all"], ref.boundary_facets())
+    assert np.array_equal(WorldMesh(named, {}).facets, ref.facets)  # built on first use
+
+
+def test_p2_mesh_keeps_named_boundaries_and_puts_midpoints_on_curves():
+    """The 2D P2 mesh keeps every part name with the same facets (as the 3D one
+    does); its nodes are scikit-fem's P2 nodes, with midpoints of curved boundary
+    edges on the exact curve."""
+    import skfem
+
+    from femnav.mesh import p2_mesh
+
+    wm = fn.mesh_world(fn.corridor_world(1.5), 0.5)
+    M = p2_mesh(wm)
+    assert set(M.boundaries) == set(wm.mesh.boundaries) == set(fn.corridor_world().part_names)
+    for name, f in wm.mesh.boundaries.items():
+        assert np.array_equal(M.boundaries[name], f), name
+    ref = skfem.MeshTri2.from_mesh(wm.mesh)
+    assert np.array_equal(M.t, ref.t)
+    moved = wm.mesh.nvertices + wm.curve_facets
+    keep = np.setdiff1d(np.arange(ref.doflocs.shape[1]), moved)
+    np.testing.assert_allclose(M.doflocs[:, keep], ref.doflocs[:, keep], rtol=0, atol=1e-12)
+    dock = fn.corridor_world().goals["dock"].curves()[0]
+    on_dock = moved[np.array([wm.curves[k] == dock for k in wm.curve_index])]
+    assert on_dock.size and dock.residual(M.doflocs[:, on_dock].T).max() < 1e-12
+    # the isoparametric boundary is far closer to the circle than the chords are
+    fb = skfem.FacetBasis(M, skfem.ElementTriP2(), facets=M.boundaries["dock"])
+    length = skfem.Functional(lambda w: 1.0 + 0 * w.x[0]).assemble(fb)
+    e = wm.mesh.p[:, wm.facets[:, wm.mesh.boundaries["dock"]]]
+    chords = np.linalg.norm(e[:, 1] - e[:, 0], axis=0).sum()
+    assert abs(length - np.pi) < 0.1 * abs(chords - np.pi)

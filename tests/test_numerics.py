@@ -167,3 +167,90 @@ def test_fast_p1_matrices_match_scikit_fem(dim):
 
     assert abs(D - asm(a, basis)).max() < 1e-12 * abs(D).max()
     assert np.allclose(m, np.asarray(asm(mass, basis).sum(axis=1)).ravel())
+
+
+def test_flat_cells_contribute_nothing():
+    """A zero-area triangle, and a sliver of relative area 1e-12·∏|e| whose inverse
+    Jacobian would be ~1e12, add nothing to the P1 matrices (the rest is exact)."""
+    import skfem
+
+    p = np.array([[0, 0], [1, 0], [0, 1], [2, 0], [50, 0], [100, 0], [50, 1e-11]], float)
+    good = np.array([[0, 1, 2]])
+    flat = np.array([[1, 3, 4]])  # collinear
+    sliver = np.array([[0, 5, 6]])  # |det| = 1e-9 > 1e-13·max|det|, but ≤ 1e-12·∏|e|
+    Sig = np.array([[1.0, 0.2], [0.2, 0.5]])
+    D0, m0 = S.p1_diffusion_and_mass(skfem.MeshTri(p.T, good.T), Sig)
+    D, m = S.p1_diffusion_and_mass(skfem.MeshTri(p.T, np.r_[good, flat, sliver].T), Sig)
+    assert np.all(np.isfinite(D.data))
+    D = D.toarray()
+    assert np.array_equal(D[:3, :3], D0.toarray()) and not D[3:].any() and not D[:, 3:].any()
+    assert np.array_equal(m[:3], m0[:3]) and not m[3:].any()
+    # the good cell alone: ½ ∫ Σ∇λᵢ·∇λⱼ on the unit right triangle, by hand
+    G = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])
+    np.testing.assert_allclose(D0.toarray()[:3, :3], 0.5 * 0.5 * G @ Sig @ G.T, rtol=1e-14)
+    np.testing.assert_allclose(m0[:3], 0.5 / 3)
+
+
+def test_numpy_scalars_and_bad_numbers():
+    problem = fn.NavigationProblem(ANNULUS, sigma=1.0, lam=1.0, alpha=0.5)
+    f = fn.solve(problem, h=np.float32(0.3))
+    g = fn.solve(problem, h=float(np.float32(0.3)))
+    np.testing.assert_array_equal(f.V, g.V)
+    fn.solve(problem, h=np.int64(1), max_sweeps=np.int64(2), maxiter=np.int32(50))
+    for kw, match in [({"max_sweeps": 0}, "max_sweeps"), ({"max_sweeps": 1.5}, "max_sweeps"),
+                      ({"maxiter": 0}, "maxiter"), ({"tol": -1e-3}, "tol"),
+                      ({"tol": float("nan")}, "tol"), ({"fit_rtol": -1.0}, "fit_rtol")]:
+        with pytest.raises(fn.ProblemError, match=match):
+            fn.solve(problem, h=0.3, **kw)
+    with pytest.raises(fn.MeshError, match="h="):
+        fn.solve(problem, h=np.float64("nan"))
+    with pytest.raises(fn.MeshError, match="goal_h="):
+        fn.solve(problem, h=0.3, goal_h=0)
+    with pytest.raises(fn.SolverError, match="amg="):
+        fn.solve(problem, h=0.3, amg="gmres")
+    with pytest.raises(fn.SolverError, match="monotone="):
+        fn.solve(problem, h=0.3, monotone="yes")
+
+
+BALL = fn.World3D(fn.ball((0, 0, 0), 1.0), goals={"goal": fn.ball((0, 0, 0), 0.3)})
+
+
+def ball_value(r, lam, alpha, wall, a=0.3, b=1.0):
+    """Exact V(r) of the screened ball shell a < r < b (σ = 1, φ(a) = 0, φ(b) = wall):
+    Ψ = (a/r)[sinh κ(b − r) + (b/a) e^{−wall/λ} sinh κ(r − a)] / sinh κ(b − a)."""
+    k = np.sqrt(2 * alpha / lam)
+    r = np.clip(r, a, b)
+    psi = (a / r) * (np.sinh(k * (b - r)) + (b / a) * np.exp(-wall / lam) * np.sinh(k * (r - a)))
+    return -lam * np.log(psi / np.sinh(k * (b - a)))
+
+
+def test_local_repair_of_the_maximum_principle():
+    """3D TetGen meshes are not Delaunay: the P1 matrix keeps positive off-diagonals and
+    a screened solve (κh ≈ 3) loses positivity. monotone=False raises; "auto" repairs
+    the 1-ring of the offending DOFs (warning, ≤ 5 % of the DOFs) and True the whole
+    matrix; both give Ψ > 0 and V close to the exact radial solution."""
+    from femnav.mesh import mesh_world3d
+
+    lam, alpha, wall = 0.1, 20.0, 1.0
+    problem = fn.NavigationProblem(BALL, sigma=1.0, lam=lam, alpha=alpha,
+                                   costs={"goal": 0.0, "wall": wall})
+    mesh = mesh_world3d(BALL, 0.15)
+    with pytest.raises(fn.SolverError, match="positivity"):
+        fn.solve(problem, mesh=mesh, fitted=False, monotone=False)
+    with pytest.warns(fn.FemnavWarning, match="repaired the maximum principle"):
+        auto = fn.solve(problem, mesh=mesh, fitted=False)
+    full = fn.solve(problem, mesh=mesh, fitted=False, monotone=True)
+    n = mesh.mesh.nvertices
+    assert 0 < auto.info["monotone_repaired"] <= 0.05 * n
+    assert "monotone_repaired" not in full.info
+    Vex = ball_value(np.linalg.norm(mesh.mesh.p.T, axis=1), lam, alpha, wall)
+    err = {}
+    for name, f in (("auto", auto), ("full", full)):
+        assert np.all(np.isfinite(f.V)) and np.all(f.psi > 0)
+        e = np.abs(f.V - Vex)
+        assert e.max() < 0.3 * np.ptp(Vex), (name, e.max())
+        err[name] = np.median(e) / np.ptp(Vex)
+    # measured 0.045 and 0.093: the global fix is first-order everywhere it acts
+    assert err["auto"] < 0.07 and err["full"] < 0.15 and err["auto"] < err["full"], err
+    A = S.assemble(problem, full.basis, monotone=True).tocoo()
+    assert A.data[A.row != A.col].max() <= 0  # what monotone=True guarantees

@@ -173,8 +173,16 @@ def test_simulate_argument_errors(fk_field):
         simulate(fk_field, [0.4, 0.4], dt=-1.0)
     with pytest.raises(fn.ProblemError, match="n_paths"):
         simulate(fk_field, [0.4, 0.4], n_paths=0)
-    with pytest.raises(fn.ProblemError, match="x0"):
+    with pytest.raises(fn.GeometryError, match="x0"):  # points: as field.value
         simulate(fk_field, [0.4, 0.4, 0.4])
+    with pytest.raises(fn.GeometryError, match="x0"):
+        descend(fk_field, [[0.4, 0.4, 0.4]])
+    for bad in (dict(n_paths=1.5), dict(seed=-1), dict(t_max=float("inf")),
+                dict(policy="optimal")):
+        with pytest.raises(fn.ProblemError, match=next(iter(bad))):
+            simulate(fk_field, [0.4, 0.4], **bad)
+    with pytest.raises(fn.ProblemError, match="speed"):
+        descend(fk_field, [0.4, 0.4], speed=0.0)
     with pytest.raises(fn.ProblemError, match="policy returned shape"):
         simulate(fk_field, [0.4, 0.4], n_paths=5, policy=lambda x: x[:, :1])
     with pytest.raises(fn.ProblemError, match="field"):

@@ -244,30 +244,17 @@ def _summary(r, solve_s, roll_s):
 
 
 def _nominal_length(dom, policy, x0, max_steps=4000):
-    """Length of the noise-free path ``ẋ = u(x)`` (Heun steps of h/4) from each start
-    ``x0 : (K, 2)`` → ``(K,)``, NaN when it does not reach a goal."""
-    X = x0.copy()
-    length, act = np.zeros(len(X)), np.ones(len(X), bool)
-    reached = np.zeros(len(X), bool)
-    ds = dom.h / 4
-    for _ in range(max_steps):
-        i = np.flatnonzero(act)
-        if i.size == 0:
-            break
-        v1 = policy(X[i])
-        n1 = np.linalg.norm(v1, axis=1)
-        step = np.where(n1 > 0, ds / np.maximum(n1, 1e-300), 0.0)[:, None]
-        v2 = policy(X[i] + step * v1)
-        Xn = X[i] + 0.5 * step * (v1 + v2)
-        length[i] += np.linalg.norm(Xn - X[i], axis=1)
-        X[i] = Xn
-        out = dom.locator.locate(Xn)[0] < 0
-        if out.any():
-            part = dom.classify(Xn[out])
-            reached[i[out]] = [dom.part_classes[k] == "goal" for k in part]
-            act[i[out]] = False
-        act[i[~out & (n1 == 0)]] = False
-    return np.where(reached, length, np.nan)
+    """Length of the noise-free path ``ẋ = u(x)`` from each start ``x0 : (K, 2)`` → ``(K,)``
+    (:func:`femnav.paths.integrate` on the direction of u, steps ≤ h/4), NaN when it
+    does not reach a goal."""
+    from ..paths import integrate
+
+    def flow(x, cells, bary, mode, s):
+        v = np.asarray(policy(x), dtype=float)
+        return None, v, ~(np.linalg.norm(v, axis=1) > 0)
+
+    paths = integrate(dom, flow, x0, step=dom.h / 4, t_max=100 * dom.scale, max_steps=max_steps)
+    return np.array([p.length if p.reason == "goal" else np.nan for p in paths])
 
 
 def _safe(policy):

@@ -29,9 +29,10 @@ At a free node the operator ``−(q/λ)Ψ + f·∇Ψ + ½Tr(Σ∇²Ψ)`` is disc
 
 With all ``w_o ≥ 0`` the matrix is an M-matrix: Ψ > 0, no interior minimum
 of V.  The system is solved with SciPy's sparse direct solver in the scaled
-unknowns of :func:`femnav.solve.scaled_solve` (``Ψ = exp(−W/λ) Φ``, W a
-shortest-path estimate of V on the grid graph), so V keeps its relative
-accuracy where Ψ underflows.
+unknowns of :func:`femnav.pde.scaled_solve` (``Ψ = exp(−W/λ) Φ``, W the
+shortest-path estimate :func:`femnav.pde.estimate_value` of V on the grid
+graph) by femnav's solve driver :func:`femnav.pde.sweep_solve`, so V keeps its
+relative accuracy where Ψ underflows.
 """
 
 from __future__ import annotations
@@ -43,17 +44,10 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
 
-from ..errors import (
-    FemnavError,
-    FemnavWarning,
-    ProblemError,
-    SolverError,
-    positive_number,
-)
-from ..pde import scaled_solve
-from ..pde import NavigationProblem
+from .._validate import count, positive_number
+from ..errors import FemnavError, FemnavWarning, ProblemError, SolverError
+from ..pde import NavigationProblem, estimate_value, sweep_solve
 
 __all__ = ["GridField", "solve_grid", "rasterize", "grid_parts"]
 
@@ -176,22 +170,6 @@ def _stencil(S, h, cross):
     else:
         raise ProblemError(f"cross={cross!r} is not one of 'auto', 'monotone', 'central'")
     return {o: v for o, v in w.items() if v != 0.0}, cross
-
-
-def _estimate_w(problem, rows, cols, x, bdofs, phi, n):
-    """Shortest-path estimate of V on the grid graph (edge ``√(2qλ)|e|_{Σ⁻¹}``)."""
-    lam = problem.lam
-    e = x[cols] - x[rows]
-    Sinv = np.linalg.inv(problem.sigma)
-    length = np.sqrt(np.einsum("ka,ab,kb->k", e, Sinv, e))
-    q = problem.state_cost(0.5 * (x[rows] + x[cols]))
-    tiny = 1e-12 * lam
-    w = np.maximum(np.sqrt(2 * q * lam) * length, tiny)
-    pmin = phi.min()
-    G = sp.csr_matrix((np.r_[w, w, phi - pmin + tiny],
-                       (np.r_[rows, cols, np.full(len(bdofs), n)], np.r_[cols, rows, bdofs])),
-                      shape=(n + 1, n + 1))
-    return pmin + dijkstra(G, directed=True, indices=n)[:n]
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,7 +296,8 @@ def solve_grid(problem: NavigationProblem, h: float, *, cross: str = "auto",
     cross : {"auto", "monotone", "central"}
         Cross-derivative stencil (module docstring).
     max_sweeps : int
-        Re-scalings of the unknowns when Φ still spans > e³⁰ (as in femnav.solve).
+        Re-scalings of the unknowns when Φ still spans > e³⁰ (≥ 1; the solve
+        driver :func:`femnav.pde.sweep_solve`, as in femnav.solve).
     max_nodes : int
         Budget of grid nodes (the bounding box's); a larger grid is refused.
 
@@ -329,13 +308,15 @@ def solve_grid(problem: NavigationProblem, h: float, *, cross: str = "auto",
     Raises
     ------
     ProblemError
-        On a non-planar problem, a bad ``h`` or ``cross``, or a grid over budget.
+        On a non-planar problem, a bad ``h``, ``cross`` or ``max_sweeps``, or a
+        grid over budget.
     SolverError
         When there are no free nodes or the solve loses positivity (no V).
     """
     if problem.dim != 2:
         raise ProblemError(f"problem: the grid method is planar (d = 2), got d = {problem.dim}")
     h = _check_h(h)
+    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
     timing = {}
     t0 = time.perf_counter()
     b = problem.world.domain.bounds(problem.world.scale / 2000)
@@ -381,27 +362,14 @@ def solve_grid(problem: NavigationProblem, h: float, *, cross: str = "auto",
     t0 = time.perf_counter()
     xall = np.vstack([X, np.c_[xs[bi], ys[bj]]])
     interior, bdofs = np.arange(nf), nf + np.arange(len(bnodes))
-    keep = wv != 0
-    W = _estimate_w(problem, rows[keep], cols[keep], xall, bdofs, phi, n)
-    W[bdofs] = phi
-    lam = problem.lam
-    Vf = W[:nf].copy()
-    info = {}
-    for sweep in range(max(1, int(max_sweeps))):
-        Phi, info = scaled_solve(A, interior, bdofs, phi, W, lam, solver="direct")
-        bad = ~(np.isfinite(Phi) & (Phi > 0))
-        if np.any(bad):
-            raise SolverError(
-                f"grid_fdm: the solve lost positivity at {bad.sum()} of {nf} nodes "
-                f"(min Φ = {np.nanmin(Phi):.3g}, cross={cross_used!r}); V = −λ log Ψ is "
-                "undefined there; use cross='monotone' (diagonally dominant sigma) or a "
-                "smaller h")
-        logphi = np.log(Phi)
-        Vf = W[:nf] - lam * logphi
-        info["sweeps"] = sweep + 1
-        if np.ptp(logphi) < 30:
-            break
-        W = np.r_[Vf, phi]
+    G = A.copy()
+    G.eliminate_zeros()  # the graph: the stencil's couplings (drift weights may vanish)
+    W, info = sweep_solve(A, interior, bdofs, phi, estimate_value(problem, G, xall, bdofs, phi),
+                          problem.lam, max_sweeps=max_sweeps, what="grid_fdm: the solve",
+                          unit="nodes", hint=f"cross={cross_used!r}: V = −λ log Ψ is undefined "
+                          "there; use cross='monotone' (diagonally dominant sigma) or a smaller h",
+                          solver="direct")
+    Vf = W[:nf]
     timing["solve"] = time.perf_counter() - t0
     V = np.where(free, 0.0, phi_nodes)
     V[jf, if_] = Vf

@@ -25,7 +25,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import GeometryError, ProblemError, positive_number
+from .._validate import points, positive_number
+from ..errors import GeometryError, ProblemError
 
 __all__ = ["SphereWorld", "DescentResult", "KappaResult", "beta", "navigation_function",
            "navigation_gradient", "navigation_log_ratio", "sample_free", "gradient_descent",
@@ -33,6 +34,7 @@ __all__ = ["SphereWorld", "DescentResult", "KappaResult", "beta", "navigation_fu
 
 
 def _vector(value, name, d=None):
+    """A finite read-only ``(d,)`` vector (any length when ``d`` is None)."""
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -51,10 +53,7 @@ def _positive(value, name, error=GeometryError):
 
 def _points(x, d):
     """``x`` as (N, d) points and whether a single (d,) point was given."""
-    arr = np.asarray(x, dtype=float)
-    if arr.ndim in (1, 2) and arr.shape[-1] == d:
-        return arr.reshape(-1, d), arr.ndim == 1
-    raise ProblemError(f"x must have shape (N, {d}) or ({d},), got {arr.shape}")
+    return points(x, d, "x", ProblemError)
 
 
 def _positive_kw(value, name):
@@ -141,15 +140,15 @@ class SphereWorld:
     obstacle_centers = property(lambda self: self._centers, doc="(M, d) float centres.")
     obstacle_radii = property(lambda self: self._radii, doc="(M,) float radii.")
 
-    def beta(self, x):
+    def beta(self, x) -> float | np.ndarray:
         """See :func:`beta`."""
         return beta(self, x)
 
-    def navigation_function(self, x, kappa):
+    def navigation_function(self, x, kappa: float) -> float | np.ndarray:
         """See :func:`navigation_function`."""
         return navigation_function(self, x, kappa)
 
-    def navigation_gradient(self, x, kappa):
+    def navigation_gradient(self, x, kappa: float) -> np.ndarray:
         """See :func:`navigation_gradient`."""
         return navigation_gradient(self, x, kappa)
 
@@ -170,7 +169,7 @@ def _terms(world, pts, clip=True):
     return (np.where(np.abs(b) <= tol, 0.0, b) if clip else b), grads, free
 
 
-def beta(world, x):
+def beta(world: SphereWorld, x) -> float | np.ndarray:
     """Obstacle function ``β = ∏_{i=0}^{M} βi``: (N, d) or (d,) → (N,) or float.
 
     The raw product (> 0 in free space, not NaN-masked elsewhere).
@@ -191,7 +190,7 @@ def _logs(world, pts, kappa):
     return b, grads, free, diff, lg, lb, ls
 
 
-def navigation_function(world, x, kappa):
+def navigation_function(world: SphereWorld, x, kappa: float) -> float | np.ndarray:
     """Rimon–Koditschek ``φ_κ = γ / (γ^κ + β)^{1/κ}``, κ > 0.
 
     x : (N, d) or (d,) float → (N,) or float in [0, 1]: 0 at the goal, 1 on
@@ -205,7 +204,7 @@ def navigation_function(world, x, kappa):
     return float(phi[0]) if single else phi
 
 
-def navigation_gradient(world, x, kappa):
+def navigation_gradient(world: SphereWorld, x, kappa: float) -> np.ndarray:
     """Analytic ``∇φ_κ = (γ^κ+β)^{−1/κ−1} (β ∇γ − (γ/κ) ∇β)``.
 
     Both scalar factors are one exponential of a sum of logarithms (no
@@ -225,7 +224,7 @@ def navigation_gradient(world, x, kappa):
     return g[0] if single else g
 
 
-def navigation_log_ratio(world, x, kappa):
+def navigation_log_ratio(world: SphereWorld, x, kappa: float) -> float | np.ndarray:
     """``ψ = log(φ^κ / (1 − φ^κ)) = κ log γ − log β``, increasing in φ.
 
     φ rounds to 1 far from the goal for large κ; ψ keeps the order there,
@@ -240,7 +239,7 @@ def navigation_log_ratio(world, x, kappa):
     return float(psi[0]) if single else psi
 
 
-def sample_free(world, n, seed=0, margin=0.0):
+def sample_free(world: SphereWorld, n: int, seed=0, margin: float = 0.0) -> np.ndarray:
     """``n`` uniform free points (n, d), farther than ``margin`` from every sphere."""
     rng = np.random.default_rng(seed)
     d, out, count = world.dim, [], 0

@@ -49,7 +49,7 @@ __all__ = ["StarObstacle", "StarWorld", "ellipse_obstacle", "polygon_star_obstac
            "star_navigation_function", "star_navigation_gradient", "star_log_ratio"]
 
 
-def unit_directions(d, n, seed=0):
+def unit_directions(d: int, n: int, seed=0) -> np.ndarray:
     """(n, d) unit vectors: equally spaced angles in 2D, seeded random otherwise."""
     if d == 2:
         th = 2 * np.pi * np.arange(n) / n
@@ -121,13 +121,13 @@ class StarObstacle:
         object.__setattr__(self, "r_max", _positive(r_max, f"{self.name} r_max"))
 
 
-def boundary_points(obstacle, directions):
+def boundary_points(obstacle: StarObstacle, directions) -> np.ndarray:
     """Boundary points ``c + ρ(u) u`` along unit ``directions`` (n, d) → (n, d)."""
     u = np.asarray(directions, dtype=float)
     return obstacle.center + obstacle.radial(u)[:, None] * u
 
 
-def ellipse_obstacle(center, semi_axes, angle=0.0, name="ellipse"):
+def ellipse_obstacle(center, semi_axes, angle: float = 0.0, name: str = "ellipse") -> StarObstacle:
     """Ellipsoid ``b(q) = (q − c)ᵀ A (q − c) − 1``, ``A = R diag(a⁻²) Rᵀ``.
 
     ``center`` (d,), ``semi_axes`` (d,) > 0; ``angle`` is the rotation in
@@ -153,7 +153,7 @@ def ellipse_obstacle(center, semi_axes, angle=0.0, name="ellipse"):
         r_min=float(a.min()), r_max=float(a.max()), name=name)
 
 
-def polygon_star_obstacle(center, vertices, name="polygon"):
+def polygon_star_obstacle(center, vertices, name: str = "polygon") -> StarObstacle:
     """Polygon star-shaped about ``center`` (2D), exactly ``b = 0`` on its edges.
 
     In the sector of edge k (outward unit normal ``n_k``, distance ``h_k`` of
@@ -201,7 +201,8 @@ def polygon_star_obstacle(center, vertices, name="polygon"):
         r_max=float(np.max(np.linalg.norm(rel, axis=1))), name=name)
 
 
-def star_obstacle(center, r_outer, r_inner, n_points, angle=0.0, name="star"):
+def star_obstacle(center, r_outer: float, r_inner: float, n_points: int, angle: float = 0.0,
+                  name: str = "star") -> StarObstacle:
     """Star polygon: 2·n_points vertices alternating radii r_outer, r_inner.
 
     The first outer tip is at ``angle``; see :func:`polygon_star_obstacle`.
@@ -332,7 +333,7 @@ def _h(world, pts, lam, jacobian):
     return h, J
 
 
-def h_lambda(world, x, lam):
+def h_lambda(world: StarWorld, x, lam: float) -> np.ndarray:
     """The star-to-sphere map ``h_λ`` (module docstring).
 
     Parameters
@@ -352,19 +353,19 @@ def h_lambda(world, x, lam):
     return h[0] if single else h
 
 
-def h_jacobian(world, x, lam):
+def h_jacobian(world: StarWorld, x, lam: float) -> np.ndarray:
     """Analytic Jacobian ``∂h_λ/∂x``: (N, d) or (d,) → (N, d, d) or (d, d)."""
     pts, single = _points(x, world.model.dim)
     _, J = _h(world, pts, _positive_kw(lam, "lam"), True)
     return J[0] if single else J
 
 
-def star_navigation_function(world, x, lam, kappa):
+def star_navigation_function(world: StarWorld, x, lam: float, kappa: float) -> float | np.ndarray:
     """``φ_κ(h_λ(x))`` on the model world: (N, d) → (N,) (or scalar)."""
     return navigation_function(world.model, h_lambda(world, x, lam), kappa)
 
 
-def star_navigation_gradient(world, x, lam, kappa):
+def star_navigation_gradient(world: StarWorld, x, lam: float, kappa: float) -> np.ndarray:
     """``J_hᵀ ∇φ_κ(h_λ(x))``: (N, d) → (N, d) (or (d,))."""
     pts, single = _points(x, world.model.dim)
     h, J = _h(world, pts, _positive_kw(lam, "lam"), True)
@@ -372,6 +373,6 @@ def star_navigation_gradient(world, x, lam, kappa):
     return g[0] if single else g
 
 
-def star_log_ratio(world, x, lam, kappa):
+def star_log_ratio(world: StarWorld, x, lam: float, kappa: float) -> float | np.ndarray:
     """``ψ(h_λ(x))`` (see :func:`navigation_log_ratio`), increasing in φ∘h."""
     return navigation_log_ratio(world.model, h_lambda(world, x, lam), kappa)

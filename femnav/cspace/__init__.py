@@ -6,7 +6,7 @@ from ._space import RigidRobot, CSpace, TWO_PI
 from ._mesh import CSpaceMesh, mesh_cspace, grid_triangles, extrude
 from ._field import CSpaceField
 from ._solve import solve_cspace, DIRECT_LIMIT_3D
-from ._paths import PosePath, PoseRollouts, descend, rollout
+from ._paths import CSpaceDomain, PosePath, PoseRollouts, descend, simulate, rollout
 
 __all__ = [
     "RigidRobot",
@@ -19,8 +19,10 @@ __all__ = [
     "CSpaceField",
     "solve_cspace",
     "DIRECT_LIMIT_3D",
+    "CSpaceDomain",
     "PosePath",
     "PoseRollouts",
     "descend",
+    "simulate",
     "rollout",
 ]

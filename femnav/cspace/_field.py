@@ -43,20 +43,38 @@ class CSpaceField:
         out = fn(self.cspace.to_scaled(p))
         return out[0] if single else out
 
-    def value(self, poses):
-        """V at ``poses : (N, 3)`` → ``(N,)`` (NaN outside the domain)."""
+    def _unscale(self, g, scaled):
+        """∂/∂s → ∂/∂θ (θ-column times ℓ) of gradients ``(N, 3)``."""
+        if not scaled:
+            g[:, 2] *= self.cspace.ell
+        return g
+
+    @property
+    def lam(self) -> float:
+        return self.problem.lam
+
+    def value(self, poses) -> np.ndarray:
+        """V at ``poses : (N, 3)`` → ``(N,)`` (a float for one pose; NaN outside the domain)."""
         return self._eval(poses, self.nav.value)
 
-    def gradient(self, poses, scaled=False, smooth=True):
-        """∇V ``(N, 3)``: ``(∂V/∂x, ∂V/∂y, ∂V/∂θ)``, or ∂/∂s (``scaled``)."""
-        def f(z):
-            g = self.nav.gradient(z, smooth=smooth)
-            if not scaled:
-                g[:, 2] *= self.cspace.ell
-            return g
-        return self._eval(poses, f)
+    def desirability(self, poses) -> np.ndarray:
+        """Ψ = exp(−V/λ) at ``poses : (N, 3)`` → ``(N,)`` (NaN outside the domain)."""
+        return np.exp(-self.value(poses) / self.lam)
 
-    def control(self, poses, scaled=False):
+    def gradient(self, poses, scaled: bool = False, smooth: bool = True) -> np.ndarray:
+        """∇V ``(N, 3)``: ``(∂V/∂x, ∂V/∂y, ∂V/∂θ)``, or ∂/∂s (``scaled``)."""
+        return self._eval(poses, lambda z: self._unscale(self.nav.gradient(z, smooth=smooth),
+                                                         scaled))
+
+    def value_and_gradient(self, poses, scaled: bool = False):
+        """V ``(N,)`` and ∇V ``(N, 3)`` (as :meth:`gradient`) at ``poses : (N, 3)``,
+        locating the poses once."""
+        p, single = _poses(poses)
+        v, g = self.nav.value_and_gradient(self.cspace.to_scaled(p))
+        g = self._unscale(g, scaled)
+        return (v[0], g[0]) if single else (v, g)
+
+    def control(self, poses, scaled: bool = False) -> np.ndarray:
         """u* = −R⁻¹∇V ``(N, 3)``: rates ``(ẋ, ẏ, θ̇)`` (``(ẋ, ẏ, ṡ)`` when ``scaled``)."""
         def f(z):
             u = self.nav.control(z)
@@ -65,21 +83,36 @@ class CSpaceField:
             return u
         return self._eval(poses, f)
 
+    def contains(self, poses) -> np.ndarray:
+        """Whether ``poses : (N, 3)`` are in the free C-space (exact: no contact, not in
+        the goal, inside the domain) → ``(N,) bool`` (a bool for one pose)."""
+        p, single = _poses(poses)
+        out = (self.cspace.classify(p) < 0) & self.nav.contains(self.cspace.to_scaled(p))
+        return bool(out[0]) if single else out
+
     def label(self, poses, return_node=False):
         """Mesh classification of poses (see :meth:`CSpaceMesh.label_at`)."""
         return self.mesh.label_at(poses, return_node)
 
     def descend(self, poses, **kwargs):
-        """Gradient-flow paths; see :func:`femnav.cspace_paths.descend`."""
+        """Gradient-flow paths with exact certificates; see :func:`femnav.cspace.descend`."""
         from ._paths import descend
 
         return descend(self, poses, **kwargs)
 
-    def rollout(self, poses, **kwargs):
-        """Closed-loop stochastic rollouts; see :func:`femnav.cspace_paths.rollout`."""
-        from ._paths import rollout
+    def simulate(self, poses, **kwargs):
+        """Closed-loop stochastic rollouts; see :func:`femnav.cspace.simulate`."""
+        from ._paths import simulate
 
-        return rollout(self, poses, **kwargs)
+        return simulate(self, poses, **kwargs)
 
+    rollout = simulate  # the former name
 
-# -- paths ----------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write ``nav``'s mesh with Ψ, V and ∇V to ``.vtu`` (atomically).
+
+        That is :meth:`NavigationField.save` of :attr:`nav`: the unreduced extruded
+        tetrahedral mesh in scaled coordinates ``(x, y, ℓ_θ θ)`` (layers
+        0..n_theta, the seam layer θ = 2π repeating θ = 0), ∇V with ∂/∂s.
+        """
+        self.nav.save(path)

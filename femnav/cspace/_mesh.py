@@ -44,30 +44,37 @@ import scipy.sparse as sp
 from ..errors import MeshError
 from ..field import PointLocator
 from ..field import recover_gradient
-from ..mesh import WorldMesh, facet_index, mesh_world, simplex_mesh, with_named_boundaries
+from .._simplex import orient
+from .._validate import positive_number
+from ..mesh import (
+    WorldMesh,
+    facet_index,
+    mesh_entities,
+    mesh_world,
+    simplex_mesh,
+    structured_grid,
+    with_named_boundaries,
+)
 from ._space import TWO_PI, CSpace, _poses
 
 __all__ = ["CSpaceMesh", "mesh_cspace", "grid_triangles", "extrude"]
 
 
 
-def grid_triangles(lower, upper, h):
+def grid_triangles(lower, upper, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Right-triangle grid of a box: nodes ``(n, 2)`` (x fastest), triangles
     ``(m, 3)`` (each square cut along its (0,0)–(1,1) diagonal), boundary edges ``(k, 2)``."""
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     nx, ny = (max(2, int(math.ceil((hi[i] - lo[i]) / h - 1e-9)) + 1) for i in (0, 1))
-    X, Y = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny))
-    p = np.column_stack([X.ravel(), Y.ravel()])
-    i, j = (a.ravel() for a in np.meshgrid(np.arange(nx - 1), np.arange(ny - 1)))
-    v00, v10, v01, v11 = i + j * nx, i + 1 + j * nx, i + (j + 1) * nx, i + 1 + (j + 1) * nx
-    t = np.vstack([np.c_[v00, v10, v11], np.c_[v00, v11, v01]])
+    p, t = structured_grid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny),
+                           x_fastest=True)
     ix, iy = np.arange(nx - 1), np.arange(ny - 1)
     e = np.vstack([np.c_[ix, ix + 1], np.c_[ix, ix + 1] + (ny - 1) * nx,
                    np.c_[iy * nx, (iy + 1) * nx], np.c_[iy * nx, (iy + 1) * nx] + nx - 1])
     return p, t, e
 
 
-def extrude(p2, t2, k0, k1, n_theta, ell):
+def extrude(p2, t2, k0: int, k1: int, n_theta: int, ell: float) -> tuple[np.ndarray, np.ndarray]:
     """Layers ``k0..k1`` of the extrusion: nodes ``(k − k0)·n2 + i`` at
     ``(x_i, y_i, ℓ·2πk/n_theta)``, 3 positively oriented tets per prism."""
     n2 = len(p2)
@@ -79,9 +86,7 @@ def extrude(p2, t2, k0, k1, n_theta, ell):
     t = np.concatenate([np.stack([a + o, b + o, c + o, c + u], -1),
                         np.stack([a + o, b + o, b + u, c + u], -1),
                         np.stack([a + o, a + u, b + u, c + u], -1)]).reshape(-1, 4)
-    det = np.linalg.det(p[t[:, 1:]] - p[t[:, :1]])
-    t[det < 0, 1:3] = t[det < 0, 2:0:-1]
-    return p, t
+    return p, orient(p, t, swap=(1, 2))[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,16 +228,16 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     A box domain gets the structured grid (:func:`grid_triangles`), a World
     domain :func:`~femnav.mesh_world` of it (its parts become named facets).
     """
-    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-        raise MeshError(f"h={h!r} must be a finite number > 0")
+    h = positive_number("h", h, MeshError)
     if int(n_theta) != n_theta or n_theta < 3:
         raise MeshError(f"n_theta={n_theta!r} must be an integer >= 3")
     n_theta = int(n_theta)
     t0 = time.perf_counter()
     if cspace.world is not None:
-        m2 = mesh_world(cspace.world, h).mesh
+        w2 = mesh_world(cspace.world, h)
+        m2 = w2.mesh
         p2, t2 = m2.p.T, m2.t.T
-        named = {n: m2.facets[:, f].T for n, f in m2.boundaries.items()}
+        named = {n: w2.facets[:, f].T for n, f in m2.boundaries.items()}
     else:
         b = cspace.bounds
         p2, t2, e = grid_triangles(b[:2], b[2:], h)
@@ -240,12 +245,13 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     n2 = len(p2)
     p, t = extrude(p2, t2, 0, n_theta, n_theta, cspace.ell)
     mesh = simplex_mesh(p, t)
+    ent = mesh_entities(mesh)
     bnd, k = {}, np.arange(n_theta)[:, None] * n2
     for name, e in named.items():
         i, j = np.sort(e, axis=1).T
         tri = np.concatenate([np.stack([i + k, j + k, j + k + n2], -1),
                               np.stack([i + k, i + k + n2, j + k + n2], -1)]).reshape(-1, 3)
-        f = facet_index(mesh, tri)
+        f = facet_index(mesh, tri, ent[0])
         if np.any(f < 0):
             raise MeshError("internal: an extruded boundary face is not a mesh facet")
         bnd[name] = np.unique(f)
@@ -255,9 +261,9 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     labels = np.concatenate([cspace.label_slice(p2, TWO_PI * kk / n_theta)
                              for kk in range(n_theta)])
     for name, f in bnd.items():
-        v = np.unique(mesh.facets[:, f]) % nr
+        v = np.unique(ent[0][:, f]) % nr
         labels[v[labels[v] < 0]] = cspace.part_names.index(name)
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices, "n_dofs": nr,
              "n2": n2, "n_theta": n_theta, "seconds": time.perf_counter() - t0}
-    wm = WorldMesh(mesh, {n: cspace.part_class(n) for n in bnd}, stats=stats)
+    wm = WorldMesh(mesh, {n: cspace.part_class(n) for n in bnd}, stats=stats, entities=ent)
     return CSpaceMesh(cspace, wm, p2, t2, n_theta, P, labels, stats)

@@ -1,27 +1,27 @@
-"""The C-space solve: the shared scaled solve on ``PᵀAP`` of the periodic mesh."""
+"""The C-space solve: the shared solve driver (:func:`~femnav.pde.sweep_solve`) on ``PᵀAP``
+of the periodic mesh."""
 
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from types import SimpleNamespace
 
 import numpy as np
 
-from ..errors import SolverError
+from .._validate import count, positive_number
+from ..errors import MeshError, ProblemError, SolverError
 from ..field import NavigationField
 from ..pde import assemble, assemble_parts, dirichlet_data, make_basis
-from ..pde import estimate_value, max_plus_bound, scaled_solve
-from ..pde import NavigationProblem
+from ..pde import estimate_value, max_plus_bound, sweep_solve
+from ..pde import DIRECT_LIMIT_3D, NavigationProblem
 from ._field import CSpaceField
-from ._mesh import mesh_cspace
+from ._mesh import CSpaceMesh, mesh_cspace
 from ._space import TWO_PI, CSpace
 
-__all__ = ["solve_cspace", "DIRECT_LIMIT_3D"]
-
-DIRECT_LIMIT_3D = 30_000  # reduced unknowns up to which solver="auto" is a direct solve
+__all__ = ["solve_cspace", "DIRECT_LIMIT_3D"]  # DIRECT_LIMIT_3D: the one of femnav.pde
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,49 +39,93 @@ class _PeriodicField(NavigationField):
         return self.cmesh.periodic_gradient(self.V[: self.cmesh.n_theta * self.cmesh.n2])
 
 
-def _estimate(problem, A, cmesh, bdofs, phi):
-    """:func:`~femnav.solve.estimate_value` with θ embedded on a circle of radius ℓ
-    (chord lengths across the seam are right)."""
+def _embedding(cmesh):
+    """θ on a circle of radius ℓ: the nodes ``(n, 4)`` and the map back from the
+    embedding, for :func:`~femnav.pde.estimate_value` (chords across the seam
+    have the right length)."""
     ell, z = cmesh.cspace.ell, cmesh.nodes
     ang = z[:, 2] / ell
     x4 = np.column_stack([z[:, :2], ell * np.cos(ang), ell * np.sin(ang)])
-    S = problem.sigma
-    S4 = np.zeros((4, 4))
-    S4[:2, :2], S4[2, 2], S4[3, 3] = S[:2, :2], S[2, 2], S[2, 2]
 
     def back(x):
         return np.column_stack([x[:, :2], ell * np.mod(np.arctan2(x[:, 3], x[:, 2]), TWO_PI)])
 
-    proxy = SimpleNamespace(sigma=S4, lam=problem.lam, alpha=problem.alpha, q=problem.q,
-                            state_cost=lambda x: problem.state_cost(back(x)))
-    return estimate_value(proxy, A, x4, bdofs, phi)
+    return x4, back
 
 
-def solve_cspace(cspace: CSpace, *, sigma, lam, alpha=0.0, q=None, drift=None, costs=None,
-                 h=None, n_theta=18, mesh=None, solver="auto", tol=1e-10):
+def _problem(cspace, problem, given):
+    """The user's ``problem`` (checked to be on ``cspace``), or one made from ``given``."""
+    given = {k: v for k, v in given.items() if v is not None}
+    if problem is None:
+        return NavigationProblem(cspace, **given)
+    if given:
+        raise ProblemError(f"solve_cspace: give either problem= or the problem's parameters, "
+                           f"not both (got problem= and {sorted(given)})")
+    if not isinstance(problem, NavigationProblem):
+        raise ProblemError(f"problem={problem!r} must be a NavigationProblem")
+    if problem.world is not cspace:
+        raise ProblemError("problem: its world must be this cspace (NavigationProblem(cspace, "
+                           f"...)), got a {type(problem.world).__name__}")
+    return problem
+
+
+def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
+                 sigma=None, lam: float | None = None, alpha: float | None = None,
+                 q: Callable | None = None, drift: Callable | None = None,
+                 costs: Mapping | None = None, R=None, G=None, degenerate: bool | None = None,
+                 dirichlet: str | None = None, h: float | None = None, n_theta: int = 18,
+                 mesh: CSpaceMesh | None = None, solver: str = "auto", tol: float = 1e-10,
+                 maxiter: int = 500, amg: str = "auto", max_sweeps: int = 3) -> CSpaceField:
     """Solve the navigation PDE on the periodic C-space; return a :class:`CSpaceField`.
 
     Parameters
     ----------
     cspace : CSpace
+    problem : NavigationProblem, optional
+        A problem made by the user on ``cspace`` (``NavigationProblem(cspace, ...)``);
+        exclusive with the problem's parameters below.
     sigma : float or (3, 3) float
         Σ in scaled coordinates ``(x, y, ℓ_θ θ)``; R = λΣ⁻¹ there.
-    lam, alpha, q, drift, costs
-        As for :class:`~femnav.NavigationProblem` (``q``, ``drift`` and callable
-        costs take scaled points ``(N, 3)``); parts are ``cspace.part_names``.
+    lam, alpha, q, drift, costs, R, G, degenerate, dirichlet
+        As for :class:`~femnav.NavigationProblem` (``q``, ``drift``, ``G`` and
+        callable costs take scaled points ``(N, 3)``); parts are
+        ``cspace.part_names``. Parameters not given take its defaults.
     h, n_theta : float, int
-        Mesh (ignored when ``mesh`` is given).
+        Mesh (ignored when ``mesh`` is given); default ``h = cspace.scale / 40``.
     mesh : CSpaceMesh, optional
     solver : {"auto", "direct", "amg"}
-        "auto": direct up to :data:`DIRECT_LIMIT_3D` unknowns.
+        "auto": direct up to :data:`DIRECT_LIMIT_3D` unknowns (the 3D limit of
+        :func:`~femnav.pde.scaled_solve`), else AMG.
+    tol, maxiter, amg
+        Of the iterative solve (see :func:`~femnav.pde.scaled_solve`).
+    max_sweeps : int
+        Re-scalings of the unknowns (see :func:`~femnav.pde.sweep_solve`).
+
+    Returns
+    -------
+    CSpaceField
+
+    Raises
+    ------
+    ProblemError
+        Bad problem parameters, or ``problem=`` together with them.
+    MeshError
+        A bad ``h`` or ``n_theta``.
+    SolverError
+        No boundary value, or a solve that loses positivity.
     """
+    problem = _problem(cspace, problem, dict(
+        sigma=sigma, lam=lam, alpha=alpha, q=q, drift=drift, costs=costs, R=R, G=G,
+        degenerate=degenerate, dirichlet=dirichlet))
+    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
     timing = {}
     t0 = time.perf_counter()
-    cmesh = mesh if mesh is not None else mesh_cspace(cspace, h or cspace.scale / 40, n_theta)
+    if mesh is None:
+        h = cspace.scale / 40 if h is None else positive_number("h", h, MeshError)
+        mesh = mesh_cspace(cspace, h, n_theta)
+    cmesh = mesh
     timing["mesh"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    problem = NavigationProblem(cspace, sigma=sigma, lam=lam, alpha=alpha, q=q, drift=drift,
-                                costs=costs or {})
     basis = make_basis(cmesh.wmesh, 1)
     A = assemble(problem, basis, parts=assemble_parts(problem, basis))
     P = cmesh.P
@@ -91,31 +135,32 @@ def solve_cspace(cspace: CSpace, *, sigma, lam, alpha=0.0, q=None, drift=None, c
     fd, fphi = dirichlet_data(problem, cmesh.wmesh, basis)
     np.fmin.at(phi, fd % nr, fphi)
     x = cmesh.nodes
+    labelled = cmesh.labels >= 0
+    if problem.dirichlet == "exit":  # boundary vertices: dirichlet_data's exit rule decides
+        m = cmesh.wmesh.mesh
+        labelled[np.unique(m.facets[:, m.boundary_facets()]) % nr] = False
+    cost = problem.dirichlet_cost if problem.degenerate else problem.boundary_cost
     for k, name in enumerate(cspace.part_names):
-        sel = np.flatnonzero(cmesh.labels == k)
+        sel = np.flatnonzero(labelled & (cmesh.labels == k))
         if sel.size:
-            phi[sel] = np.fmin(phi[sel], problem.boundary_cost(name, x[sel]))
+            phi[sel] = np.fmin(phi[sel], cost(name, x[sel]))  # NaN: not imposed here
     bd = np.flatnonzero(np.isfinite(phi))
     if bd.size == 0:
         raise SolverError("no node carries a boundary value; nothing fixes the solution")
     phib, interior = phi[bd], np.flatnonzero(~np.isfinite(phi))
     timing["assemble"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    W = np.minimum(_estimate(problem, Ar, cmesh, bd, phib), max_plus_bound(Ar, bd, phib, lam))
-    W[bd] = phib
-    if solver == "auto":
-        solver = "direct" if len(interior) <= DIRECT_LIMIT_3D else "amg"
-    info = {}
-    for sweep in range(3):
-        Phi, info = scaled_solve(Ar, interior, bd, phib, W, problem.lam, solver=solver, tol=tol)
-        if not np.all(np.isfinite(Phi) & (Phi > 0)):
-            raise SolverError(f"the C-space solve lost positivity (min Φ = {np.nanmin(Phi):.3g})")
-        W = W.copy()
-        W[interior] -= problem.lam * np.log(Phi)
-        if Phi.size == 0 or np.ptp(np.log(Phi)) < 30:
-            break
+    x4, back = _embedding(cmesh)
+    S, S4 = problem.sigma, np.zeros((4, 4))
+    S4[:2, :2], S4[2, 2], S4[3, 3] = S[:2, :2], S[2, 2], S[2, 2]
+    W = np.minimum(estimate_value(problem, Ar, x4, bd, phib, sigma=S4, to_x=back),
+                   max_plus_bound(Ar, bd, phib, problem.lam))
+    W, info = sweep_solve(Ar, interior, bd, phib, W, problem.lam, max_sweeps=max_sweeps,
+                          what="the C-space solve", unit="DOFs",
+                          hint="refine the mesh (h, n_theta)", solver=solver, tol=tol,
+                          maxiter=maxiter, amg=amg, dim3=True)
     timing["solve"] = time.perf_counter() - t0
-    info.update(sweeps=sweep + 1, seconds=timing, mesh=dict(cmesh.stats))
+    info.update(seconds=timing, mesh=dict(cmesh.stats))
     nav = _PeriodicField(problem=problem, wmesh=cmesh.wmesh, basis=basis, V=P @ W, info=info,
-                         cmesh=cmesh)
+                         G=problem.G, cmesh=cmesh)
     return CSpaceField(cspace, cmesh, problem, W, nav, info)

@@ -49,12 +49,17 @@ import math
 from dataclasses import dataclass, field
 from typing import Mapping
 
-import manifold3d as m3d
 import numpy as np
 
-from ..errors import GeometryError, positive_number
+from .._validate import positive_number
+from ..errors import GeometryError
 from ..geometry import Shape, World
-from ..geometry import polygon as _polygon
+from ..geometry import contour_edges as _edges
+from ..geometry import edges_cross as _crossing
+from ..geometry import points_in_polygons as _inside
+from ..geometry import segment_distance as _seg_dist
+from ._robot import RigidRobot, _posed, _Region
+from ._slices import _Slices, _poses
 
 __all__ = ["RigidRobot", "CSpace", "TWO_PI"]
 
@@ -62,189 +67,9 @@ TWO_PI = 2.0 * math.pi
 _CHUNK = 2048  # poses per vectorised batch
 
 
-# -- polygons ---------------------------------------------------------------
-def _contours(obj, seg, name):
-    """Closed contours of a Shape or a vertex array (outer CCW, holes CW)."""
-    if isinstance(obj, Shape):
-        if obj.op == "polygon":  # exact vertices, no Clipper rounding
-            return [np.asarray(obj.args[0], float)]
-        if obj.op == "affine" and obj.args[0].op == "polygon":
-            _, A, b = obj.args
-            p = np.asarray(obj.args[0].args[0], float) @ A.T + b
-            return [p if np.linalg.det(A) > 0 else p[::-1]]
-        polys = [np.asarray(p, float) for p in obj.section(seg).to_polygons()]
-    else:
-        try:
-            polys = [np.asarray(_polygon(obj).args[0], float)]
-        except GeometryError as exc:
-            raise GeometryError(f"{name}: {exc}") from None
-    if not polys:
-        raise GeometryError(f"{name} is empty")
-    return polys
-
-
-def _edges(contours):
-    """Edge starts and ends ``(m, 2)`` of closed contours."""
-    return np.vstack(contours), np.vstack([np.roll(c, -1, axis=0) for c in contours])
-
-
-def _cross(a, b):
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
-def _is_convex(p):
-    e = np.roll(p, -1, axis=0) - p
-    return bool(np.all(_cross(e, np.roll(e, -1, axis=0)) >= -1e-12 * np.ptp(p) ** 2))
-
-
-def _hull(pts):
-    """Convex hull (CCW, Andrew's monotone chain) of ``pts : (m, 2)``."""
-    pts = np.unique(np.asarray(pts, float), axis=0)
-    if len(pts) < 3:
-        return pts
-
-    def half(P):
-        h = []
-        for p in P:
-            while len(h) >= 2 and _cross(h[-1] - h[-2], p - h[-2]) <= 0:
-                h.pop()
-            h.append(p)
-        return h[:-1]
-    return np.array(half(pts) + half(pts[::-1]))
-
-
-def _inside(pts, a, b):
-    """Even-odd membership of ``pts : (N, k, 2)`` in contours with edges ``a, b : (N|1, m, 2)``."""
-    py, px = pts[:, :, None, 1], pts[:, :, None, 0]
-    ax, ay, bx, by = a[:, None, :, 0], a[:, None, :, 1], b[:, None, :, 0], b[:, None, :, 1]
-    cond = (ay > py) != (by > py)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = ax + (py - ay) * (bx - ax) / (by - ay)
-    return ((cond & (px < xint)).sum(axis=2) % 2) == 1
-
-
-def _crossing(pa, pb, qa, qb):
-    """Whether any edge ``pa→pb : (N, m1, 2)`` properly crosses any ``qa→qb : (N|1, m2, 2)``."""
-    pa, pb, qa, qb = pa[:, :, None], pb[:, :, None], qa[:, None], qb[:, None]
-    d1, d2 = _cross(qb - qa, pa - qa), _cross(qb - qa, pb - qa)
-    d3, d4 = _cross(pb - pa, qa - pa), _cross(pb - pa, qb - pa)
-    return ((d1 * d2 < 0) & (d3 * d4 < 0)).any(axis=(1, 2))
-
-
-def _seg_dist(p, a, b):
-    """Distance from points ``p`` to segments ``a→b`` (broadcasting, last axis 2)."""
-    e = b - a
-    t = np.clip(np.sum((p - a) * e, axis=-1) / np.maximum(np.sum(e * e, axis=-1), 1e-300), 0, 1)
-    return np.linalg.norm(p - a - t[..., None] * e, axis=-1)
-
-
-def _convex_pieces(contours):
-    """Convex CCW polygons whose union is the region (triangles unless it is convex)."""
-    if len(contours) == 1 and _is_convex(contours[0]):
-        return [contours[0]]
-    import triangle as tr
-
-    n = [len(c) for c in contours]
-    start = np.cumsum(n) - n
-    seg = np.concatenate([np.c_[np.arange(k) + s, (np.arange(k) + 1) % k + s]
-                          for k, s in zip(n, start)])
-    out = tr.triangulate({"vertices": np.vstack(contours), "segments": seg}, "pQ")
-    tri = out["vertices"][out["triangles"]]
-    a, b = _edges(contours)
-    keep = _inside(tri.mean(axis=1)[None], a[None], b[None])[0]
-    return [t if _cross(t[1] - t[0], t[2] - t[0]) > 0 else t[::-1] for t in tri[keep]]
-
-
-def _rot(theta):
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s], [s, c]])
-
-
-def _posed(P, poses):
-    """Robot-frame points ``P : (m, 2)`` at ``poses : (N, 3)`` → ``(N, m, 2)``."""
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    return np.stack([c * P[:, 0] - s * P[:, 1] + poses[:, :1],
-                     s * P[:, 0] + c * P[:, 1] + poses[:, 1:2]], axis=-1)
-
-
-def _in_convex(pts, C):
-    """Strict membership of ``pts : (n, 2)`` in the CCW convex polygon ``C``."""
-    lo, hi = C.min(axis=0), C.max(axis=0)
-    out = np.zeros(len(pts), bool)
-    cand = np.flatnonzero(np.all((pts > lo) & (pts < hi), axis=1))
-    if cand.size and len(C) >= 3:
-        e = np.roll(C, -1, axis=0) - C
-        out[cand] = np.all(_cross(e[None], pts[cand, None] - C[None]) > 0, axis=1)
-    return out
-
-
-class _Region:
-    """Contours of one part, its edges and its convex pieces."""
-
-    def __init__(self, obj, seg, name):
-        self.contours = _contours(obj, seg, name)
-        self.a, self.b = _edges(self.contours)
-        self.pieces = _convex_pieces(self.contours)
-        self.center = 0.5 * (self.a.min(axis=0) + self.a.max(axis=0))  # bounding circle
-        self.rad = float(np.linalg.norm(self.a - self.center, axis=1).max())
-
-
-# -- robot --------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class RigidRobot:
-    """A rigid planar robot: polygons in its own frame (origin = reference point).
-
-    Parameters
-    ----------
-    parts : sequence of Shape or (n, 2) float
-        The body, any number of parts (they may overlap).
-    grasp : Shape or (n, 2) float, optional
-        Grasp region in the robot frame (for a C-goal with a target).
-    segment_length : float, optional
-        Chord length for curved shapes (default: robot radius / 100).
-    """
-
-    parts: tuple
-    grasp: object = None
-    segment_length: float | None = None
-
-    def __post_init__(self):
-        one = isinstance(self.parts, (Shape, np.ndarray))
-        parts = (self.parts,) if one else tuple(self.parts)
-        if not parts:
-            raise GeometryError("RigidRobot parts is empty: give at least one polygon")
-        object.__setattr__(self, "parts", parts)
-        coarse = [_Region(p, 1e-2, f"parts[{i}]") for i, p in enumerate(parts)]
-        r0 = max(np.linalg.norm(np.vstack(c.contours), axis=1).max() for c in coarse)
-        seg = self.segment_length or max(r0, 1e-9) / 100
-        body = [_Region(p, seg, f"parts[{i}]") for i, p in enumerate(parts)]
-        object.__setattr__(self, "body", tuple(body))
-        object.__setattr__(self, "grasp_region",
-                           None if self.grasp is None else _Region(self.grasp, seg, "grasp"))
-        object.__setattr__(self, "radius", float(max(
-            np.linalg.norm(np.vstack(c.contours), axis=1).max() for c in body)))
-        ea, eb = _edges([c for r in body for c in r.contours])
-        object.__setattr__(self, "edges", (ea, eb, np.cumsum([0] + [len(r.a) for r in body])))
-
-    @property
-    def pieces(self):
-        """Convex pieces of the body (robot frame), a list of CCW ``(m, 2)`` arrays."""
-        return [p for r in self.body for p in r.pieces]
-
-
 # -- configuration space --------------------------------------------------------
-def _poses(poses):
-    x = np.asarray(poses, dtype=float)
-    single = x.ndim == 1
-    x = np.atleast_2d(x)
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise GeometryError(f"poses: expected shape (N, 3) or (3,) of (x, y, θ), "
-                            f"got {np.shape(poses)}")
-    return x, single
-
-
 @dataclass(frozen=True, eq=False)
-class CSpace:
+class CSpace(_Slices):
     """The configuration space ``(x, y, θ)`` of a rigid robot; usable as the world
     of a :class:`~femnav.NavigationProblem` (``dim = 3``, parts by name).
 
@@ -528,92 +353,3 @@ class CSpace:
             act = act[~hit & (tau[act] < 1)]
         free[act] = False  # not certified within max_iter
         return free, np.where(free, 1.0, np.minimum(tau, 1.0)), cmin
-
-    # -- exact θ slices ----------------------------------------------------------
-    def _slice_pieces(self, theta):
-        """Convex pieces of the C-obstacle (per obstacle) and C-goal candidates at θ."""
-        R = _rot(theta)
-        rob = [(-(A @ R.T)) for A in self.robot.pieces]
-        co = {name: [_hull((O[:, None] + B[None]).reshape(-1, 2)) for O in reg.pieces for B in rob]
-              for name, reg in self._obs.items()}
-        goal = []
-        if self._target is not None:
-            G = self.robot.grasp_region
-            if self.goal_rule == "overlap":
-                goal = [_hull((T[:, None] - (Gp @ R.T)[None]).reshape(-1, 2))
-                        for T in self._target.pieces for Gp in G.pieces]
-            else:  # t with R^T(v − t) ∈ G for every target vertex v: halfplanes
-                goal = ("contain", R, _hull(np.vstack(self._target.contours)), G.pieces[0])
-        return co, goal
-
-    def label_slice(self, xy, theta):
-        """Exact part of the poses ``(x, y, θ)`` for ``xy : (n, 2)`` at one θ, robot parts only.
-
-        Returns ``(n,) int``: index into :attr:`part_names` of the C-obstacle
-        (first obstacle) or the C-goal, −1 otherwise (the wall and World parts
-        are not labelled: they are mesh boundaries).
-        """
-        xy = np.asarray(xy, float)
-        co, goal = self._slice_pieces(theta)
-        out = np.full(len(xy), -1)
-        for name, pieces in co.items():
-            k = self.part_names.index(name)
-            for C in pieces:
-                out[(out < 0) & _in_convex(xy, C)] = k
-        if self._target is not None:
-            if self.goal_rule == "overlap":
-                g = np.zeros(len(xy), bool)
-                for C in goal:
-                    g |= _in_convex(xy, C)
-            else:
-                _, R, V, G = goal
-                u = (V[None] - xy[:, None]) @ R  # R^T(v − t), (n, nv, 2)
-                e = np.roll(G, -1, axis=0) - G
-                g = np.all(_cross(e[None, None], u[:, :, None] - G[None, None]) > 0, axis=(1, 2))
-            out[(out < 0) & g] = self.part_names.index(self.goal_name)
-        return out
-
-    def slice(self, theta):
-        """The exact slice at θ as CrossSections (Clipper precision 1e−8).
-
-        Returns
-        -------
-        dict
-            ``"obstacle"`` (all C-obstacles), ``"goal"`` (the C-goal, clipped to
-            the domain box), ``"free"`` and ``"by_obstacle"`` (name → C-obstacle).
-        """
-        co, goal = self._slice_pieces(theta)
-        cs = lambda polys: (m3d.CrossSection.batch_boolean(  # noqa: E731
-            [m3d.CrossSection([P]) for P in polys if len(P) >= 3], m3d.OpType.Add)
-            if polys else m3d.CrossSection())
-        allco = cs([P for p in co.values() for P in p])
-        b = self.bounds
-        box = m3d.CrossSection.square((b[2] - b[0], b[3] - b[1])).translate((b[0], b[1]))
-        if self._target is None:
-            g = m3d.CrossSection()
-        elif self.goal_rule == "overlap":
-            g = cs(goal)
-        else:
-            _, R, V, G = goal
-            base = m3d.CrossSection([-(G @ R.T)])
-            g = m3d.CrossSection.batch_boolean([base.translate(tuple(v)) for v in V],
-                                               m3d.OpType.Intersect)
-        return {"obstacle": allco, "goal": (g - allco) ^ box, "free": box - allco - g,
-                "by_obstacle": {name: cs(p) for name, p in co.items()}}
-
-    def slice_distance(self, poses, which="obstacle"):
-        """Distance from each pose's (x, y) to the boundary of the exact slice
-        ``slice(θ)[which]`` at its own θ → ``(N,)`` (a workspace translation).
-
-        For a free pose and ``which="obstacle"`` it equals :meth:`clearance`.
-        """
-        p, single = _poses(poses)
-        out = np.full(len(p), np.inf)
-        for th in np.unique(p[:, 2]):
-            sel = np.flatnonzero(p[:, 2] == th)
-            polys = self.slice(float(th))[which].to_polygons()
-            if polys:
-                a, b = _edges([np.asarray(q) for q in polys])
-                out[sel] = _seg_dist(p[sel, None, :2], a[None], b[None]).min(axis=1)
-        return out[0] if single else out
-

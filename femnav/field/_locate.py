@@ -15,7 +15,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import GeometryError
-from ._recover import _affine_maps, _check_mesh, _check_nodal, _grads, p1_cell_gradients
+from .._simplex import affine_maps as _affine_maps
+from .._simplex import barycentric_columns, interpolate_p1, neighbours
+from .._simplex import cell_gradients as _grads
+from ._recover import _DEGENERATE, _check_mesh, _check_nodal, p1_cell_gradients
 
 __all__ = ["PointLocator", "interpolate_p1", "p1_cell_gradients"]
 
@@ -24,48 +27,7 @@ _SMALL = 4  # batches up to this size take the pure-python path
 _WALK = 3  # neighbour steps tried before testing all candidates of a grid cell
 
 
-def _neighbours(t):
-    """``(n_cells, d+1) int``: simplex across the face opposite each vertex, -1 on
-    the boundary."""
-    k = t.shape[1]
-    faces = np.sort(np.stack([np.delete(t, i, axis=1) for i in range(k)], 1), 2).reshape(-1, k - 1)
-    order = np.lexsort(faces.T[::-1])
-    f = faces[order]
-    same = np.flatnonzero((f[1:] == f[:-1]).all(axis=1))
-    nbr = np.full(faces.shape[0], -1, dtype=np.intp)
-    nbr[order[same]], nbr[order[same + 1]] = order[same + 1] // k, order[same] // k
-    return nbr.reshape(-1, k)
-
-
-def interpolate_p1(t, cells, bary, values):
-    """Evaluate P1 nodal values at located points.
-
-    Parameters
-    ----------
-    t : (n_cells, d+1) int
-        Simplices.
-    cells : (N,) int
-        Containing simplex of every point, ``-1`` outside.
-    bary : (N, d+1) float
-        Barycentric coordinates in ``cells``.
-    values : (n_nodes,) or (n_nodes, k) float
-        Nodal values.
-
-    Returns
-    -------
-    out : (N,) or (N, k) float
-        Interpolated values, NaN for points outside.
-    """
-    values, cells, bary = np.asarray(values, dtype=float), np.asarray(cells), np.asarray(bary)
-    outside = cells < 0
-    nodes = t[np.where(outside, 0, cells)]
-    b = bary if values.ndim == 1 else bary[:, :, None]
-    acc = b[:, 0] * values[nodes[:, 0]]
-    for j in range(1, nodes.shape[1]):
-        acc += b[:, j] * values[nodes[:, j]]
-    if outside.any():
-        acc[outside] = np.nan
-    return acc
+_neighbours = neighbours  # old private name (femnav.paths imports it)
 
 
 class PointLocator:
@@ -101,7 +63,7 @@ class PointLocator:
             raise GeometryError(f"grid_factor: expected a float > 0, got {grid_factor!r}")
         self.p, self.t, self._tol = p.copy(), t.copy(), float(tol)
         self.p.flags.writeable = self.t.flags.writeable = False
-        v0, self._tinv, _, self._degenerate = _affine_maps(p, t)
+        v0, self._tinv, _, self._degenerate = _affine_maps(p, t, _DEGENERATE)
         if self._degenerate.all():
             raise GeometryError("t: all simplices have zero volume")
         # one column per simplex: v0 (d rows), then tinv row-major (d*d rows)
@@ -168,22 +130,7 @@ class PointLocator:
     def _bary(self, xc, cand):
         """Barycentrics (list of d+1 ``(K,)``) of points ``xc`` (d arrays ``(K,)``)
         in simplices ``cand : (K,)``, and their minimum ``(K,)``."""
-        d, g = self.dim, np.take(self._geo, cand, axis=1)
-        dx = [xc[k] - g[k] for k in range(d)]
-        lam = [None]
-        for i in range(d):
-            acc = g[d + i * d] * dx[0]
-            for k in range(1, d):
-                acc += g[d + i * d + k] * dx[k]
-            lam.append(acc)
-        acc = lam[1] + lam[2]
-        if d == 3:
-            acc += lam[3]
-        lam[0] = np.subtract(1.0, acc, out=acc)
-        mn = np.minimum(lam[0], lam[1])
-        for i in range(2, d + 1):
-            np.minimum(mn, lam[i], out=mn)
-        return lam, mn
+        return barycentric_columns(xc, np.take(self._geo, cand, axis=1))
 
     def locate(self, x):
         """Find the simplex containing each point.
@@ -252,7 +199,8 @@ class PointLocator:
         bary_out[pts[rep[win]]] = np.column_stack([lm[win] for lm in lam])
 
     def _locate_small(self, x):
-        """Pure-python twin of ``_locate_chunk`` (same arithmetic, same choices)."""
+        """Pure-python twin of ``_locate_chunk`` (same arithmetic as
+        :func:`~femnav._simplex.barycentric_columns`, same choices): one point in ~10 µs."""
         d, (origin, inv_h, shape, strides), rd = self.dim, self._py, range(self.dim)
 
         def bary(row, gr):

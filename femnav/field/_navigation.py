@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._simplex import safe_inv as _safe_inv
+from .._simplex import interpolate_p1, lambda_gradients
+from .._validate import matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -162,9 +163,7 @@ class NavigationField:
     @cached_property
     def _lambda_grad(self):
         """∇λ per (straight) cell, ``(n_cells, d+1, d)``; NaN on zero-volume cells."""
-        p, t = self.mesh.p.T, self._t
-        Jinv = _safe_inv((p[t[:, 1:]] - p[t[:, :1]]).transpose(0, 2, 1))  # rows: ∇λ_1..∇λ_d
-        return np.concatenate([-Jinv.sum(axis=1, keepdims=True), Jinv], axis=1)
+        return lambda_gradients(self.mesh.p.T, self._t)
 
     @cached_property
     def _curved(self):
@@ -190,14 +189,13 @@ class NavigationField:
     def _eval_located(self, cells, bary, want_grad=True, smooth=True):
         """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0)."""
         if self.order == 1:
-            nodes = np.take(self._t, cells, axis=0)
             if want_grad and smooth:
-                acc = np.einsum("kjc,kj->kc", np.take(self._p1_table, nodes, axis=0), bary)
+                acc = interpolate_p1(self._t, cells, bary, self._p1_table)
                 return acc[:, 0], acc[:, 1:]
-            Vn = np.take(self.V, nodes)
-            val = np.einsum("nk,nk->n", Vn, bary)
+            val = interpolate_p1(self._t, cells, bary, self.V)
             if not want_grad:
                 return val, None
+            Vn = np.take(self.V, np.take(self._t, cells, axis=0))
             return val, np.einsum("nk,nkd->nd", Vn, np.take(self._lambda_grad, cells, axis=0))
         return self._eval_p2(cells, bary, want_grad)
 
@@ -385,9 +383,8 @@ class NavigationField:
             if key in self.__dict__:
                 new.__dict__[key] = self.__dict__[key]
         if G is not None and not callable(G):
-            S = self.lam * G @ np.linalg.inv(new.control_cost) @ G.T
-            if not np.allclose(S, self.problem.sigma, rtol=1e-6,
-                               atol=1e-9 * np.abs(self.problem.sigma).max()):
+            S = self.lam * G @ np.linalg.solve(new.control_cost, G.T)
+            if matched_noise_residual(G, new.control_cost, self.lam, self.problem.sigma) > 1e-6:
                 warnings.warn(f"λ G R⁻¹ Gᵀ = {S.tolist()} differs from sigma = "
                               f"{self.problem.sigma.tolist()}: V is not the value of this "
                               "control problem (matched noise broken)", FemnavWarning,

@@ -7,9 +7,8 @@ evaluated at the node.  Boundary nodes, and nodes whose patch centroids do not
 span the space, take the mean of the polynomials of their well-fitted
 neighbours evaluated at the node; failing that, their own fit or the
 volume-weighted average of :func:`average_gradient`.  All work is vectorised,
-with scatters by ``np.bincount``.  The simplex helpers here (validation,
-inverse affine maps, :func:`p1_cell_gradients`) are shared with
-:mod:`femnav.locate`.
+with scatters by ``np.bincount``.  The mesh-array validators here are shared
+with :mod:`._locate`; the simplex geometry is :mod:`femnav._simplex`.
 """
 
 from __future__ import annotations
@@ -19,6 +18,9 @@ from itertools import chain
 
 import numpy as np
 
+from .._simplex import affine_maps as _affine_maps
+from .._simplex import cell_gradients as _grads
+from .._simplex import cross3 as _cross
 from ..errors import GeometryError
 
 __all__ = ["average_gradient", "p1_cell_gradients", "recover_gradient"]
@@ -56,42 +58,7 @@ def _check_nodal(values, n_nodes, name, vector=True):
     return values
 
 
-def _cross(a, b):
-    """Cross product of two 3-vectors given as sequences of coordinate arrays."""
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _affine_maps(p, t):
-    """``v0 : (n_cells, d)``, ``tinv : (n_cells, d, d)`` (row i = grad of
-    barycentric i+1), ``det : (n_cells,)`` and ``degenerate : (n_cells,) bool``."""
-    d = p.shape[1]
-    x = [[np.take(p[:, a], t[:, j]) for a in range(d)] for j in range(d + 1)]
-    e = [[x[i + 1][a] - x[0][a] for a in range(d)] for i in range(d)]  # edges from vertex 0
-    if d == 2:
-        adj = [[e[1][1], -e[1][0]], [-e[0][1], e[0][0]]]
-    else:
-        adj = [_cross(e[(i + 1) % 3], e[(i + 2) % 3]) for i in range(3)]
-    det = sum(e[0][a] * adj[0][a] for a in range(d))
-    scale = np.prod([np.sqrt(sum(c * c for c in ei)) for ei in e], axis=0)
-    degenerate = ~(np.abs(det) > _DEGENERATE * scale)
-    inv = 1.0 / np.where(degenerate, 1.0, det)
-    tinv = np.empty((t.shape[0], d, d))
-    for i in range(d):
-        for a in range(d):
-            np.multiply(adj[i][a], inv, out=tinv[:, i, a])
-    return np.column_stack(x[0]), tinv, det, degenerate
-
-
-def _grads(t, tinv, u):
-    """``(n_cells, d)`` gradients of the P1 field ``u : (n_nodes,)``."""
-    ut = u[t]
-    grad = (ut[:, 1] - ut[:, 0])[:, None] * tinv[:, 0]
-    for i in range(1, t.shape[1] - 1):
-        grad += (ut[:, i + 1] - ut[:, 0])[:, None] * tinv[:, i]
-    return grad
-
-
-def p1_cell_gradients(p, t, u):
+def p1_cell_gradients(p, t, u) -> np.ndarray:
     """Constant gradient of a P1 nodal field on every simplex.
 
     Parameters
@@ -120,7 +87,7 @@ def _prepare(p, t, u, finite=True):
     u = _check_nodal(u, p.shape[0], "u", vector=False)
     if finite and not np.isfinite(u).all():
         raise GeometryError("u: nodal values must be finite, got NaN or inf")
-    _, tinv, det, degenerate = _affine_maps(p, t)
+    _, tinv, det, degenerate = _affine_maps(p, t, _DEGENERATE)
     if degenerate.any():
         bad = np.flatnonzero(degenerate)
         raise GeometryError(f"t: {bad.size} simplices have zero volume (first: cell {bad[0]})")
@@ -134,7 +101,7 @@ def _average(t, n, grad, vol):
                                 for k in range(grad.shape[1])]) / np.bincount(nodes, w, n)[:, None]
 
 
-def average_gradient(p, t, u):
+def average_gradient(p, t, u) -> np.ndarray:
     """Nodal gradient by L2 projection with lumped mass (volume-weighted average).
 
     Parameters
@@ -161,7 +128,7 @@ def average_gradient(p, t, u):
     return _average(t, p.shape[0], grad, vol)
 
 
-def recover_gradient(p, t, u):
+def recover_gradient(p, t, u) -> np.ndarray:
     """Superconvergent patch recovery (Zienkiewicz-Zhu) of the gradient of ``u``.
 
     Parameters

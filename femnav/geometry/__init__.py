@@ -2,12 +2,21 @@
 
 Modules here are private; this package's public names are the ones below."""
 
+from ._parts import CLASS_NAMES, WorldParts
+from ._polyops import (
+    contour_edges,
+    convex_hull,
+    cross2,
+    edges_cross,
+    in_convex,
+    inside_contours,
+    is_convex,
+    points_in_polygons,
+    segment_distance,
+)
 from ._shapes2d import (
-    CLASS_NAMES,
     Shape,
     Conic,
-    World,
-    WorldParts,
     box,
     rectangle,
     disc,
@@ -15,10 +24,11 @@ from ._shapes2d import (
     polygon,
     star,
 )
+from ._world2d import World
+from ._world3d import World3D
 from ._solids import (
     Solid,
     Surface,
-    World3D,
     box3,
     ball,
     cylinder,
@@ -60,4 +70,13 @@ __all__ = [
     "maze_world",
     "CORRIDOR_PARAMETERS",
     "MAZE_COSTS",
+    "contour_edges",
+    "convex_hull",
+    "cross2",
+    "edges_cross",
+    "in_convex",
+    "inside_contours",
+    "is_convex",
+    "points_in_polygons",
+    "segment_distance",
 ]

@@ -1,4 +1,4 @@
-"""3D solids as values and the :class:`World3D` they make up.
+"""3D solids as values (the :class:`~femnav.World3D` they make up is in :mod:`._world3d`).
 
 A :class:`Solid` is an immutable recipe (primitive, boolean, transform or
 offset) realised as a :class:`manifold3d.Manifold` only when needed, at a
@@ -11,11 +11,11 @@ consistently oriented.
 
 Examples
 --------
->>> import femnav.geometry3d as g3
->>> room = g3.box3((0, 0, 0), (6, 4, 3))
->>> table = g3.box3((1, 1, 0), (2.5, 2, 0.8)) | g3.cylinder((3, 3, 0), 0.3, 1.2)
->>> world = g3.World3D(room, obstacles={"table": table},
-...                    goals={"door": g3.ball((5.5, 3.5, 1.0), 0.3)})
+>>> import femnav as fn
+>>> room = fn.box3((0, 0, 0), (6, 4, 3))
+>>> table = fn.box3((1, 1, 0), (2.5, 2, 0.8)) | fn.cylinder((3, 3, 0), (3, 3, 1.2), 0.3)
+>>> world = fn.World(room, obstacles={"table": table},
+...                  goals={"door": fn.ball((5.5, 3.5, 1.0), 0.3)})
 """
 
 from __future__ import annotations
@@ -29,106 +29,17 @@ import manifold3d as m3d
 import numpy as np
 
 from ..errors import GeometryError
-from ._shapes2d import WorldParts, _finite_vector, _positive, _tup
+from ._parts import _finite_vector, _positive, _tup
+from ._surfaces import Surface, winding_number
 
-__all__ = ["Solid", "Surface", "World3D", "box3", "ball", "cylinder", "capsule",
-           "mesh_from_file", "winding_number"]
+__all__ = ["Solid", "Surface", "box3", "ball", "cylinder", "capsule", "mesh_from_file",
+           "winding_number"]
 
 _PRIMS = ("ellipsoid", "cylinder", "capsule")
 
 
 def _segments(radius, h):
     return max(12, int(math.ceil(2 * math.pi * radius / h)))
-
-
-@dataclass(frozen=True)
-class Surface:
-    """A curved surface ``{c + M u : u on a canonical surface}``.
-
-    ``kind`` is ``"sphere"`` (``|u| = 1``), ``"cylinder"`` (``|u_xy| = 1``,
-    ``|u_z| ≤ 1``, flat caps) or ``"capsule"`` (distance 1 from the segment
-    ``u_z ∈ [−length, length]`` of the u_z axis).
-    """
-
-    kind: str
-    center: tuple
-    matrix: tuple
-    length: float = 0.0
-
-    def transformed(self, A, b):
-        """Image under ``x -> A x + b``."""
-        c, M = np.asarray(self.center), np.asarray(self.matrix)
-        return Surface(self.kind, _tup(A @ c + b), _tup(A @ M), self.length)
-
-    def _canon(self, x):
-        c, M = np.asarray(self.center), np.asarray(self.matrix)
-        return np.linalg.solve(M, (np.atleast_2d(x) - c).T).T
-
-    def _axis_point(self, u):
-        """Nearest point of the canonical axis (sphere: the origin) to ``u : (N, 3)``."""
-        q = np.zeros_like(u)
-        if self.kind != "sphere":
-            q[:, 2] = np.clip(u[:, 2], -self.length, self.length) if self.kind == "capsule" \
-                else u[:, 2]
-        return q
-
-    def inside(self, x):
-        """``(N,) bool``: points ``x : (N, 3)`` in the solid bounded by the surface."""
-        u = self._canon(x)
-        r = np.linalg.norm(u - self._axis_point(u), axis=1)
-        ok = r <= 1.0
-        return ok & (np.abs(u[:, 2]) <= 1.0) if self.kind == "cylinder" else ok
-
-    def residual(self, x):
-        """Distance from the surface in canonical units, ``x : (N, 3)`` → ``(N,)``."""
-        u = self._canon(x)
-        return np.abs(np.linalg.norm(u - self._axis_point(u), axis=1) - 1.0)
-
-    def project(self, x):
-        """Radial projection of ``x : (N, 3)`` onto the (curved part of the) surface."""
-        u = self._canon(x)
-        q = self._axis_point(u)
-        d = u - q
-        u = q + d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-        return u @ np.asarray(self.matrix).T + np.asarray(self.center)
-
-    def curved(self, normals):
-        """Which facets with unit ``normals : (F, 3)`` lie on the curved part
-        (False for the flat caps of a cylinder) → ``(F,) bool``."""
-        if self.kind != "cylinder":
-            return np.ones(len(normals), bool)
-        nu = normals @ np.asarray(self.matrix)
-        nu /= np.linalg.norm(nu, axis=1, keepdims=True)
-        return np.abs(nu[:, 2]) < 0.7
-
-
-def winding_number(x, vertices, faces, chunk: int = 2_000_000):
-    """Generalised winding number of a closed triangle surface at points.
-
-    Parameters
-    ----------
-    x : (N, 3) float
-    vertices : (n, 3) float
-    faces : (m, 3) int
-        Outward oriented.
-
-    Returns
-    -------
-    (N,) float
-        ≈ 1 inside, ≈ 0 outside.
-    """
-    x = np.atleast_2d(np.asarray(x, float))
-    out = np.zeros(len(x))
-    tri = vertices[faces]
-    step = max(1, chunk // max(len(faces), 1))
-    for s in range(0, len(x), step):
-        a, b, c = (tri[None, :, k] - x[s:s + step, None] for k in range(3))
-        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
-        det = np.einsum("nfk,nfk->nf", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("nfk,nfk->nf", a, b) * lc
-               + np.einsum("nfk,nfk->nf", b, c) * la + np.einsum("nfk,nfk->nf", c, a) * lb)
-        out[s:s + step] = np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -345,14 +256,38 @@ def _frame(axis):
     return np.c_[u, np.cross(k, u), k]
 
 
-def cylinder(p0, radius, height, axis=(0.0, 0.0, 1.0)) -> Solid:
-    """Solid cylinder of ``radius`` whose axis runs from ``p0 : (3,)`` (centre of
-    the bottom cap) a distance ``height`` along ``axis : (3,)``."""
+def cylinder(p0, p1=None, radius=None, height=None, axis=None) -> Solid:
+    """Solid cylinder of ``radius`` whose axis runs from ``p0`` to ``p1`` (``(3,)``
+    each: the centres of its caps), like :func:`capsule`.
+
+    The older call ``cylinder(p0, radius, height, axis=(0, 0, 1))`` (axis from
+    ``p0`` a distance ``height`` along ``axis``) still works.
+    """
     p = _finite_vector("p0", p0, 3)
-    r, L = _positive("radius", radius), _positive("height", height)
-    k = _finite_vector("axis", axis, 3)
-    if not np.linalg.norm(k) > 0:
-        raise GeometryError(f"cylinder axis={tuple(k)} must be non-zero")
+    if p1 is not None and np.size(p1) == 3:  # cylinder(p0, p1, radius)
+        if height is not None or axis is not None:
+            raise GeometryError("cylinder(p0, p1, radius) takes no height or axis")
+        if radius is None:
+            raise GeometryError("cylinder(p0, p1, radius): radius is missing")
+        q = _finite_vector("p1", p1, 3)
+        k, L = q - p, float(np.linalg.norm(q - p))
+        if not L > 0:
+            raise GeometryError(f"cylinder p1={tuple(q)} must differ from p0={tuple(p)}")
+    else:  # cylinder(p0, radius, height, axis)
+        if p1 is not None:  # old positional order (p0, radius, height, axis)
+            if radius is not None and height is not None and np.size(height) == 3 \
+                    and axis is None:
+                axis, height = height, radius
+            elif radius is not None and height is not None:
+                raise GeometryError("cylinder: give (p0, p1, radius) or (p0, radius, height)")
+            radius, height = p1, (radius if height is None else height)
+        if radius is None or height is None:
+            raise GeometryError("cylinder needs (p0, p1, radius) or (p0, radius, height)")
+        L = _positive("height", height)
+        k = _finite_vector("axis", (0.0, 0.0, 1.0) if axis is None else axis, 3)
+        if not np.linalg.norm(k) > 0:
+            raise GeometryError(f"cylinder axis={tuple(k)} must be non-zero")
+    r = _positive("radius", radius)
     Q = _frame(k)
     M = Q @ np.diag([r, r, L / 2])
     c = p + Q[:, 2] * L / 2
@@ -414,104 +349,3 @@ def mesh_from_file(path) -> Solid:
         raise GeometryError(f"mesh file {str(p)!r} is not a valid closed 2-manifold "
                             f"(manifold3d: {man.status().name})")
     return Solid("mesh", (V, F), {"kind": "mesh", "path": str(p)})
-
-
-@dataclass(frozen=True, eq=False)
-class World3D(WorldParts):
-    """A 3D domain with named obstacles and goal regions (see :class:`~femnav.World`).
-
-    Parameters
-    ----------
-    domain : Solid
-        Its surface is the part ``"wall"``.
-    obstacles : dict of str to Solid
-        Removed from the domain; overlaps and parts outside the domain are fine.
-    goals : dict of str to Solid
-        At least one; each inside the domain and not inside an obstacle.
-
-    Raises
-    ------
-    GeometryError
-        Goal outside the domain or inside an obstacle, no free space left,
-        malformed or empty parts.
-    """
-
-    domain: Solid
-    obstacles: Mapping = field(default_factory=dict)
-    goals: Mapping = field(default_factory=dict)
-
-    dim = 3
-
-    def __post_init__(self):
-        self._init_parts(Solid)
-        self.validate()
-
-    @property
-    def scale(self):
-        """Size of the domain (largest side of its bounding box)."""
-        return self.domain.size()
-
-    def solids(self, h, goal_h=None):
-        """Realise domain, obstacle union, goal union and free space (Manifolds)."""
-        dom = self.domain.manifold(h)
-        obs = m3d.Manifold.batch_boolean([s.manifold(h) for s in self.obstacles.values()],
-                                         m3d.OpType.Add) if self.obstacles else m3d.Manifold()
-        gl = m3d.Manifold.batch_boolean([s.manifold(goal_h or h) for s in self.goals.values()],
-                                        m3d.OpType.Add)
-        return dom, obs, gl, dom - obs - gl
-
-    def free_space(self, h=None) -> m3d.Manifold:
-        """The free space (domain − obstacles − goals) as a Manifold."""
-        return self.solids(h or self.scale / 100)[3]
-
-    def part_at(self, x, h=None):
-        """Part each point is in: index into :attr:`part_names`, or −1 if free.
-
-        Goals beat obstacles, obstacles beat the wall (0 = outside the domain).
-
-        Parameters
-        ----------
-        x : (N, 3) float
-
-        Returns
-        -------
-        (N,) int
-        """
-        x = np.atleast_2d(np.asarray(x, dtype=float))
-        if x.shape[1:] != (3,):
-            raise GeometryError(f"x must have shape (N, 3), got {x.shape}")
-        out = np.where(self.domain.contains(x, h), -1, 0)
-        names = self.part_names
-        for name, s in self.obstacles.items():
-            sel = out == -1
-            out[np.flatnonzero(sel)[s.contains(x[sel], h)]] = names.index(name)
-        for name, s in self.goals.items():
-            out[s.contains(x, h)] = names.index(name)
-        return out
-
-    def validate(self, h=None):
-        """Check the world; raise :class:`GeometryError` naming the bad part."""
-        h = h or self.scale / 100
-        dom = self.domain.manifold(h)
-        vol = dom.volume()
-        if not vol > 0:
-            raise GeometryError("domain is empty (zero volume)")
-        for name, o in self.obstacles.items():
-            if not o.manifold(h).volume() > 0:
-                raise GeometryError(f"obstacles[{name!r}] is empty (zero volume)")
-        obs = self.solids(h)[1]
-        for name, g in self.goals.items():
-            gs = g.manifold(h)
-            gv = gs.volume()
-            if not gv > 0:
-                raise GeometryError(f"goals[{name!r}] is empty (zero volume)")
-            outside = (gs - dom).volume()
-            if outside > 1e-6 * gv:
-                raise GeometryError(f"goals[{name!r}] lies (partly) outside the domain: "
-                                    f"{outside / gv:.0%} of its volume; move it inside")
-            if (gs - obs).volume() <= 1e-6 * gv:
-                raise GeometryError(f"goals[{name!r}] lies inside an obstacle; "
-                                    "move it into free space")
-        if self.solids(h)[3].volume() <= 1e-9 * vol:
-            raise GeometryError("no free space is left: the obstacles and goals fill the domain")
-        return True

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from ..errors import GeometryError
-from ._shapes2d import World, box, disc, rectangle
+from ._shapes2d import box, disc, rectangle
+from ._world2d import World
 
 __all__ = ["corridor_world", "two_corridor_world", "maze_world", "CORRIDOR_PARAMETERS",
            "MAZE_COSTS"]

@@ -2,21 +2,20 @@
 
 Modules here are private; this package's public names are the ones below."""
 
-from ._triangle import (
+from ._worldmesh import (
     WorldMesh,
-    mesh_world,
     load_mesh,
-    p2_mesh,
     simplex_mesh,
+    mesh_entities,
     facet_index,
     with_named_boundaries,
     components_without_goal,
-    delaunay_flips,
     outward_normals,
     DEFAULT_MAX_ELEMENTS,
 )
+from ._triangle import mesh_world, p2_mesh, delaunay_flips
 from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME
-from ._grids import grid_mesh
+from ._grids import grid_mesh, structured_grid
 
 __all__ = [
     "WorldMesh",
@@ -34,4 +33,6 @@ __all__ = [
     "p2_mesh3d",
     "TETS_PER_VOLUME",
     "grid_mesh",
+    "mesh_entities",
+    "structured_grid",
 ]

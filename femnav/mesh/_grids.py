@@ -9,11 +9,55 @@ import math
 import numpy as np
 
 from ..errors import MeshError
+from ..geometry import inside_contours
+from ._worldmesh import (
+    WorldMesh,
+    mesh_entities,
+    outward_normals,
+    simplex_mesh,
+    with_named_boundaries,
+)
 
-__all__ = ["grid_mesh"]
+__all__ = ["grid_mesh", "structured_grid"]
 
 
-def grid_mesh(world, h):
+def structured_grid(gx, gy, cells=None, x_fastest: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and right triangles of the tensor grid ``gx × gy``.
+
+    Parameters
+    ----------
+    gx : (nx,) float
+    gy : (ny,) float
+        Increasing grid lines.
+    cells : (nx-1, ny-1) bool, optional
+        The grid cells to triangulate (default all).
+    x_fastest : bool
+        Node ``i + j·nx`` and cells in order of i first (else node ``i·ny + j``,
+        cells j first).
+
+    Returns
+    -------
+    p : (nx·ny, 2) float
+        All grid nodes (also those of no triangle).
+    t : (2k, 3) int
+        Each cell's two triangles, counter-clockwise, cut along its
+        (0, 0)–(1, 1) diagonal: first all ``(00, 10, 11)``, then all ``(00, 11, 01)``.
+    """
+    nx, ny = len(gx), len(gy)
+    mask = np.ones((nx - 1, ny - 1), bool) if cells is None else np.asarray(cells, bool)
+    if x_fastest:
+        j, i = np.divmod(np.flatnonzero(mask.T), nx - 1)
+        node = lambda a, b: a + b * nx  # noqa: E731
+        X, Y = np.meshgrid(gx, gy)
+    else:
+        i, j = np.divmod(np.flatnonzero(mask), ny - 1)
+        node = lambda a, b: a * ny + b  # noqa: E731
+        X, Y = np.meshgrid(gx, gy, indexing="ij")
+    v00, v10, v11, v01 = node(i, j), node(i + 1, j), node(i + 1, j + 1), node(i, j + 1)
+    return np.c_[X.ravel(), Y.ravel()], np.r_[np.c_[v00, v10, v11], np.c_[v00, v11, v01]]
+
+
+def grid_mesh(world, h) -> WorldMesh:
     """Structured right-triangle mesh of a rectilinear 2D world, boundaries named.
 
     Grid lines pass through every vertex coordinate of the free-space outline,
@@ -36,13 +80,6 @@ def grid_mesh(world, h):
     MeshError
         When ``h`` is not > 0 or the free space has an oblique edge.
     """
-    from ._triangle import (
-        WorldMesh,
-        outward_normals,
-        simplex_mesh,
-        with_named_boundaries,
-    )
-
     hh = np.asarray(h, dtype=float) if np.size(h) in (1, 2) else np.array([np.nan])
     if not np.all(np.isfinite(hh) & (hh > 0)):
         raise MeshError(f"h={h!r} must be a finite number > 0 or two of them (hx, hy)")
@@ -67,17 +104,14 @@ def grid_mesh(world, h):
     ny = len(gy)
     cx, cy = np.meshgrid(0.5 * (gx[1:] + gx[:-1]), 0.5 * (gy[1:] + gy[:-1]), indexing="ij")
     centres = np.c_[cx.ravel(), cy.ravel()]
-    from matplotlib.path import Path  # heavy: imported where used
-
-    count = sum(Path(p, closed=False).contains_points(centres).astype(int) for p in polys)
-    i, j = np.divmod(np.flatnonzero(count % 2 == 1), ny - 1)
-    a, b, c, e = i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1
-    used, t = np.unique(np.r_[np.c_[a, b, c], np.c_[a, c, e]], return_inverse=True)
-    X, Y = np.meshgrid(gx, gy, indexing="ij")
-    mesh = simplex_mesh(np.c_[X.ravel(), Y.ravel()][used], t.reshape(-1, 3))
-    bnd = np.flatnonzero(np.bincount(mesh.t2f.ravel(), minlength=mesh.facets.shape[1]) == 1)
-    mid = mesh.p[:, mesh.facets[:, bnd]].mean(axis=1).T
-    probe = mid + 1e-3 * min(np.diff(gx).min(), np.diff(gy).min()) * outward_normals(mesh, bnd)
+    inside = inside_contours(centres, polys).reshape(len(gx) - 1, ny - 1)
+    p, t = structured_grid(gx, gy, inside)
+    used, t = np.unique(t, return_inverse=True)
+    mesh = simplex_mesh(p[used], t.reshape(-1, 3))
+    wm = WorldMesh(mesh, {}, entities=mesh_entities(mesh))
+    bnd = wm.boundary_facets()
+    mid = mesh.p[:, wm.facets[:, bnd]].mean(axis=1).T
+    probe = mid + 1e-3 * min(np.diff(gx).min(), np.diff(gy).min()) * outward_normals(wm, bnd)
     part = np.asarray(world.part_at(probe), int)  # the part just outside each facet
     if np.any(part < 0):
         raise MeshError(f"grid_mesh: {np.sum(part < 0)} boundary facets border no part")
@@ -85,4 +119,4 @@ def grid_mesh(world, h):
     mesh = with_named_boundaries(mesh, boundaries)
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      stats={"n_elements": mesh.nelements, "n_vertices": mesh.nvertices,
-                            "grid": (len(gx), ny)})
+                            "grid": (len(gx), ny)}, entities=wm.entities)

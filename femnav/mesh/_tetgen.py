@@ -34,11 +34,15 @@ import skfem
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .._simplex import facet_normals, orient, signed_volumes
+from .._validate import count, positive_number, spd
 from ..errors import MeshError
 from ..geometry import World3D
-from ._triangle import (
+from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
+    _keys,
+    mesh_entities,
     simplex_mesh,
     with_named_boundaries,
 )
@@ -53,13 +57,7 @@ def _metric(sigma):
     """``T = (Σ/s)^{-1/2}`` with ``det T = 1`` (identity for isotropic or None)."""
     if sigma is None:
         return np.eye(3)
-    S = np.asarray(sigma, float)
-    S = S * np.eye(3) if S.ndim == 0 else S
-    if S.shape != (3, 3):
-        raise MeshError(f"sigma must be a scalar or a (3, 3) matrix, got shape {S.shape}")
-    w, Q = np.linalg.eigh(S)
-    if not w[0] > 0:
-        raise MeshError(f"sigma={S.tolist()} is not positive definite")
+    w, Q = np.linalg.eigh(spd("sigma", sigma, 3, error=MeshError))
     w = w / np.cbrt(w.prod())
     return Q @ np.diag(w ** -0.5) @ Q.T
 
@@ -138,8 +136,8 @@ def _hole_points(V, F):
     _, comp = connected_components(adj, directed=False)
     tc = comp[F[:, 0]]
     tri = V[F]
-    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    vol6 = np.einsum("ij,ij->i", tri[:, 0], cr)
+    cr = facet_normals(V, F, unit=False)
+    vol6 = np.einsum("ij,ij->i", tri[:, 0], cr)  # 6 × signed volume of (origin, face)
     shell_vol = np.bincount(tc, vol6)
     holes = []
     for s in np.flatnonzero(shell_vol < 0):
@@ -153,10 +151,11 @@ def _hole_points(V, F):
     return np.array(holes).reshape(-1, 3)
 
 
-def _match_facets(mesh, faces):
-    """Index in ``faces : (k, 3)`` of every boundary facet of ``mesh`` (−1 if none)."""
-    bf = mesh.boundary_facets()
-    fv = np.sort(mesh.facets[:, bf].T, axis=1)
+def _match_facets(ent, faces):
+    """Index in ``faces : (k, 3)`` of every boundary facet of a mesh with facets
+    ``ent = (facets, t2f, f2t)`` (−1 if none)."""
+    bf = np.flatnonzero(ent[2][1] == -1)
+    fv = np.sort(ent[0][:, bf].T, axis=1)
     fs = np.sort(faces, axis=1)
     uniq = np.unique(fv)
     nb = np.int64(len(uniq) + 1)
@@ -204,21 +203,6 @@ def _refine(p, t, faces, fleaf):
     return p, t, faces, np.tile(fleaf, 4)
 
 
-def _orient(p, t):
-    """Make every tet positively oriented; return ``t`` and ``|det|`` (6 × the volumes)."""
-    e = p[t[:, 1:]] - p[t[:, :1]]
-    det = np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2]))
-    neg = det < 0
-    t[neg, 0], t[neg, 1] = t[neg, 1], t[neg, 0].copy()
-    return t, np.abs(det)
-
-
-def _facet_normals(p, faces):
-    fp = p[faces]
-    nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
-    return nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
-
-
 def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
     """Project vertices ≥ ``first_new`` that lie only on one curved surface onto it
     (``t`` positively oriented). A move that would flatten a tet to under 1e-3 of
@@ -228,7 +212,7 @@ def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
     for k, s in enumerate(leaf_surf):
         sel = np.flatnonzero(fleaf == k)
         if s is not None and sel.size:
-            curved[sel] = s.curved(_facet_normals(p, faces[sel]))
+            curved[sel] = s.curved(facet_normals(p, faces[sel]))
     v, o = faces.ravel(), np.repeat(own, 3)
     order = np.lexsort((o, v))  # per vertex: the smallest and largest owner
     vs, os_ = v[order], o[order]
@@ -248,13 +232,9 @@ def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
     near = np.flatnonzero(moved[t].any(axis=1))  # only tets touching a moved vertex
     tn = t[near]
 
-    def det6(x):
-        e = x[tn[:, 1:]] - x[tn[:, :1]]
-        return np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2]))
-
-    d0 = det6(p)
+    d0 = signed_volumes(p, tn)
     for _ in range(10):  # undo the moves that flatten or invert a tet (boundary slivers)
-        bad = np.unique(tn[det6(q) <= 1e-3 * d0])
+        bad = np.unique(tn[signed_volumes(q, tn) <= 1e-3 * d0])
         bad = bad[moved[bad]]
         if not bad.size:
             return q
@@ -306,12 +286,10 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     """
     import tetgen
 
-    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-        raise MeshError(f"h={h!r} must be a finite number > 0")
-    if goal_h is not None and not (math.isfinite(goal_h) and goal_h > 0):
-        raise MeshError(f"goal_h={goal_h!r} must be a finite number > 0")
-    if int(refine) != refine or refine < 0:
-        raise MeshError(f"refine={refine!r} must be an integer >= 0")
+    h = positive_number("h", h, MeshError)
+    if goal_h is not None:
+        goal_h = positive_number("goal_h", goal_h, MeshError)
+    refine = count("refine", refine, 0, MeshError)
     goal_h = min(goal_h or h, h)
     H, GH = h * 2 ** refine, goal_h * 2 ** refine
     times = {}
@@ -353,7 +331,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         raise MeshError("TetGen returned no tetrahedra; check that the world has free space")
     n_tetgen = len(elem)
     p = np.asarray(node, float) @ np.linalg.inv(T).T
-    t, det = _orient(p, np.asarray(elem, dtype=np.int64)[:, :4].copy())
+    t, det = orient(p, np.asarray(elem, dtype=np.int64)[:, :4].copy())
     if abs(det.sum() / 6 - free.volume()) > 1e-4 * free.volume():  # TetGen merges facets
         # closer than 0.1° to coplanar (same part), which moves the surface very slightly
         raise MeshError(f"internal: the tetrahedra fill volume {det.sum() / 6:.6g} but the "
@@ -363,13 +341,14 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         for _ in range(refine):
             nold = len(p)
             p, t, faces, fleaf = _refine(p, t, faces, fleaf)
-            t, _ = _orient(p, t)
+            t, _ = orient(p, t)
             p = _snap_vertices(p, t, faces, fleaf, leaf_surf, nold)
         times["refine"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     mesh = simplex_mesh(p, t)
-    bf, idx = _match_facets(mesh, faces)
+    ent = mesh_entities(mesh)
+    bf, idx = _match_facets(ent, faces)
     bleaf = np.where(idx >= 0, fleaf[np.maximum(idx, 0)], -1)
     if np.any(bleaf < 0):
         raise MeshError(f"{np.sum(bleaf < 0)} of {len(bf)} boundary facets carry no part name")
@@ -385,7 +364,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
              "n_tetgen": n_tetgen, "estimated_elements": float(est),
              "n_surface_triangles": len(F), "n_holes": len(holes), "seconds": times}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
-                     bf[on_surf], ci[bleaf[on_surf]], curves, stats)
+                     bf[on_surf], ci[bleaf[on_surf]], curves, stats, entities=ent)
 
 
 def p2_mesh3d(wm: WorldMesh) -> skfem.MeshTet2:
@@ -411,16 +390,20 @@ def p2_mesh3d(wm: WorldMesh) -> skfem.MeshTet2:
     M = skfem.MeshTet2.from_mesh(m)
     doflocs = M.doflocs.copy()
     if len(wm.curve_facets):
-        bf = m.boundary_facets()
-        owner = np.full(m.facets.shape[1], -1)
+        facets = wm.facets
+        bf = wm.boundary_facets()
+        owner = np.full(facets.shape[1], -1)
         owner[bf] = len(wm.curves)  # other boundary: a pseudo-surface
         owner[wm.curve_facets] = wm.curve_index
-        curved = np.zeros(m.facets.shape[1], bool)
+        curved = np.zeros(facets.shape[1], bool)
         for k, s in enumerate(wm.curves):
             f = wm.curve_facets[wm.curve_index == k]
-            curved[f] = s.curved(_facet_normals(m.p.T, m.facets[:, f].T))
-        dof_f = np.concatenate([m.facets[:, bf].ravel(),
-                                M.dofs.edge_dofs[0][m.f2e[:, bf]].ravel()])
+            curved[f] = s.curved(facet_normals(m.p.T, facets[:, f].T))
+        # the 3 edges of each boundary facet, as indices into skfem's (sorted) mesh.edges
+        fb = facets[:, bf]
+        pairs = np.concatenate([fb[[0, 1]], fb[[1, 2]], fb[[0, 2]]], axis=1).T
+        edge_id = np.searchsorted(_keys(m.edges.T, m.nvertices), _keys(pairs, m.nvertices))
+        dof_f = np.concatenate([fb.ravel(), M.dofs.edge_dofs[0][edge_id]])
         fac = np.tile(bf, 6)
         n = M.doflocs.shape[1]
         lo, hi, anyc = np.full(n, np.iinfo(np.int64).max), np.full(n, -2), np.zeros(n, bool)

@@ -12,52 +12,26 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
-
 import numpy as np
 import skfem
 import triangle as tr
 from scipy.spatial import cKDTree
 
+from .._simplex import volumes
+from .._validate import positive_number, spd
 from ..errors import MeshError
-from ..geometry import World
+from ..geometry import World, inside_contours
+from ._worldmesh import (
+    DEFAULT_MAX_ELEMENTS,
+    WorldMesh,
+    facet_index,
+    mesh_entities,
+    simplex_mesh,
+    with_named_boundaries,
+)
 
-__all__ = ["WorldMesh", "mesh_world", "load_mesh", "p2_mesh", "simplex_mesh", "facet_index",
-           "with_named_boundaries", "components_without_goal", "delaunay_flips", "outward_normals", "DEFAULT_MAX_ELEMENTS"]
-
-DEFAULT_MAX_ELEMENTS = 5_000_000
+__all__ = ["mesh_world", "p2_mesh", "delaunay_flips"]
 _EQ_AREA = math.sqrt(3) / 4  # area of the equilateral triangle of unit side
-
-
-@dataclass(frozen=True, eq=False)
-class WorldMesh:
-    """A tagged simplex mesh of the free space.
-
-    Attributes
-    ----------
-    mesh : skfem.MeshTri
-        With ``mesh.boundaries[name]`` the facet indices of each part.
-    part_class : dict of str to str
-        ``"wall"``, ``"obstacle"`` or ``"goal"`` for each boundary name.
-    curve_facets : (k,) int
-        Boundary facets lying on a curved primitive ...
-    curve_index : (k,) int
-        ... and the index of that primitive in ``curves``.
-    curves : tuple of Conic
-    stats : dict
-        Timing and size figures of the mesher.
-    """
-
-    mesh: skfem.Mesh
-    part_class: dict
-    curve_facets: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
-    curve_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
-    curves: tuple = ()
-    stats: dict = field(default_factory=dict)
-
-    @property
-    def names(self):
-        return tuple(self.mesh.boundaries)
 
 
 def _label_edges(world: World, polys, seg, gseg):
@@ -145,12 +119,7 @@ def _hole_points(vertices, segments, polys):
     if "triangles" not in t or len(t["triangles"]) == 0:
         raise MeshError("Triangle failed to triangulate the free-space outline")
     c = t["vertices"][t["triangles"]].mean(axis=1)
-    from matplotlib.path import Path  # heavy: imported where used
-
-    count = np.zeros(len(c), int)
-    for p in polys:
-        count += Path(p, closed=False).contains_points(c)
-    return c[count % 2 == 0]
+    return c[~inside_contours(c, polys)]
 
 
 def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=None,
@@ -177,23 +146,20 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     -------
     WorldMesh
     """
-    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-        raise MeshError(f"h={h!r} must be a finite number > 0")
-    if goal_h is not None and not (math.isfinite(goal_h) and 0 < goal_h):
-        raise MeshError(f"goal_h={goal_h!r} must be a finite number > 0")
+    h = positive_number("h", h, MeshError)
+    if goal_h is not None:
+        goal_h = positive_number("goal_h", goal_h, MeshError)
     goal_h = min(goal_h or h, h)
     times = {}
     t0 = time.perf_counter()
     T = np.eye(2)
     if sigma is not None:
-        S = np.asarray(sigma, float) * np.ones((1, 1)) if np.ndim(sigma) == 0 else np.asarray(sigma, float)
-        S = S * np.eye(2) if S.shape == (1, 1) else S
-        w, Q = np.linalg.eigh(S)
+        w, Q = np.linalg.eigh(spd("sigma", sigma, 2, error=MeshError))
         w = w / np.sqrt(w.prod())
         T = Q @ np.diag(w ** -0.5) @ Q.T
     smin = np.linalg.svd(T, compute_uv=False)[-1]
     hy, gy = h * smin, goal_h * smin
-    _, _, _, free = world.sections(h, goal_h)
+    _, _, _, free = world.regions(h, goal_h)
     area = free.area()
     est = 1.6 * area * abs(np.linalg.det(T)) / (_EQ_AREA * hy**2)
     if goal_h < h:
@@ -245,7 +211,7 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
             d, _ = gtree.query(c)
             size = np.minimum(hy, gy + 0.3 * d)
             out["triangle_max_area"] = _EQ_AREA * size**2
-            area_t = _tri_area(out["vertices"], out["triangles"])
+            area_t = volumes(out["vertices"], out["triangles"])
             if np.all(area_t <= out["triangle_max_area"] * 1.01):
                 break
             out = _triangulate({k: out[k] for k in ("vertices", "triangles", "segments",
@@ -271,10 +237,11 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     # with an interior end keeps a non-positive P1 stiffness entry
     tri, n_flips = delaunay_flips(p @ T.T, tri)
     mesh = simplex_mesh(p, tri)
-    fidx = facet_index(mesh, bseg)
+    ent = mesh_entities(mesh)
+    fidx = facet_index(mesh, bseg, ent[0])
     if np.any(fidx < 0):
         raise MeshError("internal: a boundary segment from Triangle is not a mesh facet")
-    bnd = np.flatnonzero(np.bincount(mesh.t2f.ravel(), minlength=mesh.facets.shape[1]) == 1)
+    bnd = np.flatnonzero(ent[2][1] == -1)
     if not np.all(np.isin(bnd, fidx)):
         raise MeshError(f"{np.sum(~np.isin(bnd, fidx))} boundary facets carry no part name")
     part = labels[bmark]
@@ -286,75 +253,10 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices,
              "estimated_elements": est, "delaunay_flips": n_flips, "seconds": times}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
-                     fidx[keep], bc[keep], curves, stats)
+                     fidx[keep], bc[keep], curves, stats, entities=ent)
 
 
-def _keys(nodes, n):
-    """Integer key of each sorted row of ``nodes : (k, m)`` (lexicographic order)."""
-    nodes = np.sort(nodes, axis=1).astype(np.int64)
-    key = nodes[:, 0]
-    for c in range(1, nodes.shape[1]):
-        key = key * n + nodes[:, c]
-    return key
-
-
-def _prime_facets(mesh):
-    """Set scikit-fem's cached ``facets``, ``t2f`` and ``f2t`` from one stable sort
-    of integer facet keys.
-
-    The same arrays as scikit-fem's ``build_entities`` / ``build_inverse`` (which
-    sort with ``np.unique(axis=1)`` three times; 3.6 s → 0.4 s for 1.7M
-    triangles): facets numbered in lexicographic order of their sorted vertices.
-    """
-    n, t = mesh.nvertices, mesh.t
-    d = t.shape[0] - 1
-    if float(n) ** d >= 2.0**62:
-        return mesh  # keys would overflow: let scikit-fem build them
-    nt, local = t.shape[1], mesh.elem.refdom.facets
-    s = np.sort(np.hstack([t[ix] for ix in local]), axis=0).astype(np.int64)
-    key = s[0]
-    for c in range(1, d):
-        key = key * n + s[c]
-    order = np.argsort(key, kind="stable")
-    sk = key[order]
-    first = np.r_[True, sk[1:] != sk[:-1]]
-    inv = np.empty(len(key), np.int64)
-    inv[order] = np.cumsum(first) - 1
-    st = np.flatnonzero(first)
-    en = np.r_[st[1:], len(key)] - 1
-    mesh._facets = np.ascontiguousarray(s[:, order[st]].astype(t.dtype))
-    mesh._t2f = inv.reshape(len(local), nt)
-    mesh._f2t = np.vstack([order[st] % nt,
-                           np.where(st == en, -1, order[en] % nt)]).astype(np.int32)
-    return mesh
-
-
-def simplex_mesh(p, t):
-    """A ``skfem.MeshTri`` / ``MeshTet`` from ``p : (n, d)``, ``t : (nc, d+1)``,
-    with its facets built fast (see :func:`_prime_facets`)."""
-    cls = skfem.MeshTri if p.shape[1] == 2 else skfem.MeshTet
-    return _prime_facets(cls(np.ascontiguousarray(p.T), np.ascontiguousarray(t.T)))
-
-
-def facet_index(mesh, nodes):
-    """Index of the facet with vertices ``nodes : (k, d)`` of ``mesh``, or −1."""
-    n = mesh.nvertices
-    fkey = _keys(mesh.facets.T, n)  # sorted ascending by construction
-    key = _keys(np.asarray(nodes), n)
-    pos = np.minimum(np.searchsorted(fkey, key), len(fkey) - 1)
-    return np.where(fkey[pos] == key, pos, -1)
-
-
-def with_named_boundaries(mesh, boundaries):
-    """``mesh.with_boundaries(boundaries)`` keeping the facets already built."""
-    out = mesh.with_boundaries(boundaries)
-    for a in ("_facets", "_t2f", "_f2t"):
-        if hasattr(mesh, a):
-            setattr(out, a, getattr(mesh, a))
-    return out
-
-
-def delaunay_flips(p, tri, max_rounds: int = 1000):
+def delaunay_flips(p, tri, max_rounds: int = 1000) -> tuple[np.ndarray, int]:
     """Lawson edge flips until every interior edge of ``tri`` is locally Delaunay.
 
     Parameters
@@ -414,123 +316,26 @@ def delaunay_flips(p, tri, max_rounds: int = 1000):
     raise MeshError(f"internal: Delaunay flips did not finish in {max_rounds} rounds")
 
 
-def _tri_area(p, t):
-    a, b, c = p[t[:, 0]], p[t[:, 1]], p[t[:, 2]]
-    return 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-                        - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-
-
 def p2_mesh(wm: WorldMesh) -> skfem.MeshTri2:
-    """Quadratic (isoparametric) mesh: edge midpoints on curved parts moved onto the curve."""
-    M = skfem.MeshTri2.from_mesh(wm.mesh)
-    doflocs = M.doflocs.copy()
-    if len(wm.curve_facets):
-        dofs = M.dofs.facet_dofs[0, wm.curve_facets]
-        for ci in np.unique(wm.curve_index):
-            sel = wm.curve_index == ci
-            d = dofs[sel]
-            doflocs[:, d] = wm.curves[ci].project(doflocs[:, d].T).T
-    return replace(M, doflocs=doflocs)
+    """Quadratic (isoparametric) mesh: edge midpoints on curved parts moved onto the curve.
 
-
-def load_mesh(path) -> WorldMesh:
-    """Read a tagged triangle mesh (gmsh ``.msh`` with physical names, or ``.vtu``).
-
-    Boundary parts are the line cells' physical groups; a name starting with
-    ``goal`` is a goal, ``wall`` the wall, any other an obstacle.
-
-    Raises
-    ------
-    MeshError
-        When the file cannot be read, has no triangles or no named boundary lines.
-    """
-    from pathlib import Path
-
-    import meshio
-
-    if not Path(path).is_file():
-        raise MeshError(f"cannot read mesh file {str(path)!r}: no such file")
-    try:
-        m = meshio.read(path)
-    except (Exception, SystemExit) as exc:  # meshio raises many types, even SystemExit
-        raise MeshError(f"cannot read mesh file {str(path)!r}: {exc or 'unknown format'}") from None
-    tris = [c.data for c in m.cells if c.type == "triangle"]
-    lines = [(i, c.data) for i, c in enumerate(m.cells) if c.type == "line"]
-    if not tris:
-        raise MeshError(f"mesh file {str(path)!r} holds no triangles")
-    phys = m.cell_data.get("gmsh:physical")
-    if not lines or phys is None or not m.field_data:
-        raise MeshError(f"mesh file {str(path)!r} has no named boundary lines "
-                        "(gmsh physical groups of dimension 1)")
-    id2name = {int(v[0]): k for k, v in m.field_data.items() if int(v[1]) == 1}
-    used = np.unique(np.vstack(tris))
-    remap = -np.ones(len(m.points), int)
-    remap[used] = np.arange(len(used))
-    p = m.points[used, :2]
-    t = remap[np.vstack(tris)]
-    mesh = simplex_mesh(p, t)
-    boundaries = {}
-    for i, data in lines:
-        f = facet_index(mesh, remap[data])
-        for tag in np.unique(phys[i]):
-            name = id2name.get(int(tag), f"part{int(tag)}")
-            sel = (phys[i] == tag) & (f >= 0)
-            boundaries[name] = np.union1d(boundaries.get(name, []), f[sel]).astype(int)
-    mesh = with_named_boundaries(mesh, boundaries)
-    cls = {n: ("wall" if n == "wall" else "goal" if n.startswith("goal") else "obstacle")
-           for n in boundaries}
-    return WorldMesh(mesh, cls, stats={"n_elements": mesh.nelements,
-                                       "n_vertices": mesh.nvertices})
-
-
-def components_without_goal(wm: WorldMesh):
-    """Connected pieces of the meshed free space whose boundary touches no goal.
+    Parameters
+    ----------
+    wm : WorldMesh
+        From :func:`mesh_world` (or any triangle WorldMesh).
 
     Returns
     -------
-    list of dict
-        One per such piece: ``n_cells``, ``point`` (a vertex inside it, ``(d,)``)
-        and ``parts`` (the names on its boundary).
+    skfem.MeshTri2
+        Same triangles, facet numbering and named boundaries as ``wm.mesh``;
+        the P2 nodes are the vertices, then one per facet (edge) in facet order.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
-    m = wm.mesh
-    t = m.t
-    n = m.nvertices
-    nc = t.shape[1]
-    rows = np.repeat(np.arange(nc), t.shape[0])
-    G = sp.csr_matrix((np.ones(t.size), (rows, t.T.ravel())), shape=(nc, n))
-    ncomp, lab_v = connected_components(G.T @ G, directed=False)
-    if ncomp == 1:
-        return [] if any(wm.part_class.get(k) == "goal" for k in m.boundaries) else \
-            [{"n_cells": nc, "point": m.p[:, 0], "parts": sorted(m.boundaries)}]
-    has_goal = np.zeros(ncomp, bool)
-    parts = [set() for _ in range(ncomp)]
-    for name, f in m.boundaries.items():
-        comps = np.unique(lab_v[m.facets[0, f]])
-        for c in comps:
-            parts[c].add(name)
-        if wm.part_class.get(name) == "goal":
-            has_goal[comps] = True
-    lab_c = lab_v[t[0]]
-    out = []
-    for c in np.flatnonzero(~has_goal):
-        inside = np.flatnonzero(lab_c == c)
-        if len(inside) == 0:
-            continue  # a stray vertex, not a piece of free space
-        out.append({"n_cells": int(len(inside)), "point": m.p[:, t[:, inside[0]]].mean(axis=1),
-                    "parts": sorted(parts[c])})
-    return out
-
-
-def outward_normals(mesh, facets):
-    """Unit outward normals ``(k, d)`` of boundary ``facets : (k,)`` of a simplex mesh."""
-    p = mesh.p.T
-    F = p[mesh.facets[:, facets].T]  # (k, d, d)
-    e = F[:, 1] - F[:, 0]
-    n = np.c_[e[:, 1], -e[:, 0]] if p.shape[1] == 2 else np.cross(e, F[:, 2] - F[:, 0])
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    cell = mesh.f2t[0, facets]
-    inward = p[mesh.t[:, cell].T].mean(axis=1) - F.mean(axis=1)
-    return n * -np.sign(np.einsum("kd,kd->k", n, inward))[:, None]
+    m, F = wm.mesh, wm.facets
+    doflocs = np.hstack([m.p, 0.5 * (m.p[:, F[0]] + m.p[:, F[1]])])
+    if len(wm.curve_facets):
+        dofs = m.nvertices + np.asarray(wm.curve_facets)
+        for ci in np.unique(wm.curve_index):
+            d = dofs[wm.curve_index == ci]
+            doflocs[:, d] = wm.curves[ci].project(doflocs[:, d].T).T
+    M = skfem.MeshTri2(doflocs, m.t)
+    return M.with_boundaries(dict(m.boundaries)) if m.boundaries else M

@@ -1,24 +1,24 @@
-"""Paths and rollouts on a field: gradient paths, the rollout kernel, Feynman–Kac and certificates.
+"""Paths and rollouts on a field: the path domains, the one rollout kernel
+(:func:`simulate`), the one deterministic integrator (:func:`integrate`),
+Feynman–Kac and certificates.
 
 Modules here are private; this package's public names are the ones below."""
 
-from ._domain import RolloutDomain, boundary_crossing
-from ._descent import Descent, descend
-from ._rollouts import Rollouts, FeynmanKac, simulate, feynman_kac
-from ._certify import (
-    noise_factor,
-    rollouts,
-    certify,
-    trajectory,
-    RolloutResult,
-    Certificate,
-    Track,
-)
+from ._domain import PathDomain, RolloutDomain, boundary_crossing, CROSSING_BISECTIONS
+from ._results import Rollouts, RolloutResult, FeynmanKac, Certificate
+from ._kernel import noise_factor
+from ._integrate import Descent, integrate
+from ._descent import descend, Track, trajectory
+from ._rollouts import simulate, feynman_kac
+from ._certify import rollouts, certify
 
 __all__ = [
+    "PathDomain",
     "RolloutDomain",
     "boundary_crossing",
+    "CROSSING_BISECTIONS",
     "Descent",
+    "integrate",
     "descend",
     "Rollouts",
     "FeynmanKac",

@@ -1,31 +1,95 @@
-"""The rollout domain: mesh locator, boundary distances and exit classification.
+"""Path domains: what the rollout kernel and the path integrator ask of a free space.
 
-Shared by :func:`femnav.descend.descend`, :func:`femnav.simulate.simulate` and the
-comparison and certificate code: it is built once per mesh.
+:class:`PathDomain` is the protocol (locate points, test a step for an exit,
+classify exits); :class:`RolloutDomain` implements it on a mesh of a World (a
+mesh locator, boundary distances for the Brownian-bridge test, exit parts by
+``World.part_at``). :class:`femnav.cspace` implements it on the exact SE(2)
+configuration space. Both :func:`~femnav.paths.simulate` and
+:func:`~femnav.paths.descend` run on any PathDomain.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._simplex import safe_inv as _safe_inv
-from ..errors import ProblemError
-from ..field._locate import PointLocator, _neighbours
+from .._simplex import closest_on_segment, interpolate_p1, neighbours, safe_inv, volumes
+from ..field import PointLocator
 
-__all__ = ["RolloutDomain", "boundary_crossing"]
+__all__ = ["PathDomain", "RolloutDomain", "boundary_crossing", "CROSSING_BISECTIONS"]
+
+#: bisections of a step that left the mesh (exit point to 2⁻¹⁴ of the step)
+CROSSING_BISECTIONS = 14
+
+
+@runtime_checkable
+class PathDomain(Protocol):
+    """The free space as the rollout kernel and the path integrator see it.
+
+    Points are ``(K, d)`` float arrays in the domain's coordinates; a location is
+    ``cells : (K,) int`` (−1: not in the free space) and ``bary : (K, d+1) float``
+    in the mesh on which the field (and :meth:`noise_table`) lives.
+
+    Attributes
+    ----------
+    h : float
+        Mesh size (default steps).
+    scale : float
+        Domain size (default time limits).
+    part_names : tuple of str
+        Exit parts; exits are reported as indices into it.
+    outcomes : tuple of str
+        Outcome of an exit at each part (``"goal"``, ``"collision"``, ...).
+    bridge : bool
+        Whether :meth:`noise_table` holds boundary distances for the
+        Brownian-bridge exit test (and :meth:`project` works).
+    """
+
+    h: float
+    scale: float
+    part_names: tuple
+    outcomes: tuple
+    bridge: bool
+
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        """Field coordinates of ``x : (K, d)`` (e.g. θ modulo 2π)."""
+
+    def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(cells, bary)`` of ``x : (K, d)``; cells −1 outside the free space."""
+
+    def advance(self, a: np.ndarray, b: np.ndarray, cells: np.ndarray,
+                warm: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
+        """Locate the ends ``b`` of the steps ``a → b`` (``a`` in ``cells``);
+        cells −1 where the step left the free space. Also returns the fraction
+        of steps that stayed in their cell (``warm``: try ``cells`` first)."""
+
+    def exits(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exit points ``(K, d)`` and parts ``(K,)`` of steps ``a → b`` that left."""
+
+    def classify(self, x: np.ndarray) -> np.ndarray:
+        """Part index ``(K,)`` of points ``x`` outside the free space."""
+
+    def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest boundary points ``(K, d)`` and their parts ``(K,)`` (bridge exits)."""
+
+    def noise_table(self, sigma: np.ndarray) -> np.ndarray:
+        """Nodal ``(n, 4)``: distance to the boundary, to obstacles and walls, to
+        goals, and ``nᵀΣn`` (NaN where unknown)."""
+
+    def interpolate(self, table: np.ndarray, cells: np.ndarray,
+                    bary: np.ndarray) -> np.ndarray:
+        """Nodal ``table`` at located points → ``(K, columns)``."""
 
 
 def _closest(x, F):
     """Closest points ``(K, d)`` to ``x : (K, d)`` on the facets ``F : (K, d, d)``
     (segments in 2-D, triangles in 3-D)."""
     def seg(a, b):
-        e = b - a
-        t = np.clip(np.einsum("kd,kd->k", x - a, e) / np.einsum("kd,kd->k", e, e), 0, 1)
-        return a + t[:, None] * e
+        return closest_on_segment(x, a, b)[0]
     if x.shape[1] == 2:
         return seg(F[:, 0], F[:, 1])
     a, b, c = F[:, 0], F[:, 1], F[:, 2]
@@ -43,7 +107,8 @@ def _closest(x, F):
 
 @dataclass(frozen=True, eq=False)
 class RolloutDomain:
-    """The meshed free space as rollouts see it: a locator and boundary distances.
+    """The meshed free space of a World as a :class:`PathDomain`: a locator and
+    boundary distances.
 
     Attributes
     ----------
@@ -82,7 +147,7 @@ class RolloutDomain:
     nbr: np.ndarray
 
     @classmethod
-    def from_mesh(cls, wmesh, world, locator=None):
+    def from_mesh(cls, wmesh, world, locator: PointLocator | None = None) -> RolloutDomain:
         """Build from a :class:`~femnav.mesh.WorldMesh` of ``world``."""
         m = wmesh.mesh
         nv, d = m.nvertices, m.dim()
@@ -106,16 +171,16 @@ class RolloutDomain:
                 closer = table[:, col] <= table[:, 0]
                 table[closer, 0], normals[closer] = table[closer, col], nrm[sel][j[closer]]
         table[:, 3] = 0.0
-        vol = np.abs(np.linalg.det(p[t[:, 1:]] - p[t[:, :1]])) / math.factorial(d)
+        vol = volumes(p, t)
         h = float((vol.mean() * (4 / math.sqrt(3) if d == 2 else 6 * math.sqrt(2))) ** (1 / d))
         v0 = p[t[:, 0]]
-        tinv = _safe_inv((p[t[:, 1:]] - v0[:, None]).transpose(0, 2, 1))  # NaN: degenerate
+        tinv = safe_inv((p[t[:, 1:]] - v0[:, None]).transpose(0, 2, 1))  # NaN: degenerate
         geo = np.ascontiguousarray(np.column_stack([v0, tinv.reshape(len(t), -1)]))
         return cls(locator, t, table, normals, F, fpart, cKDTree(F.mean(axis=1)), tuple(names),
-                   tuple(classes), h, world, geo, _neighbours(t))
+                   tuple(classes), h, world, geo, neighbours(t))
 
     @classmethod
-    def for_problem(cls, problem, h=None):
+    def for_problem(cls, problem, h: float | None = None) -> RolloutDomain:
         """Mesh ``problem.world`` (mesh size ``h``, default domain size / 100)."""
         h = h or problem.world.scale / 100
         if problem.dim == 3:
@@ -124,26 +189,63 @@ class RolloutDomain:
             from ..mesh import mesh_world as mesher
         return cls.from_mesh(mesher(problem.world, h), problem.world)
 
-    def nearest_part(self, x):
+    bridge = True
+
+    @property
+    def scale(self) -> float:
+        return self.world.scale
+
+    @property
+    def outcomes(self) -> tuple:
+        return tuple("goal" if c == "goal" else "collision" for c in self.part_classes)
+
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        return x
+
+    def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(cells, bary)`` of ``x : (K, d)`` in the mesh (cells −1 outside)."""
+        return self.locator.locate(x)
+
+    def advance(self, a: np.ndarray, b: np.ndarray, cells: np.ndarray,
+                warm: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
+        """Locate the step ends ``b : (K, d)``: from the previous ``cells`` when
+        ``warm``, else from scratch; see :class:`PathDomain`."""
+        if warm:
+            return self._relocate(b, cells)
+        return (*self.locator.locate(b), 0.0)
+
+    def exits(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Steps ``a → b`` that left the mesh: the crossing of the mesh boundary
+        (bisection) and the part ``world.part_at(b)`` — or, where ``b`` is free
+        space (between a curve and its chords), the part nearest to the crossing."""
+        if len(a) == 0:
+            return np.zeros((0, a.shape[1])), np.zeros(0, int)
+        ex = boundary_crossing(self.locator, a, b)
+        part = np.asarray(self.world.part_at(b), int)
+        free = part < 0
+        part[free] = self.nearest_part(ex[free])
+        return ex, part
+
+    def nearest_part(self, x: np.ndarray) -> np.ndarray:
         """Part index ``(N,)`` of the boundary facet nearest to each ``x : (N, d)``."""
         return self.facet_part[_nearest(x, self.facets, self.tree)[1]]
 
-    def project(self, x):
+    def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest boundary points ``(N, d)`` of ``x : (N, d)`` and their part ``(N,)``."""
         j = _nearest(x, self.facets, self.tree)[1]
         return _closest(x, self.facets[j]), self.facet_part[j]
 
-    def noise_table(self, sigma):
+    def noise_table(self, sigma: np.ndarray) -> np.ndarray:
         """The table with column 3 = ``nᵀΣn`` of the nearest facet's normal."""
         tab = self.table.copy()
         tab[:, 3] = np.einsum("na,ab,nb->n", self.normals, sigma, self.normals)
         return tab
 
-    def interpolate(self, table, cells, bary):
+    def interpolate(self, table: np.ndarray, cells: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """``(K, table columns)`` P1 interpolation at located points (cells ≥ 0)."""
-        return _interp(table, self.t, cells, bary)
+        return interpolate_p1(self.t, cells, bary, table)
 
-    def relocate(self, x, cells):
+    def relocate(self, x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Locate ``x : (K, d)`` trying the previous ``cells : (K,)`` and a neighbour first.
 
         Returns ``cells (K,)`` and ``bary (K, d+1)`` as :meth:`PointLocator.locate`
@@ -178,7 +280,7 @@ class RolloutDomain:
             mn = np.minimum(mn, li)
         return cells.copy(), np.column_stack(lam), mn
 
-    def classify(self, x):
+    def classify(self, x: np.ndarray) -> np.ndarray:
         """Part index of points outside the mesh: ``world.part_at``, else nearest facet."""
         if len(x) == 0:
             return np.zeros(0, int)
@@ -186,11 +288,6 @@ class RolloutDomain:
         free = part < 0
         part[free] = self.nearest_part(x[free])
         return part
-
-
-def _interp(table, t, cells, bary):
-    """P1 interpolation of nodal ``table : (n_nodes, C)`` at located points → ``(K, C)``."""
-    return np.einsum("kjc,kj->kc", np.take(table, np.take(t, cells, axis=0), axis=0), bary)
 
 
 def _nearest(p, F, tree=None):
@@ -208,7 +305,8 @@ def _nearest(p, F, tree=None):
     return dist[r, a], j[r, a]
 
 
-def boundary_crossing(locator, a, b, n=12):
+def boundary_crossing(locator, a: np.ndarray, b: np.ndarray,
+                      n: int = CROSSING_BISECTIONS) -> np.ndarray:
     """Points ``(k, d)`` on the segments ``a → b`` (a inside, b outside) at the mesh
     boundary, by ``n`` bisections."""
     lo, hi = a.copy(), b.copy()
@@ -217,15 +315,6 @@ def boundary_crossing(locator, a, b, n=12):
         ins = locator.locate(mid)[0] >= 0
         lo[ins], hi[~ins] = mid[ins], mid[~ins]
     return 0.5 * (lo + hi)
-
-
-def _points(x, d, name="x0"):
-    x = np.asarray(x, dtype=float)
-    single = x.ndim == 1
-    x = np.atleast_2d(x)
-    if x.ndim != 2 or x.shape[1] != d:
-        raise ProblemError(f"{name}: expected shape (N, {d}) or ({d},), got {np.shape(x)}")
-    return x, single
 
 
 def _apply_G(G, x, u):

@@ -17,15 +17,10 @@ from ._assemble import (
     p1_diffusion_and_mass,
     P1Basis,
 )
-from ._driver import (
-    solve,
-    scaled_solve,
-    estimate_value,
-    max_plus_bound,
-    DIRECT_LIMIT,
-    DIRECT_LIMIT_3D,
-    SYMMETRIC_SPREAD,
-)
+from ._linear import scaled_solve, DIRECT_LIMIT, DIRECT_LIMIT_3D, SYMMETRIC_SPREAD
+from ._estimate import estimate_value, max_plus_bound
+from ._sweeps import sweep_solve
+from ._driver import solve
 
 __all__ = [
     "NavigationProblem",
@@ -45,6 +40,7 @@ __all__ = [
     "p1_diffusion_and_mass",
     "P1Basis",
     "solve",
+    "sweep_solve",
     "scaled_solve",
     "estimate_value",
     "max_plus_bound",

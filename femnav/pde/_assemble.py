@@ -25,12 +25,13 @@ import scipy.sparse as sp
 import skfem
 from skfem import BilinearForm, asm
 
+from .._simplex import safe_inv
 from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals, p2_mesh
 from ._problem import NavigationProblem
 
 __all__ = ["assemble", "assemble_parts", "enforce_m_matrix", "dirichlet_data", "exit_vertices",
-                      "fitted_reaction", "wave_vectors", "smooth_nodal", "make_basis",
+           "fitted_reaction", "wave_vectors", "smooth_nodal", "make_basis",
            "p1_diffusion_and_mass", "P1Basis"]
 
 
@@ -39,11 +40,13 @@ def _quad_points(basis):
     return x.reshape(x.shape[0], -1).T, x.shape[1:]
 
 
-def p1_diffusion_and_mass(mesh, S):
+def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
     """P1 matrices on a simplex mesh without quadrature: ``½∫Σ∇u·∇v`` and the lumped mass.
 
     Exact for P1 (the gradients are constant per cell); the same matrices as
     scikit-fem's assembly with the vertex rule, about 5× faster on large meshes.
+    A flat cell contributes nothing: zero volume relative to the largest cell
+    (|det| ≤ 1e-13 max |det|) or to its own edges (:func:`femnav._simplex.safe_inv`).
 
     Parameters
     ----------
@@ -60,10 +63,12 @@ def p1_diffusion_and_mass(mesh, S):
     d = p.shape[1]
     J = (p[t[:, 1:]] - p[t[:, :1]]).transpose(0, 2, 1)
     det = np.linalg.det(J)
-    # a zero-volume cell (a sliver where two parts touch) contributes nothing
+    # a zero-volume cell (a sliver where two parts touch) contributes nothing: flat
+    # relative to the mesh (|det| ≤ 1e-13 max |det|) or to its own edges (safe_inv's NaN)
     flat = np.abs(det) <= 1e-13 * np.abs(det).max()
     J[flat] = np.eye(d)
-    Jinv = np.linalg.inv(J)
+    Jinv = safe_inv(J)
+    flat |= ~np.isfinite(Jinv).all(axis=(1, 2))
     Jinv[flat] = 0.0
     det[flat] = 0.0
     G = np.concatenate([-Jinv.sum(axis=1, keepdims=True), Jinv], axis=1)  # (nc, d+1, d)
@@ -78,7 +83,7 @@ def p1_diffusion_and_mass(mesh, S):
     return D, m
 
 
-def assemble_parts(problem: NavigationProblem, basis, *, lumped: bool = True):
+def assemble_parts(problem: NavigationProblem, basis, *, lumped: bool = True) -> dict:
     """The three parts of the operator ``−½∇·Σ∇ − f·∇ + q/λ`` (all DOFs).
 
     Returns
@@ -128,7 +133,7 @@ def assemble_parts(problem: NavigationProblem, basis, *, lumped: bool = True):
     return parts
 
 
-def fitted_reaction(D, x, k, fallback):
+def fitted_reaction(D, x: np.ndarray, k: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """Lumped reaction fitted to plane waves: exact for ``Ψ = exp(−kᵢ·x)`` near node i.
 
     ``rᵢ = Σⱼ Kᵢⱼ (exp(−kᵢ·(xⱼ − xᵢ)) − 1)`` with ``Kᵢⱼ = −Dᵢⱼ`` the diffusion
@@ -157,7 +162,7 @@ def fitted_reaction(D, x, k, fallback):
     return np.where(use, r, fallback)
 
 
-def smooth_nodal(mesh, g):
+def smooth_nodal(mesh, g: np.ndarray) -> np.ndarray:
     """One smoothing pass of nodal values: vertex → cell mean → volume-weighted vertex mean.
 
     Parameters
@@ -178,7 +183,8 @@ def smooth_nodal(mesh, g):
     return (E.T @ (ge * vol[:, None])) / (E.T @ vol)[:, None]
 
 
-def wave_vectors(problem, x, grad, qdof):
+def wave_vectors(problem: NavigationProblem, x: np.ndarray, grad: np.ndarray,
+                 qdof: np.ndarray) -> np.ndarray:
     """Plane-wave vectors ``k`` along ``grad`` with ``½kᵀΣk = q/λ`` (0 where grad ≈ 0)."""
     S = problem.sigma
     gs = np.einsum("na,ab,nb->n", grad, S, grad)
@@ -190,7 +196,7 @@ def wave_vectors(problem, x, grad, qdof):
 
 
 def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: bool = True,
-             parts=None, wave=None, monotone: bool = False):
+             parts=None, wave=None, monotone: bool = False) -> sp.csr_matrix:
     """Matrix of the operator ``−½∇·Σ∇ − f·∇ + q/λ`` (all DOFs, before Dirichlet).
 
     Parameters
@@ -232,7 +238,7 @@ def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: 
     return A
 
 
-def enforce_m_matrix(A, cap=None, where=None):
+def enforce_m_matrix(A, cap=None, where: np.ndarray | None = None) -> sp.csr_matrix:
     """Add the least symmetric zero-row-sum diffusion making off-diagonals ≤ 0.
 
     ``d_ij = max(0, a_ij, a_ji)`` for ``i ≠ j`` (at most ``cap_ij`` when a cap is
@@ -269,7 +275,7 @@ def enforce_m_matrix(A, cap=None, where=None):
     return (A - D + sp.diags(np.asarray(D.sum(axis=1)).ravel())).tocsr()
 
 
-def exit_vertices(problem: NavigationProblem, mesh, facets):
+def exit_vertices(problem: NavigationProblem, mesh, facets: np.ndarray) -> np.ndarray:
     """Vertices of boundary ``facets`` where the process can leave the domain.
 
     A vertex qualifies when, for the outward normal n of one of its facets in
@@ -299,7 +305,8 @@ def exit_vertices(problem: NavigationProblem, mesh, facets):
     return np.unique(verts[active])
 
 
-def dirichlet_data(problem: NavigationProblem, wm: WorldMesh, basis):
+def dirichlet_data(problem: NavigationProblem, wm: WorldMesh,
+                   basis) -> tuple[np.ndarray, np.ndarray]:
     """Boundary DOFs and their cost φ (the smallest of the parts a DOF touches).
 
     With ``problem.dirichlet == "exit"`` (P1 only) a part imposes φ only at its
@@ -369,7 +376,7 @@ class P1Basis:
         return getattr(self.cell_basis, name)
 
 
-def make_basis(wm: WorldMesh, order: int):
+def make_basis(wm: WorldMesh, order: int) -> P1Basis | skfem.CellBasis:
     """P1 or (isoparametric) P2 Lagrange basis on a triangle or tetrahedron mesh."""
     tet = isinstance(wm.mesh, skfem.MeshTet)
     if order == 1:

@@ -66,9 +66,11 @@ uncontrolled rollouts next to ``field.desirability(x0)``.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from .._validate import matched_noise_residual
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -107,8 +109,10 @@ def _samples(world, n, seed):
     return x if len(x) else b.mean(axis=0)[None]
 
 
-def from_dynamics(world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None, costs=None,
-                  tol=1e-6, *, n_samples=64, seed=0, dirichlet=None):
+def from_dynamics(world, f: Callable | None = None, G=None, B=None, noise_cov=1.0, R=1.0,
+                  q=None, costs: Mapping | None = None, tol: float = 1e-6, *,
+                  n_samples: int = 64, seed: int = 0,
+                  dirichlet: str | None = None) -> NavigationProblem:
     """A :class:`~femnav.NavigationProblem` from ``dx = (f + G u) dt + B L dω``.
 
     Parameters
@@ -158,8 +162,7 @@ def from_dynamics(world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None, c
     if not aa > 0:
         raise ProblemError("G: G R⁻¹ Gᵀ vanishes, so no λ satisfies λ G R⁻¹ Gᵀ = B Σ_ε Bᵀ")
     lam = float(np.einsum("nij,nij->", A, S) / aa)
-    mis = (np.linalg.norm(lam * A - S, axis=(1, 2))
-           / np.maximum(np.linalg.norm(S, axis=(1, 2)), 1e-300))
+    mis = np.array([matched_noise_residual(Gk, Rm, lam, Sk) for Gk, Sk in zip(Gx, S)])
     w = int(np.argmax(mis))
     if not lam > 0 or mis[w] > tol:
         raise ProblemError(

@@ -32,6 +32,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .._validate import finite as _finite
+from .._validate import matched_noise_residual
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -214,9 +215,9 @@ class NavigationProblem:
                                f"(N, {d}) -> (N, {d}, m), got {np.shape(self.G)}")
         object.__setattr__(self, "G", G)
         object.__setattr__(self, "R", _spd("R", self.R, G.shape[1]))
-        S = self.lam * G @ np.linalg.solve(self.R, G.T)
-        mis = np.linalg.norm(S - self.sigma) / np.linalg.norm(self.sigma)
+        mis = matched_noise_residual(G, self.R, self.lam, self.sigma)
         if mis > 1e-6:
+            S = self.lam * G @ np.linalg.solve(self.R, G.T)  # for the message
             warnings.warn(f"G, R: λ G R⁻¹ Gᵀ = {S.tolist()} differs from sigma = "
                           f"{self.sigma.tolist()} (relative mismatch {mis:.3g} > 1e-6): V is "
                           "not the value of this control problem (matched noise broken)",

@@ -1,0 +1,155 @@
+"""Named boundary parts shared by 2D and 3D worlds, and the geometry validators.
+
+:class:`WorldParts` holds the checks, the part names and the one
+goals-beat-obstacles-beat-wall rule of :meth:`~WorldParts.part_at` and the
+realisation :meth:`~WorldParts.regions`; each world supplies the hooks for one
+shape: its point test (``_contains``), realisation (``_realise``) and union.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from .._validate import points, positive_number
+from ..errors import GeometryError
+
+__all__ = ["CLASS_NAMES", "WorldParts"]
+
+CLASS_NAMES = ("wall", "obstacle", "goal")
+
+
+def _finite_vector(name, value, size=2):
+    """``value`` as a finite float ``(size,)`` array, else :class:`GeometryError`."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise GeometryError(f"{name}={value!r} is not a {size}-vector of numbers") from None
+    if arr.size != size:
+        raise GeometryError(f"{name}={value!r} must have {size} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):  # the whole vector in the message (not finite()'s entry)
+        raise GeometryError(f"{name}={value!r} must be finite")
+    return arr
+
+
+def _positive(name, value):
+    return positive_number(name, value, GeometryError)
+
+
+def _tup(a):
+    a = np.asarray(a, dtype=float)
+    return tuple(float(v) for v in a) if a.ndim == 1 else tuple(_tup(r) for r in a)
+
+
+def _check_names(kind, parts, cls):
+    if parts is None:
+        return {}
+    if not isinstance(parts, Mapping):
+        raise GeometryError(f"{kind} must be a mapping name -> {cls.__name__}, "
+                            f"got {type(parts).__name__}")
+    out = {}
+    for name, shape in parts.items():
+        if not isinstance(name, str) or not name:
+            raise GeometryError(f"{kind} name {name!r} must be a non-empty string")
+        if name in CLASS_NAMES and name != kind.rstrip("s"):
+            raise GeometryError(f"{kind} name {name!r} is reserved; choose another name")
+        if not isinstance(shape, cls):
+            raise GeometryError(f"{kind}[{name!r}] must be a femnav {cls.__name__}, "
+                                f"got {type(shape).__name__}")
+        out[name] = shape
+    return out
+
+
+class WorldParts:
+    """Named boundary parts of a world: checks and names shared by 2D and 3D worlds.
+
+    Subclasses are frozen dataclasses with ``domain``, ``obstacles``, ``goals``.
+    """
+
+    def _init_parts(self, cls):
+        if not isinstance(self.domain, cls):
+            raise GeometryError(f"domain must be a femnav {cls.__name__} for a "
+                                f"{type(self).__name__}, got {type(self.domain).__name__} "
+                                "(World takes a 2D Shape, or a 3D Solid and then builds a "
+                                "World3D)")
+        obs = _check_names("obstacles", self.obstacles, cls)
+        goals = _check_names("goals", self.goals, cls)
+        if not goals:
+            raise GeometryError(f"goals is empty: a {type(self).__name__} needs at least one "
+                                "goal region")
+        both = set(obs) & set(goals)
+        if both:
+            raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")
+        object.__setattr__(self, "obstacles", obs)
+        object.__setattr__(self, "goals", goals)
+
+    @property
+    def part_names(self):
+        """All boundary part names: ``"wall"``, the obstacles', the goals'."""
+        return ("wall",) + tuple(self.obstacles) + tuple(self.goals)
+
+    def part_class(self, name):
+        """``"wall"``, ``"obstacle"`` or ``"goal"`` for a part name."""
+        if name == "wall":
+            return "wall"
+        return "obstacle" if name in self.obstacles else "goal"
+
+    def _realise(self, shape, h):
+        """``shape`` as a CrossSection (2D) or Manifold (3D) at size ``h``."""
+        raise NotImplementedError  # pragma: no cover
+
+    def _union(self, regions):
+        """Union of realised regions (empty for none)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def regions(self, h: float, goal_h: float | None = None) -> tuple:
+        """Realise domain, obstacle union, goal union and free space.
+
+        Parameters
+        ----------
+        h : float
+            Chord length (2D) or facet size (3D) of curved parts.
+        goal_h : float, optional
+            The same on the goals (default ``h``).
+
+        Returns
+        -------
+        tuple of 4 manifold3d.CrossSection (2D) or manifold3d.Manifold (3D)
+        """
+        dom = self._realise(self.domain, h)
+        obs = self._union([self._realise(s, h) for s in self.obstacles.values()])
+        gl = self._union([self._realise(s, goal_h or h) for s in self.goals.values()])
+        return dom, obs, gl, dom - obs - gl
+
+    def _contains(self, shape, x, h):
+        """``(N,) bool``: points ``x : (N, dim)`` inside ``shape`` realised at ``h``
+        (None: the world's default). Each world defines it."""
+        raise NotImplementedError  # pragma: no cover
+
+    def part_at(self, x, h: float | None = None) -> np.ndarray:
+        """Which part each point is in: index into :attr:`part_names`, or −1 if free.
+
+        Goals take precedence over obstacles, obstacles over the wall (index 0,
+        meaning outside the domain).
+
+        Parameters
+        ----------
+        x : (N, dim) or (dim,) float
+        h : float, optional
+            Realisation size of curved shapes where the test is not exact (2D:
+            chord length, default domain size / 2000).
+
+        Returns
+        -------
+        (N,) int
+        """
+        x = points(x, self.dim, "x", GeometryError)[0]
+        out = np.where(self._contains(self.domain, x, h), -1, 0)
+        names = self.part_names
+        for name, s in self.obstacles.items():
+            sel = np.flatnonzero(out == -1)
+            out[sel[self._contains(s, x[sel], h)]] = names.index(name)
+        for name, s in self.goals.items():
+            out[self._contains(s, x, h)] = names.index(name)
+        return out

@@ -1,0 +1,132 @@
+"""The 2D :class:`World`: a domain of :class:`~femnav.Shape` with named obstacles
+and goals (``World`` with :class:`~femnav.Solid` parts makes a :class:`~femnav.World3D`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import manifold3d as m3d
+
+from ..errors import GeometryError
+from ._parts import WorldParts
+from ._polyops import inside_contours
+from ._shapes2d import Shape
+from ._solids import Solid
+from ._world3d import World3D
+
+__all__ = ["World"]
+
+
+@dataclass(frozen=True, eq=False)
+class World(WorldParts):
+    """A domain with named obstacles and goal regions.
+
+    ``World(domain, obstacles, goals)`` with 3D :class:`~femnav.Solid` parts
+    returns a :class:`~femnav.World3D` (same methods: :meth:`regions`,
+    :meth:`free_space`, :meth:`part_at`, :meth:`validate`).
+
+    Parameters
+    ----------
+    domain : Shape
+        The region the robot may move in; its edge is the part ``"wall"``.
+    obstacles : dict of str to Shape
+        Removed from the domain; overlapping obstacles are fine and parts
+        outside the domain are clipped.
+    goals : dict of str to Shape
+        At least one; each must lie inside the domain and not inside an obstacle.
+
+    Raises
+    ------
+    GeometryError
+        When a goal lies outside the domain or inside an obstacle, when no free
+        space is left, or on a malformed part.
+    """
+
+    domain: Shape
+    obstacles: Mapping = field(default_factory=dict)
+    goals: Mapping = field(default_factory=dict)
+
+    def __new__(cls, *args, **kwargs):
+        """``World(domain=Solid, ...)`` builds a :class:`~femnav.World3D`."""
+        domain = args[0] if args else kwargs.get("domain")
+        if cls is World and isinstance(domain, Solid):
+            return World3D(*args, **kwargs)
+        return super().__new__(cls)
+
+    def __post_init__(self):
+        self._init_parts(Shape)
+        self.validate()
+
+    dim = 2
+
+    @property
+    def scale(self):
+        """Size of the domain (largest side of its bounding box)."""
+        b = self.domain.section(1e9).bounds()
+        return max(b[2] - b[0], b[3] - b[1])
+
+    def _realise(self, shape, h):
+        return shape.section(h)
+
+    def _union(self, regions):
+        return m3d.CrossSection.batch_boolean(regions, m3d.OpType.Add) if regions \
+            else m3d.CrossSection()
+
+    def sections(self, segment_length, goal_segment_length=None):
+        """Old name of :meth:`regions`."""
+        return self.regions(segment_length, goal_segment_length)
+
+    def _contains(self, shape, x, h):
+        seg = h or self.scale / 2000
+        return inside_contours(x, shape.section(seg).to_polygons())
+
+    def part_at(self, x, h: float | None = None, segment_length: float | None = None):
+        """Which part each point is in: index into :attr:`part_names`, or −1 if free.
+
+        Goals take precedence over obstacles, obstacles over the wall (index 0,
+        meaning outside the domain). Curves are realised with chords of ``h``
+        (old name ``segment_length``; default: domain size / 2000).
+
+        Parameters
+        ----------
+        x : (N, 2) float
+
+        Returns
+        -------
+        (N,) int
+        """
+        return WorldParts.part_at(self, x, h if h is not None else segment_length)
+
+    def free_space(self, segment_length=None) -> m3d.CrossSection:
+        """The free space (domain − obstacles − goals) as a CrossSection."""
+        return self.regions(segment_length or self.scale / 200)[3]
+
+    def validate(self, segment_length=None):
+        """Check the world; raise :class:`GeometryError` naming the bad part."""
+        seg = segment_length or self.scale / 200
+        dom = self.domain.section(seg)
+        area = dom.area()
+        if not area > 0:
+            raise GeometryError("domain is empty (zero area)")
+        tol = 1e-9 * area
+        obs = self._union([s.section(seg) for s in self.obstacles.values()])
+        for name, g in self.goals.items():
+            gs = g.section(seg)
+            if not gs.area() > 0:
+                raise GeometryError(f"goals[{name!r}] is empty (zero area)")
+            outside = (gs - dom).area()
+            if outside > 1e-6 * gs.area():
+                raise GeometryError(
+                    f"goals[{name!r}] lies (partly) outside the domain: "
+                    f"{outside / gs.area():.0%} of its area; move it inside the domain")
+            if (gs - obs).area() <= 1e-6 * gs.area():
+                raise GeometryError(
+                    f"goals[{name!r}] lies inside an obstacle; move it into free space")
+        for name, o in self.obstacles.items():
+            if not o.section(seg).area() > 0:
+                raise GeometryError(f"obstacles[{name!r}] is empty (zero area)")
+        free = self.regions(seg)[3]
+        if free.area() <= tol:
+            raise GeometryError("no free space is left: the obstacles and goals cover the domain")
+        return True

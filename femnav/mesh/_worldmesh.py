@@ -1,0 +1,277 @@
+"""The tagged simplex mesh (:class:`WorldMesh`), its facets, readers and checks.
+
+scikit-fem builds a mesh's facets (``facets``, ``t2f``, ``f2t``) lazily with
+three ``np.unique(axis=…)`` sorts. femnav builds the same arrays (same
+numbering: facets in lexicographic order of their sorted vertices) from one
+stable sort of integer keys (:func:`mesh_entities`; 2.8 s → 0.5 s at 10⁶
+triangles) and keeps them in the :class:`WorldMesh`, beside the scikit-fem
+mesh, never inside it: femnav's own code reads ``wm.facets`` / ``wm.t2f`` /
+``wm.f2t``; scikit-fem still builds its own copy where it needs one (a P2 basis,
+``FacetBasis``, ``boundary_facets``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import skfem
+
+from .._simplex import facet_normals
+from ..errors import MeshError
+
+__all__ = ["WorldMesh", "simplex_mesh", "mesh_entities", "facet_index",
+           "with_named_boundaries", "load_mesh", "components_without_goal", "outward_normals",
+           "DEFAULT_MAX_ELEMENTS"]
+
+DEFAULT_MAX_ELEMENTS = 5_000_000
+
+
+def mesh_entities(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Facets of a simplex mesh from one stable sort of integer facet keys.
+
+    Parameters
+    ----------
+    mesh : skfem.Mesh
+        Triangles or tetrahedra (``mesh.t : (d+1, nc)``).
+
+    Returns
+    -------
+    facets : (d, nf) int
+        Sorted vertices of each facet, facets in lexicographic order: the same
+        array as scikit-fem's ``mesh.facets``.
+    t2f : (d+1, nc) int
+        Facets of each cell, in scikit-fem's local order (``mesh.t2f``).
+    f2t : (2, nf) int32
+        The one or two cells of each facet, −1 for none (``mesh.f2t``).
+    """
+    t = mesh.t
+    n = int(t.max()) + 1 if t.size else 0
+    d = t.shape[0] - 1
+    if float(n) ** d >= 2.0**62:  # keys would overflow: scikit-fem's own build
+        return mesh.facets, mesh.t2f, mesh.f2t
+    nt, local = t.shape[1], mesh.elem.refdom.facets
+    s = np.sort(np.hstack([t[ix] for ix in local]), axis=0).astype(np.int64)
+    key = s[0]
+    for c in range(1, d):
+        key = key * n + s[c]
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    first = np.r_[True, sk[1:] != sk[:-1]]
+    inv = np.empty(len(key), np.int64)
+    inv[order] = np.cumsum(first) - 1
+    st = np.flatnonzero(first)
+    en = np.r_[st[1:], len(key)] - 1
+    facets = np.ascontiguousarray(s[:, order[st]].astype(t.dtype))
+    t2f = inv.reshape(len(local), nt)
+    f2t = np.vstack([order[st] % nt, np.where(st == en, -1, order[en] % nt)]).astype(np.int32)
+    return facets, t2f, f2t
+
+
+@dataclass(frozen=True, eq=False)
+class WorldMesh:
+    """A tagged simplex mesh of the free space.
+
+    Attributes
+    ----------
+    mesh : skfem.MeshTri or skfem.MeshTet
+        With ``mesh.boundaries[name]`` the facet indices of each part.
+    part_class : dict of str to str
+        ``"wall"``, ``"obstacle"`` or ``"goal"`` for each boundary name.
+    curve_facets : (k,) int
+        Boundary facets lying on a curved primitive ...
+    curve_index : (k,) int
+        ... and the index of that primitive in ``curves``.
+    curves : tuple of Conic or Surface
+    stats : dict
+        Timing and size figures of the mesher.
+    entities : tuple, optional
+        ``(facets, t2f, f2t)`` of the mesh when the mesher already built them
+        (:func:`mesh_entities`); built on first use otherwise.
+    """
+
+    mesh: skfem.Mesh
+    part_class: dict
+    curve_facets: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    curve_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    curves: tuple = ()
+    stats: dict = field(default_factory=dict)
+    entities: tuple | None = field(default=None, repr=False)
+
+    @property
+    def names(self):
+        return tuple(self.mesh.boundaries)
+
+    @cached_property
+    def _entities(self):
+        ent = self.entities
+        if ent is not None and ent[1].shape == (self.mesh.t.shape[0], self.mesh.nelements):
+            return ent
+        return mesh_entities(self.mesh)  # none given (or for another mesh: a replaced one)
+
+    @property
+    def facets(self) -> np.ndarray:
+        """``(d, nf) int``: vertices of each facet (numbered as ``mesh.facets``)."""
+        return self._entities[0]
+
+    @property
+    def t2f(self) -> np.ndarray:
+        """``(d+1, nc) int``: facets of each cell (as ``mesh.t2f``)."""
+        return self._entities[1]
+
+    @property
+    def f2t(self) -> np.ndarray:
+        """``(2, nf) int``: cells of each facet, −1 for none (as ``mesh.f2t``)."""
+        return self._entities[2]
+
+    def boundary_facets(self) -> np.ndarray:
+        """``(k,) int``: facets with one cell (as ``mesh.boundary_facets()``)."""
+        return np.flatnonzero(self.f2t[1] == -1)
+
+
+def simplex_mesh(p, t) -> skfem.Mesh:
+    """A ``skfem.MeshTri`` / ``MeshTet`` from ``p : (n, d)``, ``t : (nc, d+1)``
+    (its facets: :func:`mesh_entities`)."""
+    cls = skfem.MeshTri if p.shape[1] == 2 else skfem.MeshTet
+    return cls(np.ascontiguousarray(p.T), np.ascontiguousarray(t.T))
+
+
+def _keys(nodes, n):
+    """Integer key of each sorted row of ``nodes : (k, m)`` (lexicographic order)."""
+    nodes = np.sort(nodes, axis=1).astype(np.int64)
+    key = nodes[:, 0]
+    for c in range(1, nodes.shape[1]):
+        key = key * n + nodes[:, c]
+    return key
+
+
+def facet_index(mesh, nodes, facets=None) -> np.ndarray:
+    """Index of the facet with vertices ``nodes : (k, d)`` of ``mesh``, or −1.
+
+    ``mesh`` is a :class:`WorldMesh` or a scikit-fem mesh; ``facets : (d, nf)``,
+    when given, its facet array (default: the WorldMesh's, or
+    :func:`mesh_entities`).
+    """
+    if facets is None:
+        facets = mesh.facets if isinstance(mesh, WorldMesh) else mesh_entities(mesh)[0]
+    m = mesh.mesh if isinstance(mesh, WorldMesh) else mesh
+    n = m.nvertices
+    fkey = _keys(facets.T, n)  # sorted ascending by construction
+    key = _keys(np.asarray(nodes), n)
+    pos = np.minimum(np.searchsorted(fkey, key), len(fkey) - 1)
+    return np.where(fkey[pos] == key, pos, -1)
+
+
+def with_named_boundaries(mesh, boundaries) -> skfem.Mesh:
+    """``mesh.with_boundaries(boundaries)`` (``boundaries``: name → facet indices)."""
+    return mesh.with_boundaries(boundaries)
+
+
+def load_mesh(path) -> WorldMesh:
+    """Read a tagged triangle mesh (gmsh ``.msh`` with physical names, or ``.vtu``).
+
+    Boundary parts are the line cells' physical groups; a name starting with
+    ``goal`` is a goal, ``wall`` the wall, any other an obstacle.
+
+    Raises
+    ------
+    MeshError
+        When the file cannot be read, has no triangles or no named boundary lines.
+    """
+    from pathlib import Path
+
+    import meshio
+
+    if not Path(path).is_file():
+        raise MeshError(f"cannot read mesh file {str(path)!r}: no such file")
+    try:
+        m = meshio.read(path)
+    except (Exception, SystemExit) as exc:  # meshio raises many types, even SystemExit
+        raise MeshError(f"cannot read mesh file {str(path)!r}: {exc or 'unknown format'}") from None
+    tris = [c.data for c in m.cells if c.type == "triangle"]
+    lines = [(i, c.data) for i, c in enumerate(m.cells) if c.type == "line"]
+    if not tris:
+        raise MeshError(f"mesh file {str(path)!r} holds no triangles")
+    phys = m.cell_data.get("gmsh:physical")
+    if not lines or phys is None or not m.field_data:
+        raise MeshError(f"mesh file {str(path)!r} has no named boundary lines "
+                        "(gmsh physical groups of dimension 1)")
+    id2name = {int(v[0]): k for k, v in m.field_data.items() if int(v[1]) == 1}
+    used = np.unique(np.vstack(tris))
+    remap = -np.ones(len(m.points), int)
+    remap[used] = np.arange(len(used))
+    p = m.points[used, :2]
+    t = remap[np.vstack(tris)]
+    mesh = simplex_mesh(p, t)
+    ent = mesh_entities(mesh)
+    boundaries = {}
+    for i, data in lines:
+        f = facet_index(mesh, remap[data], ent[0])
+        for tag in np.unique(phys[i]):
+            name = id2name.get(int(tag), f"part{int(tag)}")
+            sel = (phys[i] == tag) & (f >= 0)
+            boundaries[name] = np.union1d(boundaries.get(name, []), f[sel]).astype(int)
+    mesh = with_named_boundaries(mesh, boundaries)
+    cls = {n: ("wall" if n == "wall" else "goal" if n.startswith("goal") else "obstacle")
+           for n in boundaries}
+    return WorldMesh(mesh, cls, stats={"n_elements": mesh.nelements,
+                                       "n_vertices": mesh.nvertices}, entities=ent)
+
+
+def components_without_goal(wm: WorldMesh) -> list:
+    """Connected pieces of the meshed free space whose boundary touches no goal.
+
+    Returns
+    -------
+    list of dict
+        One per such piece: ``n_cells``, ``point`` (a vertex inside it, ``(d,)``)
+        and ``parts`` (the names on its boundary).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    m = wm.mesh
+    t = m.t
+    n = m.nvertices
+    nc = t.shape[1]
+    rows = np.repeat(np.arange(nc), t.shape[0])
+    G = sp.csr_matrix((np.ones(t.size), (rows, t.T.ravel())), shape=(nc, n))
+    ncomp, lab_v = connected_components(G.T @ G, directed=False)
+    if ncomp == 1:
+        return [] if any(wm.part_class.get(k) == "goal" for k in m.boundaries) else \
+            [{"n_cells": nc, "point": m.p[:, 0], "parts": sorted(m.boundaries)}]
+    has_goal = np.zeros(ncomp, bool)
+    parts = [set() for _ in range(ncomp)]
+    for name, f in m.boundaries.items():
+        comps = np.unique(lab_v[wm.facets[0, f]])
+        for c in comps:
+            parts[c].add(name)
+        if wm.part_class.get(name) == "goal":
+            has_goal[comps] = True
+    lab_c = lab_v[t[0]]
+    out = []
+    for c in np.flatnonzero(~has_goal):
+        inside = np.flatnonzero(lab_c == c)
+        if len(inside) == 0:
+            continue  # a stray vertex, not a piece of free space
+        out.append({"n_cells": int(len(inside)), "point": m.p[:, t[:, inside[0]]].mean(axis=1),
+                    "parts": sorted(parts[c])})
+    return out
+
+
+def outward_normals(mesh, facets) -> np.ndarray:
+    """Unit outward normals ``(k, d)`` of boundary ``facets : (k,)`` of a simplex mesh.
+
+    ``mesh`` is a :class:`WorldMesh` (its facet arrays are used) or a scikit-fem
+    mesh (then scikit-fem's ``facets`` and ``f2t``, built on first use).
+    """
+    if isinstance(mesh, WorldMesh):
+        F, f2t, mesh = mesh.facets, mesh.f2t, mesh.mesh
+    else:
+        F, f2t = mesh.facets, mesh.f2t
+    p = mesh.p.T
+    fv = F[:, facets].T
+    n = facet_normals(p, fv)
+    inward = p[mesh.t[:, f2t[0, facets]].T].mean(axis=1) - p[fv].mean(axis=1)
+    return n * -np.sign(np.einsum("kd,kd->k", n, inward))[:, None]

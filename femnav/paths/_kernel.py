@@ -1,0 +1,167 @@
+"""The one Euler–Maruyama rollout kernel, on any :class:`~femnav.paths.PathDomain`.
+
+All paths advance together (only the running ones). Each step locates the new
+points, starting from each path's previous cell (the same location serves the
+control); a step the domain reports as an exit (landing outside the mesh; in a
+C-space also an exact contact on the way) stops the path, and its exit point and
+part are resolved for all such paths at the end. A path that stays inside may
+still have crossed the boundary during the step: with ``bridge`` (domains with
+boundary distances) it is stopped with the Brownian-bridge probability
+``exp(−2 d₀d₁ / (nᵀΣn · dt))`` (d₀, d₁ the distances to the boundary at both
+ends, n its normal), which removes the O(√dt) late-exit bias of plain Euler.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ProblemError
+from ._domain import _apply_G
+from ._results import Rollouts
+
+__all__ = ["noise_factor", "run_rollouts"]
+
+
+def noise_factor(sigma: np.ndarray) -> np.ndarray:
+    """``F : (d, r)`` with ``F Fᵀ = Σ`` for a positive semi-definite Σ of rank r."""
+    w, Q = np.linalg.eigh(np.asarray(sigma, float))
+    keep = w > 1e-12 * w[-1]
+    return Q[:, keep] * np.sqrt(w[keep])
+
+
+def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, controlled,
+                 policy, record, bridge, drift_step, max_steps) -> Rollouts:
+    """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` on ``dom``.
+
+    Arguments are validated by the callers (:func:`~femnav.paths.simulate`, the
+    C-space :meth:`~femnav.cspace.CSpaceField.simulate`): ``X0 : (K, d)``, ``fld``
+    the field giving u* (or None with ``policy`` or ``controlled=False``),
+    ``seed`` a SeedSequence. ``problem`` gives f, q, φ and Σ at the domain's
+    field coordinates (:meth:`PathDomain.wrap`).
+    """
+    d = X0.shape[1]
+    G = fld.G if fld is not None else None
+    R = fld.control_cost if fld is not None else problem.control_cost
+    S = problem.sigma
+    L = noise_factor(S).T
+    s2 = S[0, 0] if np.allclose(S, S[0, 0] * np.eye(d)) else None
+    # one nodal table: distance to the boundary, to obstacles/walls, nᵀΣn (, V, ∇V)
+    T = dom.noise_table(S)[:, [0, 1, 3]]
+    u_star = controlled and policy is None
+    p1 = u_star and fld.order == 1
+    if p1:
+        T = np.ascontiguousarray(np.column_stack([T, fld._p1_table]))
+    bridge = bridge and dom.bridge
+    has_q = problem.q is not None or problem.alpha > 0
+    moving = controlled or problem.drift is not None
+    rng = np.random.default_rng(seed)
+    K, n = len(X0), len(X0) * n_paths
+    start = np.repeat(np.arange(K), n_paths)
+    n_rec = n if record is True else min(n, max(0, int(record)))
+    code = np.zeros(n, np.int8)  # 0 running/timeout, 1 crossed, 2 bridge, 3 started outside
+    t_exit, run, length = np.full(n, np.nan), np.zeros(n), np.zeros(n)
+    clear, a_pt, b_pt = np.full(n, np.inf), np.full((n, d), np.nan), np.full((n, d), np.nan)
+    X = X0[start]
+    cells, bary = dom.locate(X)
+    ins = cells >= 0
+    code[~ins], b_pt[~ins], t_exit[~ins] = 3, X[~ins], 0.0
+    idx = np.flatnonzero(ins)
+    X, cells, bary, tp = X[idx], cells[idx], bary[idx], np.zeros(idx.size)
+    info = dom.interpolate(T, cells, bary)
+    acc = np.zeros((idx.size, 3))  # running cost, length, clearance of the running paths
+    acc[:, 2] = info[:, 1]
+
+    def leave(j, rows):
+        run[j], length[j], clear[j] = acc[rows].T
+
+    history = [(idx[:np.searchsorted(idx, n_rec)], X[:np.searchsorted(idx, n_rec)])]
+    warm = True
+    for k in range(max_steps):
+        if idx.size == 0:
+            break
+        m = idx.size
+        Xw = dom.wrap(X)
+        vel = problem.drift_at(Xw) if problem.drift is not None else 0.0
+        rate = problem.state_cost(Xw) if has_q else 0.0
+        if controlled:
+            if p1:
+                u = fld._control_from_gradient(Xw, info[:, 4:])
+            elif u_star:
+                u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
+            else:
+                u = np.asarray(policy(Xw), dtype=float)
+                if u.ndim != 2 or u.shape[0] != m or u.shape[1] != len(R):
+                    raise ProblemError(f"policy returned shape {u.shape}; expected "
+                                       f"({m}, {len(R)})")
+            vel = vel + _apply_G(G, Xw, u)
+            rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
+        step = np.minimum(dt, t_max - tp)
+        if moving and drift_step is not None:
+            with np.errstate(divide="ignore"):
+                step = np.minimum(step, drift_step * dom.h / np.sqrt(np.einsum("nd,nd->n",
+                                                                                vel, vel)))
+        dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
+        if moving:
+            dX += vel * step[:, None]
+        Xn = X + dX
+        acc[:, 0] += rate * step
+        acc[:, 1] += np.sqrt(np.einsum("nd,nd->n", dX, dX))
+        tp = tp + step
+        # warm starts pay while most paths stay in their cell; else try again now and then
+        cells, bary, stay = dom.advance(X, Xn, cells, warm)
+        warm = stay > 0.5 if warm else k % 64 == 63
+        ins = cells >= 0
+        d_prev = info[:, 0]
+        if not ins.all():
+            j, o = idx[~ins], ~ins
+            code[j], a_pt[j], b_pt[j], t_exit[j] = 1, X[o], Xn[o], tp[o]
+            leave(j, o)
+            idx, Xn, cells, bary, d_prev, tp, step, acc = (
+                v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
+        X = Xn
+        info = dom.interpolate(T, cells, bary)
+        np.minimum(acc[:, 2], info[:, 1], out=acc[:, 2])
+        keep = tp < t_max * (1 - 1e-12)  # False: timed out
+        if bridge and idx.size:
+            # nᵀΣn = 0 (no noise across the nearest boundary): no bridge crossing
+            nsn = s2 if s2 is not None else info[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                expo = np.where(nsn > 0, 2 * d_prev * info[:, 0] / (nsn * step), np.inf)
+            near = np.flatnonzero(expo < 40)
+            kill = near[rng.random(near.size) < np.exp(-expo[near])]
+            if kill.size:
+                j = idx[kill]
+                code[j], b_pt[j], t_exit[j] = 2, X[kill], tp[kill]
+                keep[kill] = False
+        if not keep.all():
+            leave(idx[~keep], ~keep)
+            idx, X, cells, bary, info, tp, acc = (
+                v[keep] for v in (idx, X, cells, bary, info, tp, acc))
+        if n_rec:
+            r = np.searchsorted(idx, n_rec)
+            history.append((idx[:r], X[:r].copy()))
+    leave(idx, slice(None))  # still running: timeouts (or max_steps)
+    # classify the exits, evaluate the boundary cost
+    part, ex = np.full(n, -1), np.full((n, d), np.nan)
+    j = np.flatnonzero(code == 1)
+    ex[j], part[j] = dom.exits(a_pt[j], b_pt[j])
+    j = np.flatnonzero(code == 2)
+    if j.size:
+        ex[j], part[j] = dom.project(b_pt[j])  # crossed between steps: nearest boundary point
+    j = np.flatnonzero(code == 3)
+    ex[j], part[j] = b_pt[j], dom.classify(b_pt[j])
+    phi = np.full(n, np.nan)
+    for pi in np.unique(part[part >= 0]):
+        j = np.flatnonzero(part == pi)
+        phi[j] = problem.boundary_cost(dom.part_names[pi], dom.wrap(ex[j]))
+    outcome = np.array(tuple(dom.outcomes) + ("timeout",))[part]
+    paths = None
+    if n_rec:
+        end = np.flatnonzero((code > 0) & (np.arange(n) < n_rec))
+        history.append((end, ex[end]))
+        hi = np.concatenate([h_[0] for h_ in history])
+        hx = np.concatenate([h_[1] for h_ in history])
+        order = np.argsort(hi, kind="stable")
+        paths = np.split(hx[order], np.cumsum(np.bincount(hi, minlength=n_rec))[:-1])
+    return Rollouts(X0, start, outcome, part, tuple(dom.part_names), t_exit, run, phi, length,
+                    clear, ex, paths, float(dt), float(t_max), bool(controlled), single)

@@ -1,0 +1,191 @@
+"""Result types of the rollout kernel: :class:`Rollouts` (one type for every rollout
+API, flat and C-space), :class:`FeynmanKac` and :class:`Certificate`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["Rollouts", "RolloutResult", "FeynmanKac", "Certificate"]
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Rollouts:
+    """Closed-loop (or passive) stochastic rollouts; per-path arrays have length n.
+
+    Statistics (:attr:`success`, :attr:`mean_cost`, ...) are per start ``(K,)``,
+    or floats when the rollouts left from one ``(d,)`` start.
+
+    Attributes
+    ----------
+    x0 : (K, d) float
+        The starts; ``start : (n,) int`` says which one each path left from.
+    outcome : (n,) str
+        The exit part's outcome (``"goal"``, ``"collision"``; ``"wall"`` in a
+        C-space) or ``"timeout"``.
+    part : (n,) int
+        Index into ``part_names`` of the part where the path exited, −1 on timeout.
+    exit_time : (n,) float
+        τ (NaN on timeout).
+    running_cost, boundary_cost, cost : (n,) float
+        ``∫(q + ½uᵀRu) dt`` (up to ``t_max`` on timeout), φ(X_τ) and their sum
+        (NaN boundary/total on timeout).
+    length : (n,) float
+        Path length.
+    min_clearance : (n,) float
+        Smallest distance to an obstacle or the wall along the path (at the
+        steps); NaN where the domain has no distance table (C-space).
+    exit_point : (n, d) float
+        X_τ: the bisected crossing of the last step (the exact contact in a
+        C-space), or the nearest boundary point for a Brownian-bridge exit; NaN
+        on timeout.
+    paths : list of (k, d) float or None
+        Recorded paths (``record``), in path order.
+    """
+
+    x0: np.ndarray
+    start: np.ndarray
+    outcome: np.ndarray
+    part: np.ndarray
+    part_names: tuple
+    exit_time: np.ndarray
+    running_cost: np.ndarray
+    boundary_cost: np.ndarray
+    length: np.ndarray
+    min_clearance: np.ndarray
+    exit_point: np.ndarray
+    paths: list | None
+    dt: float
+    t_max: float
+    controlled: bool
+    single: bool
+
+    @property
+    def cost(self) -> np.ndarray:
+        """Total cost ``(n,)``."""
+        return self.running_cost + self.boundary_cost
+
+    @property
+    def part_name(self) -> np.ndarray:
+        """Exit part names ``(n,)`` object (None on timeout)."""
+        return np.array(tuple(self.part_names) + (None,), dtype=object)[self.part]
+
+    def per_start(self, values: np.ndarray, mask: np.ndarray | None = None):
+        """Mean and standard error of ``values : (n,)`` (where ``mask``) per start: two ``(K,)``."""
+        mask = np.ones(len(values), bool) if mask is None else mask
+        K = len(self.x0)
+        s, v = self.start[mask], np.asarray(values, float)[mask]
+        cnt = np.bincount(s, minlength=K)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.bincount(s, v, K) / cnt
+            return mean, np.sqrt(np.bincount(s, (v - mean[s]) ** 2, K) / (cnt - 1) / cnt)
+
+    def _mean(self, values, mask=None):
+        mean, se = self.per_start(values, mask)
+        return (float(mean[0]), float(se[0])) if self.single else (mean, se)
+
+    def _fraction(self, name):
+        return self._mean((self.outcome == name).astype(float))[0]
+
+    @property
+    def success(self):
+        """Fraction of paths reaching a goal (a float, or ``(K,)`` per start)."""
+        return self._fraction("goal")
+
+    @property
+    def collision(self):
+        """Fraction of paths hitting an obstacle (or the wall, outside a C-space)."""
+        return self._fraction("collision")
+
+    @property
+    def timeout(self):
+        """Fraction of paths still running at ``t_max``."""
+        return self._fraction("timeout")
+
+    def fraction(self, outcome: str) -> float:
+        """Fraction of all n paths with this ``outcome`` (pooled over the starts)."""
+        return float(np.mean(self.outcome == outcome))
+
+    @property
+    def mean_cost(self):
+        """Mean total cost over the paths that exited (timeouts excluded)."""
+        return self._mean(self.cost, self.outcome != "timeout")[0]
+
+    @property
+    def cost_stderr(self):
+        """Standard error of :attr:`mean_cost`."""
+        return self._mean(self.cost, self.outcome != "timeout")[1]
+
+    @property
+    def mean_exit_time(self):
+        """Mean τ over the paths that exited."""
+        return self._mean(self.exit_time, self.outcome != "timeout")[0]
+
+    def __repr__(self):
+        return (f"Rollouts(n={len(self.start)}, starts={len(self.x0)}, dt={self.dt:g}, "
+                f"success={np.round(self.success, 4)}, collision={np.round(self.collision, 4)}, "
+                f"timeout={np.round(self.timeout, 4)}, mean_cost={np.round(self.mean_cost, 4)} "
+                f"± {np.round(self.cost_stderr, 4)})")
+
+
+#: The former result of :func:`~femnav.paths.rollouts` (``per_start``, ``cost``,
+#: ``outcome``, ``exit_time``); exit part names are now :attr:`Rollouts.part_name`.
+RolloutResult = Rollouts
+
+
+class FeynmanKac(NamedTuple):
+    """Monte-Carlo estimate of Ψ (a float, or ``(K,)`` for K starts) and its standard error."""
+
+    psi: object
+    stderr: object
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    """Closed-loop cost against V, Feynman–Kac Ψ against Ψ_h; arrays of length K.
+
+    Attributes
+    ----------
+    x0 : (K, d) float
+    value, mean_cost, cost_stderr : (K,) float
+        V(x0); mean and standard error of the closed-loop total cost under u*.
+    success, timeout : (K,) float
+        Fractions of closed-loop paths reaching a goal / still running at t_max.
+    psi, psi_mc, psi_stderr : (K,) float
+        ``field.desirability(x0)``; the Feynman–Kac estimate from uncontrolled
+        rollouts (timeouts count 0) and its standard error.
+    n_paths : int
+    dt : float
+    """
+
+    x0: np.ndarray
+    value: np.ndarray
+    mean_cost: np.ndarray
+    cost_stderr: np.ndarray
+    success: np.ndarray
+    timeout: np.ndarray
+    psi: np.ndarray
+    psi_mc: np.ndarray
+    psi_stderr: np.ndarray
+    n_paths: int
+    dt: float
+
+    @property
+    def gap(self) -> np.ndarray:
+        """``mean_cost − V(x0)`` ``(K,)``."""
+        return self.mean_cost - self.value
+
+    def holds(self, tol: float = 0.0) -> np.ndarray:
+        """``(K,) bool``: ``|mean_cost − V| ≤ 3 SE + tol`` (tol: the discretisation error)."""
+        return np.abs(self.gap) <= 3 * self.cost_stderr + tol
+
+    def __str__(self):
+        head = f"{'x0':>16} {'V(x0)':>8} {'E[cost]':>8} {'±SE':>7} {'succ.':>6} " \
+               f"{'Ψ_h':>9} {'Ψ_FK':>9} {'±SE':>8}"
+        return "\n".join([head] + [
+            f"{str(np.round(x, 3).tolist()):>16} {v:8.4f} {m:8.4f} {s:7.4f} {p:6.3f} "
+            f"{a:9.4g} {b:9.4g} {c:8.2g}" for x, v, m, s, p, a, b, c in zip(
+                self.x0, self.value, self.mean_cost, self.cost_stderr, self.success, self.psi,
+                self.psi_mc, self.psi_stderr)])

@@ -1,0 +1,128 @@
+"""Estimates of V before the solve: graph shortest paths from the boundary values.
+
+:func:`estimate_value` is the one shortest-path (Dijkstra) estimate of V that
+every solve starts from (finite elements, the C-space, the grid baseline); a
+coordinates/metric hook (``x``, ``sigma``, ``to_x``) measures edges in an
+embedding, e.g. θ on a circle. :func:`max_plus_bound` is an upper bound of the
+discrete V read off the M-matrix itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+from ..errors import SolverError
+
+__all__ = ["estimate_value", "max_plus_bound"]
+
+
+def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, *,
+                   sigma: np.ndarray | None = None,
+                   to_x: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """Graph shortest-path estimate of V on the DOF graph of ``A``.
+
+    The graph has an edge ``i – j`` wherever ``aᵢⱼ ≠ 0`` or ``aⱼᵢ ≠ 0`` (upwinding
+    may drop one of the pair), of weight ``max(√(2 q λ)·|xⱼ − xᵢ|_{Σ⁻¹}, 10⁻¹²λ)``
+    with q at the edge midpoint, and a source joined to each boundary DOF by
+    ``φ − min φ + 10⁻¹²λ``; the estimate is ``min φ`` plus the distance from the
+    source (the eikonal ``|∇V|_Σ = √(2qλ)`` along mesh edges).
+
+    Parameters
+    ----------
+    problem : NavigationProblem
+        Gives ``lam``, ``sigma`` and the state cost (``q``, ``alpha``, ``state_cost``).
+    A : (n, n) sparse
+        Its nonzero off-diagonal pattern is the graph (stored zeros count as edges:
+        call ``A.eliminate_zeros()`` first where they are not couplings).
+    x : (n, k) float
+        Coordinates of the DOFs in which edge lengths are measured: the DOF
+        locations (``k = d``), or an embedding of them (the C-space's θ on a
+        circle of radius ℓ, ``k = 4``: chords across the seam have the right length).
+    bdofs : (nb,) int
+    phi : (nb,) float
+        Boundary values at ``bdofs``.
+    sigma : (k, k) float, optional
+        Σ in the coordinates ``x`` (default ``problem.sigma``). A singular Σ's null
+        directions are measured as its widest ones.
+    to_x : callable, optional
+        Maps edge midpoints ``(N, k)`` in ``x`` back to points ``(N, d)`` at which
+        ``problem.state_cost`` is evaluated (default: the identity).
+
+    Returns
+    -------
+    (n,) float
+        ``φ`` (up to 10⁻¹²λ) at ``bdofs``, an estimate of V elsewhere.
+
+    Raises
+    ------
+    SolverError
+        When some DOF is connected to no boundary DOF.
+    """
+    n = A.shape[0]
+    x = np.asarray(x, dtype=float)
+    C = sp.triu(abs(A) + abs(A).T, k=1).tocoo()  # symmetric pattern: upwinding drops a_ij or a_ji
+    i, j = C.row, C.col
+    e = x[j] - x[i]
+    w_, Q = np.linalg.eigh(problem.sigma if sigma is None else np.asarray(sigma, dtype=float))
+    w_ = np.where(w_ > 1e-12 * w_[-1], w_, w_[-1])  # singular Σ: null directions as the widest
+    Sinv = (Q / w_) @ Q.T
+    length = np.sqrt(np.einsum("ka,ab,kb->k", e, Sinv, e))
+    lam = problem.lam
+    if problem.q is None and problem.alpha == 0:
+        q = np.zeros(len(i))
+    else:
+        mid = 0.5 * (x[i] + x[j])
+        q = problem.state_cost(mid if to_x is None else to_x(mid))
+    w = np.sqrt(2 * q * lam) * length
+    tiny = 1e-12 * lam
+    w = np.maximum(w, tiny)
+    pmin = phi.min()
+    rows = np.r_[i, j, np.full(len(bdofs), n)]
+    cols = np.r_[j, i, bdofs]
+    vals = np.r_[w, w, phi - pmin + tiny]
+    G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+    dist = dijkstra(G, directed=True, indices=n)[:n]
+    if not np.all(np.isfinite(dist)):
+        raise SolverError(f"{np.sum(~np.isfinite(dist))} DOFs are not connected to any "
+                          "boundary; the mesh has free-floating nodes")
+    return pmin + dist
+
+
+def max_plus_bound(A, bdofs: np.ndarray, phi: np.ndarray, lam: float) -> np.ndarray:
+    """Upper bound of the discrete V from the M-matrix ``A`` itself.
+
+    Row i gives ``Ψᵢ ≥ (|aᵢⱼ|/aᵢᵢ) Ψⱼ``, so ``Vᵢ ≤ Vⱼ + λ log(aᵢᵢ/|aᵢⱼ|)``; the
+    shortest paths with these edge weights from the boundary values bound V
+    from above, and are tight where κh ≫ 1 (one neighbour dominates each row).
+
+    Parameters
+    ----------
+    A : (n, n) sparse
+    bdofs : (nb,) int
+    phi : (nb,) float
+    lam : float
+
+    Returns
+    -------
+    (n,) float
+        ``inf`` where no path of negative off-diagonals reaches a boundary DOF.
+    """
+    n = A.shape[0]
+    C = sp.csr_matrix(A).tocoo()
+    off = (C.row != C.col) & (C.data < 0)
+    diag = A.diagonal()
+    i, j = C.row[off], C.col[off]
+    w = lam * np.log(np.maximum(diag[i] / -C.data[off], 1.0)) + 1e-12 * lam
+    isb = np.zeros(n, bool)
+    isb[bdofs] = True
+    keep = ~isb[i]  # boundary rows are fixed
+    pmin = phi.min()
+    rows = np.r_[j[keep], np.full(len(bdofs), n)]
+    cols = np.r_[i[keep], bdofs]
+    vals = np.r_[w[keep], phi - pmin + 1e-12 * lam]
+    G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+    return pmin + dijkstra(G, directed=True, indices=n)[:n]

@@ -1,0 +1,139 @@
+"""The one solve driver: scaled solves in sweeps from an estimate of V.
+
+Every solve of femnav — :func:`~femnav.pde.solve` (finite elements, 2D and
+3D), the C-space solve and the grid baseline — runs :func:`sweep_solve` on its
+assembled matrix: the scaled solve (:func:`~._linear.scaled_solve`) is repeated
+with the last V as the new scaling until Φ spans less than e³⁰, with one
+positivity check, an optional local repair of the maximum principle, and
+optional re-assembly from the last V (solve's fitted reaction).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .._validate import count
+from ..errors import ProblemError, SolverError
+from ._assemble import enforce_m_matrix
+from ._estimate import max_plus_bound
+from ._linear import scaled_solve
+
+__all__ = ["sweep_solve", "REPAIR_LIMIT", "LOG_SPREAD"]
+
+REPAIR_LIMIT = 0.05  # largest share of DOFs a local repair may make first-order
+LOG_SPREAD = 30.0  # a sweep is final when log Φ spans less than this
+_ATTEMPTS = 6  # solves per sweep with a local repair
+
+
+def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: np.ndarray,
+                lam: float, *, max_sweeps: int = 3,
+                refit: Callable[[np.ndarray], object] | None = None, fit_rtol: float = 1e-4,
+                repair: bool = False, repair_limit: float = REPAIR_LIMIT,
+                what: str = "the solve", unit: str = "DOFs", hint: str = "",
+                solver: str = "auto", tol: float = 1e-10, maxiter: int = 500, amg: str = "auto",
+                dim3: bool = False) -> tuple[np.ndarray, dict]:
+    """V from ``A Ψ = 0``, ``Ψ = exp(−φ/λ)`` on ``bdofs``, by scaled solves in sweeps.
+
+    Each sweep solves in the unknowns ``Ψ = exp(−W/λ) Φ`` and sets
+    ``W ← W − λ log Φ``; the sweeps stop when log Φ spans less than
+    :data:`LOG_SPREAD` (the scaling was good enough for full relative accuracy)
+    and, with ``refit``, the last sweep changed V by at most
+    ``fit_rtol · max(ptp V, λ)`` (after at least two sweeps).
+
+    Parameters
+    ----------
+    A : (n, n) sparse
+        The assembled matrix (all DOFs).
+    interior : (ni,) int
+        The unknowns.
+    bdofs : (nb,) int
+        The Dirichlet DOFs.
+    phi : (nb,) float
+        Boundary values (V) at ``bdofs``.
+    W : (n,) float
+        Estimate of V (:func:`~._estimate.estimate_value`); set to ``phi`` at ``bdofs``.
+    lam : float
+    max_sweeps : int
+        At most this many sweeps (≥ 1).
+    refit : callable, optional
+        ``refit(W : (n,)) -> (n, n) sparse``: a matrix re-assembled from the
+        current V, called before every sweep (solve's fitted reaction along ∇V).
+        W is then capped by the new matrix's :func:`~._estimate.max_plus_bound`
+        (the graph estimate or the last V with the old matrix can be far from
+        the new matrix's solution where κh ≫ 1; the max-plus bound is not).
+    fit_rtol : float
+        Relative change of V at which refitted sweeps stop.
+    repair : bool
+        Local repair of the maximum principle: where a solve loses positivity,
+        the 1-ring of the offending DOFs is made an M-matrix
+        (:func:`~._assemble.enforce_m_matrix` there) and the solve repeated
+        (up to 6 solves per sweep); the repair is kept for later sweeps.
+    repair_limit : float
+        Largest share of the DOFs the repair may touch; past it, the loss of
+        positivity is raised.
+    what, unit, hint : str
+        Words of the positivity error: ``"{what} lost positivity at k of n
+        {unit} (min Φ = …); {hint}"``.
+    solver, tol, maxiter, amg, dim3
+        Passed to :func:`~._linear.scaled_solve`.
+
+    Returns
+    -------
+    V : (n,) float
+        ``phi`` at ``bdofs``.
+    info : dict
+        The last :func:`~._linear.scaled_solve` info, with ``sweeps`` (the number
+        of sweeps), ``sweep_change`` (max |ΔV| of each sweep) and, when the repair
+        acted, ``monotone_repaired`` (the number of repaired DOFs).
+
+    Raises
+    ------
+    ProblemError
+        For ``max_sweeps < 1``.
+    SolverError
+        When a solve loses positivity (Φ ≤ 0 or not finite somewhere): V = −λ log Ψ
+        is undefined there. The message contains "lost positivity".
+    """
+    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
+    n = A.shape[0]
+    W = np.array(W, dtype=float)
+    W[bdofs] = phi
+    mask = np.zeros(n, bool) if repair else None
+    info, history = {}, []
+    for sweep in range(max_sweeps):
+        if refit is not None:
+            A = refit(W)
+            if mask is not None and mask.any():
+                A = enforce_m_matrix(A, where=mask)
+            W = np.minimum(W, max_plus_bound(A, bdofs, phi, lam))
+        for _attempt in range(_ATTEMPTS):
+            Phi, info = scaled_solve(A, interior, bdofs, phi, W, lam, solver=solver, tol=tol,
+                                     maxiter=maxiter, amg=amg, dim3=dim3)
+            bad = ~(np.isfinite(Phi) & (Phi > 0))
+            if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
+                break
+            ring = np.zeros(n, bool)
+            ring[interior[bad]] = True
+            ring |= (abs(A) @ ring.astype(float)) > 0
+            if not np.any(ring & ~mask) or (mask | ring).sum() > repair_limit * n:
+                break  # nothing left to repair, or too much for a local repair: raise
+            mask |= ring
+            A = enforce_m_matrix(A, where=mask)
+        if np.any(bad):
+            raise SolverError(f"{what} lost positivity at {bad.sum()} of {len(Phi)} {unit} "
+                              f"(min Φ = {np.nanmin(Phi):.3g})" + (f"; {hint}" if hint else ""))
+        logphi = np.log(Phi)
+        W = W.copy()
+        W[interior] -= lam * logphi
+        change = lam * np.max(np.abs(logphi), initial=0.0)
+        history.append(change)
+        if (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD) and (
+                refit is None or (sweep > 0 and change <= fit_rtol * max(np.ptp(W), lam))):
+            break
+    info["sweeps"] = len(history)
+    info["sweep_change"] = history
+    if mask is not None and mask.any():
+        info["monotone_repaired"] = int(mask.sum())
+    return W, info

@@ -12,7 +12,7 @@ domain edge ``wall``) costs φ = 10. State x = (p, v): ``f = (v, 0)``,
     0 = −(q/λ) Ψ + v ∂_p Ψ + ½ σ² ∂²_v Ψ,
 
 elliptic in v and a transport in p. Boundary data where the process can exit
-(see :mod:`femnav.dynamics`): on ``v = ±2`` everywhere; on ``p = 0`` where
+(see :func:`femnav.from_dynamics`): on ``v = ±2`` everywhere; on ``p = 0`` where
 v ≤ 0 and on ``p = 4`` where v ≥ 0; on the goal box's v-faces, its left face
 where v ≥ 0 and its right face where v ≤ 0; no condition elsewhere. The mesh
 is the structured right-triangle grid of :func:`femnav.mesh.grid_mesh`

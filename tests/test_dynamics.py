@@ -1,4 +1,4 @@
-"""The Navigation HJB from a control model (femnav.dynamics) against theory.
+"""The Navigation HJB from a control model (femnav.from_dynamics, femnav.certify) against theory.
 
 * from_dynamics: λ from ``λ G R⁻¹ Gᵀ = B Σ_ε Bᵀ`` (scalar, matrix, state-dependent
   and degenerate models); unmatched models and a varying Σ(x) are rejected.

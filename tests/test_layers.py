@@ -158,7 +158,8 @@ def test_no_import_cycles():
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
 
 
-@pytest.mark.parametrize("module", sorted(m for m in MODULES if m.count(".") == 2))
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if m.count(".") == 2
+                                           and not m.endswith("__main__")))
 def test_private_modules_declare_all(module):
     tree = ast.parse(MODULES[module].read_text(encoding="utf-8"))
     assert MODULES[module].name.startswith("_"), f"{module}: modules in a subpackage are private"

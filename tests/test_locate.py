@@ -1,4 +1,4 @@
-"""Tests of femnav.locate: point location, barycentrics, P1 evaluation."""
+"""Tests of femnav.field point location: point location, barycentrics, P1 evaluation."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Tests of femnav.recover: patch recovery and averaged nodal gradients."""
+"""Tests of femnav.field gradient recovery: patch recovery and averaged nodal gradients."""
 
 import numpy as np
 import pytest

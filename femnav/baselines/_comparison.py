@@ -20,7 +20,7 @@ Methods
     a constant speed.  κ is :func:`~femnav.baselines.sphere_world.find_kappa`'s
     (sampled) choice unless given.
 
-All methods are rolled out with the same :func:`femnav.simulate.simulate`
+All methods are rolled out with the same :func:`femnav.paths.simulate`
 (the same mesh-based exit detection, noise Σ, time step, starts and seed), so
 the cost ``J = ∫(q + ½uᵀRu)dt + φ(X_τ)`` is measured identically.
 

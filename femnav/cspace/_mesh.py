@@ -183,7 +183,7 @@ class CSpaceMesh:
 
 
 class _PrismLocator:
-    """``locate(z) -> (cells, bary)`` like :class:`~femnav.locate.PointLocator`, for
+    """``locate(z) -> (cells, bary)`` like :class:`~femnav.field.PointLocator`, for
     the extruded mesh: the 2D triangle (barycentrics β for its sorted vertices
     a < b < c), the layer and the height w ∈ [0, 1] in it; the prism's tets
     (a,b,c,c'), (a,b,b',c'), (a,a',b',c') hold w ≤ β_c, β_c ≤ w ≤ β_b + β_c and

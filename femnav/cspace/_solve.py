@@ -137,8 +137,8 @@ def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
     x = cmesh.nodes
     labelled = cmesh.labels >= 0
     if problem.dirichlet == "exit":  # boundary vertices: dirichlet_data's exit rule decides
-        m = cmesh.wmesh.mesh
-        labelled[np.unique(m.facets[:, m.boundary_facets()]) % nr] = False
+        w = cmesh.wmesh
+        labelled[np.unique(w.facets[:, w.boundary_facets()]) % nr] = False
     cost = problem.dirichlet_cost if problem.degenerate else problem.boundary_cost
     for k, name in enumerate(cspace.part_names):
         sel = np.flatnonzero(labelled & (cmesh.labels == k))

@@ -40,7 +40,7 @@ then a C-space step ``Δz`` moves no robot point by more than
 Paths: :func:`descend` (gradient flow, exact collision certificate along each
 step by conservative advancement) and :func:`rollout` (closed-loop
 Euler–Maruyama, exact exit tests). Meshes, the solve and the field are in
-:mod:`femnav.cspace_mesh` (re-exported here).
+the C-space mesh and solve modules of :mod:`femnav.cspace`.
 """
 
 from __future__ import annotations

@@ -123,12 +123,12 @@ class NavigationField:
     # -- derived, built once ----------------------------------------------
     @cached_property
     def locator(self) -> PointLocator:
-        """The :class:`~femnav.locate.PointLocator` of the (straight-sided) mesh."""
+        """The :class:`~femnav.field.PointLocator` of the (straight-sided) mesh."""
         return PointLocator(self.mesh.p.T, self.mesh.t.T)
 
     @cached_property
     def rollout_domain(self):
-        """Boundary distances and parts at the vertices (see :mod:`femnav.simulate`)."""
+        """Boundary distances and parts at the vertices (see :mod:`femnav.paths`)."""
         from ..paths import RolloutDomain
 
         return RolloutDomain.from_mesh(self.wmesh, self.problem.world, self.locator)
@@ -393,13 +393,13 @@ class NavigationField:
 
     # -- paths ------------------------------------------------------------
     def descend(self, x0, **kwargs):
-        """Gradient-flow paths from ``x0``; see :func:`femnav.simulate.descend`."""
+        """Gradient-flow paths from ``x0``; see :func:`femnav.paths.descend`."""
         from ..paths import descend
 
         return descend(self, x0, **kwargs)
 
     def simulate(self, x0, **kwargs):
-        """Closed-loop stochastic rollouts; see :func:`femnav.simulate.simulate`."""
+        """Closed-loop stochastic rollouts; see :func:`femnav.paths.simulate`."""
         from ..paths import simulate
 
         return simulate(self, x0, **kwargs)

@@ -140,7 +140,7 @@ def field_to_meshio(field):
     fac, part = [], []
     for k, name in enumerate(names):
         f = mesh.boundaries[name]
-        fac.append(mesh.facets[:, f].T)
+        fac.append(field.wmesh.facets[:, f].T)
         part.append(np.full(len(f), k))
     cells = [(cell_type, mesh.t.T)]
     cdata = [np.full(mesh.nelements, -1)]

@@ -180,8 +180,8 @@ def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=Tru
 
 
 def _as_paths(paths):
-    """Arrays ``(k, 2)`` from arrays, a :class:`~femnav.simulate.Descent` or a list of them,
-    or :class:`~femnav.simulate.Rollouts` with recorded paths."""
+    """Arrays ``(k, 2)`` from arrays, a :class:`~femnav.paths.Descent` or a list of them,
+    or :class:`~femnav.paths.Rollouts` with recorded paths."""
     if hasattr(paths, "path"):
         return [paths.path]
     if hasattr(paths, "outcome"):
@@ -228,7 +228,7 @@ def plot_rollouts(rollouts, ax=None, *, max_paths=12, lw=0.6, alpha=0.7, exits=T
     Parameters
     ----------
     rollouts : Rollouts
-        From :func:`~femnav.simulate.simulate` (``record=`` to have paths).
+        From :func:`~femnav.paths.simulate` (``record=`` to have paths).
     max_paths : int
         Draw at most this many (representative) paths; the exit points of all paths
         show where the rest ended.

@@ -246,7 +246,7 @@ def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
 def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma=None,
                  refine: int = 0, min_ratio: float = 2.0, min_dihedral: float = 10.0,
                  max_elements: int = DEFAULT_MAX_ELEMENTS) -> WorldMesh:
-    """Mesh the free space of a :class:`~femnav.geometry3d.World3D` with quality tets.
+    """Mesh the free space of a :class:`~femnav.geometry.World3D` with quality tets.
 
     Parameters
     ----------
@@ -276,7 +276,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     WorldMesh
         ``.mesh`` a :class:`skfem.MeshTet` with ``boundaries[name]`` for each
         part; ``curve_facets``/``curve_index``/``curves``: the boundary
-        facets of primitives with an exact :class:`~femnav.geometry3d.Surface`
+        facets of primitives with an exact :class:`~femnav.geometry.Surface`
         (used by :func:`p2_mesh3d`).
 
     Raises
@@ -371,7 +371,7 @@ def p2_mesh3d(wm: WorldMesh) -> skfem.MeshTet2:
     """Quadratic (isoparametric) tet mesh with boundary nodes on the exact surfaces.
 
     A P2 node (vertex or edge midpoint) is projected onto a curved
-    :class:`~femnav.geometry3d.Surface` when all its boundary facets belong
+    :class:`~femnav.geometry.Surface` when all its boundary facets belong
     to that surface's primitive and one of them is on its curved part
     (a cylinder's rim moves radially and stays in the cap plane); nodes
     shared with other parts stay put, so flat faces stay flat.

@@ -157,7 +157,7 @@ class RolloutDomain:
         classes = [world.part_class(n) if n in world.part_names else
                    wmesh.part_class.get(n, "obstacle") for n in names]
         fids = [np.asarray(f, int) for f in m.boundaries.values()]
-        F = p[m.facets.T[np.concatenate(fids)]]
+        F = p[wmesh.facets.T[np.concatenate(fids)]]
         fpart = np.concatenate([np.full(len(f), names.index(n)) for n, f in
                                 zip(m.boundaries, fids)])
         goal = np.array([classes[i] == "goal" for i in fpart])

@@ -275,13 +275,20 @@ def enforce_m_matrix(A, cap=None, where: np.ndarray | None = None) -> sp.csr_mat
     return (A - D + sp.diags(np.asarray(D.sum(axis=1)).ravel())).tocsr()
 
 
-def exit_vertices(problem: NavigationProblem, mesh, facets: np.ndarray) -> np.ndarray:
+def exit_vertices(problem: NavigationProblem, mesh: WorldMesh, facets: np.ndarray) -> np.ndarray:
     """Vertices of boundary ``facets`` where the process can leave the domain.
 
     A vertex qualifies when, for the outward normal n of one of its facets in
     ``facets``, ``nᵀΣn > 0`` (the diffusion acts across the boundary) or
     ``f·n ≥ 0`` at the vertex (the drift does not enter the domain) — Fichera's
     condition for where a degenerate diffusion needs boundary data.
+
+    Parameters
+    ----------
+    problem : NavigationProblem
+    mesh : WorldMesh
+    facets : (k,) int
+        Boundary facets of ``mesh``.
 
     Returns
     -------
@@ -296,7 +303,7 @@ def exit_vertices(problem: NavigationProblem, mesh, facets: np.ndarray) -> np.nd
     verts = mesh.facets[:, facets]  # (d, k)
     active = np.repeat(diffuse[None], len(verts), axis=0)
     if problem.drift is not None:
-        x = mesh.p.T[verts.ravel()]
+        x = mesh.mesh.p.T[verts.ravel()]
         f = problem.drift_at(x).reshape(len(verts), len(facets), -1)
         fn = np.einsum("jkd,kd->jk", f, n)
         active |= fn >= -1e-12 * max(np.abs(f).max(), 1e-300)
@@ -329,10 +336,10 @@ def dirichlet_data(problem: NavigationProblem, wm: WorldMesh,
     partial = getattr(problem, "degenerate", False)
     for name, facets in wm.mesh.boundaries.items():
         if exit_rule:
-            dofs = exit_vertices(problem, wm.mesh, facets)
+            dofs = exit_vertices(problem, wm, facets)
         else:
             # P1: the DOFs of a facet are its vertices (skfem's get_dofs is slow at 1e6)
-            dofs = np.unique(wm.mesh.facets[:, facets]) if p1 else basis.get_dofs(facets).all()
+            dofs = np.unique(wm.facets[:, facets]) if p1 else basis.get_dofs(facets).all()
         cost = problem.dirichlet_cost if partial else problem.boundary_cost
         phi[dofs] = np.fmin(phi[dofs], cost(name, x[dofs]))  # NaN: not imposed here
     dofs = np.flatnonzero(np.isfinite(phi))

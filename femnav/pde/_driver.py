@@ -167,7 +167,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     W = estimate_value(problem, A, x, bdofs, phi)
     fit = fitted and p1 and parts["M"] is not None
     if fit:  # plane-wave fitting only matters where κh is not small
-        e = mesh.mesh.p[:, mesh.mesh.facets]
+        e = mesh.mesh.p[:, mesh.facets]
         hmax = np.max(np.linalg.norm(e[:, 0] - e[:, 1], axis=0))
         ev = np.linalg.eigvalsh(problem.sigma)
         smin = ev[ev > 1e-12 * ev[-1]][0]  # the smallest diffusion that acts
@@ -233,5 +233,5 @@ def _check_m_matrix(A, bdofs):
         warnings.warn(f"the P1 matrix has {np.sum(rel > 1e-10)} positive off-diagonal entries "
                       f"(up to {rel.max():.3g} of the diagonal) that the drift's upwinding does "
                       "not remove: with a singular sigma use a mesh aligned with its "
-                      "eigenvectors (femnav.dynamics.grid_mesh for rectilinear worlds); the "
+                      "eigenvectors (femnav.mesh.grid_mesh for rectilinear worlds); the "
                       "maximum principle may fail", FemnavWarning, stacklevel=3)

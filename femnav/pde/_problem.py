@@ -226,7 +226,7 @@ class NavigationProblem:
     @classmethod
     def from_dynamics(cls, world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None,
                       costs=None, tol=1e-6, **kwargs):
-        """The problem of ``dx = (f + G u) dt + B L dω``; see :func:`femnav.dynamics.from_dynamics`."""
+        """The problem of ``dx = (f + G u) dt + B L dω``; see :func:`femnav.pde.from_dynamics`."""
         from ._dynamics import from_dynamics
 
         return from_dynamics(world, f, G, B, noise_cov, R, q=q, costs=costs, tol=tol, **kwargs)

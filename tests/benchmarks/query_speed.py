@@ -1,4 +1,4 @@
-"""Query-speed benchmark of femnav.locate / femnav.recover (not a pytest module).
+"""Query-speed benchmark of femnav.field (PointLocator, recover_gradient) (not a pytest module).
 
 Run from the repository root::
 

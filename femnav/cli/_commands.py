@@ -1,30 +1,13 @@
-"""The ``femnav`` command: ``femnav demo``, ``femnav solve SCENE.toml``, ``femnav compare``,
-``femnav sweep``, ``femnav info``; also ``python -m femnav``.
-
-Exit codes: 0 success, 2 bad input (a :class:`~femnav.FemnavError`, message on
-stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace),
-130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Every output path is checked
-before any work; an interrupted or terminated run leaves no temporary file.
-"""
+"""The commands of ``femnav``: demo, solve, compare, sweep, info (each ``_cmd_*(args)``)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-import traceback
 from pathlib import Path
 
-__all__ = ["main", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_TERMINATED"]
-
-EXIT_BAD_INPUT = 2
-EXIT_INTERNAL = 3
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
-EXIT_TERMINATED = 143  # 128 + SIGTERM
-
-
-class _Terminated(BaseException):
-    """Raised by the SIGTERM handler so that ``finally`` blocks clean up."""
+__all__ = ["cmd_demo", "cmd_solve", "cmd_compare", "cmd_sweep", "cmd_info", "BACKENDS",
+           "METHODS_DEFAULT"]
 
 
 def _report(field, stages, out=sys.stdout):
@@ -40,8 +23,8 @@ def _report(field, stages, out=sys.stdout):
 
 
 def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None):
-    from .io import plot_field, save_figure
-    from .pde import solve
+    from ..io import plot_field, save_figure
+    from ..pde import solve
 
     stages = {}
     t = time.perf_counter()
@@ -60,7 +43,7 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
         fig, ax = plt.subplots(figsize=(6.4, 5.6))
         plot_field(field, ax)
         if field.mesh.dim() == 2:
-            from .io import plot_paths
+            from ..io import plot_paths
 
             starts = _sample_starts(field, 5)
             if len(starts):
@@ -76,12 +59,12 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
 
 
 def _cmd_demo(args):
-    from .geometry import CORRIDOR_PARAMETERS, corridor_world
-    from .pde import NavigationProblem
+    from ..geometry import CORRIDOR_PARAMETERS, corridor_world
+    from ..pde import NavigationProblem
 
     out = Path(args.out)
     if not out.is_dir():
-        from .errors import FemnavError
+        from ..errors import FemnavError
 
         raise FemnavError(f"--out {str(out)!r} is not an existing folder")
     _check_outputs(out / "demo.vtu", out / "demo.png")
@@ -94,7 +77,7 @@ def _cmd_demo(args):
 
 
 def _cmd_solve(args):
-    from .io import load_scene
+    from ..io import load_scene
 
     _check_outputs(args.output, args.plot)
     scene = load_scene(args.scene)
@@ -109,7 +92,7 @@ def _cmd_solve(args):
 
 
 def _cmd_compare(args):
-    from .io import check_output_path, run_compare_cli
+    from ..io import check_output_path, run_compare_cli
 
     check_output_path(args.output, (".md",), "table")
     _check_outputs(None, args.plot)
@@ -144,7 +127,7 @@ def _cmd_info(args):
     import platform
     from importlib import metadata
 
-    from ._version import __version__
+    from .._version import __version__
 
     print(f"femnav {__version__} (MIT)")
     print(f"Python {platform.python_version()} ({platform.python_implementation()}, "
@@ -200,7 +183,7 @@ _SWEEP_PARAMS = {"lam": float, "sigma": float, "alpha": float, "h": float, "orde
 
 def _parse_param(text):
     """``name=v1,v2,...`` → (name, [values]) for ``femnav sweep --param``."""
-    from .errors import FemnavError
+    from ..errors import FemnavError
 
     name, sep, values = text.partition("=")
     name = name.strip()
@@ -217,8 +200,8 @@ def _parse_param(text):
 
 
 def _cmd_sweep(args):
-    from .io import atomic_path, check_output_path, load_scene
-    from .studies import sweep
+    from ..io import atomic_path, check_output_path, load_scene
+    from ..studies import sweep
 
     check_output_path(args.output, (".csv",), "table")
     params = dict(_parse_param(t) for t in args.param)
@@ -268,7 +251,7 @@ def _sample_starts(field, k):
 
 def _check_outputs(field_path, figure_path):
     """Fail before any work when an output cannot be written (ending, folder, rights)."""
-    from .io import FIELD_FORMATS, FIGURE_FORMATS, check_output_path
+    from ..io import FIELD_FORMATS, FIGURE_FORMATS, check_output_path
 
     if field_path is not None:
         check_output_path(field_path, FIELD_FORMATS, "output")
@@ -280,7 +263,7 @@ def _parse_starts(text):
     """``"x,y;x,y"`` → ``(K, d)`` float array of start points."""
     import numpy as np
 
-    from .errors import FemnavError
+    from ..errors import FemnavError
 
     try:
         rows = [[float(v) for v in item.split(",")] for item in text.split(";") if item.strip()]
@@ -292,141 +275,5 @@ def _parse_starts(text):
     return arr
 
 
-def _positive_float(text):
-    """argparse type: a finite number > 0 (the message names the value)."""
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return v
-
-
-def _positive_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return v
-
-
-def build_parser():
-    from ._version import __version__
-
-    fmt = argparse.ArgumentDefaultsHelpFormatter
-    p = argparse.ArgumentParser(prog="femnav", formatter_class=fmt,
-                                description="Optimal navigation functions for noisy robots "
-                                "by finite elements.")
-    p.add_argument("--version", action="version", version=f"femnav {__version__}")
-    p.add_argument("--verbose", action="store_true", help="show the traceback on failure")
-    sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="solve the built-in corridor world", formatter_class=fmt,
-                       description="Solve the paper's two-corridor world (Sigma = 2I, "
-                       "lambda = 1) and write demo.vtu and demo.png.")
-    d.add_argument("--out", default=".", help="folder for demo.vtu and demo.png")
-    d.add_argument("--h", type=_positive_float, default=0.1, help="mesh size")
-    d.add_argument("--order", type=int, choices=(1, 2), default=1, help="element order")
-    s = sub.add_parser("solve", help="solve a scene file", formatter_class=fmt,
-                       description="Solve the navigation problem of a TOML scene file and "
-                       "write V, Psi and grad V for ParaView.")
-    s.add_argument("scene", help="scene file (.toml)")
-    s.add_argument("-o", "--output", required=True, help="output field file (.vtu, .vtk)")
-    s.add_argument("--plot", help="also write a figure (.png, .pdf, .svg)")
-    s.add_argument("--h", type=_positive_float, help="mesh size (default: the scene's)")
-    s.add_argument("--order", type=int, choices=(1, 2), help="element order "
-                   "(default: the scene's)")
-    c = sub.add_parser("compare", formatter_class=fmt,
-                       help="compare femnav, the paper's grid method and Rimon-Koditschek",
-                       description="Compare femnav, the paper's grid method and "
-                       "Rimon-Koditschek on a scene under the same noisy rollouts.")
-    c.add_argument("scene", help="scene file (.toml)")
-    c.add_argument("-o", "--output", required=True, help="output Markdown table (.md)")
-    c.add_argument("--plot", help="also write the side-by-side figure (.png, .pdf, .svg)")
-    c.add_argument("--paths", type=_positive_int, default=200,
-                   help="rollouts per start and method")
-    c.add_argument("--seed", type=int, default=0, help="random seed")
-    c.add_argument("--h", type=_positive_float,
-                   help="mesh size / grid spacing (default: the scene's)")
-    c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: random free points)")
-    c.add_argument("--methods", default=",".join(METHODS_DEFAULT),
-                   help="comma-separated subset of the methods")
-    w = sub.add_parser("sweep", formatter_class=fmt, help="solve a scene for every "
-                       "combination of parameters (on dask.distributed)",
-                       description="Solve a scene for every combination of parameters, one "
-                       "task each on a dask.distributed cluster, and write a CSV table.")
-    w.add_argument("scene", help="scene file (.toml)")
-    w.add_argument("--param", action="append", required=True, metavar="NAME=V1,V2,...",
-                   help="a parameter and its values (lam, sigma, alpha, h, order, "
-                   "cost.<part or class>); repeat for a product")
-    w.add_argument("-o", "--output", required=True, help="output table (.csv)")
-    w.add_argument("--scheduler", help="dask scheduler address, or 'serial' to run here "
-                   "(default: a local cluster, one worker per core)")
-    w.add_argument("--starts", help="also record V at these points 'x,y;x,y;...'")
-    w.add_argument("--seed", type=int, default=0, help="root of the tasks' random streams")
-    i = sub.add_parser("info", formatter_class=fmt,
-                       help="print femnav's version, Python and each backend's version and "
-                       "licence")
-    for q in (d, s, c, w, i):
-        q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
-    return p
-
-
-def main(argv=None):
-    """Entry point of the ``femnav`` command; returns the exit code."""
-    from .errors import FemnavError
-
-    import signal
-
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    cmd = {"demo": _cmd_demo, "solve": _cmd_solve, "compare": _cmd_compare,
-           "sweep": _cmd_sweep, "info": _cmd_info}[args.command]
-
-    def _on_term(signum, frame):
-        raise _Terminated()
-
-    previous = None
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_term)
-    except ValueError:  # not the main thread (e.g. called from a worker): leave SIGTERM alone
-        pass
-    try:
-        return cmd(args)
-    except KeyboardInterrupt:
-        _cleanup()
-        print("femnav: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except _Terminated:
-        _cleanup()
-        print("femnav: terminated", file=sys.stderr)
-        return EXIT_TERMINATED
-    except FemnavError as exc:
-        if args.verbose:
-            traceback.print_exc()
-        print(f"femnav: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except Exception as exc:  # internal failure
-        if args.verbose:
-            traceback.print_exc()
-        print(f"femnav: internal error ({type(exc).__name__}): {exc}; "
-              "rerun with --verbose and report it", file=sys.stderr)
-        return EXIT_INTERNAL
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-
-
-def _cleanup():
-    """Remove temporary files of writes cut short (only if the io layer was loaded)."""
-    io = sys.modules.get("femnav.io")
-    if io is not None:
-        io.remove_live_temporaries()
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+cmd_demo, cmd_solve, cmd_compare, cmd_sweep, cmd_info = (
+    _cmd_demo, _cmd_solve, _cmd_compare, _cmd_sweep, _cmd_info)

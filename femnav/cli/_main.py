@@ -1,0 +1,176 @@
+"""The ``femnav`` command: ``femnav demo``, ``femnav solve SCENE.toml``, ``femnav compare``,
+``femnav sweep``, ``femnav info``; also ``python -m femnav``.
+
+Exit codes: 0 success, 2 bad input (a :class:`~femnav.FemnavError`, message on
+stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace),
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM). Every output path is checked
+before any work; an interrupted or terminated run leaves no temporary file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+from ._commands import (BACKENDS, METHODS_DEFAULT, cmd_compare, cmd_demo, cmd_info, cmd_solve,
+                        cmd_sweep)
+
+__all__ = ["main", "build_parser", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
+           "EXIT_TERMINATED", "BACKENDS"]
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class _Terminated(BaseException):
+    """Raised by the SIGTERM handler so that ``finally`` blocks clean up."""
+
+
+def _argument(check):
+    """An argparse type from a femnav validator (its message names the value)."""
+
+    def convert(text):
+        from ..errors import FemnavError
+
+        try:
+            return check(text)
+        except FemnavError as exc:
+            raise argparse.ArgumentTypeError(str(exc).split("=", 1)[-1]) from None
+
+    convert.__name__ = check.__name__
+    return convert
+
+
+def _float_arg(text):
+    from .._validate import positive_number
+
+    return positive_number("value", text)
+
+
+def _int_arg(text):
+    from .._validate import count
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = text
+    return count("value", value, 1)
+
+
+_positive_float, _positive_int = _argument(_float_arg), _argument(_int_arg)
+
+
+def build_parser():
+    from .._version import __version__
+
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = argparse.ArgumentParser(prog="femnav", formatter_class=fmt,
+                                description="Optimal navigation functions for noisy robots "
+                                "by finite elements.")
+    p.add_argument("--version", action="version", version=f"femnav {__version__}")
+    p.add_argument("--verbose", action="store_true", help="show the traceback on failure")
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="solve the built-in corridor world", formatter_class=fmt,
+                       description="Solve the paper's two-corridor world (Sigma = 2I, "
+                       "lambda = 1) and write demo.vtu and demo.png.")
+    d.add_argument("--out", default=".", help="folder for demo.vtu and demo.png")
+    d.add_argument("--h", type=_positive_float, default=0.1, help="mesh size")
+    d.add_argument("--order", type=int, choices=(1, 2), default=1, help="element order")
+    s = sub.add_parser("solve", help="solve a scene file", formatter_class=fmt,
+                       description="Solve the navigation problem of a TOML scene file and "
+                       "write V, Psi and grad V for ParaView.")
+    s.add_argument("scene", help="scene file (.toml)")
+    s.add_argument("-o", "--output", required=True, help="output field file (.vtu, .vtk)")
+    s.add_argument("--plot", help="also write a figure (.png, .pdf, .svg)")
+    s.add_argument("--h", type=_positive_float, help="mesh size (default: the scene's)")
+    s.add_argument("--order", type=int, choices=(1, 2), help="element order "
+                   "(default: the scene's)")
+    c = sub.add_parser("compare", formatter_class=fmt,
+                       help="compare femnav, the paper's grid method and Rimon-Koditschek",
+                       description="Compare femnav, the paper's grid method and "
+                       "Rimon-Koditschek on a scene under the same noisy rollouts.")
+    c.add_argument("scene", help="scene file (.toml)")
+    c.add_argument("-o", "--output", required=True, help="output Markdown table (.md)")
+    c.add_argument("--plot", help="also write the side-by-side figure (.png, .pdf, .svg)")
+    c.add_argument("--paths", type=_positive_int, default=200,
+                   help="rollouts per start and method")
+    c.add_argument("--seed", type=int, default=0, help="random seed")
+    c.add_argument("--h", type=_positive_float,
+                   help="mesh size / grid spacing (default: the scene's)")
+    c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: random free points)")
+    c.add_argument("--methods", default=",".join(METHODS_DEFAULT),
+                   help="comma-separated subset of the methods")
+    w = sub.add_parser("sweep", formatter_class=fmt, help="solve a scene for every "
+                       "combination of parameters (on dask.distributed)",
+                       description="Solve a scene for every combination of parameters, one "
+                       "task each on a dask.distributed cluster, and write a CSV table.")
+    w.add_argument("scene", help="scene file (.toml)")
+    w.add_argument("--param", action="append", required=True, metavar="NAME=V1,V2,...",
+                   help="a parameter and its values (lam, sigma, alpha, h, order, "
+                   "cost.<part or class>); repeat for a product")
+    w.add_argument("-o", "--output", required=True, help="output table (.csv)")
+    w.add_argument("--scheduler", help="dask scheduler address, or 'serial' to run here "
+                   "(default: a local cluster, one worker per core)")
+    w.add_argument("--starts", help="also record V at these points 'x,y;x,y;...'")
+    w.add_argument("--seed", type=int, default=0, help="root of the tasks' random streams")
+    i = sub.add_parser("info", formatter_class=fmt,
+                       help="print femnav's version, Python and each backend's version and "
+                       "licence")
+    for q in (d, s, c, w, i):
+        q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
+    return p
+
+
+def main(argv=None):
+    """Entry point of the ``femnav`` command; returns the exit code."""
+    from ..errors import FemnavError
+
+    import signal
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    cmd = {"demo": cmd_demo, "solve": cmd_solve, "compare": cmd_compare,
+           "sweep": cmd_sweep, "info": cmd_info}[args.command]
+
+    def _on_term(signum, frame):
+        raise _Terminated()
+
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_term)
+    except ValueError:  # not the main thread (e.g. called from a worker): leave SIGTERM alone
+        pass
+    try:
+        return cmd(args)
+    except KeyboardInterrupt:
+        _cleanup()
+        print("femnav: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        _cleanup()
+        print("femnav: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
+    except FemnavError as exc:
+        if args.verbose:
+            traceback.print_exc()
+        print(f"femnav: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # internal failure
+        if args.verbose:
+            traceback.print_exc()
+        print(f"femnav: internal error ({type(exc).__name__}): {exc}; "
+              "rerun with --verbose and report it", file=sys.stderr)
+        return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _cleanup():
+    """Remove temporary files of writes cut short (only if the io layer was loaded)."""
+    io = sys.modules.get("femnav.io")
+    if io is not None:
+        io.remove_live_temporaries()

@@ -33,7 +33,7 @@ _LAZY = {
                      "feynman_kac", "simulate", "certify"], ".paths"),
     **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
     "compare": ".baselines",
-    **dict.fromkeys(["load_scene", "parse_scene"], ".io"),
+    **dict.fromkeys(["load_scene", "parse_scene", "load_field"], ".io"),
     "sweep": ".studies",
 }
 
@@ -64,7 +64,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .geometry import (Shape, Solid, World, World3D, ball, box, box3, capsule,
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
                            polygon, rectangle, star, two_corridor_world)
-    from .io import load_scene, parse_scene
+    from .io import load_field, load_scene, parse_scene
     from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d
     from .paths import (Descent, FeynmanKac, RolloutDomain, Rollouts, certify, descend,
                         feynman_kac, simulate)

@@ -6,8 +6,8 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["cmd_demo", "cmd_solve", "cmd_compare", "cmd_sweep", "cmd_info", "BACKENDS",
-           "METHODS_DEFAULT"]
+__all__ = ["cmd_demo", "cmd_solve", "cmd_compare", "cmd_sweep", "cmd_info", "cmd_export",
+           "BACKENDS", "METHODS_DEFAULT"]
 
 
 def _report(field, stages, out=sys.stdout):
@@ -275,5 +275,28 @@ def _parse_starts(text):
     return arr
 
 
-cmd_demo, cmd_solve, cmd_compare, cmd_sweep, cmd_info = (
-    _cmd_demo, _cmd_solve, _cmd_compare, _cmd_sweep, _cmd_info)
+def _cmd_export(args):
+    from ..io import check_output_path, load_field, write_costmap, write_grid
+
+    if args.output is None and args.costmap is None:
+        from ..errors import FemnavError
+
+        raise FemnavError("femnav export: give -o GRID.npz and/or --costmap MAP.yaml")
+    if args.output is not None:
+        check_output_path(args.output, (".npz",), "grid file")
+    if args.costmap is not None:
+        check_output_path(args.costmap, (".yaml", ".yml"), "costmap")
+    field = load_field(args.field)
+    print(f"femnav export {args.field}: {field.dim}D P{field.order}, {field.basis.N} DOFs, "
+          f"grid {args.grid:g}")
+    if args.output is not None:
+        write_grid(field, args.output, args.grid)
+        print(f"  wrote     {args.output}")
+    if args.costmap is not None:
+        y, p = write_costmap(field, args.costmap, args.grid, v_max=args.v_max)
+        print(f"  wrote     {y}, {p}")
+    return 0
+
+
+cmd_demo, cmd_solve, cmd_compare, cmd_sweep, cmd_info, cmd_export = (
+    _cmd_demo, _cmd_solve, _cmd_compare, _cmd_sweep, _cmd_info, _cmd_export)

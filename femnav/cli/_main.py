@@ -13,8 +13,8 @@ import argparse
 import sys
 import traceback
 
-from ._commands import (BACKENDS, METHODS_DEFAULT, cmd_compare, cmd_demo, cmd_info, cmd_solve,
-                        cmd_sweep)
+from ._commands import (BACKENDS, METHODS_DEFAULT, cmd_compare, cmd_demo, cmd_export, cmd_info,
+                        cmd_solve, cmd_sweep)
 
 __all__ = ["main", "build_parser", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
            "EXIT_TERMINATED", "BACKENDS"]
@@ -116,10 +116,20 @@ def build_parser():
                    "(default: a local cluster, one worker per core)")
     w.add_argument("--starts", help="also record V at these points 'x,y;x,y;...'")
     w.add_argument("--seed", type=int, default=0, help="root of the tasks' random streams")
+    e = sub.add_parser("export", formatter_class=fmt, help="sample a saved field (.npz) on "
+                       "a grid, or write it as a ROS costmap", description="Sample a field "
+                       "saved with field.save('f.npz') on a regular grid (V, grad V, u*) and/or "
+                       "write it as a costmap (PGM + YAML, V scaled to 0-253, obstacles 254).")
+    e.add_argument("field", help="field file (.npz) written by field.save")
+    e.add_argument("-o", "--output", help="grid file (.npz)")
+    e.add_argument("--grid", type=_positive_float, default=0.05, help="cell size")
+    e.add_argument("--costmap", help="costmap YAML (.yaml); the .pgm is written beside it")
+    e.add_argument("--v-max", type=_positive_float, help="V mapped to cost 253 "
+                   "(default: the largest V)")
     i = sub.add_parser("info", formatter_class=fmt,
                        help="print femnav's version, Python and each backend's version and "
                        "licence")
-    for q in (d, s, c, w, i):
+    for q in (d, s, c, w, e, i):
         q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
     return p
 
@@ -133,7 +143,7 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     cmd = {"demo": cmd_demo, "solve": cmd_solve, "compare": cmd_compare,
-           "sweep": cmd_sweep, "info": cmd_info}[args.command]
+           "sweep": cmd_sweep, "export": cmd_export, "info": cmd_info}[args.command]
 
     def _on_term(signum, frame):
         raise _Terminated()

@@ -3,9 +3,11 @@
 Modules here are private; this package's public names are the ones below."""
 
 from ._files import (FIELD_FORMATS, FIGURE_FORMATS, atomic_path, check_output_path,
-                     field_to_meshio, figure_dir, remove_live_temporaries, save_field)
+                     field_to_meshio, figure_dir, remove_live_temporaries)
 from ._scene import Scene, load_scene, parse_scene, shape_from_spec
 from ._report import run_compare_cli
+from ._export import LETHAL, grid_of, write_costmap, write_grid
+from ._store import FORMAT, StoredProblem, StoredWorld, load_field, save_field, save_npz
 from ._plots import (
     plot_field,
     plot_world,
@@ -18,6 +20,15 @@ from ._plots import (
 )
 
 __all__ = [
+    "grid_of",
+    "write_grid",
+    "write_costmap",
+    "LETHAL",
+    "load_field",
+    "save_npz",
+    "StoredProblem",
+    "StoredWorld",
+    "FORMAT",
     "figure_dir",
     "FIELD_FORMATS",
     "FIGURE_FORMATS",

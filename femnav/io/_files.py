@@ -16,12 +16,12 @@ import numpy as np
 
 from ..errors import FemnavError
 
-__all__ = ["atomic_path", "save_field", "field_to_meshio", "check_output_path", "FIELD_FORMATS",
+__all__ = ["atomic_path", "field_to_meshio", "check_output_path", "FIELD_FORMATS",
            "remove_live_temporaries", "figure_dir",
            "FIGURE_FORMATS"]
 
 #: file endings ``save_field`` writes (meshio formats that take triangles/tets + data)
-FIELD_FORMATS = (".vtu", ".vtk", ".xdmf")
+FIELD_FORMATS = (".vtu", ".vtk", ".xdmf", ".npz")
 #: file endings ``save_figure`` writes (matplotlib's common raster and vector formats)
 FIGURE_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff",
                   ".webp")
@@ -156,19 +156,3 @@ def field_to_meshio(field):
         point_data={"Psi": np.exp(-V / field.lam), "V": V, "grad_V": g3},
         cell_data=cell_data,
     )
-
-
-def save_field(field, path):
-    """Write ``field`` to ``path`` (``.vtu`` or any meshio format), atomically."""
-    import meshio
-
-    path = check_output_path(path, FIELD_FORMATS, "field file")
-    m = field_to_meshio(field)
-    with atomic_path(path) as tmp:
-        try:
-            meshio.write(tmp, m, file_format={".vtu": "vtu", ".vtk": "vtk",
-                                              ".xdmf": "xdmf"}[path.suffix.lower()])
-        except FemnavError:
-            raise
-        except Exception as exc:
-            raise FemnavError(f"cannot write {str(path)!r}: {exc}") from exc

@@ -90,7 +90,11 @@ def plot_field(field, ax=None, *, levels=30, cmap="viridis", colorbar=True, line
         ax.tricontour(tri, V, levels=levels, colors="k", linewidths=0.3, alpha=0.5)
     if colorbar:
         plt.colorbar(cs, ax=ax, label="V (cost-to-go)")
-    plot_world(field.problem.world, ax)
+    world = field.problem.world
+    if hasattr(world, "obstacles"):
+        plot_world(world, ax)
+    else:  # a loaded field: no shapes, draw the mesh boundary by part class
+        _plot_boundary(field, ax)
     return ax
 
 
@@ -123,6 +127,21 @@ def plot_quiver(field, ax=None, *, n=25, color="w", normalize=True):
     ax.quiver(X.ravel(), Y.ravel(), g[:, 0], g[:, 1], color=color, angles="xy", pivot="mid",
               zorder=4)
     return ax
+
+
+def _plot_boundary(field, ax):
+    """The boundary facets of a 2D field's mesh, coloured by part class."""
+    from matplotlib.collections import LineCollection
+
+    wm = field.wmesh
+    colour = {"goal": GOAL_COLOR, "obstacle": OBSTACLE_COLOR, "wall": "k"}
+    for name, facets in (wm.mesh.boundaries or {}).items():
+        seg = wm.mesh.p.T[wm.facets[:, facets].T]
+        cls = wm.part_class.get(name, "obstacle")
+        ax.add_collection(LineCollection(seg, colors=colour[cls], linewidths=2.0 if cls == "goal"
+                                         else 1.2, zorder=3))
+    ax.set_aspect("equal")
+    _label_axes(ax)
 
 
 def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=True):

@@ -1,0 +1,359 @@
+"""femnav's own field file (``.npz``): save a solved field, load it back without the World.
+
+A robot that drives with a field needs V, the mesh it lives on, the part names
+of its boundary, and the problem's plain parameters (λ, Σ, R, a constant G, α,
+constant costs) — not the CSG recipe of the world or the user's callables.
+:func:`save_npz` stores exactly those (arrays only; read back with
+``allow_pickle=False``, so a field file cannot run code), and :func:`load_field`
+returns a :class:`~femnav.NavigationField` whose ``value``, ``gradient``,
+``control``, ``contains``, ``descend`` and ``simulate`` answer as the original
+did. What cannot be stored — a drift, a state cost q(x), cost functions, a
+state-dependent G — is named by a :class:`~femnav.FemnavWarning` at saving, and a
+loaded field raises a :class:`~femnav.FemnavError` naming it when asked for
+something that needs it (e.g. rollouts with the missing drift).
+
+Without the world's shapes, a loaded field classifies a point outside the mesh
+by the part of the nearest boundary facet (the original used the exact shapes;
+the two agree except within about h of a curved boundary or of where two parts
+meet).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import FemnavError, FemnavWarning
+from ._files import FIELD_FORMATS, atomic_path, check_output_path, field_to_meshio
+
+__all__ = ["save_field", "save_npz", "load_field", "StoredProblem", "StoredWorld", "FORMAT"]
+
+FORMAT = "femnav-field/1"
+
+
+@dataclass(frozen=True, eq=False)
+class StoredWorld:
+    """The parts of a stored field's boundary, classified by its mesh (no shapes).
+
+    Attributes
+    ----------
+    part_names : tuple of str
+    classes : dict of str to str
+        ``"goal"``, ``"obstacle"`` or ``"wall"`` per part.
+    scale : float
+        Diagonal of the mesh's bounding box.
+    dim : int
+    locator : PointLocator
+        Of the mesh (free space).
+    facet_points : (k, d, d) float
+        Vertices of every boundary facet ...
+    facet_part : (k,) int
+        ... and the index of its part.
+    """
+
+    part_names: tuple
+    classes: dict
+    scale: float
+    dim: int
+    locator: object = None
+    facet_points: np.ndarray = None
+    facet_part: np.ndarray = None
+
+    def part_class(self, name: str) -> str:
+        return self.classes[name]
+
+    @property
+    def goals(self) -> tuple:
+        """The names of the goal parts."""
+        return tuple(n for n in self.part_names if self.classes[n] == "goal")
+
+    def part_at(self, x) -> np.ndarray:
+        """``(N,) int``: −1 in the mesh (free space), else the part of the nearest
+        boundary facet (its vertices and centre stand for it in 3D)."""
+        from scipy.spatial import cKDTree
+
+        from .._validate import points
+
+        x = points(x, self.dim)[0]
+        out = np.full(len(x), -1, dtype=int)
+        outside = ~self.locator.contains(x)
+        if outside.any():
+            F = self.facet_points
+            if self.dim == 2:
+                k = min(8, len(F))
+                mid = F.mean(axis=1)
+                _, cand = cKDTree(mid).query(x[outside], k=k)
+                cand = np.atleast_2d(cand.T).T if k == 1 else cand
+                from .._simplex import closest_on_segment
+
+                c, _ = closest_on_segment(x[outside][:, None], F[cand, 0], F[cand, 1])
+                dist = np.linalg.norm(c - x[outside][:, None], axis=-1)
+                best = cand[np.arange(len(cand)), np.argmin(dist, axis=1)]
+            else:
+                pts = np.concatenate([F.reshape(-1, self.dim), F.mean(axis=1)])
+                owner = np.concatenate([np.repeat(np.arange(len(F)), self.dim),
+                                        np.arange(len(F))])
+                best = owner[cKDTree(pts).query(x[outside])[1]]
+            out[outside] = self.facet_part[best]
+        return out
+
+
+class _NotStored:
+    """Stands in for a callable that was not saved; calling it says so."""
+
+    def __init__(self, what: str, source: str):
+        self.what, self.source = what, source
+
+    def __call__(self, *args, **kwargs):
+        raise FemnavError(f"this field was loaded from {self.source!r}; its {self.what} was a "
+                          "Python callable and is not stored in the file: rebuild the problem "
+                          "and solve (or save) again to use it")
+
+    def __repr__(self):
+        return f"<{self.what}: not stored in {self.source}>"
+
+
+@dataclass(frozen=True, eq=False)
+class StoredProblem:
+    """The plain parameters of a stored field's problem (what the field's queries use).
+
+    Attributes
+    ----------
+    world : StoredWorld
+    sigma : (d, d) float
+    lam : float
+    alpha : float
+    costs : dict of str to float
+        Constant boundary costs by part name.
+    R : (m, m) float
+    G : None or (d, m) float
+    missing : tuple of str
+        The features that were callables and were not stored.
+    source : str
+    """
+
+    world: StoredWorld
+    sigma: np.ndarray
+    lam: float
+    alpha: float
+    costs: dict
+    R: np.ndarray
+    G: object = None
+    missing: tuple = ()
+    source: str = ""
+    degenerate: bool = False
+    q: object = field(default=None, init=False)
+    drift: object = field(default=None, init=False)
+
+    def __post_init__(self):
+        for what in ("q", "drift"):
+            if what in self.missing:
+                object.__setattr__(self, what, _NotStored(
+                    "state cost q(x)" if what == "q" else "drift f(x)", self.source))
+
+    @property
+    def dim(self) -> int:
+        return self.world.dim
+
+    @property
+    def control_cost(self) -> np.ndarray:
+        return self.R
+
+    @property
+    def singular(self) -> bool:
+        ev = np.linalg.eigvalsh(self.sigma)
+        return bool(ev[0] <= 1e-12 * ev[-1])
+
+    def cost_of(self, part: str):
+        if part not in self.costs:
+            _NotStored(f"boundary cost of {part!r}", self.source)()
+        return self.costs[part]
+
+    def boundary_cost(self, part: str, x) -> np.ndarray:
+        return np.full(len(x), float(self.cost_of(part)))
+
+    dirichlet_cost = boundary_cost
+
+    def state_cost(self, x) -> np.ndarray:
+        if self.q is not None:
+            return self.q(x)
+        return np.full(len(x), self.alpha)
+
+    def drift_at(self, x) -> np.ndarray:
+        if self.drift is not None:
+            return self.drift(x)
+        return np.zeros_like(np.asarray(x, float))
+
+
+def _plain_costs(problem, names):
+    """Constant costs per part, and the names whose cost is not a constant."""
+    costs, missing = {}, []
+    for name in names:
+        try:
+            c = problem.cost_of(name)
+        except Exception:  # a part the problem does not know (e.g. from a loaded mesh)
+            missing.append(f"cost of {name!r}")
+            continue
+        if isinstance(c, (int, float, np.integer, np.floating)) and not isinstance(c, bool):
+            costs[name] = float(c)
+        else:
+            missing.append(f"cost of {name!r}")
+    return costs, missing
+
+
+def save_npz(fld, path) -> Path:
+    """Write ``fld`` to femnav's own field file ``path`` (``.npz``), atomically.
+
+    Parameters
+    ----------
+    fld : NavigationField
+    path : str or Path
+        Ends in ``.npz``.
+
+    Returns
+    -------
+    Path
+
+    Warns
+    -----
+    FemnavWarning
+        Naming each feature that is a callable and is therefore not stored.
+    """
+    path = check_output_path(path, (".npz",), "field file")
+    wm, problem = fld.wmesh, fld.problem
+    mesh = wm.mesh
+    names = list(mesh.boundaries or {})
+    costs, missing = _plain_costs(problem, names)
+    if getattr(problem, "q", None) is not None:
+        missing.append("q")
+    if getattr(problem, "drift", None) is not None:
+        missing.append("drift")
+    G = fld.G
+    if callable(G):
+        missing.append("G")
+        G = None
+    arrays = {"p": mesh.p, "t": mesh.t, "V": np.asarray(fld.V, float),
+              "sigma": np.asarray(problem.sigma, float),
+              "R": np.asarray(fld.control_cost, float)}
+    if G is not None:
+        arrays["G"] = np.asarray(G, float)
+    for k, name in enumerate(names):
+        arrays[f"facets_{k}"] = wm.facets[:, mesh.boundaries[name]]
+    if fld.order == 2:
+        arrays["p2_doflocs"] = fld.basis.mesh.doflocs
+        arrays["p2_t"] = fld.basis.mesh.t
+    meta = {"format": FORMAT, "femnav": __version__, "order": fld.order, "dim": fld.dim,
+            "lam": float(problem.lam), "alpha": float(getattr(problem, "alpha", 0.0) or 0.0),
+            "names": names, "classes": {n: wm.part_class.get(n, "obstacle") for n in names},
+            "costs": costs, "missing": sorted(set(missing)),
+            "degenerate": bool(getattr(problem, "degenerate", False))}
+    if meta["missing"]:
+        warnings.warn(f"{path.name}: not stored (Python callables): "
+                      f"{', '.join(meta['missing'])}; a loaded field answers value, gradient, "
+                      "control and contains, and raises where these are needed",
+                      FemnavWarning, stacklevel=3)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+    return path
+
+
+def load_field(path):
+    """Read a field written by ``field.save("f.npz")``; no World or callables needed.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    NavigationField
+        With a :class:`StoredProblem`; ``field.problem.missing`` lists what was not stored.
+
+    Raises
+    ------
+    FemnavError
+        A missing, truncated or foreign file, or one of a newer format.
+    """
+    import skfem
+
+    from ..field import NavigationField
+    from ..mesh import WorldMesh, facet_index, simplex_mesh
+    from ..pde import make_basis
+
+    if not isinstance(path, (str, Path)):
+        raise FemnavError(f"field file {path!r} must be a file name (str or Path)")
+    path = Path(path)
+    if not path.is_file():
+        raise FemnavError(f"field file {str(path)!r} does not exist or is not a file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(str(arrays.pop("meta")))
+    except Exception as exc:
+        raise FemnavError(f"{str(path)!r} is not a femnav field file ({exc})") from None
+    if meta.get("format") != FORMAT:
+        raise FemnavError(f"{str(path)!r}: format {meta.get('format')!r}; this femnav "
+                          f"({__version__}) reads {FORMAT!r}")
+    p, t = arrays["p"], arrays["t"]
+    mesh = simplex_mesh(p.T, t.T)
+    bounds = {}
+    for k, name in enumerate(meta["names"]):
+        idx = facet_index(mesh, arrays[f"facets_{k}"].T)
+        if np.any(idx < 0):
+            raise FemnavError(f"{str(path)!r}: boundary {name!r} does not match the mesh")
+        bounds[name] = idx
+    mesh = mesh.with_boundaries(bounds)
+    wm = WorldMesh(mesh, dict(meta["classes"]), stats={"n_elements": mesh.nelements,
+                                                       "n_vertices": mesh.nvertices})
+    if meta["order"] == 1:
+        basis = make_basis(wm, 1)
+    else:
+        cls, elem = ((skfem.MeshTri2, skfem.ElementTriP2()) if meta["dim"] == 2
+                     else (skfem.MeshTet2, skfem.ElementTetP2()))
+        m2 = cls(arrays["p2_doflocs"], arrays["p2_t"]).with_boundaries(bounds)
+        basis = skfem.CellBasis(m2, elem, intorder=4)
+    V = arrays["V"]
+    if V.shape != (basis.N,):
+        raise FemnavError(f"{str(path)!r}: {V.size} values for {basis.N} DOFs")
+    from ..field import PointLocator
+
+    lo, hi = p.min(axis=1), p.max(axis=1)
+    fpts = [p.T[arrays[f"facets_{k}"].T] for k in range(len(meta["names"]))]
+    fpart = np.concatenate([np.full(len(f), k) for k, f in enumerate(fpts)]) if fpts else \
+        np.zeros(0, int)
+    world = StoredWorld(tuple(meta["names"]), dict(meta["classes"]),
+                        float(np.linalg.norm(hi - lo)), int(meta["dim"]),
+                        PointLocator(p.T, t.T), np.concatenate(fpts), fpart)
+    problem = StoredProblem(world, arrays["sigma"], meta["lam"], meta["alpha"],
+                            dict(meta["costs"]), arrays["R"], arrays.get("G"),
+                            tuple(meta["missing"]), str(path), meta["degenerate"])
+    info = {"loaded_from": str(path), "femnav_version": meta["femnav"], "mesh": wm.stats}
+    return NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
+                           G=arrays.get("G"))
+
+
+def save_field(field, path):
+    """Write ``field`` to ``path``, atomically: ``.vtu`` / ``.vtk`` / ``.xdmf`` for ParaView
+    (Ψ, V, ∇V, part names), or ``.npz``, femnav's own file that
+    :func:`~femnav.load_field` reads back."""
+    import meshio
+
+    path = check_output_path(path, FIELD_FORMATS, "field file")
+    if path.suffix.lower() == ".npz":  # femnav's own format: loads back (load_field)
+        return save_npz(field, path)
+    m = field_to_meshio(field)
+    with atomic_path(path) as tmp:
+        try:
+            meshio.write(tmp, m, file_format={".vtu": "vtu", ".vtk": "vtk",
+                                              ".xdmf": "xdmf"}[path.suffix.lower()])
+        except FemnavError:
+            raise
+        except Exception as exc:
+            raise FemnavError(f"cannot write {str(path)!r}: {exc}") from exc
+    return path

@@ -13,15 +13,39 @@ import numpy as np
 from .errors import GeometryError, ProblemError, positive_number
 
 __all__ = ["finite", "spd", "psd", "points", "positive_number", "count", "seed_sequence",
-           "matched_noise_residual"]
+           "matched_noise_residual", "vector", "real"]
+
+
+def real(name, value, error=ProblemError):
+    """``float(value)`` for a real number (Python or numpy; not str, bool or complex)."""
+    if isinstance(value, (str, bytes, bool, np.bool_, complex, np.complexfloating)) \
+            or (isinstance(value, np.ndarray) and value.ndim > 0):
+        raise error(f"{name}={value!r} is not a number")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise error(f"{name}={value!r} is not a number") from None
+
+
+def vector(name, value, size, error=ProblemError):
+    """``value`` as a finite real float ``(size,)`` array, else ``error`` naming ``name``."""
+    try:
+        arr = np.asarray(value) if not isinstance(value, (str, bytes)) else None
+    except (TypeError, ValueError):  # ragged
+        arr = None
+    if arr is None or arr.dtype.kind not in "iuf":
+        raise error(f"{name}={value!r} is not a {size}-vector of real numbers")
+    arr = arr.astype(float).reshape(-1)
+    if arr.size != size:
+        raise error(f"{name}={value!r} must have {size} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):  # the whole vector in the message
+        raise error(f"{name}={value!r} must be finite")
+    return arr
 
 
 def finite(name, value, minimum=None, strict=False, error=ProblemError):
     """``float(value)``, finite (and ≥ / > ``minimum``), else ``error`` naming ``name``."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise error(f"{name}={value!r} is not a number") from None
+    v = real(name, value, error)
     if not math.isfinite(v):
         raise error(f"{name}={value!r} must be finite")
     if minimum is not None and (v <= minimum if strict else v < minimum):
@@ -33,9 +57,12 @@ def spd(name, value, d, semidefinite=False, error=ProblemError):
     """A symmetric (d, d) matrix from a scalar or matrix: positive definite, or with
     ``semidefinite`` positive semi-definite and nonzero."""
     try:
-        S = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise error(f"{name}={value!r} is not a number or matrix") from None
+        S = np.asarray(value) if not isinstance(value, (str, bytes)) else None
+    except (TypeError, ValueError):  # ragged
+        S = None
+    if S is None or S.dtype.kind not in "iuf":
+        raise error(f"{name}={value!r} is not a real number or matrix")
+    S = S.astype(float)
     if S.ndim == 0:
         S = float(S) * np.eye(d)
     if S.shape != (d, d):
@@ -49,9 +76,12 @@ def spd(name, value, d, semidefinite=False, error=ProblemError):
         if ev[-1] <= 0 or ev[0] < -1e-12 * ev[-1]:
             raise error(f"{name}={S.tolist()} is not positive semi-definite and nonzero "
                                f"(eigenvalues {ev.tolist()})")
-    elif ev[0] <= 1e-12 * max(ev[-1], 0) or ev[-1] <= 0:
+    elif ev[0] <= 0 or ev[-1] <= 0:
         raise error(f"{name}={S.tolist()} is not positive definite "
                            f"(eigenvalues {ev.tolist()})")
+    elif ev[0] <= 1e-12 * ev[-1]:
+        raise error(f"{name}={S.tolist()} is too ill-conditioned (eigenvalues {ev.tolist()}, "
+                    f"ratio {ev[-1] / ev[0]:.3g} > 1e12); rescale the coordinates")
     return S
 
 
@@ -62,7 +92,14 @@ def psd(name, value, d, error=ProblemError):
 
 def points(x, d, name="x", error=GeometryError):
     """``x`` as a float ``(N, d)`` array and whether it was one ``(d,)`` point."""
-    x = np.asarray(x, dtype=float)
+    try:
+        x = np.asarray(x)
+    except (TypeError, ValueError):  # ragged
+        raise error(f"{name}: expected points of shape (N, {d}) or ({d},), got a ragged "
+                    "sequence") from None
+    if x.dtype.kind not in "iufb":
+        raise error(f"{name}: expected real numbers, got dtype {x.dtype}")
+    x = x.astype(float)
     if x.ndim == 1 and x.shape[0] == d:
         return x[None], True
     if x.ndim != 2 or x.shape[1] != d:

@@ -46,9 +46,14 @@ class FemnavWarning(UserWarning):
 
 def positive_number(name, value, error=FemnavError):
     """``float(value)`` if it is a finite number > 0, else raise ``error`` naming ``name``."""
+    # strings, booleans and complex numbers are not numbers here (the CLI converts its
+    # text arguments with float() first)
+    if isinstance(value, (str, bytes, bool, complex)) or type(value).__name__ in (
+            "bool_", "complex64", "complex128", "complex256"):
+        raise error(f"{name}={value!r} is not a number")
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise error(f"{name}={value!r} is not a number") from None
     if not (v > 0 and v < float("inf")):
         raise error(f"{name}={value!r} must be a finite number > 0")

@@ -92,6 +92,93 @@ BAD_INPUTS = [
 ]
 
 
+_FIELD = []
+
+
+def _field():
+    """One coarse solved field, shared by the rows on paths (built on first use)."""
+    if not _FIELD:
+        _FIELD.append(fn.solve(_problem(), h=0.5))
+    return _FIELD[0]
+
+
+def _gap_world(gap):
+    return fn.World(BOX, obstacles={"a": fn.rectangle((1, 0.5), (2, 3)),
+                                    "b": fn.rectangle((2 + gap, 0.5), (3, 3))}, goals=GOAL)
+
+
+def _tiny_discs():
+    rng = np.random.default_rng(0)
+    return fn.World(BOX, obstacles={f"d{i}": fn.disc(rng.uniform(0.2, 2.5, 2), 0.001)
+                                    for i in range(300)}, goals=GOAL)
+
+
+DISC = fn.disc((0, 0), 1.0)
+
+#: the adversarial rows of issue 17: hangs, raw exceptions, silent acceptance
+BAD_INPUTS += [
+    # -- unbounded work --------------------------------------------------------
+    ("a star with 100k points", lambda: fn.star((2, 2), 1.0, 0.5, 100_000), fn.GeometryError),
+    ("a polygon with 50k vertices",
+     lambda: fn.polygon(np.c_[np.cos(np.arange(50_000) * 2e-4 * np.pi),
+                              np.sin(np.arange(50_000) * 2e-4 * np.pi)]), fn.GeometryError),
+    ("300 discs of radius 0.001 over a budget of 20000",
+     lambda: fn.mesh_world(_tiny_discs(), 0.3, max_elements=20_000), fn.MeshError),
+    ("a 1e-3 gap that needs more triangles than max_elements",
+     lambda: fn.mesh_world(_gap_world(1e-3), 0.3, max_elements=2000), fn.MeshError),
+    ("min_angle = 40", lambda: fn.mesh_world(WORLD, 0.5, min_angle=40), fn.MeshError),
+    ("max_elements = 0", lambda: fn.mesh_world(WORLD, 0.5, max_elements=0), fn.MeshError),
+    ("descend(t_max=nan)", lambda: _field().descend((0.5, 3.0), t_max=float("nan")),
+     fn.ProblemError),
+    ("simulate(t_max=inf)", lambda: _field().simulate((0.5, 3.0), t_max=float("inf")),
+     fn.ProblemError),
+    # -- wrong types and values -------------------------------------------------
+    ("rotate(inf)", lambda: DISC.rotate(float("inf")), fn.GeometryError),
+    ("rotate('abc')", lambda: DISC.rotate("abc"), fn.GeometryError),
+    ("offset(None)", lambda: DISC.offset(None), fn.GeometryError),
+    ("scale((1, 2, 3)) in 2D", lambda: DISC.scale((1, 2, 3)), fn.GeometryError),
+    ("scale(1e300)", lambda: DISC.scale(1e300), fn.GeometryError),
+    ("ellipse(angle=nan)", lambda: fn.ellipse((0, 0), (1, 2), angle=float("nan")),
+     fn.GeometryError),
+    ("a disc centre of complex numbers", lambda: fn.disc((1j, 0), 1.0), fn.GeometryError),
+    ("a star with 2.5 points", lambda: fn.star((0, 0), 1.0, 0.5, 2.5), fn.GeometryError),
+    ("goal_h = '0.1'", lambda: fn.mesh_world(WORLD, 0.5, goal_h="0.1"), fn.MeshError),
+    ("h = True", lambda: fn.mesh_world(WORLD, True), fn.MeshError),
+    ("load_mesh(None)", lambda: fn.load_mesh(None), fn.MeshError),
+    ("mesh_from_file(None)", lambda: fn.mesh_from_file(None), fn.GeometryError),
+    ("RigidRobot(parts=None)", lambda: fn.RigidRobot(parts=None), fn.GeometryError),
+    ("a cost callable returning strings",
+     _solve(q=lambda x: np.array(["a"] * len(x))), fn.ProblemError),
+    ("simulate(n_paths=None)", lambda: _field().simulate((0.5, 3.0), n_paths=None),
+     fn.ProblemError),
+    ("simulate(dt='a')", lambda: _field().simulate((0.5, 3.0), dt="a"), fn.ProblemError),
+    ("simulate(record='all')", lambda: _field().simulate((0.5, 3.0), record="all"),
+     fn.ProblemError),
+    ("simulate(seed=1.5)", lambda: _field().simulate((0.5, 3.0), seed=1.5), fn.ProblemError),
+    ("simulate(seed=-1)", lambda: _field().simulate((0.5, 3.0), seed=-1), fn.ProblemError),
+    ("descend(speed=0)", lambda: _field().descend((0.5, 3.0), speed=0), fn.ProblemError),
+    ("descend(speed=-1)", lambda: _field().descend((0.5, 3.0), speed=-1), fn.ProblemError),
+    ("a policy that raises",
+     lambda: _field().simulate((0.5, 3.0), n_paths=5, policy=lambda x: 1 / 0), fn.ProblemError),
+    # -- accepted silently before -----------------------------------------------
+    ("a NaN start", lambda: _field().simulate((np.nan, 3.0), n_paths=5), fn.GeometryError),
+    ("a NaN start of a descent", lambda: _field().descend((np.nan, 3.0)), fn.GeometryError),
+    ("a complex start", lambda: _field().simulate((0.5 + 1j, 3.0), n_paths=5),
+     fn.GeometryError),
+    ("a policy returning NaN",
+     lambda: _field().simulate((0.5, 3.0), n_paths=5, policy=lambda x: np.full_like(x, np.nan)),
+     fn.ProblemError),
+    ("drift_step = -1", lambda: _field().simulate((0.5, 3.0), n_paths=5, drift_step=-1),
+     fn.ProblemError),
+    ("a complex drift", _solve(drift=lambda x: x * 1j), fn.ProblemError),
+    ("a wall cost of 1e300", lambda: _problem(costs={"wall": 1e300}), fn.ProblemError),
+    # -- messages that misled -----------------------------------------------------
+    ("a repeated polygon vertex", lambda: fn.polygon([[0, 0], [1, 0], [1, 0], [0, 1]]),
+     fn.GeometryError),
+    ("sigma = diag(1e6, 1e-6)", lambda: _problem(sigma=np.diag([1e6, 1e-6])), fn.ProblemError),
+]
+
+
 def outcome(thunk, expected):
     """Run ``thunk``; return the message of the expected error or warning."""
     try:

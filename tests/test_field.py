@@ -26,7 +26,7 @@ def box_field(request):
 
 def test_outside_points_give_nan_and_never_raise(box_field):
     f = box_field
-    bad = np.array([[100.0, 100.0], [-1.0, 2.0], [2.0, 2.0], [3.4, 3.4],
+    bad = np.array([[100.0, 100.0], [-1.0, 2.0], [2.0, 2.0],
                     [np.nan, 1.0], [np.inf, 0.0], [np.nan, np.nan]])
     good = np.array([[0.5, 0.5], [3.0, 1.0]])
     x = np.vstack([bad, good])
@@ -41,6 +41,21 @@ def test_outside_points_give_nan_and_never_raise(box_field):
         assert f.contains(p) is False
         assert np.isnan(f.value(p)) and np.isnan(f.gradient(p)).all()
         assert np.isnan(f.control(p)).all() and f.control(p).shape == (2,)
+
+
+def test_points_inside_a_goal_get_its_cost_and_no_control(box_field):
+    """Inside the dock (not meshed): V is the goal's boundary cost, ∇V and u* are 0."""
+    f = box_field
+    x = np.array([[3.4, 3.4], [3.5, 3.3], [0.5, 0.5], [2.0, 2.0]])  # goal, goal, free, rock
+    assert f.contains(x).tolist() == [False, False, True, False]
+    v, g, u = f.value(x), f.gradient(x), f.control(x)
+    assert v[:2].tolist() == [0.0, 0.0] and (g[:2] == 0).all() and (u[:2] == 0).all()
+    assert v[2] > 0 and np.isnan(v[3]) and np.isnan(u[3]).all()
+    assert f.value(x[0]) == 0.0 and (f.control(x[0]) == 0).all()
+    g2 = f.problem.__class__(BOX, sigma=1.0, lam=1.0, alpha=0.5,
+                             costs={"goal": 2.5, "obstacle": 5.0, "wall": 5.0})
+    f2 = NavigationField(g2, f.wmesh, f.basis, V=f.V + 2.5)
+    assert f2.value(x[0]) == 2.5 and f2.value(x[:1])[0] == 2.5
 
 
 def test_single_point_matches_batch(box_field):
@@ -163,7 +178,8 @@ def test_gradient_is_from_V_not_psi():
 
 
 def test_three_d_queries_on_a_tet_mesh():
-    """Queries are dimension-agnostic: a linear V on a tet mesh is reproduced exactly."""
+    """Queries are dimension-agnostic: a linear Ψ on a tet mesh is reproduced exactly
+    (V = −λ log Ψ_h and ∇V = −λ∇Ψ/Ψ between the nodes)."""
     from femnav.geometry import World3D, ball, box3
 
     world = World3D(box3((0, 0, 0), (1, 1, 1)), goals={"g": ball((0.8, 0.8, 0.8), 0.1)})
@@ -173,11 +189,13 @@ def test_three_d_queries_on_a_tet_mesh():
     basis = skfem.CellBasis(mesh, skfem.ElementTetP1())
     c = np.array([1.0, -2.0, 0.5])
     field = NavigationField(problem, WorldMesh(mesh, {"wall": "wall"}), basis,
-                            V=3.0 + mesh.p.T @ c)
+                            V=-np.log(3.0 + mesh.p.T @ c))
     x = np.array([[0.3, 0.4, 0.5], [0.9, 0.1, 0.2], [2.0, 0.5, 0.5], [np.nan, 0, 0]])
     v, g = field.value_and_gradient(x)
-    assert np.allclose(v[:2], 3.0 + x[:2] @ c) and np.isnan(v[2:]).all()
-    assert np.allclose(g[:2], c) and np.isnan(g[2:]).all()
+    psi = 3.0 + x[:2] @ c
+    assert np.allclose(v[:2], -np.log(psi)) and np.isnan(v[2:]).all()
+    assert np.allclose(g[:2], -c / psi[:, None]) and np.isnan(g[2:]).all()
+    assert np.allclose(field.gradient(x[:2], smooth=False), -c / psi[:, None])
     assert field.control(x[0]).shape == (3,)
-    assert np.allclose(field.control(x[0]), -c)  # R = λΣ⁻¹ = I
+    assert np.allclose(field.control(x[0]), c / psi[0])  # R = λΣ⁻¹ = I
     assert field.contains(x).tolist() == [True, True, False, False]

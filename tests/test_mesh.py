@@ -171,3 +171,37 @@ def test_p2_mesh_keeps_named_boundaries_and_puts_midpoints_on_curves():
     e = wm.mesh.p[:, wm.facets[:, wm.mesh.boundaries["dock"]]]
     chords = np.linalg.norm(e[:, 1] - e[:, 0], axis=0).sum()
     assert abs(length - np.pi) < 0.1 * abs(chords - np.pi)
+
+
+# -- issue 17: the mesh budget is a budget ---------------------------------------
+@pytest.mark.parametrize("gap", [1e-5, 1e-8])
+def test_gap_far_below_h_is_closed_in_bounded_time(gap):
+    """A slit between two obstacles far thinner than h is removed before meshing:
+    the mesh has the size of the world without the slit (not 262,963 triangles)."""
+    import time
+    box, goal = fn.box((0, 0), (4, 4)), {"g": fn.disc((3.5, 3.5), 0.3)}
+    slit = fn.World(box, obstacles={"a": fn.rectangle((1, 0.5), (2, 3)),
+                                    "b": fn.rectangle((2 + gap, 0.5), (3, 3))}, goals=goal)
+    merged = fn.World(box, obstacles={"ab": fn.rectangle((1, 0.5), (3, 3))}, goals=goal)
+    t0 = time.perf_counter()
+    wm = fn.mesh_world(slit, 0.3, max_elements=20_000)
+    assert time.perf_counter() - t0 < 20
+    ref = fn.mesh_world(merged, 0.3).mesh.nelements
+    assert wm.stats["outline_cleaned"]
+    assert abs(wm.mesh.nelements - ref) <= 0.2 * ref
+
+
+def test_budget_holds_for_a_narrow_channel():
+    """A real 1e-3 channel needs ~10× the area estimate: Triangle's Steiner cap
+    stops it and the promise max_elements holds (MeshError, never a bigger mesh)."""
+    box, goal = fn.box((0, 0), (4, 4)), {"g": fn.disc((3.5, 3.5), 0.3)}
+    w = fn.World(box, obstacles={"a": fn.rectangle((1, 0.5), (2, 3)),
+                                 "b": fn.rectangle((2.001, 0.5), (3, 3))}, goals=goal)
+    for budget in (500, 2000, 4000):
+        try:
+            wm = fn.mesh_world(w, 0.3, max_elements=budget)
+        except fn.MeshError as exc:
+            assert "max_elements" in str(exc)
+        else:
+            assert wm.mesh.nelements <= budget
+    assert fn.mesh_world(w, 0.3, max_elements=50_000).mesh.nelements > 4000

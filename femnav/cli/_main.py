@@ -47,7 +47,11 @@ def _argument(check):
 def _float_arg(text):
     from .._validate import positive_number
 
-    return positive_number("value", text)
+    try:
+        value = float(text)
+    except ValueError:
+        value = text
+    return positive_number("value", value)
 
 
 def _int_arg(text):

@@ -96,6 +96,10 @@ class RigidRobot:
 
     def __post_init__(self):
         one = isinstance(self.parts, (Shape, np.ndarray))
+        if not one and (isinstance(self.parts, (str, bytes))
+                        or not hasattr(self.parts, "__iter__")):
+            raise GeometryError(f"RigidRobot parts={self.parts!r} must be a Shape, an (n, 2) "
+                                "array or a sequence of them")
         parts = (self.parts,) if one else tuple(self.parts)
         if not parts:
             raise GeometryError("RigidRobot parts is empty: give at least one polygon")

@@ -19,13 +19,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._simplex import interpolate_p1, lambda_gradients
+from .._simplex import lambda_gradients
 from .._validate import matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
 from ..mesh import WorldMesh
 from ._locate import PointLocator
+from ._logspace import log_p1_one, log_p2, psi_weights
 
 if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed here
     from ..pde import NavigationProblem
@@ -33,7 +34,7 @@ if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed h
 __all__ = ["NavigationField"]
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
-_SHARED = ("locator", "nodal_gradient", "_t", "_p1_table", "_cell_dofs", "_lambda_grad",
+_SHARED = ("locator", "nodal_gradient", "psi_gradient", "_smooth_table", "_theta", "_t", "_p1_table", "_cell_dofs", "_lambda_grad",
            "_curved", "rollout_domain")
 
 # P2 shape functions in barycentric coordinates, in skfem's DOF order:
@@ -147,6 +148,67 @@ class NavigationField:
         return recover_gradient(self.mesh.p.T[:nv], self._t[live], self.V[:nv])
 
     @cached_property
+    def psi_gradient(self) -> np.ndarray:
+        """``−λ ∇Ψ_rec / Ψ`` at the mesh vertices ``(n_vertices, d)``: patch recovery
+        of ∇Ψ_h, in bands of V of width 600 λ (Ψ scaled per band, no underflow)."""
+        from ._recover import recover_gradient
+
+        nv = self.mesh.nvertices
+        live = np.isfinite(self._lambda_grad[:, 0, 0])
+        V, lam, p, t = self.V[:nv], self.lam, self.mesh.p.T[:nv], self._t[live]
+        out = np.empty((nv, self.dim))
+        lo = V.min()
+        band = np.floor((V - lo) / (600 * lam)).astype(int)
+        for j in np.unique(band):
+            c = lo + (j + 0.5) * 600 * lam
+            z = np.clip((V - c) / lam, -700, 700)
+            g = recover_gradient(p, t, np.exp(-z))
+            sel = band == j
+            out[sel] = -lam * g[sel] * np.exp(z[sel])[:, None]
+        return out
+
+    @cached_property
+    def _theta(self):
+        """``(n_vertices,)`` in [0, 1]: how far V, rather than Ψ, is linear near a vertex.
+
+        From the local κh + |f|h/σ²_min (κ = √(2q/(λσ²_min)), h the vertex's
+        mean cell size): 0 below 0.1 (Ψ smooth on the mesh: wall layers,
+        Laplace), 1 above 0.5 (Ψ far from linear across a cell, the plane waves the
+        fitted reaction is exact for: V is linear).
+        """
+        nv, x = self.mesh.nvertices, self.mesh.p.T[:self.mesh.nvertices]
+        pr = self.problem
+        if pr.singular or type(self).nodal_gradient is not NavigationField.nodal_gradient:
+            return np.ones(nv)  # degenerate noise / own (e.g. periodic) recovery: V interpolant
+        if pr.drift is None and pr.q is None and pr.alpha == 0:
+            return np.zeros(nv)
+        ev = np.linalg.eigvalsh(pr.sigma)
+        smin = ev[ev > 1e-12 * ev[-1]][0]
+        rate = np.sqrt(2 * pr.state_cost(x) / (pr.lam * smin))
+        if pr.drift is not None:
+            rate = rate + np.linalg.norm(pr.drift_at(x), axis=1) / smin
+        t = self._t
+        xs = x[t]
+        size = np.max(np.linalg.norm(xs[:, :, None] - xs[:, None], axis=-1), axis=(1, 2))
+        hn = np.bincount(t.ravel(), np.repeat(size, t.shape[1]), nv) / np.maximum(
+            np.bincount(t.ravel(), minlength=nv), 1)
+        return np.clip((rate * hn - 0.1) / 0.4, 0.0, 1.0)
+
+    @cached_property
+    def _smooth_table(self):
+        """``(n_vertices, d)`` nodal ∇V of the smooth P1 gradient (interpolated Ψ-weighted).
+
+        :attr:`psi_gradient` (exact where Ψ is linear: wall layers) blended
+        into :attr:`nodal_gradient` (exact where V is linear) by :attr:`_theta`.
+        """
+        theta = self._theta[:, None]
+        if not theta.any():
+            return self.psi_gradient
+        if (theta == 1).all():
+            return self.nodal_gradient
+        return (1 - theta) * self.psi_gradient + theta * self.nodal_gradient
+
+    @cached_property
     def _t(self):
         return np.ascontiguousarray(self.mesh.t.T, dtype=np.intp)
 
@@ -187,20 +249,36 @@ class NavigationField:
 
     # -- evaluation at located points ---------------------------------------
     def _eval_located(self, cells, bary, want_grad=True, smooth=True):
-        """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0)."""
-        if self.order == 1:
-            if want_grad and smooth:
-                acc = interpolate_p1(self._t, cells, bary, self._p1_table)
-                return acc[:, 0], acc[:, 1:]
-            val = interpolate_p1(self._t, cells, bary, self.V)
-            if not want_grad:
-                return val, None
-            Vn = np.take(self.V, np.take(self._t, cells, axis=0))
-            return val, np.einsum("nk,nkd->nd", Vn, np.take(self._lambda_grad, cells, axis=0))
-        return self._eval_p2(cells, bary, want_grad)
+        """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0).
+
+        V is −λ log Ψ_h in log space (:mod:`._logspace`). P1 ∇V: ``smooth`` the
+        Ψ-weighted interpolant ``Σₖ bₖ wₖ gₖ`` of the recovered nodal gradient
+        (continuous; exact where Ψ is linear and gₖ is), else ``−λ∇Ψ_h/Ψ_h``.
+        """
+        if self.order == 2:
+            return self._eval_p2(cells, bary, want_grad)
+        nodes = np.take(self._t, cells, axis=0)
+        Vn = np.take(self.V, nodes)
+        V, w = psi_weights(Vn, bary, self.lam)
+        theta = np.take(self._theta, nodes).mean(axis=1)
+        lin = np.flatnonzero(theta > 0)  # κh not small: blend in the interpolant of V
+        if lin.size:
+            V[lin] += theta[lin] * (np.einsum("nk,nk->n", bary[lin], Vn[lin]) - V[lin])
+        if not want_grad:
+            return V, None
+        if smooth:  # weights Σ = 1: Ψ-weighted, blended into the barycentrics by θ
+            b = np.maximum(bary, 0.0)
+            wb = w * b
+            if lin.size:
+                wb[lin] += theta[lin, None] * (b[lin] - wb[lin])
+            return V, np.einsum("nk,nkd->nd", wb, np.take(self._smooth_table, nodes, axis=0))
+        lg = np.take(self._lambda_grad, cells, axis=0)
+        g = -self.lam * np.einsum("nk,nkd->nd", w, lg)
+        if lin.size:
+            g[lin] += theta[lin, None] * (np.einsum("nk,nkd->nd", Vn[lin], lg[lin]) - g[lin])
+        return V, g
 
     def _eval_p2(self, cells, bary, want_grad):
-        nv = self.dim + 1
         dofs = np.take(self._cell_dofs, cells, axis=0)
         lg = np.take(self._lambda_grad, cells, axis=0)
         curved = np.flatnonzero(self._curved[cells])
@@ -217,31 +295,43 @@ class NavigationField:
             bary[curved] = b
             Jinv = np.linalg.inv(_p2_jacobian(nodes, _p2_shape(b)[1]))  # rows: ∇ξ_j
             lg[curved] = np.concatenate([-Jinv.sum(axis=1, keepdims=True), Jinv], axis=1)
-        Vd = np.take(self.V, dofs)
-        bl = [bary[:, i] for i in range(nv)]
-        val = sum(Vd[:, i] * bl[i] * (2 * bl[i] - 1) for i in range(nv))
-        dV = [Vd[:, i] * (4 * bl[i] - 1) for i in range(nv)]  # ∂V/∂λ_i
-        for k, (i, j) in enumerate(_P2_EDGES[nv]):
-            ve = 4 * Vd[:, nv + k]
-            val = val + ve * bl[i] * bl[j]
-            dV[i] = dV[i] + ve * bl[j]
-            dV[j] = dV[j] + ve * bl[i]
-        if not want_grad:
-            return val, None
-        return val, np.einsum("ki,kid->kd", np.column_stack(dV), lg)
+        N, dl = _p2_shape(bary)
+        dN = np.einsum("nki,nid->nkd", dl, lg) if want_grad else None
+        return log_p2(np.take(self.V, dofs), N, dN, self.lam, want_grad)
 
     def _p2_one(self, c, b, want_grad):
-        """:meth:`_eval_p2` for one point in a straight cell, in Python floats."""
-        nv = len(b)
-        Vd = self.V[self._cell_dofs[c]].tolist()
-        val = sum(Vd[i] * b[i] * (2 * b[i] - 1) for i in range(nv))
-        dV = [Vd[i] * (4 * b[i] - 1) for i in range(nv)]
-        for k, (i, j) in enumerate(_P2_EDGES[nv]):
-            ve = 4 * Vd[nv + k]
-            val += ve * b[i] * b[j]
-            dV[i] += ve * b[j]
-            dV[j] += ve * b[i]
-        return val, (np.dot(dV, self._lambda_grad[c]) if want_grad else None)
+        """:meth:`_eval_p2` for one point in a straight cell."""
+        v, g = self._eval_p2(np.array([c]), np.array([b]), want_grad)
+        return v[0], (g[0] if want_grad else None)
+
+    def _p1_one(self, c, b, want_grad, smooth):
+        """:meth:`_eval_located` for one P1 point, in Python floats (b a list)."""
+        nodes = self._t[c]
+        theta = self._theta[nodes]
+        if theta.any() or not (want_grad and smooth):
+            v, g = self._eval_located(np.array([c]), np.array([b]), want_grad, smooth)
+            return v[0], (g[0] if want_grad else None)
+        V, w = log_p1_one(self.V[nodes].tolist(), b, self.lam)
+        wb = [max(bk, 0.0) * wk for bk, wk in zip(b, w)]
+        return V, np.dot(wb, self._smooth_table[nodes])
+
+    def _goal_values(self, x):
+        """For points ``x : (K, d)`` outside the mesh: the cost of the goal each is
+        in ``(K,)`` and a boolean mask ``(K,)`` (NaN / False elsewhere)."""
+        world = self.problem.world
+        val = np.full(len(x), np.nan)
+        fin = np.isfinite(x).all(axis=1)
+        if not fin.any() or not getattr(world, "goals", None):
+            return val, np.zeros(len(x), bool)
+        names = world.part_names
+        part = np.full(len(x), -1)
+        part[fin] = world.part_at(x[fin])
+        for name in world.goals:
+            sel = part == names.index(name)
+            if sel.any():
+                phi = self.problem.cost_of(name)
+                val[sel] = np.broadcast_to(phi(x[sel]) if callable(phi) else phi, (sel.sum(),))
+        return val, np.isfinite(val)
 
     def _eval(self, x, want_grad, smooth=True):
         x, single = _points(x, self.dim)
@@ -250,25 +340,31 @@ class NavigationField:
         if single:  # fast path: no masks, no copies
             c = cells[0]
             if c < 0:
-                return np.nan, (np.full(d, np.nan) if want_grad else None)
-            if self.order == 1 and smooth and want_grad:
-                row = bary[0] @ self._p1_table[self._t[c]]
-                return row[0], row[1:]
-            if self.order == 2 and not self._curved[c]:
-                return self._p2_one(c, bary[0].tolist(), want_grad)
+                v, _ = self._goal_values(x)
+                return v[0], (np.full(d, np.nan if np.isnan(v[0]) else 0.0)
+                              if want_grad else None)
+            if self.order == 1:
+                return self._p1_one(c, bary[0].tolist(), want_grad, smooth)
+            if not self._curved[c]:
+                return self._p2_one(c, bary[0], want_grad)
             v, g = self._eval_located(cells, bary, want_grad, smooth)
             return v[0], (g[0] if want_grad else None)
         ok = cells >= 0
         if ok.all():
             return self._eval_located(cells, bary, want_grad, smooth)
-        val = np.full(n, np.nan)
-        grad = np.full((n, d), np.nan) if want_grad else None
+        val, in_goal = self._goal_values(x[~ok])
+        out = np.full(n, np.nan)
+        out[~ok] = val
+        grad = None
+        if want_grad:
+            grad = np.full((n, d), np.nan)
+            grad[np.flatnonzero(~ok)[in_goal]] = 0.0
         if ok.any():
             v, g = self._eval_located(cells[ok], bary[ok], want_grad, smooth)
-            val[ok] = v
+            out[ok] = v
             if want_grad:
                 grad[ok] = g
-        return val, grad
+        return out, grad
 
     # -- queries ----------------------------------------------------------
     def contains(self, x):
@@ -405,7 +501,8 @@ class NavigationField:
         return simulate(self, x0, **kwargs)
 
     def save(self, path):
-        """Write the mesh with Ψ, V and ∇V as point data to ``.vtu`` (atomically)."""
+        """Write the field atomically: ``.vtu``/``.vtk``/``.xdmf`` (Ψ, V, ∇V for ParaView) or
+        ``.npz`` (femnav's own file, read back by :func:`femnav.load_field`); returns the path."""
         from ..io import save_field
 
-        save_field(self, path)
+        return save_field(self, path)

@@ -12,7 +12,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .._validate import points, positive_number
+from .._validate import finite, points, positive_number, vector
 from ..errors import GeometryError
 
 __all__ = ["CLASS_NAMES", "WorldParts"]
@@ -22,19 +22,39 @@ CLASS_NAMES = ("wall", "obstacle", "goal")
 
 def _finite_vector(name, value, size=2):
     """``value`` as a finite float ``(size,)`` array, else :class:`GeometryError`."""
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise GeometryError(f"{name}={value!r} is not a {size}-vector of numbers") from None
-    if arr.size != size:
-        raise GeometryError(f"{name}={value!r} must have {size} entries, got {arr.size}")
-    if not np.all(np.isfinite(arr)):  # the whole vector in the message (not finite()'s entry)
-        raise GeometryError(f"{name}={value!r} must be finite")
-    return arr
+    return vector(name, value, size, GeometryError)
 
 
 def _positive(name, value):
     return positive_number(name, value, GeometryError)
+
+
+def _angle(name, value):
+    """An angle in degrees: a finite real number, else :class:`GeometryError`."""
+    return finite(name, value, error=GeometryError)
+
+
+#: scale factors outside [1/MAX_SCALE, MAX_SCALE] would overflow the integer
+#: coordinates of manifold3d's booleans
+MAX_SCALE = 1e9
+
+
+def _scale_factors(factor, d):
+    """A scalar or ``(d,)`` scale factor as a ``(d,)`` array of numbers in
+    ``[1/MAX_SCALE, MAX_SCALE]``, else :class:`GeometryError`."""
+    try:
+        arr = np.asarray(factor) if not isinstance(factor, (str, bytes)) else None
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.dtype.kind not in "iuf" or arr.ndim > 1 or arr.size not in (1, d):
+        raise GeometryError(f"scale factor={factor!r} must be a positive number or "
+                            f"{d} positive numbers")
+    f = np.broadcast_to(arr.astype(float).reshape(-1), (d,)).copy()
+    for v in f:
+        _positive("scale factor", v)
+        if not 1 / MAX_SCALE <= v <= MAX_SCALE:
+            raise GeometryError(f"scale factor={float(v)!r} must lie in [1e-9, 1e9]")
+    return f
 
 
 def _tup(a):

@@ -27,8 +27,9 @@ import manifold3d as m3d
 import numpy as np
 
 from .._compat import nonzero_section
+from .._validate import count, finite
 from ..errors import GeometryError
-from ._parts import _finite_vector, _positive, _tup
+from ._parts import _angle, _finite_vector, _positive, _scale_factors, _tup
 
 __all__ = ["Shape", "Conic", "box", "rectangle", "disc", "ellipse", "polygon", "star"]
 
@@ -107,16 +108,14 @@ class Shape:
 
     def rotate(self, degrees, about=(0.0, 0.0)):
         """Rotate counter-clockwise by ``degrees`` about the point ``about``."""
-        a = math.radians(float(degrees))
+        a = math.radians(_angle("rotate degrees", degrees))
         R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         c = _finite_vector("about", about)
         return Shape("affine", (self, R, c - R @ c))
 
     def scale(self, factor):
         """Scale about the origin by a scalar or per-axis ``(sx, sy)`` factor."""
-        f = np.broadcast_to(np.asarray(factor, dtype=float), (2,))
-        for v in f:
-            _positive("scale factor", v)
+        f = _scale_factors(factor, 2)
         return Shape("affine", (self, np.diag(f), np.zeros(2)))
 
     def offset(self, delta):
@@ -124,9 +123,7 @@ class Shape:
 
         Use it to grow an obstacle by the robot's radius.
         """
-        d = float(delta)
-        if not math.isfinite(d):
-            raise GeometryError(f"offset delta={delta!r} must be finite")
+        d = finite("offset delta", delta, error=GeometryError)
         return Shape("offset", (self, d))
 
     # -- realisation ---------------------------------------------------
@@ -139,7 +136,7 @@ class Shape:
         if op == "conic":
             c, M = np.asarray(a[0]), np.asarray(a[1])
             rmax = np.linalg.svd(M, compute_uv=False)[0]
-            n = max(12, int(math.ceil(2 * math.pi * rmax / segment_length)))
+            n = _chords(2 * math.pi * rmax, segment_length)
             circle = m3d.CrossSection.circle(1.0, n)
             return circle.transform(np.hstack([M, c[:, None]]))
         if op in ("union", "difference", "intersection"):
@@ -151,7 +148,7 @@ class Shape:
             return child.section(segment_length / smin).transform(np.hstack([A, b[:, None]]))
         if op == "offset":
             child, d = a
-            n = max(12, int(math.ceil(2 * math.pi * abs(d) / segment_length)))
+            n = _chords(2 * math.pi * abs(d), segment_length)
             return child.section(segment_length).offset(d, m3d.JoinType.Round, 2.0, n)
         raise AssertionError(op)  # pragma: no cover
 
@@ -188,6 +185,20 @@ class Shape:
         return max(b[2] - b[0], b[3] - b[1], 1e-300) / 200.0
 
 
+#: a curve realised with more chords than this raises (a scaled or tiny-h
+#: realisation would otherwise build hundreds of millions of vertices)
+MAX_CHORDS = 200_000
+
+
+def _chords(length, segment_length):
+    n = length / segment_length
+    if not n <= MAX_CHORDS:
+        raise GeometryError(f"a curve of length {length:.6g} at segment length "
+                            f"{segment_length:.3g} needs {n:.3g} chords, more than "
+                            f"{MAX_CHORDS}; use a larger h (or a smaller scale factor)")
+    return max(12, int(math.ceil(n)))
+
+
 def _as_shape(other):
     if not isinstance(other, Shape):
         raise GeometryError(f"cannot combine a Shape with {type(other).__name__} {other!r}")
@@ -222,19 +233,43 @@ def ellipse(center, semi_axes, angle=0.0) -> Shape:
     ax = _finite_vector("semi_axes", semi_axes)
     for v in ax:
         _positive("semi_axes", v)
-    t = math.radians(float(angle))
+    t = math.radians(_angle("ellipse angle", angle))
     R = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
     return Shape("conic", (c, R @ np.diag(ax)),
                  {"kind": "ellipse", "center": c, "semi_axes": ax, "angle": float(angle)})
 
 
+#: polygons (and stars) with more vertices are refused: manifold3d's booleans
+#: and the self-intersection test grow faster than linearly in the count
+MAX_POLYGON_VERTICES = 10_000
+
+
 def _segments_cross(p):
-    """True when the closed polygon ``p : (n, 2)`` has two non-adjacent edges that meet."""
+    """True when the closed polygon ``p : (n, 2)`` has two non-adjacent edges that meet.
+
+    Candidate pairs are edges whose midpoints are closer than the longest edge
+    (a k-d tree), else all pairs in blocks of rows (memory O(n · 256)).
+    """
     n = len(p)
+    mid = (p + np.roll(p, -1, axis=0)) / 2
+    L = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
+    if n > 512 and L.max() < 0.05 * np.ptp(p, axis=0).max():
+        from scipy.spatial import cKDTree
+
+        ij = cKDTree(mid).query_pairs(L.max() * 1.000001, output_type="ndarray")
+        i, j = ij.min(axis=1), ij.max(axis=1)
+        keep = (j >= i + 2) & ~((i == 0) & (j == n - 1))
+        return _cross_pairs(p, i[keep], j[keep])
+    for r0 in range(0, n, 256):
+        i, j = np.meshgrid(np.arange(r0, min(r0 + 256, n)), np.arange(n), indexing="ij")
+        keep = (j >= i + 2) & ~((i == 0) & (j == n - 1))
+        if _cross_pairs(p, i[keep], j[keep]):
+            return True
+    return False
+
+
+def _cross_pairs(p, i, j):
     a, b = p, np.roll(p, -1, axis=0)
-    i, j = np.triu_indices(n, k=2)
-    keep = ~((i == 0) & (j == n - 1))
-    i, j = i[keep], j[keep]
 
     def orient(p0, p1, p2):
         return np.sign((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
@@ -248,14 +283,25 @@ def _segments_cross(p):
 def polygon(vertices) -> Shape:
     """Simple polygon from ``vertices : (n, 2)`` (n ≥ 3, either orientation)."""
     try:
-        p = np.asarray(vertices, dtype=float)
-    except (TypeError, ValueError):
-        raise GeometryError(f"polygon vertices={vertices!r} are not numbers") from None
+        p = np.asarray(vertices) if not isinstance(vertices, (str, bytes)) else None
+    except (TypeError, ValueError):  # ragged
+        p = None
+    if p is None or p.dtype.kind not in "iuf":
+        raise GeometryError(f"polygon vertices={vertices!r} are not real numbers")
+    p = p.astype(float)
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
         raise GeometryError(
             f"polygon vertices must be an (n, 2) array with n >= 3, got shape {p.shape}")
+    if len(p) > MAX_POLYGON_VERTICES:
+        raise GeometryError(f"polygon has {len(p)} vertices, more than "
+                            f"{MAX_POLYGON_VERTICES}; simplify it")
     if not np.all(np.isfinite(p)):
         raise GeometryError("polygon vertices must be finite")
+    _, first, cnt = np.unique(p, axis=0, return_index=True, return_counts=True)
+    if np.any(cnt > 1):
+        i = int(np.sort(first[cnt > 1])[0])
+        raise GeometryError(f"polygon vertex {i} {tuple(float(v) for v in p[i])} is repeated; give each "
+                            "vertex once (the polygon closes itself)")
     if _segments_cross(p):
         raise GeometryError("polygon vertices describe a self-intersecting polygon; "
                             "give a simple polygon or combine shapes with | and -")
@@ -277,10 +323,11 @@ def star(center, r_outer, r_inner, n_points, angle=0.0) -> Shape:
     ro, ri = _positive("r_outer", r_outer), _positive("r_inner", r_inner)
     if ri >= ro:
         raise GeometryError(f"star r_inner={ri} must be smaller than r_outer={ro}")
-    if int(n_points) != n_points or n_points < 2:
-        raise GeometryError(f"star n_points={n_points!r} must be an integer >= 2")
-    n = int(n_points)
-    th = math.radians(float(angle)) + np.pi * np.arange(2 * n) / n
+    n = count("star n_points", n_points, 2, GeometryError)
+    if 2 * n > MAX_POLYGON_VERTICES:
+        raise GeometryError(f"star n_points={n} gives more than {MAX_POLYGON_VERTICES} "
+                            "vertices; use fewer points")
+    th = math.radians(_angle("star angle", angle)) + np.pi * np.arange(2 * n) / n
     r = np.where(np.arange(2 * n) % 2 == 0, ro, ri)
     pts = c + np.c_[r * np.cos(th), r * np.sin(th)]
     return Shape("polygon", (pts,), {"kind": "star", "center": c, "r_outer": ro,

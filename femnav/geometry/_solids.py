@@ -319,6 +319,8 @@ def mesh_from_file(path) -> Solid:
     """
     import trimesh
 
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        raise GeometryError(f"mesh_from_file path={path!r} must be a file name (str or Path)")
     p = Path(path)
     if not p.is_file():
         raise GeometryError(f"mesh file {str(p)!r} does not exist")

@@ -244,6 +244,10 @@ def save_npz(fld, path) -> Path:
         arrays["G"] = np.asarray(G, float)
     for k, name in enumerate(names):
         arrays[f"facets_{k}"] = wm.facets[:, mesh.boundaries[name]]
+    # how the field blends Ψ_h and V interpolation per vertex depends on the drift and q at
+    # the vertices (NavigationField._theta): store it, so the loaded field answers the same
+    # without those callables
+    arrays["theta"] = np.asarray(fld._theta, float)
     if fld.order == 2:
         arrays["p2_doflocs"] = fld.basis.mesh.doflocs
         arrays["p2_t"] = fld.basis.mesh.t
@@ -334,8 +338,11 @@ def load_field(path):
                             dict(meta["costs"]), arrays["R"], arrays.get("G"),
                             tuple(meta["missing"]), str(path), meta["degenerate"])
     info = {"loaded_from": str(path), "femnav_version": meta["femnav"], "mesh": wm.stats}
-    return NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
-                           G=arrays.get("G"))
+    out = NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
+                          G=arrays.get("G"))
+    if "theta" in arrays:  # the stored per-vertex blend (see save_npz); a cached property
+        out.__dict__["_theta"] = arrays["theta"]
+    return out
 
 
 def save_field(field, path):

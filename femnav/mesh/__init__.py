@@ -16,8 +16,10 @@ from ._worldmesh import (
 from ._triangle import mesh_world, p2_mesh, delaunay_flips
 from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME
 from ._grids import grid_mesh, structured_grid
+from ._match import check_mesh_matches
 
 __all__ = [
+    "check_mesh_matches",
     "WorldMesh",
     "mesh_world",
     "load_mesh",

@@ -18,9 +18,10 @@ import triangle as tr
 from scipy.spatial import cKDTree
 
 from .._simplex import volumes
-from .._validate import positive_number, spd
+from .._validate import count, finite, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World, inside_contours
+from ._budget import check_cap, clean_outline, estimate_elements, steiner_cap
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
@@ -139,17 +140,28 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     min_angle : float
         Minimum angle in degrees (in the Σ-metric), at most 33.
     max_elements : int
-        Budget; the element count is estimated before meshing and a
-        :class:`MeshError` raised when it would exceed the budget.
+        Budget: the element count is estimated before meshing (area, and the
+        graded layers around outline edges shorter than h) and a
+        :class:`MeshError` raised when it would exceed the budget; Triangle
+        itself is capped (Steiner points), so a world whose features are far
+        below h raises instead of growing. Free space thinner than 1e−3·h is
+        removed before meshing (see :mod:`._budget`).
 
     Returns
     -------
     WorldMesh
     """
-    h = positive_number("h", h, MeshError)
+    h = positive_number("h", real("h", h, MeshError), MeshError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", goal_h, MeshError)
+        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
     goal_h = min(goal_h or h, h)
+    min_angle = finite("min_angle", min_angle, 0.0, error=MeshError)
+    if min_angle > 33.0:
+        raise MeshError(f"min_angle={min_angle:g} must be <= 33 degrees: Triangle does not "
+                        "terminate above about 34")
+    max_elements = count("max_elements", max_elements, 1, MeshError)
+    if not isinstance(world, World):
+        raise MeshError(f"world must be a femnav World, got {type(world).__name__}")
     times = {}
     t0 = time.perf_counter()
     T = np.eye(2)
@@ -160,8 +172,12 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     smin = np.linalg.svd(T, compute_uv=False)[-1]
     hy, gy = h * smin, goal_h * smin
     _, _, _, free = world.regions(h, goal_h)
+    free, cleaned = clean_outline(free, goal_h)
     area = free.area()
-    est = 1.6 * area * abs(np.linalg.det(T)) / (_EQ_AREA * hy**2)
+    polys = [np.asarray(p, float) for p in free.to_polygons()]
+    if not polys:
+        raise MeshError("the free space has no boundary to mesh")
+    est = estimate_elements([p @ T.T for p in polys], area, hy, abs(np.linalg.det(T)))
     if goal_h < h:
         gl = sum(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1).sum()
                  for s in world.goals.values() for p in s.section(goal_h).to_polygons())
@@ -169,9 +185,6 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     if est > max_elements:
         raise MeshError(f"h={h:g} would give about {est:.3g} triangles, more than "
                         f"max_elements={max_elements}; use a larger h or raise max_elements")
-    polys = [np.asarray(p, float) for p in free.to_polygons()]
-    if not polys:
-        raise MeshError("the free space has no boundary to mesh")
     names = list(world.part_names)
     labels = _label_edges(world, polys, h, goal_h)
     n = np.array([len(p) for p in polys])
@@ -201,8 +214,10 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     holes = _hole_points(vtx, segs, [p @ T.T for p in polys])
     if len(holes):
         inp["holes"] = holes
-    opts = f"pq{min_angle:g}a{np.format_float_positional(_EQ_AREA * hy**2, trim='-')}Q"
+    cap = steiner_cap(max_elements, len(vtx))
+    opts = f"pq{min_angle:g}a{np.format_float_positional(_EQ_AREA * hy**2, trim='-')}QS{cap}"
     out = _triangulate(inp, opts)
+    check_cap(out, len(vtx), cap, max_elements, h)
     if goal_h < h:
         gpts = vy[np.isin(labels[seg[:, 0]], [names.index(g) for g in world.goals])]
         gtree = cKDTree(gpts) if len(gpts) else None
@@ -214,10 +229,13 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
             area_t = volumes(out["vertices"], out["triangles"])
             if np.all(area_t <= out["triangle_max_area"] * 1.01):
                 break
+            left = cap - (len(out["vertices"]) - len(vtx))
+            n_now = len(out["vertices"])
             out = _triangulate({k: out[k] for k in ("vertices", "triangles", "segments",
                                                       "segment_markers", "triangle_max_area")}
                                  | ({"holes": holes} if len(holes) else {}),
-                                 f"rpq{min_angle:g}aQ")
+                                 f"rpq{min_angle:g}aQS{max(left, 0)}")
+            check_cap(out, n_now, max(left, 1), max_elements, h)
     times["triangle"] = time.perf_counter() - t0
     if "triangles" not in out or len(out["triangles"]) == 0:
         raise MeshError("Triangle returned no triangles; check that the world has free space")
@@ -251,7 +269,8 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     keep = bc >= 0
     times["facets"] = time.perf_counter() - t0
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices,
-             "estimated_elements": est, "delaunay_flips": n_flips, "seconds": times}
+             "estimated_elements": est, "delaunay_flips": n_flips, "seconds": times,
+             "outline_cleaned": cleaned}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      fidx[keep], bc[keep], curves, stats, entities=ent)
 

@@ -183,6 +183,8 @@ def load_mesh(path) -> WorldMesh:
 
     import meshio
 
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        raise MeshError(f"load_mesh path={path!r} must be a file name (str or Path)")
     if not Path(path).is_file():
         raise MeshError(f"cannot read mesh file {str(path)!r}: no such file")
     try:

@@ -85,6 +85,8 @@ def descend(field, x0, *, step: float | None = None, t_max: float | None = None,
         raise ProblemError(f"flow={flow!r} must be 'gradient' or 'control'")
     dom = _domain_of(field)
     X, single = points(x0, field.dim, "x0", GeometryError)
+    if not np.all(np.isfinite(X)):
+        raise GeometryError(f"x0 must be finite, got {X.tolist()[:4]}")
     speed = finite("speed", speed, 0, strict=True)
     s_max = dom.h / 2 if step is None else finite("step", step, 0, strict=True)
     t_max = (100 * dom.scale / speed if t_max is None

@@ -29,6 +29,26 @@ def noise_factor(sigma: np.ndarray) -> np.ndarray:
     return Q[:, keep] * np.sqrt(w[keep])
 
 
+def _call_policy(policy, X, m, k):
+    """``policy(X)`` checked: a finite real ``(m, k)`` array, else :class:`ProblemError`."""
+    try:
+        u = policy(X)
+    except Exception as exc:  # a user callable: any exception is the user's
+        raise ProblemError(f"policy raised {type(exc).__name__}: {exc}") from exc
+    try:
+        u = np.asarray(u)
+    except (TypeError, ValueError):
+        u = np.asarray(None)
+    if u.dtype.kind not in "iuf":
+        raise ProblemError(f"policy returned {u.dtype} values; expected real numbers")
+    u = u.astype(float)
+    if u.ndim != 2 or u.shape[0] != m or u.shape[1] != k:
+        raise ProblemError(f"policy returned shape {u.shape}; expected ({m}, {k})")
+    if not np.all(np.isfinite(u)):
+        raise ProblemError("policy returned non-finite values (NaN or inf)")
+    return u
+
+
 def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, controlled,
                  policy, record, bridge, drift_step, max_steps) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` on ``dom``.
@@ -89,10 +109,7 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
             elif u_star:
                 u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
             else:
-                u = np.asarray(policy(Xw), dtype=float)
-                if u.ndim != 2 or u.shape[0] != m or u.shape[1] != len(R):
-                    raise ProblemError(f"policy returned shape {u.shape}; expected "
-                                       f"({m}, {len(R)})")
+                u = _call_policy(policy, Xw, m, len(R))
             vel = vel + _apply_G(G, Xw, u)
             rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
         step = np.minimum(dt, t_max - tp)

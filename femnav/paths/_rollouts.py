@@ -121,6 +121,13 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     """
     fld, problem, dom = _resolve(field, controlled, policy, domain, h)
     X0, single = points(x0, problem.dim, "x0", GeometryError)
+    if not np.all(np.isfinite(X0)):
+        raise GeometryError(f"x0 must be finite, got {X0.tolist()[:4]}")
+    if not (isinstance(record, (bool, np.bool_)) or isinstance(record, (int, np.integer))) \
+            or record < 0:
+        raise ProblemError(f"record={record!r} must be True, False or a whole number >= 0")
+    if drift_step is not None:
+        drift_step = finite("drift_step", drift_step, 0, strict=True)
     if policy is not None and not callable(policy):
         raise ProblemError(f"policy must be None or a callable (N, {problem.dim}) -> (N, m), "
                            f"got {policy!r}")

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 
 from .._validate import count, finite, positive_number
 from ..errors import FemnavWarning, MeshError, ProblemError, SolverError
-from ..mesh import WorldMesh, components_without_goal, mesh_world
+from ..mesh import WorldMesh, check_mesh_matches, components_without_goal, mesh_world
 from ._assemble import (assemble, assemble_parts, dirichlet_data, make_basis, smooth_nodal,
                         wave_vectors)
 from ._estimate import estimate_value
@@ -124,8 +124,13 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     tol = finite("tol", tol, 0.0, strict=True)
     fit_rtol = finite("fit_rtol", fit_rtol, 0.0)
     fit_kh = finite("fit_kh", fit_kh, 0.0)
+    if mesh is not None and not isinstance(mesh, WorldMesh):
+        raise MeshError(f"mesh={mesh!r} must be a WorldMesh (from femnav.mesh_world, "
+                        "mesh_world3d, grid_mesh or load_mesh)")
     timing = {}
     t0 = time.perf_counter()
+    if mesh is not None:
+        check_mesh_matches(mesh, problem.world)
     if mesh is None:
         if h is None:
             h = problem.world.scale / 50
@@ -156,8 +161,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     bdofs, phi = dirichlet_data(problem, mesh, basis)
     if len(bdofs) == 0:
         raise SolverError("the mesh has no boundary DOFs; nothing fixes the solution")
-    if problem.singular and p1:
-        _check_m_matrix(A, bdofs)
+    if p1:
+        info_m = _check_m_matrix(A, bdofs, singular=problem.singular)
     timing["assemble"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -196,6 +201,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                       FemnavWarning, stacklevel=2)
     timing["solve"] = time.perf_counter() - t0
     info["seconds"] = timing
+    if p1:
+        info["m_matrix"] = info_m
     info["mesh"] = dict(mesh.stats)
     return NavigationField(problem=problem, wmesh=mesh, basis=basis, V=V, info=info,
                            G=getattr(problem, "G", None))
@@ -221,17 +228,26 @@ def _singular_mesh(problem, h):
         return None
 
 
-def _check_m_matrix(A, bdofs):
-    """Warn when the interior rows of ``A`` keep positive off-diagonal entries."""
+def _check_m_matrix(A, bdofs, singular=False) -> bool:
+    """Whether the interior rows of ``A`` have off-diagonals ≤ 0 and row sums ≥ 0;
+    warn (:class:`FemnavWarning`) when not: the maximum principle is not guaranteed."""
     C = sp.csr_matrix(A).tocoo()
     interior = np.ones(A.shape[0], bool)
     interior[bdofs] = False
     sel = (C.row != C.col) & interior[C.row]
     diag = np.abs(A.diagonal())
     rel = C.data[sel] / np.maximum(diag[C.row[sel]], 1e-300)
-    if rel.size and rel.max() > 1e-10:
-        warnings.warn(f"the P1 matrix has {np.sum(rel > 1e-10)} positive off-diagonal entries "
-                      f"(up to {rel.max():.3g} of the diagonal) that the drift's upwinding does "
-                      "not remove: with a singular sigma use a mesh aligned with its "
-                      "eigenvectors (femnav.mesh.grid_mesh for rectilinear worlds); the "
-                      "maximum principle may fail", FemnavWarning, stacklevel=3)
+    rows = np.asarray(sp.csr_matrix(A).sum(axis=1)).ravel()[interior]
+    neg = rows < -1e-10 * np.maximum(diag[interior], 1e-300)
+    pos = rel > 1e-10
+    if not (pos.any() or neg.any()):
+        return True
+    why = ("with a singular sigma use a mesh aligned with its eigenvectors "
+           "(femnav.mesh.grid_mesh for rectilinear worlds)" if singular else
+           "monotone='auto' repairs it where a solve loses positivity; pass monotone=True to "
+           "enforce it everywhere, or refine the mesh")
+    warnings.warn(f"the P1 matrix is not an M-matrix: {int(pos.sum())} positive off-diagonal "
+                  f"entries (up to {rel.max(initial=0):.3g} of the diagonal) and {int(neg.sum())} "
+                  f"negative row sums on interior rows; the maximum principle is not guaranteed; "
+                  f"{why}", FemnavWarning, stacklevel=3)
+    return False

@@ -91,9 +91,20 @@ class Condition:
             object.__setattr__(self, "value", _finite("Condition.value", self.value))
 
 
+#: |cost| / lam above this makes cost sums of rollouts overflow to inf − inf
+MAX_COST = 1e8
+
 def check_field_values(name, values, shape):
     """Raise :class:`ProblemError` unless ``values`` is finite with ``shape``."""
-    arr = np.asarray(values, dtype=float)
+    try:
+        arr = np.asarray(values)
+    except (TypeError, ValueError):  # ragged
+        raise ProblemError(f"{name} returned a ragged sequence; expected an array of "
+                           f"shape {shape}") from None
+    if arr.dtype.kind not in "iufb":
+        raise ProblemError(f"{name} returned values of dtype {arr.dtype}; expected real "
+                           "numbers")
+    arr = arr.astype(float)
     if arr.shape != shape:
         raise ProblemError(f"{name} returned shape {arr.shape}; expected {shape} "
                            f"for {shape[0]} points")
@@ -196,6 +207,10 @@ class NavigationProblem:
                 costs[k] = v
             else:
                 costs[k] = v if callable(v) else _finite(f"costs[{k!r}]", v)
+                if not callable(v) and abs(costs[k]) > MAX_COST * self.lam:
+                    raise ProblemError(f"costs[{k!r}]={v!r} is too large: "
+                                       f"|cost| must be <= {MAX_COST:g}·lam "
+                                       f"(lam={self.lam:g})")
         object.__setattr__(self, "costs", costs)
         if self.G is not None:
             self._check_control_matrix(d)

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import warnings
+
 import numpy as np
 
 from .._validate import count
-from ..errors import ProblemError, SolverError
+from ..errors import FemnavWarning, ProblemError, SolverError
 from ._assemble import enforce_m_matrix
 from ._estimate import max_plus_bound
 from ._linear import scaled_solve
@@ -25,6 +27,28 @@ __all__ = ["sweep_solve", "REPAIR_LIMIT", "LOG_SPREAD"]
 REPAIR_LIMIT = 0.05  # largest share of DOFs a local repair may make first-order
 LOG_SPREAD = 30.0  # a sweep is final when log Φ spans less than this
 _ATTEMPTS = 6  # solves per sweep with a local repair
+_ANDERSON = 3  # depth of the Anderson mixing of the refitted sweeps
+
+
+def _anderson(hist, W, r, interior, depth=_ANDERSON):
+    """Anderson mixing of the refitted sweeps ``W ← F(W)`` (type II, ``depth`` last steps).
+
+    ``W`` is ``F(x)`` for the last input ``x``; ``r = F(x) − x`` on ``interior``;
+    ``hist`` holds ``(x, r)`` of the previous sweeps. Returns the mixed next input
+    (the plain ``W`` when the least-squares step is ill-conditioned)."""
+    x = W[interior] - r
+    hist.append((x, r))
+    del hist[:-(depth + 1)]
+    if len(hist) < 2:
+        return W
+    dX = np.column_stack([hist[k + 1][0] - hist[k][0] for k in range(len(hist) - 1)])
+    dR = np.column_stack([hist[k + 1][1] - hist[k][1] for k in range(len(hist) - 1)])
+    gamma, *_ = np.linalg.lstsq(dR, r, rcond=1e-8)
+    if not np.all(np.isfinite(gamma)) or np.abs(gamma).max() > 10:
+        return W
+    out = W.copy()
+    out[interior] = x + r - (dX + dR) @ gamma
+    return out
 
 
 def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: np.ndarray,
@@ -101,7 +125,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     W = np.array(W, dtype=float)
     W[bdofs] = phi
     mask = np.zeros(n, bool) if repair else None
-    info, history = {}, []
+    info, history, anderson = {}, [], []
     for sweep in range(max_sweeps):
         if refit is not None:
             A = refit(W)
@@ -132,6 +156,18 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         if (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD) and (
                 refit is None or (sweep > 0 and change <= fit_rtol * max(np.ptp(W), lam))):
             break
+        if refit is not None and sweep > 0:
+            W = _anderson(anderson, W, -lam * logphi, interior)
+        elif refit is not None:
+            anderson.append((W[interior] + lam * logphi, -lam * logphi))
+    else:
+        if refit is not None or (logphi.size and np.ptp(logphi) >= LOG_SPREAD):
+            tol_ = fit_rtol * max(np.ptp(W), lam) if refit is not None else None
+            warnings.warn(f"{what} stopped at max_sweeps={max_sweeps} without converging: the last "
+                          f"sweep changed V by {history[-1]:.3g}"
+                          + (f" (tolerance {tol_:.3g})" if tol_ is not None else
+                             f" (log Φ still spans {np.ptp(logphi):.3g} > {LOG_SPREAD:g})")
+                          + "; raise max_sweeps or refine the mesh", FemnavWarning, stacklevel=3)
     info["sweeps"] = len(history)
     info["sweep_change"] = history
     if mask is not None and mask.any():

@@ -1,5 +1,7 @@
 """Closed-loop comparison of navigation methods on one world and noise Σ.
 
+(A little over ~400 lines: the three methods' set-up and one table/figure type.)
+
 Methods
 -------
 ``"femnav"``

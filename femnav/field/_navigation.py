@@ -8,6 +8,11 @@ Everything a query needs is built once per field and cached: the point
 locator, the recovered nodal gradient and the interpolation tables, and
 ``R⁻¹Gᵀ``. A single point takes a short path (pure-python location, one
 small gather) so that ``control(x)`` costs about 10–20 µs (P1 and P2).
+
+The module is over ~400 lines on purpose: it is the one query object of the
+package (value, gradient, control, contains, goals, control matrices and the
+cached tables they share); its kernels live beside it (``_logspace``: Ψ_h in log
+space; ``_p2``: isoparametric P2 evaluation; ``_locate``; ``_recover``).
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
 from ..mesh import WorldMesh
 from ._locate import PointLocator
-from ._logspace import log_p1_one, log_p2, psi_weights
+from ._logspace import log_p1_one, psi_weights
+from ._p2 import P2_EDGES, eval_p2
 
 if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed here
     from ..pde import NavigationProblem
@@ -36,34 +42,6 @@ __all__ = ["NavigationField"]
 # caches that do not depend on the control matrix: shared by with_control_matrix
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "_smooth_table", "_theta", "_t", "_p1_table", "_cell_dofs", "_lambda_grad",
            "_curved", "rollout_domain")
-
-# P2 shape functions in barycentric coordinates, in skfem's DOF order:
-# the vertices, then the edges in this order (triangle / tetrahedron)
-_P2_EDGES = {3: ((0, 1), (1, 2), (0, 2)),
-             4: ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))}
-
-
-def _p2_shape(b):
-    """``b : (N, d+1)`` barycentrics → values ``(N, n_loc)`` and d/dλ ``(N, n_loc, d+1)``."""
-    N, nv = b.shape
-    edges = _P2_EDGES[nv]
-    val = np.empty((N, nv + len(edges)))
-    dl = np.zeros((N, nv + len(edges), nv))
-    for i in range(nv):
-        val[:, i] = b[:, i] * (2 * b[:, i] - 1)
-        dl[:, i, i] = 4 * b[:, i] - 1
-    for k, (i, j) in enumerate(edges):
-        val[:, nv + k] = 4 * b[:, i] * b[:, j]
-        dl[:, nv + k, i] = 4 * b[:, j]
-        dl[:, nv + k, j] = 4 * b[:, i]
-    return val, dl
-
-
-def _p2_jacobian(nodes, dl):
-    """Isoparametric ``dx/dξ : (N, d, d)`` from the element nodes ``(N, n_loc, d)``."""
-    dxi = dl[:, :, 1:] - dl[:, :, :1]  # d/dξ_j = d/dλ_j − d/dλ_0
-    return np.einsum("nkd,nkj->ndj", nodes, dxi)
-
 
 @dataclass(frozen=True, eq=False)
 class NavigationField:
@@ -232,7 +210,7 @@ class NavigationField:
         """P2: ``(n_cells,) bool`` cells whose edge nodes are off the straight midpoints."""
         nodes = self.basis.doflocs.T[self._cell_dofs]
         nv = self.dim + 1
-        mids = np.stack([(nodes[:, i] + nodes[:, j]) / 2 for i, j in _P2_EDGES[nv]], 1)
+        mids = np.stack([(nodes[:, i] + nodes[:, j]) / 2 for i, j in P2_EDGES[nv]], 1)
         size = np.ptp(nodes[:, :nv], axis=1).max(axis=1)
         return np.abs(nodes[:, nv:] - mids).max(axis=(1, 2)) > 1e-12 * size
 
@@ -279,25 +257,7 @@ class NavigationField:
         return V, g
 
     def _eval_p2(self, cells, bary, want_grad):
-        dofs = np.take(self._cell_dofs, cells, axis=0)
-        lg = np.take(self._lambda_grad, cells, axis=0)
-        curved = np.flatnonzero(self._curved[cells])
-        if curved.size:  # isoparametric cells: invert x(ξ) by Newton from the affine guess
-            nodes = self.basis.doflocs.T[dofs[curved]]
-            x = np.einsum("nk,nkd->nd", bary[curved], self.mesh.p.T[self._t[cells[curved]]])
-            b = bary[curved]
-            for _ in range(4):
-                phi, dl = _p2_shape(b)
-                r = x - np.einsum("nk,nkd->nd", phi, nodes)
-                b[:, 1:] += np.linalg.solve(_p2_jacobian(nodes, dl), r[..., None])[..., 0]
-                b[:, 0] = 1.0 - b[:, 1:].sum(axis=1)
-            bary = bary.copy()
-            bary[curved] = b
-            Jinv = np.linalg.inv(_p2_jacobian(nodes, _p2_shape(b)[1]))  # rows: ∇ξ_j
-            lg[curved] = np.concatenate([-Jinv.sum(axis=1, keepdims=True), Jinv], axis=1)
-        N, dl = _p2_shape(bary)
-        dN = np.einsum("nki,nid->nkd", dl, lg) if want_grad else None
-        return log_p2(np.take(self.V, dofs), N, dN, self.lam, want_grad)
+        return eval_p2(self, cells, bary, want_grad)
 
     def _p2_one(self, c, b, want_grad):
         """:meth:`_eval_p2` for one point in a straight cell."""

@@ -1,5 +1,8 @@
 """Body-fitted tetrahedral meshes of a 3D world's free space with named boundaries.
 
+(A little over ~400 lines: the surface → TetGen → refine → snap pipeline reads as
+one piece; the simplex helpers it uses are in :mod:`femnav._simplex`.)
+
 Pipeline: every primitive of every part is realised by manifold3d (curved
 facets of size ≈ h) and marked with ``as_original()``; the free space
 ``domain − obstacles − goals`` is one boolean, and each of its surface

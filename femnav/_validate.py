@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import GeometryError, ProblemError, positive_number
 
-__all__ = ["finite", "spd", "psd", "points", "positive_number", "count", "seed_sequence",
+__all__ = ["real_array", "finite", "spd", "psd", "points", "positive_number", "count", "seed_sequence",
            "matched_noise_residual", "vector", "real"]
 
 
@@ -27,15 +27,22 @@ def real(name, value, error=ProblemError):
         raise error(f"{name}={value!r} is not a number") from None
 
 
-def vector(name, value, size, error=ProblemError):
-    """``value`` as a finite real float ``(size,)`` array, else ``error`` naming ``name``."""
+def real_array(value, message, error=ProblemError):
+    """``value`` as a float array of real numbers (no strings, ragged lists, complex or
+    objects), else ``error(message)``."""
     try:
         arr = np.asarray(value) if not isinstance(value, (str, bytes)) else None
     except (TypeError, ValueError):  # ragged
         arr = None
     if arr is None or arr.dtype.kind not in "iuf":
-        raise error(f"{name}={value!r} is not a {size}-vector of real numbers")
-    arr = arr.astype(float).reshape(-1)
+        raise error(message)
+    return arr.astype(float)
+
+
+def vector(name, value, size, error=ProblemError):
+    """``value`` as a finite real float ``(size,)`` array, else ``error`` naming ``name``."""
+    arr = real_array(value, f"{name}={value!r} is not a {size}-vector of real numbers",
+                     error).reshape(-1)
     if arr.size != size:
         raise error(f"{name}={value!r} must have {size} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):  # the whole vector in the message
@@ -56,13 +63,7 @@ def finite(name, value, minimum=None, strict=False, error=ProblemError):
 def spd(name, value, d, semidefinite=False, error=ProblemError):
     """A symmetric (d, d) matrix from a scalar or matrix: positive definite, or with
     ``semidefinite`` positive semi-definite and nonzero."""
-    try:
-        S = np.asarray(value) if not isinstance(value, (str, bytes)) else None
-    except (TypeError, ValueError):  # ragged
-        S = None
-    if S is None or S.dtype.kind not in "iuf":
-        raise error(f"{name}={value!r} is not a real number or matrix")
-    S = S.astype(float)
+    S = real_array(value, f"{name}={value!r} is not a real number or matrix", error)
     if S.ndim == 0:
         S = float(S) * np.eye(d)
     if S.shape != (d, d):

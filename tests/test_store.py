@@ -85,6 +85,8 @@ def test_grid_and_costmap_exports_read_back(tmp_path, capsys):
     assert main(["export", str(field_file), "-o", str(tmp_path / "g.npz"), "--grid", "0.1",
                  "--costmap", str(tmp_path / "map.yaml")]) == 0, capsys.readouterr().err
     g = np.load(tmp_path / "g.npz")
+    direct = f.to_grid(0.1)
+    np.testing.assert_array_equal(direct["V"], g["V"])
     X, Y = np.meshgrid(g["x"], g["y"])
     assert g["V"].shape == X.shape == (40, 60)
     assert np.allclose(g["x"][:2], [0.05, 0.15]) and np.allclose(g["y"][-1], 3.95)

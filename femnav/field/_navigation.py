@@ -460,6 +460,13 @@ class NavigationField:
 
         return simulate(self, x0, **kwargs)
 
+    def to_grid(self, resolution: float, bounds=None) -> dict:
+        """V, ∇V and u* at the cell centres of a regular grid (NaN off the free space);
+        see :func:`femnav.io.grid_of` for the arrays."""
+        from ..io import grid_of
+
+        return grid_of(self, resolution, bounds)
+
     def save(self, path):
         """Write the field atomically: ``.vtu``/``.vtk``/``.xdmf`` (Ψ, V, ∇V for ParaView) or
         ``.npz`` (femnav's own file, read back by :func:`femnav.load_field`); returns the path."""

@@ -27,7 +27,7 @@ import manifold3d as m3d
 import numpy as np
 
 from .._compat import nonzero_section
-from .._validate import count, finite
+from .._validate import count, finite, real_array
 from ..errors import GeometryError
 from ._parts import _angle, _finite_vector, _positive, _scale_factors, _tup
 
@@ -282,13 +282,7 @@ def _cross_pairs(p, i, j):
 
 def polygon(vertices) -> Shape:
     """Simple polygon from ``vertices : (n, 2)`` (n ≥ 3, either orientation)."""
-    try:
-        p = np.asarray(vertices) if not isinstance(vertices, (str, bytes)) else None
-    except (TypeError, ValueError):  # ragged
-        p = None
-    if p is None or p.dtype.kind not in "iuf":
-        raise GeometryError(f"polygon vertices={vertices!r} are not real numbers")
-    p = p.astype(float)
+    p = real_array(vertices, f"polygon vertices={vertices!r} are not real numbers", GeometryError)
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
         raise GeometryError(
             f"polygon vertices must be an (n, 2) array with n >= 3, got shape {p.shape}")

@@ -33,7 +33,8 @@ upstream displacement of the −∇V gradient path, i.e. of the heading lines);
 ``CERT_STARTS`` with current: closed-loop cost vs V, Feynman–Kac Ψ vs Ψ_h);
 all of them as plain numbers in ``RESULTS``.
 
-Run ``python examples/ex07_river.py`` for ``examples/figures/ex07_river.png``.
+Run ``python examples/ex07_river.py`` for ``FIGURES/ex07_river.png``. (``FIGURES``: ``--figures DIR``,
+default ``./femnav_figures``)
 """
 
 import os
@@ -140,7 +141,9 @@ def plot(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot(out / "ex07_river.png")
     print(f"h={H}, λ={LAM:g}; V(x0) without / with current: {np.round(V_START, 4)}")

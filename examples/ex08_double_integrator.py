@@ -37,7 +37,8 @@ start, (3.3, 1.2), races toward the right wall: u* there accepts a small risk
 of hitting it for a much cheaper stop. All of them as plain numbers in ``RESULTS``.
 
 Run ``python examples/ex08_double_integrator.py`` for
-``examples/figures/ex08_phase.png`` and ``examples/figures/ex08_compare.png``.
+``FIGURES/ex08_phase.png`` and ``FIGURES/ex08_compare.png``. (``FIGURES``: ``--figures DIR``,
+default ``./femnav_figures``)
 """
 
 import os
@@ -198,7 +199,9 @@ def plot_compare(path):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot_phase(out / "ex08_phase.png")
     plot_compare(out / "ex08_compare.png")

@@ -54,7 +54,7 @@ Named results in ``RESULTS``:
 * ``far_path``: the path from the far pose (figure).
 
 Run ``python examples/ex06_grasping.py`` for the figures
-``examples/figures/ex06_grasping_slices.png`` and ``ex06_grasping_path.png``.
+``FIGURES/ex06_grasping_slices.png`` and ``ex06_grasping_path.png``.
 """
 
 import os
@@ -272,7 +272,9 @@ def plot_path(path, frames=7):
 
 
 if __name__ == "__main__":
-    out = HERE / "figures"
+    from femnav.io import figure_dir
+
+    out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
     out.mkdir(exist_ok=True)
     plot_slices(out / "ex06_grasping_slices.png")
     plot_path(out / "ex06_grasping_path.png")

@@ -65,6 +65,8 @@ def spd(name, value, d, semidefinite=False, error=ProblemError):
     ``semidefinite`` positive semi-definite and nonzero."""
     S = real_array(value, f"{name}={value!r} is not a real number or matrix", error)
     if S.ndim == 0:
+        if not math.isfinite(float(S)):
+            raise error(f"{name}={value!r} must be finite")
         S = float(S) * np.eye(d)
     if S.shape != (d, d):
         raise error(f"{name} must be a scalar or a ({d}, {d}) matrix, got shape {S.shape}")

@@ -179,10 +179,82 @@ BAD_INPUTS += [
 ]
 
 
+def _tmp_file(name, data):
+    """A file outside the working directory (the catalogue test checks that nothing is
+    written there)."""
+    import tempfile
+    from pathlib import Path
+    folder = Path(tempfile.gettempdir()) / "femnav-bad-inputs"  # a fixed name: the README
+    folder.mkdir(exist_ok=True)                                   # table quotes the path
+    path = folder / name
+    path.write_bytes(data)
+    return path
+
+
+def _flat_stl():
+    import trimesh
+    tm = trimesh.creation.box((1, 1, 1))
+    tm.vertices[:, 2] = 0.0
+    return _tmp_file("flat.stl", tm.export(file_type="stl"))
+
+
+WORLD3 = fn.World3D(fn.box3((0, 0, 0), (2, 2, 2)), goals={"g": fn.ball((1.8, 1.8, 1.8), 0.1)})
+GAP3 = fn.World3D(fn.box3((0, 0, 0), (2, 2, 2)),
+                  obstacles={"a": fn.box3((0.3, 0.3, 0.3), (1, 1.7, 1.7)),
+                             "b": fn.box3((1.002, 0.3, 0.3), (1.7, 1.7, 1.7))},
+                  goals={"g": fn.ball((1.8, 1.8, 1.8), 0.1)})
+
+
+def _gripper(k=1.0):
+    from femnav.cspace import RigidRobot
+    parts = [fn.rectangle((-0.3, -1.05), (0.0, 1.05)), fn.rectangle((0.0, 0.75), (1.2, 1.05)),
+             fn.rectangle((0.0, -1.05), (1.2, -0.75))]
+    return RigidRobot([p.scale(k) for p in parts], grasp=fn.rectangle((0, -0.75), (1.2, 0.75))
+                      .scale(k))
+
+
+def _cspace(robot, domain, target, **kw):
+    from femnav.cspace import CSpace, solve_cspace
+    nut = fn.rectangle((-0.55, -0.55), (0.55, 0.55))
+    space = CSpace(robot, domain, obstacles={"nut": nut}, target=target)
+    return solve_cspace(space, h=0.3, n_theta=12, **kw)
+
+
+#: issue 17, second pass: Monte Carlo without meaning, empty C-goals, misleading messages
+BAD_INPUTS += [
+    ("feynman_kac where almost no path reaches the goal",
+     lambda: fn.feynman_kac(_field(), (0.5, 0.5), n_paths=5), fn.FemnavWarning),
+    ("certify with t_max far below the exit time",
+     lambda: fn.certify(_field(), (0.5, 3.0), n_paths=20, t_max=1e-4, feynman_kac=False),
+     fn.FemnavWarning),
+    ("a C-space target out of the grasp's reach",
+     lambda: _cspace(_gripper(), ((-3, -3), (3, 3)), fn.rectangle((10, 10), (11, 11))),
+     fn.GeometryError),
+    ("a C-space robot that overlaps the obstacle at every pose",
+     lambda: _cspace(_gripper(6.0), ((-1, -1), (1, 1)), "nut"), fn.GeometryError),
+    ("an STL file of random bytes",
+     lambda: fn.mesh_from_file(_tmp_file("r.stl", np.random.default_rng(0).bytes(2000))),
+     fn.GeometryError),
+    ("a closed STL surface of zero thickness (flat box)",
+     lambda: fn.mesh_from_file(_flat_stl()), fn.GeometryError),
+    ("from_dynamics with G = 1e200·I",
+     lambda: fn.from_dynamics(WORLD, G=1e200 * np.eye(2)), fn.ProblemError),
+    ("mesh_world3d(min_ratio=1)", lambda: fn.mesh_world3d(WORLD3, 0.5, min_ratio=1.0),
+     fn.MeshError),
+    ("mesh_world3d(min_dihedral=30)", lambda: fn.mesh_world3d(WORLD3, 0.5, min_dihedral=30),
+     fn.MeshError),
+    ("a 2e-3 gap in 3D that needs more tetrahedra than max_elements",
+     lambda: fn.mesh_world3d(GAP3, 0.3, max_elements=4000), fn.MeshError),
+]
+
+
 def outcome(thunk, expected):
     """Run ``thunk``; return the message of the expected error or warning."""
     try:
-        thunk()
+        with warnings.catch_warnings():
+            if issubclass(expected, Warning):
+                warnings.simplefilter("error", expected)
+            thunk()
     except expected as exc:
         return str(exc)
     raise AssertionError(f"expected {expected.__name__}, nothing raised")

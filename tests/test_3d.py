@@ -319,3 +319,26 @@ def test_gradient_path_reaches_goal_and_export(tmp_path):
     assert np.allclose(m.point_data["V"], field.V[:field.mesh.nvertices])
 
 
+
+
+def test_tetgen_keeps_the_element_budget():
+    """A 2e-3 gap at h = 0.3: the volume estimate passes, TetGen's Steiner cap stops
+    the mesher; a returned mesh never exceeds max_elements, and the time is bounded."""
+    import time
+    world = fn.World3D(fn.box3((0, 0, 0), (2, 2, 2)),
+                       obstacles={"a": fn.box3((0.3, 0.3, 0.3), (1, 1.7, 1.7)),
+                                  "b": fn.box3((1.002, 0.3, 0.3), (1.7, 1.7, 1.7))},
+                       goals={"g": fn.ball((1.8, 1.8, 1.8), 0.1)})
+    for budget in (4000, 20_000):
+        t0 = time.perf_counter()
+        try:
+            wm = fn.mesh_world3d(world, 0.3, max_elements=budget)
+        except fn.MeshError as exc:
+            assert "max_elements" in str(exc)
+        else:
+            assert wm.mesh.nelements <= budget
+        assert time.perf_counter() - t0 < 30
+    for kw in ({"min_ratio": 1.0}, {"min_dihedral": 25.0}, {"min_ratio": float("nan")},
+               {"max_elements": 0}):
+        with pytest.raises(fn.MeshError):
+            fn.mesh_world3d(world, 0.3, **kw)

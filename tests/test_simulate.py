@@ -225,3 +225,52 @@ def test_paths_and_rollouts_in_3d():
     ex = r.exit_point
     assert np.all(np.minimum(ex, 1 - ex).min(axis=1) < 1e-3)  # on the box surface
     assert np.all(r.boundary_cost == 20.0)
+
+
+def test_feynman_kac_counts_goal_paths_against_the_exact_hitting_probability():
+    """Annulus a < |x| < b, passive Brownian paths: P(reach the goal disc first) =
+    log(b/r) / log(b/a) exactly; n_goal is a binomial count of it, and Ψ = p + (1 − p) e^{−φ/λ}."""
+    a, b, r, phi = 0.3, 1.5, 0.8, 3.0
+    world = fn.World(fn.disc((0, 0), b), goals={"g": fn.disc((0, 0), a)})
+    problem = fn.NavigationProblem(world, sigma=1.0, lam=1.0, alpha=0.0,
+                                   costs={"goal": 0.0, "wall": phi})
+    n = 4000
+    est = feynman_kac(problem, (r, 0.0), n_paths=n, dt=1e-3, seed=3, h=0.05)
+    p = np.log(b / r) / np.log(b / a)
+    assert est.n_paths == n and est.meaningful
+    assert abs(est.n_goal / n - p) <= 3 * np.sqrt(p * (1 - p) / n) + PSI_DT_TOL
+    assert abs(est.psi - (p + (1 - p) * np.exp(-phi))) <= 3 * est.stderr + PSI_DT_TOL
+    psi, se = est  # still unpacks as (psi, stderr)
+    assert psi == est.psi and se == est.stderr
+
+
+def test_feynman_kac_warns_when_no_path_reaches_the_goal():
+    """A tiny far goal: passive paths end at the wall, the estimate's standard error
+    is tiny and the estimate is far below Ψ; it must say so."""
+    world = fn.World(fn.box((0, 0), (2, 2)), goals={"g": fn.disc((1.8, 1.8), 0.03)})
+    field = fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=1.0, alpha=0.0,
+                                          costs={"goal": 0.0, "wall": 20.0}), h=0.05)
+    x0 = np.array([0.2, 0.2])
+    with pytest.warns(fn.FemnavWarning, match="not meaningful.*reached a goal"):
+        est = feynman_kac(field, x0, n_paths=300, seed=0)
+    assert est.n_goal < 10 and not est.meaningful
+    # the reason for the warning: Ψ_h (all paths pay at least e^{-20} at the wall, and
+    # the goal is reachable) lies many standard errors above the estimate
+    assert field.desirability(x0) > est.psi + 10 * est.stderr
+    with pytest.warns(fn.FemnavWarning, match="not meaningful"):
+        cert = fn.certify(field, [x0, (1.6, 1.6)], n_paths=300, seed=1)
+    assert not cert.psi_meaningful[0] and cert.psi_goal_paths[0] < 10
+    assert cert.goal_paths.shape == (2,) and np.all(cert.goal_paths <= 300)
+    assert "too few goal paths" in str(cert).splitlines()[1]
+
+
+def test_certificate_without_exits_is_inconclusive(cert_field):
+    """t_max far below the exit time: no mean cost to compare, so no verdict."""
+    x0 = np.array([0.5, 1.2])
+    with pytest.warns(fn.FemnavWarning, match="no verdict"):
+        cert = fn.certify(cert_field, x0, n_paths=200, seed=0, t_max=1e-3,
+                          feynman_kac=False)
+    assert cert.timeout[0] > 0.9
+    assert cert.verdict()[0].startswith("inconclusive")
+    full = fn.certify(cert_field, x0, n_paths=2000, seed=0, dt=4e-3, feynman_kac=False)
+    assert full.verdict(COST_DT_TOL)[0] == ("holds" if full.holds(COST_DT_TOL)[0] else "fails")

@@ -41,7 +41,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import MeshError
+from ..errors import GeometryError, MeshError
 from ..field import PointLocator
 from ..field import recover_gradient
 from .._simplex import orient
@@ -222,6 +222,24 @@ class _PrismLocator:
         return cells, bary
 
 
+def _check_labels(cspace, labels, h, n_theta):
+    """GeometryError when no node of the C-space mesh is free or none is in a goal:
+    the solve would give the wall or obstacle cost everywhere."""
+    goals = [k for k, n in enumerate(cspace.part_names) if cspace.part_class(n) == "goal"]
+    hint = f"(h={h:g}, n_theta={n_theta}, robot radius {cspace.robot.radius:.6g})"
+    if not np.any(labels < 0):
+        raise GeometryError(
+            f"no pose of the C-space mesh is collision-free {hint}: the robot overlaps an "
+            "obstacle at every node, so no path can reach a goal; make the robot smaller, "
+            "the obstacles smaller or the domain larger")
+    if not np.any(np.isin(labels, goals)):
+        names = [cspace.part_names[k] for k in goals]
+        raise GeometryError(
+            f"no node of the C-space mesh lies in the goal {names} {hint}: the goal is empty "
+            "or thinner than the mesh, and V would equal the wall/obstacle cost everywhere; "
+            "check that the target can be grasped without collision, or refine h and n_theta")
+
+
 def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     """Mesh ``cspace`` with 2D size ``h`` and ``n_theta`` layers in θ.
 
@@ -263,6 +281,7 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     for name, f in bnd.items():
         v = np.unique(ent[0][:, f]) % nr
         labels[v[labels[v] < 0]] = cspace.part_names.index(name)
+    _check_labels(cspace, labels, h, n_theta)
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices, "n_dofs": nr,
              "n2": n2, "n_theta": n_theta, "seconds": time.perf_counter() - t0}
     wm = WorldMesh(mesh, {n: cspace.part_class(n) for n in bnd}, stats=stats, entities=ent)

@@ -67,6 +67,23 @@ TWO_PI = 2.0 * math.pi
 _CHUNK = 2048  # poses per vectorised batch
 
 
+def _check_reach(grasp, target, bounds):
+    """GeometryError when no pose with the reference point in ``bounds`` brings the
+    grasp region near the target: the distance from the box to the target's bounding
+    circle exceeds the farthest grasp point's distance from the reference point."""
+    reach = float(np.linalg.norm(grasp.a, axis=1).max())
+    lo, hi = np.array(bounds[:2]), np.array(bounds[2:])
+    gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - target.center,
+                                                          target.center - hi))))
+    if gap - target.rad > reach:
+        raise GeometryError(
+            f"target is out of reach: its bounding circle (centre "
+            f"{np.round(target.center, 6).tolist()}, radius {target.rad:.6g}) lies "
+            f"{gap - target.rad:.6g} from the domain {[lo.tolist(), hi.tolist()]} of the reference "
+            f"point, beyond the grasp region's reach {reach:.6g}; the C-goal is empty. Move the "
+            "target or enlarge the domain")
+
+
 # -- configuration space --------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class CSpace(_Slices):
@@ -140,6 +157,7 @@ class CSpace(_Slices):
                                     "(RigidRobot grasp=...)")
             if self.goal_rule == "contain" and len(self.robot.grasp_region.pieces) != 1:
                 raise GeometryError("goal_rule='contain' needs a convex grasp region")
+            _check_reach(self.robot.grasp_region, tgt, bounds)
         if world is None and tgt is None:
             raise GeometryError("the C-space has no goal: give a target (with a grasp region) "
                                 "or a World domain with goals")

@@ -5,6 +5,7 @@ Modules here are private; this package's public names are the ones below."""
 from ._locate import PointLocator, interpolate_p1, p1_cell_gradients
 from ._recover import average_gradient, recover_gradient
 from ._navigation import NavigationField
+from ._resolution import check_resolution
 
 __all__ = [
     "PointLocator",
@@ -13,4 +14,5 @@ __all__ = [
     "average_gradient",
     "recover_gradient",
     "NavigationField",
+    "check_resolution",
 ]

@@ -460,6 +460,13 @@ class NavigationField:
 
         return simulate(self, x0, **kwargs)
 
+    def check_resolution(self, layer: float = 1.0) -> dict:
+        """Wall-layer width ``λ/|∇V|`` on the costly walls against h, and a verdict;
+        see :func:`femnav.field.check_resolution`."""
+        from ._resolution import check_resolution
+
+        return check_resolution(self, layer)
+
     def to_grid(self, resolution: float, bounds=None) -> dict:
         """V, ∇V and u* at the cell centres of a regular grid (NaN off the free space);
         see :func:`femnav.io.grid_of` for the arrays."""

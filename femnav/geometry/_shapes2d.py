@@ -191,7 +191,8 @@ MAX_CHORDS = 200_000
 
 
 def _chords(length, segment_length):
-    n = length / segment_length
+    with np.errstate(over="ignore"):  # a subnormal segment length: n = inf, refused below
+        n = float(np.float64(length) / np.float64(segment_length))
     if not n <= MAX_CHORDS:
         raise GeometryError(f"a curve of length {length:.6g} at segment length "
                             f"{segment_length:.3g} needs {n:.3g} chords, more than "

@@ -307,6 +307,27 @@ def capsule(p0, p1, radius) -> Solid:
                  {"kind": "capsule"})
 
 
+def _unreadable(p, exc) -> str:
+    """The message for a mesh file trimesh cannot parse (``exc`` its exception)."""
+    size = p.stat().st_size
+    head = p.read_bytes()[:5] if size else b""
+    if p.suffix.lower() == ".stl" and head.lower() != b"solid" and (size - 84) % 50:
+        why = (f"it is neither an ASCII STL (which starts with 'solid') nor a binary STL "
+               f"(84 + 50·n bytes; this file has {size})")
+    elif isinstance(exc, ImportError) or isinstance(exc, UnicodeError):
+        why = "its contents are not text or binary data of a known mesh format"
+    else:
+        why = f"{type(exc).__name__}: {exc}"
+    return (f"cannot read mesh file {str(p)!r} as an STL, OBJ or PLY surface: {why}; "
+            "export the solid again as a closed triangle surface")
+
+
+def _no_volume(p, vol, ext) -> str:
+    return (f"mesh file {str(p)!r} encloses no volume (volume {vol:.3g}, extent "
+            f"{np.round(ext, 6).tolist()}): a flat or degenerate surface, e.g. a box of zero "
+            "thickness; a solid needs a closed surface around a 3D region")
+
+
 def mesh_from_file(path) -> Solid:
     """A solid bounded by the closed triangle surface in an STL, OBJ or PLY file.
 
@@ -325,9 +346,10 @@ def mesh_from_file(path) -> Solid:
     if not p.is_file():
         raise GeometryError(f"mesh file {str(p)!r} does not exist")
     try:
-        tm = trimesh.load(p, force="mesh", process=True)
+        with np.errstate(all="ignore"):  # degenerate files: the checks below report them
+            tm = trimesh.load(p, force="mesh", process=True)
     except Exception as exc:
-        raise GeometryError(f"cannot read mesh file {str(p)!r}: {exc}") from None
+        raise GeometryError(_unreadable(p, exc)) from None
     if not isinstance(tm, trimesh.Trimesh) or len(tm.faces) == 0:
         raise GeometryError(f"mesh file {str(p)!r} holds no triangles")
     tm.merge_vertices()
@@ -339,7 +361,12 @@ def mesh_from_file(path) -> Solid:
     if not tm.is_winding_consistent:
         raise GeometryError(f"mesh file {str(p)!r} has inconsistent triangle winding "
                             "(some faces point inwards); fix the normals")
-    if tm.volume < 0:
+    ext = np.ptp(tm.vertices, axis=0)
+    with np.errstate(all="ignore"):
+        vol = float(tm.volume)
+    if not abs(vol) > 1e-12 * float(ext.max()) ** 3:
+        raise GeometryError(_no_volume(p, vol, ext))
+    if vol < 0:
         tm.invert()
     V = np.ascontiguousarray(tm.vertices, dtype=np.float64)
     V32 = V.astype(np.float32)
@@ -347,7 +374,10 @@ def mesh_from_file(path) -> Solid:
         V = np.array([float(str(v)) for v in V32.ravel()]).reshape(V.shape)  # decimals
     F = np.ascontiguousarray(tm.faces, dtype=np.uint64)
     man = m3d.Manifold(m3d.Mesh64(vert_properties=V, tri_verts=F))
-    if man.status() != m3d.Error.NoError or man.is_empty():
+    if man.status() == m3d.Error.NoError and man.is_empty():
+        raise GeometryError(_no_volume(p, vol, ext))
+    if man.status() != m3d.Error.NoError:
         raise GeometryError(f"mesh file {str(p)!r} is not a valid closed 2-manifold "
-                            f"(manifold3d: {man.status().name})")
+                            f"(manifold3d: {man.status().name}); check for self-intersections "
+                            "and edges shared by more than two triangles")
     return Solid("mesh", (V, F), {"kind": "mesh", "path": str(p)})

@@ -22,10 +22,11 @@ import math
 import manifold3d as m3d
 import numpy as np
 
+from .._validate import finite
 from ..errors import MeshError
 
-__all__ = ["clean_outline", "estimate_elements", "steiner_cap", "check_cap",
-           "MAX_OUTLINE_VERTICES", "CLEAN_FRACTION"]
+__all__ = ["clean_outline", "estimate_elements", "steiner_cap", "check_cap", "tetgen_quality",
+           "MAX_OUTLINE_VERTICES", "CLEAN_FRACTION", "MIN_RATIO_LIMIT", "MAX_DIHEDRAL_LIMIT"]
 
 #: features thinner than this fraction of h are removed before meshing
 CLEAN_FRACTION = 1e-3
@@ -117,3 +118,23 @@ def check_cap(out: dict, n_before: int, cap: int, max_elements: int, h: float) -
                         f"(Triangle stopped at {nt} triangles): the world has features "
                         "much smaller than h (narrow gaps, tiny parts, dense outlines); "
                         "use a larger h, simplify the geometry or raise max_elements")
+
+
+#: TetGen's quality refinement terminates for radius-edge ratios down to about 1.1 and
+#: dihedral bounds up to about 18° (its manual); stricter bounds may never finish.
+MIN_RATIO_LIMIT, MAX_DIHEDRAL_LIMIT = 1.1, 18.0
+
+
+def tetgen_quality(min_ratio, min_dihedral):
+    """Validated TetGen quality bounds ``(min_ratio, min_dihedral)``."""
+    min_ratio = finite("min_ratio", min_ratio, error=MeshError)
+    if min_ratio < MIN_RATIO_LIMIT:
+        raise MeshError(f"min_ratio={min_ratio:g} must be >= {MIN_RATIO_LIMIT}: TetGen's "
+                        "refinement may not terminate for smaller radius-edge ratios (2 is "
+                        "the default and guaranteed)")
+    min_dihedral = finite("min_dihedral", min_dihedral, 0.0, error=MeshError)
+    if min_dihedral > MAX_DIHEDRAL_LIMIT:
+        raise MeshError(f"min_dihedral={min_dihedral:g} must be <= {MAX_DIHEDRAL_LIMIT:g} "
+                        "degrees: TetGen may not terminate for larger dihedral bounds "
+                        "(default 10)")
+    return min_ratio, min_dihedral

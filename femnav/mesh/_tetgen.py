@@ -23,6 +23,10 @@ For an anisotropic Σ the mesh is made in ``y = T x`` with ``T = (Σ/s)^{-1/2}``
 Delaunay in the Σ⁻¹ metric has fewer positive off-diagonals in the P1 matrix
 of ``Tr(Σ∇²)``. Unlike 2D, 3D Delaunay does not make that matrix an M-matrix:
 about a quarter of its off-diagonals are positive on TetGen meshes.
+
+Over 400 lines: one pipeline (free surface → TetGen → 8-way refinement → snapping
+onto curved surfaces) whose steps share the facet bookkeeping; the budget and the
+quality limits are in :mod:`femnav.mesh._budget`.
 """
 
 from __future__ import annotations
@@ -38,9 +42,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .._simplex import facet_normals, orient, signed_volumes
-from .._validate import count, positive_number, spd
+from .._validate import count, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World3D
+from ._budget import tetgen_quality as _quality
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
@@ -269,10 +274,13 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         tets stay within three similarity classes of TetGen's (no longer
         Delaunay).
     min_ratio, min_dihedral : float
-        TetGen quality bounds (radius-edge ratio, degrees).
+        TetGen quality bounds (radius-edge ratio ≥ 1.1, dihedral angle in
+        [0, 18] degrees: TetGen may not terminate beyond).
     max_elements : int
         Budget; the tet count is estimated first (volume / h³; features much
-        smaller than h add more) and :class:`MeshError` raised above it.
+        smaller than h add more) and :class:`MeshError` raised above it. TetGen
+        itself is bounded too: at most ``budget/3`` Steiner points (``-S``), and a
+        :class:`MeshError` when it uses them all or returns more tetrahedra.
 
     Returns
     -------
@@ -289,10 +297,12 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     """
     import tetgen
 
-    h = positive_number("h", h, MeshError)
+    h = positive_number("h", real("h", h, MeshError), MeshError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", goal_h, MeshError)
+        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
     refine = count("refine", refine, 0, MeshError)
+    max_elements = count("max_elements", max_elements, 1, MeshError)
+    min_ratio, min_dihedral = _quality(min_ratio, min_dihedral)
     goal_h = min(goal_h or h, h)
     H, GH = h * 2 ** refine, goal_h * 2 ** refine
     times = {}
@@ -315,13 +325,15 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     times["surface"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    budget = max(max_elements // 8 ** refine, 1)  # tets of the TetGen stage
+    cap = max(budget // 3, 64)  # Steiner points: a quality mesh has ~5-6 tets per vertex
     try:
         tg = tetgen.TetGen(V @ T.T, F.astype(np.int32), (leaf + 1).astype(np.int32))
         for x in holes @ T.T:
             tg.add_hole(x)
         node, elem, _, _ = tg.tetrahedralize(
             quality=True, minratio=float(min_ratio), mindihedral=float(min_dihedral),
-            maxvolume=float(vmax), fixedvolume=True, steinerleft=-1)
+            maxvolume=float(vmax), fixedvolume=True, steinerleft=cap)
         faces = np.asarray(tg.trifaces, dtype=np.int64)
         fleaf = np.asarray(tg.triface_markers, dtype=np.int64).ravel() - 1
     except (RuntimeError, ValueError) as exc:
@@ -333,6 +345,13 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     if len(elem) == 0:
         raise MeshError("TetGen returned no tetrahedra; check that the world has free space")
     n_tetgen = len(elem)
+    if len(node) - len(V) >= cap or n_tetgen > budget:
+        raise MeshError(f"h={h:g} needs more than max_elements={max_elements} tetrahedra "
+                        f"(TetGen stopped at {n_tetgen} tetrahedra, {len(node) - len(V)} added "
+                        "points): the world has features much smaller than h (thin gaps, "
+                        "small parts, fine surfaces) or the quality bounds are too strict; use "
+                        "a larger h, min_ratio nearer 2, a smaller min_dihedral, or raise "
+                        "max_elements")
     p = np.asarray(node, float) @ np.linalg.inv(T).T
     t, det = orient(p, np.asarray(elem, dtype=np.int64)[:, :4].copy())
     if abs(det.sum() / 6 - free.volume()) > 1e-4 * free.volume():  # TetGen merges facets

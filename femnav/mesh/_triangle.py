@@ -67,7 +67,7 @@ def _curve_of_edges(world, names, labels, a, b, seg, scale):
             curves.append(c)
             owner.append(k)
     out = np.full(len(a), -1)
-    tol = 1e-7
+    tol = 1e-5  # relative; manifold3d 3.x rounds small circles to ~1e-7 of their radius
     short = np.linalg.norm(b - a, axis=1) <= 3 * seg
     for ci, (c, k) in enumerate(zip(curves, owner)):
         sel = np.flatnonzero((labels == k) & short & (out < 0))

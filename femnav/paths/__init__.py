@@ -5,7 +5,7 @@ Feynman–Kac and certificates.
 Modules here are private; this package's public names are the ones below."""
 
 from ._domain import PathDomain, RolloutDomain, boundary_crossing, CROSSING_BISECTIONS
-from ._results import Rollouts, RolloutResult, FeynmanKac, Certificate
+from ._results import Rollouts, RolloutResult, FeynmanKac, Certificate, MIN_GOAL_PATHS, MAX_TIMEOUT
 from ._kernel import noise_factor
 from ._integrate import Descent, integrate
 from ._descent import descend, Track, trajectory
@@ -31,4 +31,6 @@ __all__ = [
     "RolloutResult",
     "Certificate",
     "Track",
+    "MIN_GOAL_PATHS",
+    "MAX_TIMEOUT",
 ]

@@ -5,10 +5,12 @@ under its own dynamics and noise (:func:`rollouts`, a thin wrapper of
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .._validate import count, points, seed_sequence
-from ..errors import GeometryError, ProblemError
+from ..errors import FemnavWarning, GeometryError, ProblemError
 from ._results import Certificate, Rollouts
 from ._rollouts import psi_estimate, simulate
 
@@ -73,6 +75,8 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
     Returns
     -------
     Certificate
+        With :meth:`Certificate.verdict` per start (``"holds"``, ``"fails"`` or
+        ``"inconclusive: …"``, the last also a :class:`~femnav.FemnavWarning`).
     """
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
     n_paths = count("n_paths", n_paths)
@@ -81,10 +85,19 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
     done = r.outcome != "timeout"
     mean, se = r.per_start(r.cost, done)
     pm = ps = np.full(len(X0), np.nan)
+    pg = pok = None
     if feynman_kac:
         u = rollouts(field, X0, n_paths, dt, passive, t_max, policy=None)
-        pm, ps = psi_estimate(u, field.lam, "uncontrolled paths")
-    return Certificate(X0, np.asarray(field.value(X0)), mean, se,
+        pm, ps, pg, pok = psi_estimate(u, field.lam, "uncontrolled paths")
+    cert = Certificate(X0, np.asarray(field.value(X0)), mean, se,
                        r.per_start((r.outcome == "goal").astype(float))[0],
                        r.per_start((~done).astype(float))[0],
-                       np.asarray(field.desirability(X0)), pm, ps, n_paths, r.dt)
+                       np.asarray(field.desirability(X0)), pm, ps, n_paths, r.dt,
+                       np.bincount(r.start[r.outcome == "goal"], minlength=len(X0)), pg, pok)
+    verdict = cert.verdict()
+    bad = [k for k, v in enumerate(verdict) if v.startswith("inconclusive")]
+    if bad:
+        warnings.warn(f"certify: no verdict at {len(bad)} of {len(X0)} starts (first x0="
+                      f"{np.round(X0[bad[0]], 6).tolist()}: {verdict[bad[0]]})", FemnavWarning,
+                      stacklevel=2)
+    return cert

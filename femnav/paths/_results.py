@@ -8,7 +8,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Rollouts", "RolloutResult", "FeynmanKac", "Certificate"]
+__all__ = ["Rollouts", "RolloutResult", "FeynmanKac", "Certificate", "MIN_GOAL_PATHS",
+           "MAX_TIMEOUT"]
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -135,11 +136,40 @@ class Rollouts:
 RolloutResult = Rollouts
 
 
-class FeynmanKac(NamedTuple):
-    """Monte-Carlo estimate of Ψ (a float, or ``(K,)`` for K starts) and its standard error."""
+#: Fewer paths than this reaching a goal (per start) make a Feynman–Kac estimate
+#: meaningless (:attr:`FeynmanKac.meaningful`) and a certificate inconclusive.
+MIN_GOAL_PATHS = 10
+#: A certificate with a larger fraction of closed-loop timeouts is inconclusive.
+MAX_TIMEOUT = 0.05
 
+
+class _PsiStderr(NamedTuple):
     psi: object
     stderr: object
+
+
+class FeynmanKac(_PsiStderr):
+    """Monte-Carlo estimate of Ψ (a float, or ``(K,)`` for K starts) and its standard error.
+
+    Unpacks as ``psi, stderr``. Also carries ``n_goal`` (int, or ``(K,)`` int): paths
+    that reached a goal, ``n_paths`` (paths per start) and ``meaningful`` (bool or
+    ``(K,) bool``). With fewer than :data:`MIN_GOAL_PATHS` goal paths the estimate is
+    made of wall/obstacle exits: its standard error may be tiny but says nothing about
+    the goal's share of Ψ, which unseen goal paths would carry. The estimate is
+    *meaningful* when at least :data:`MIN_GOAL_PATHS` paths reached a goal, or when
+    that share is bounded below the error anyway: ``(n_goal + 3)/n · w_max ≤ 3 SE``
+    (the rule-of-three bound on the goal's probability times the largest weight
+    ``max(1, exp(−cost/λ))``).
+    """
+
+    def __new__(cls, psi, stderr, n_goal=None, n_paths=None, meaningful=True):
+        self = super().__new__(cls, psi, stderr)
+        self.n_goal, self.n_paths, self.meaningful = n_goal, n_paths, meaningful
+        return self
+
+    def __repr__(self):
+        return f"FeynmanKac(psi={self.psi!r}, stderr={self.stderr!r}, n_goal={self.n_goal!r}, " \
+               f"n_paths={self.n_paths!r}, meaningful={self.meaningful!r})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,6 +188,13 @@ class Certificate:
         rollouts (timeouts count 0) and its standard error.
     n_paths : int
     dt : float
+    goal_paths : (K,) int or None
+        Closed-loop paths that reached a goal.
+    psi_goal_paths : (K,) int or None
+        Uncontrolled (Feynman–Kac) paths that reached a goal; None without Feynman–Kac.
+    psi_meaningful : (K,) bool or None
+        Whether the Feynman–Kac estimate means something (:class:`FeynmanKac`);
+        None without Feynman–Kac.
     """
 
     x0: np.ndarray
@@ -171,6 +208,9 @@ class Certificate:
     psi_stderr: np.ndarray
     n_paths: int
     dt: float
+    goal_paths: np.ndarray | None = None
+    psi_goal_paths: np.ndarray | None = None
+    psi_meaningful: np.ndarray | None = None
 
     @property
     def gap(self) -> np.ndarray:
@@ -181,11 +221,34 @@ class Certificate:
         """``(K,) bool``: ``|mean_cost − V| ≤ 3 SE + tol`` (tol: the discretisation error)."""
         return np.abs(self.gap) <= 3 * self.cost_stderr + tol
 
+    def verdict(self, tol: float = 0.0) -> np.ndarray:
+        """``(K,) str``: ``"holds"``, ``"fails"`` or ``"inconclusive: <why>"`` per start.
+
+        Inconclusive when the mean cost is not a valid estimate of the closed-loop cost:
+        fewer than :data:`MIN_GOAL_PATHS` paths exited, or more than
+        :data:`MAX_TIMEOUT` of them were still running at ``t_max`` (their cost is
+        unknown). Otherwise :meth:`holds` decides.
+        """
+        ok = self.holds(tol)
+        exited = np.rint((1 - np.asarray(self.timeout)) * self.n_paths).astype(int)
+        out = []
+        for k in range(len(self.x0)):
+            if exited[k] < MIN_GOAL_PATHS:
+                out.append(f"inconclusive: {exited[k]} of {self.n_paths} paths exited")
+            elif self.timeout[k] > MAX_TIMEOUT:
+                out.append(f"inconclusive: {self.timeout[k]:.1%} of the paths timed out "
+                           "(raise t_max)")
+            else:
+                out.append("holds" if ok[k] else "fails")
+        return np.array(out, dtype=object)
+
     def __str__(self):
         head = f"{'x0':>16} {'V(x0)':>8} {'E[cost]':>8} {'±SE':>7} {'succ.':>6} " \
-               f"{'Ψ_h':>9} {'Ψ_FK':>9} {'±SE':>8}"
+               f"{'Ψ_h':>9} {'Ψ_FK':>9} {'±SE':>8}  verdict"
+        fk = np.ones(len(self.x0), bool) if self.psi_meaningful is None else self.psi_meaningful
         return "\n".join([head] + [
             f"{str(np.round(x, 3).tolist()):>16} {v:8.4f} {m:8.4f} {s:7.4f} {p:6.3f} "
-            f"{a:9.4g} {b:9.4g} {c:8.2g}" for x, v, m, s, p, a, b, c in zip(
+            f"{a:9.4g} {b:9.4g} {c:8.2g}  {w}{'' if f else ' (Ψ_FK: too few goal paths)'}"
+            for x, v, m, s, p, a, b, c, w, f in zip(
                 self.x0, self.value, self.mean_cost, self.cost_stderr, self.success, self.psi,
-                self.psi_mc, self.psi_stderr)])
+                self.psi_mc, self.psi_stderr, self.verdict(), fk)])

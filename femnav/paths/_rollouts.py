@@ -43,7 +43,7 @@ from ..field import NavigationField
 from ..pde import NavigationProblem
 from ._domain import RolloutDomain
 from ._kernel import run_rollouts
-from ._results import FeynmanKac, Rollouts
+from ._results import MIN_GOAL_PATHS, FeynmanKac, Rollouts
 
 __all__ = ["simulate", "feynman_kac"]
 
@@ -138,8 +138,11 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
 
 
 def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"):
-    """Feynman–Kac ``(mean, stderr)`` per start of ``exp(−cost/λ)`` over passive rollouts
-    ``r``; paths still running at ``t_max`` count as 0 (with a warning)."""
+    """Feynman–Kac ``(mean, stderr, n_goal, meaningful)`` per start ``(K,)`` of
+    ``exp(−cost/λ)`` over passive rollouts ``r``; paths still running at ``t_max`` count
+    as 0 (with a warning). A start whose estimate is not meaningful (fewer than
+    :data:`MIN_GOAL_PATHS` goal paths, and a goal share that may exceed 3 SE; see
+    :class:`FeynmanKac`) gets a warning."""
     w = np.exp(-r.cost / lam)
     late = r.outcome == "timeout"
     if late.any():
@@ -147,7 +150,25 @@ def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"):
                       f"t_max={r.t_max:g}; they count as 0 (raise t_max)", FemnavWarning,
                       stacklevel=3)
     w[late] = 0.0
-    return r.per_start(w)
+    mean, se = r.per_start(w)
+    K = len(r.x0)
+    n = len(r.start) // K
+    n_goal = np.bincount(r.start[r.outcome == "goal"], minlength=K)
+    share = (n_goal + 3) / n * max(1.0, float(np.max(w, initial=0.0)))  # unseen goal paths
+    ok = (n_goal >= MIN_GOAL_PATHS) | (share <= 3 * se)
+    few = np.flatnonzero(~ok)
+    if few.size:
+        k = few[0]
+        warnings.warn(
+            f"Feynman–Kac estimate not meaningful at {few.size} of {K} starts (first x0="
+            f"{np.round(r.x0[k], 6).tolist()}): only {n_goal[k]} of {n} {warn} reached a "
+            f"goal (need >= {MIN_GOAL_PATHS}, or a goal share bounded by 3 SE: here up to "
+            f"{share[k]:.2g}); Ψ = {mean[k]:.3g} ± {se[k]:.2g} is made of "
+            "wall/obstacle exits, and its standard error does not cover the goal's share, "
+            "which may make Ψ many times larger. Raise n_paths (or t_max), or compare "
+            "V = -λ log Ψ with closed-loop rollouts (certify) instead", FemnavWarning,
+            stacklevel=3)
+    return mean, se, n_goal, ok
 
 
 def feynman_kac(field_or_problem, x0, n_paths: int = 10_000, dt: float | None = None, seed=0,
@@ -167,9 +188,15 @@ def feynman_kac(field_or_problem, x0, n_paths: int = 10_000, dt: float | None = 
     Returns
     -------
     FeynmanKac
-        ``(psi, stderr)``. Paths still running at ``t_max`` count as 0 (with a warning).
+        ``(psi, stderr)``, with ``n_goal`` (paths that reached a goal) and
+        ``meaningful``. Paths still running at ``t_max`` count as 0 (with a warning);
+        fewer than :data:`~femnav.paths.MIN_GOAL_PATHS` goal paths at a start give a
+        :class:`~femnav.FemnavWarning` (the estimate is not meaningful there).
     """
     r = simulate(field_or_problem, x0, n_paths, dt, seed, controlled=False, **kwargs)
     lam = getattr(field_or_problem, "problem", field_or_problem).lam
-    mean, se = psi_estimate(r, lam)
-    return FeynmanKac(float(mean[0]), float(se[0])) if r.single else FeynmanKac(mean, se)
+    mean, se, n_goal, ok = psi_estimate(r, lam)
+    n = len(r.start) // len(r.x0)
+    if r.single:
+        return FeynmanKac(float(mean[0]), float(se[0]), int(n_goal[0]), n, bool(ok[0]))
+    return FeynmanKac(mean, se, n_goal, n, ok)

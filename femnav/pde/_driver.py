@@ -36,7 +36,7 @@ _AMGS = ("auto", "air", "rs", "sa")
 def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           mesh: WorldMesh | None = None, goal_h: float | None = None, solver: str = "auto",
           tol: float = 1e-10, max_elements: int | None = None, fitted: bool = True,
-          max_sweeps: int = 6, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
+          max_sweeps: int = 20, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
           maxiter: int = 500, amg: str = "auto",
           monotone: bool | str = "auto") -> NavigationField:
     """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
@@ -63,12 +63,16 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         P1 with a state cost: use the plane-wave fitted reaction
         (:func:`fitted_reaction`) along the direction of ∇V, updated from the
         previous sweep's V until V changes by less than ``fit_rtol`` × its range
-        (at most ``max_sweeps`` solves). Keeps V accurate when κh ≫ 1. Not used
+        (at most ``max_sweeps`` solves; Anderson-mixed, they stop early with a
+        :class:`FemnavWarning` when the change stops falling, see
+        :func:`sweep_solve`). Keeps V accurate when κh ≫ 1. Not used
         when the largest κh (κ = √(2q/(λ σ²_min)), h the longest edge) is below
         ``fit_kh``, where plain lumping is as accurate.
     max_sweeps : int
         At most this many fitted sweeps (≥ 1; without fitting at most 3
-        re-scalings, see :func:`sweep_solve`).
+        re-scalings, see :func:`sweep_solve`). Measured: the κh = 80 and 160
+        annuli of the numerics tests converge in 8–9 sweeps, the paper's maze
+        at α = 100 (κh ≈ 5) in 6–8.
     fit_rtol, fit_kh : float
         See ``fitted``.
     maxiter : int

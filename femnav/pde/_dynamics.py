@@ -109,6 +109,31 @@ def _samples(world, n, seed):
     return x if len(x) else b.mean(axis=0)[None]
 
 
+def _check_scale(Gx, Bx, Se, Rm, A, S, aa, lam):
+    """ProblemError when ``G R⁻¹ Gᵀ``, ``B Σ_ε Bᵀ`` or λ is not a finite, nonzero
+    double: say which factor is out of range and how to rescale it."""
+    def mag(M):
+        m = float(np.max(np.abs(M))) if np.size(M) else 0.0
+        return f"{m:.3g}"
+
+    sizes = f"(|G| up to {mag(Gx)}, |B| up to {mag(Bx)}, |Σ_ε| up to {mag(Se)}, |R| up to " \
+            f"{mag(Rm)})"
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(S)) and np.isfinite(aa)):
+        which = "G R⁻¹ Gᵀ" if not np.all(np.isfinite(A)) or not np.isfinite(aa) else "B Σ_ε Bᵀ"
+        raise ProblemError(
+            f"G, B, noise_cov, R: {which} overflows floating point {sizes}; rescale the "
+            "model: a control unit c times larger (G → G/c, R → c² R) or a noise unit "
+            "(B → B/c, noise_cov → c² noise_cov) leaves the navigation function unchanged")
+    if not aa > 0:
+        raise ProblemError("G: G R⁻¹ Gᵀ vanishes, so no λ satisfies λ G R⁻¹ Gᵀ = B Σ_ε Bᵀ "
+                           f"{sizes}; G must be nonzero, and if it underflows rescale the "
+                           "control: G → c G with R → R / c²")
+    if not (np.isfinite(lam) and abs(lam) > 1e-300) and np.any(S != 0):
+        raise ProblemError(
+            f"G, B, noise_cov, R: λ = |B Σ_ε Bᵀ| / |G R⁻¹ Gᵀ| is outside floating point "
+            f"{sizes}; rescale the control: G → G/c with R → c² R for a c near |G|")
+
+
 def from_dynamics(world, f: Callable | None = None, G=None, B=None, noise_cov=1.0, R=1.0,
                   q=None, costs: Mapping | None = None, tol: float = 1e-6, *,
                   n_samples: int = 64, seed: int = 0,
@@ -156,12 +181,12 @@ def from_dynamics(world, f: Callable | None = None, G=None, B=None, noise_cov=1.
     Gx = _matrices("G", np.eye(d) if G is None else G, pts, d)
     Bx = _matrices("B", np.eye(d) if B is None else B, pts, d)
     Se, Rm = _psd("noise_cov", noise_cov, Bx.shape[2]), _spd("R", R, Gx.shape[2])
-    A = np.einsum("nim,mj,nkj->nik", Gx, np.linalg.inv(Rm), Gx)
-    S = np.einsum("nik,kl,njl->nij", Bx, Se, Bx)
-    aa = np.einsum("nij,nij->", A, A)
-    if not aa > 0:
-        raise ProblemError("G: G R⁻¹ Gᵀ vanishes, so no λ satisfies λ G R⁻¹ Gᵀ = B Σ_ε Bᵀ")
-    lam = float(np.einsum("nij,nij->", A, S) / aa)
+    with np.errstate(all="ignore"):  # overflow is reported below, with what to rescale
+        A = np.einsum("nim,mj,nkj->nik", Gx, np.linalg.inv(Rm), Gx)
+        S = np.einsum("nik,kl,njl->nij", Bx, Se, Bx)
+        aa = np.einsum("nij,nij->", A, A)
+        lam = float(np.einsum("nij,nij->", A, S) / aa)
+    _check_scale(Gx, Bx, Se, Rm, A, S, aa, lam)
     mis = np.array([matched_noise_residual(Gk, Rm, lam, Sk) for Gk, Sk in zip(Gx, S)])
     w = int(np.argmax(mis))
     if not lam > 0 or mis[w] > tol:

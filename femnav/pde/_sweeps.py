@@ -28,6 +28,7 @@ REPAIR_LIMIT = 0.05  # largest share of DOFs a local repair may make first-order
 LOG_SPREAD = 30.0  # a sweep is final when log Φ spans less than this
 _ATTEMPTS = 6  # solves per sweep with a local repair
 _ANDERSON = 3  # depth of the Anderson mixing of the refitted sweeps
+_STALL = 4  # refitted sweeps without progress before they stop
 
 
 def _anderson(hist, W, r, interior, depth=_ANDERSON):
@@ -51,6 +52,14 @@ def _anderson(hist, W, r, interior, depth=_ANDERSON):
     return out
 
 
+def _stalled(history, window=_STALL):
+    """Whether the fitted sweeps stopped converging: the best change of the last
+    ``window`` sweeps is no smaller than half the best change before them."""
+    if len(history) <= window + 1:
+        return False
+    return min(history[-window:]) > 0.5 * min(history[1:-window])
+
+
 def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: np.ndarray,
                 lam: float, *, max_sweeps: int = 3,
                 refit: Callable[[np.ndarray], object] | None = None, fit_rtol: float = 1e-4,
@@ -65,6 +74,16 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     :data:`LOG_SPREAD` (the scaling was good enough for full relative accuracy)
     and, with ``refit``, the last sweep changed V by at most
     ``fit_rtol · max(ptp V, λ)`` (after at least two sweeps).
+
+    With ``refit`` the sweeps are the fixed point ``x = F(x)``: re-assemble from
+    ``x``, solve, ``F(x)`` = the new V. Their change is ``max |F(x) − x|`` (the
+    scaling of the solve — ``x`` capped by the new matrix's max-plus bound —
+    does not enter: it moves W, not the solution, and counting it made the
+    change stall at the size of the cap). From the second sweep on the input
+    is Anderson-mixed (depth 3). They stop early when the best change of the
+    last 4 sweeps is not below half the best before them (the change stopped
+    falling); then, or at ``max_sweeps``, a :class:`FemnavWarning` gives the
+    last change and the tolerance.
 
     Parameters
     ----------
@@ -122,18 +141,22 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     """
     max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
     n = A.shape[0]
-    W = np.array(W, dtype=float)
-    W[bdofs] = phi
+    x = np.array(W, dtype=float)  # the input of the sweep (refit's V)
+    x[bdofs] = phi
     mask = np.zeros(n, bool) if repair else None
     info, history, anderson = {}, [], []
+    stalled = False
     for sweep in range(max_sweeps):
+        scale = x
         if refit is not None:
-            A = refit(W)
+            A = refit(x)
             if mask is not None and mask.any():
                 A = enforce_m_matrix(A, where=mask)
-            W = np.minimum(W, max_plus_bound(A, bdofs, phi, lam))
+            # the scaling only (the solution does not depend on it): the max-plus
+            # bound of the new matrix where x is far above the new solution
+            scale = np.minimum(x, max_plus_bound(A, bdofs, phi, lam))
         for _attempt in range(_ATTEMPTS):
-            Phi, info = scaled_solve(A, interior, bdofs, phi, W, lam, solver=solver, tol=tol,
+            Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
                                      maxiter=maxiter, amg=amg, dim3=dim3)
             bad = ~(np.isfinite(Phi) & (Phi > 0))
             if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
@@ -149,25 +172,43 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
             raise SolverError(f"{what} lost positivity at {bad.sum()} of {len(Phi)} {unit} "
                               f"(min Φ = {np.nanmin(Phi):.3g})" + (f"; {hint}" if hint else ""))
         logphi = np.log(Phi)
-        W = W.copy()
-        W[interior] -= lam * logphi
-        change = lam * np.max(np.abs(logphi), initial=0.0)
-        history.append(change)
-        if (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD) and (
-                refit is None or (sweep > 0 and change <= fit_rtol * max(np.ptp(W), lam))):
+        V = scale.copy()
+        V[interior] -= lam * logphi
+        scaled = logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD
+        if refit is None:  # the same matrix: a sweep only re-scales
+            history.append(lam * np.max(np.abs(logphi), initial=0.0))
+            x = V
+            if scaled:
+                break
+            continue
+        # the fixed point x = F(x) of "re-assemble from x, solve": its residual
+        r = V[interior] - x[interior]
+        history.append(float(np.max(np.abs(r), initial=0.0)))
+        tol_ = fit_rtol * max(np.ptp(V), lam)
+        if scaled and sweep > 0 and history[-1] <= tol_:
+            x = V
             break
-        if refit is not None and sweep > 0:
-            W = _anderson(anderson, W, -lam * logphi, interior)
-        elif refit is not None:
-            anderson.append((W[interior] + lam * logphi, -lam * logphi))
+        if _stalled(history):
+            x, stalled = V, True
+            break
+        x = _anderson(anderson, V, r, interior) if sweep > 0 else V
+        if sweep == 0:
+            anderson.append((V[interior] - r, r))
     else:
-        if refit is not None or (logphi.size and np.ptp(logphi) >= LOG_SPREAD):
-            tol_ = fit_rtol * max(np.ptp(W), lam) if refit is not None else None
-            warnings.warn(f"{what} stopped at max_sweeps={max_sweeps} without converging: the last "
-                          f"sweep changed V by {history[-1]:.3g}"
-                          + (f" (tolerance {tol_:.3g})" if tol_ is not None else
-                             f" (log Φ still spans {np.ptp(logphi):.3g} > {LOG_SPREAD:g})")
-                          + "; raise max_sweeps or refine the mesh", FemnavWarning, stacklevel=3)
+        x = V
+    W = x
+    if refit is not None and (stalled or len(history) == max_sweeps) and not (
+            scaled and len(history) > 1 and history[-1] <= tol_):
+        why = (f"the change stopped falling after {len(history)} sweeps" if stalled else
+               f"stopped at max_sweeps={max_sweeps}")
+        warnings.warn(f"{what} did not converge ({why}): the last sweep changed V by "
+                      f"{history[-1]:.3g} (tolerance {tol_:.3g}); raise max_sweeps or refine "
+                      "the mesh", FemnavWarning, stacklevel=3)
+    elif refit is None and not scaled:
+        warnings.warn(f"{what} stopped at max_sweeps={max_sweeps} without converging: the last "
+                      f"sweep changed V by {history[-1]:.3g} (log Φ still spans "
+                      f"{np.ptp(logphi):.3g} > {LOG_SPREAD:g}); raise max_sweeps or refine the "
+                      "mesh", FemnavWarning, stacklevel=3)
     info["sweeps"] = len(history)
     info["sweep_change"] = history
     if mask is not None and mask.any():

@@ -1,0 +1,66 @@
+"""Closed-loop certificates: what rollouts under u* must give, given V.
+
+* Collisions: under u* (q ≥ 0) the probability of leaving through a set B of
+  cost ≥ φ_B is ``E_passive[e^{−S/λ}; B] / Ψ(x0) ≤ e^{−(φ_B − V(x0))/λ}``: a
+  bound from V alone, checked with the binomial standard error.
+* Wall layers: ``field.check_resolution()`` measures the layer width
+  ``λ/|∇V|`` on costly walls; checked against the exact Laplace annulus, and it
+  flags the README world, whose layer (≈ 2e−9 at wall cost 20) no mesh resolves.
+"""
+
+import numpy as np
+import pytest
+from exact import annulus_log_psi
+
+import femnav as fn
+
+README = fn.World(fn.box((0, 0), (10, 10)),
+                  obstacles={"pillar": fn.disc((3, 4), 1.0), "wall_a": fn.rectangle((5, 0), (6, 6))},
+                  goals={"dock": fn.disc((9, 9), 0.3)})
+COSTS = {"dock": 0.0, "obstacle": 20.0, "wall": 20.0}
+X0 = (1.0, 1.0)
+
+
+def collision_bound_holds(field, n_paths=1000):
+    V0 = float(field.value(np.array([X0]))[0])
+    r = field.simulate(X0, n_paths=n_paths, seed=1)
+    p = float(np.ravel(r.collision)[0])
+    bound = np.exp(-(20.0 - V0) / field.lam)
+    se = np.sqrt(max(p, 1.0 / n_paths) * (1 - p) / n_paths)
+    return p <= bound + 3 * se, (p, bound, se)
+
+
+def test_p1_collisions_consistent_with_v():
+    problem = fn.NavigationProblem(README, sigma=2.0, lam=1.0, costs=COSTS)
+    ok, why = collision_bound_holds(fn.solve(problem, h=0.2))
+    assert ok, why  # measured 0.002 against a bound 6e-4 (+ 3 SE = 4.2e-3)
+
+
+def test_layer_width_matches_the_exact_annulus():
+    """Laplace annulus a < r < b, φ(a) = 0, φ(b) = 6λ: Ψ = g_a + (g_b − g_a) ln(r/a)/ln(b/a),
+    so at r = b the layer is w = Ψ_b/|Ψ'(b)| = g_b b ln(b/a)/(g_a − g_b)."""
+    a, b, lam, wall = 0.5, 2.0, 1.0, 6.0
+    world = fn.World(fn.disc((0, 0), b), goals={"goal": fn.disc((0, 0), a)})
+    problem = fn.NavigationProblem(world, sigma=1.0, lam=lam, costs={"goal": 0.0, "wall": wall})
+    gb = np.exp(-wall / lam)
+    w_exact = gb * b * np.log(b / a) / (1 - gb)
+    for h in (0.1, 0.05):
+        res = fn.solve(problem, h=h).check_resolution()
+        assert res["part"] == "wall" and res["costly_facets"] > 0
+        assert abs(res["layer_width"] - w_exact) <= 0.05 * w_exact, (h, res, w_exact)
+        assert res["resolved"] is False  # w = 0.0069 ≪ h (measured 0.00674, 0.00681)
+        assert res["ratio"] == pytest.approx(res["layer_width"] / res["h"])
+    # a cheap wall (φ − V below λ next to it) has no layer to resolve
+    cheap = fn.NavigationProblem(world, sigma=1.0, lam=lam, costs={"goal": 0.0, "wall": 0.5})
+    assert fn.solve(cheap, h=0.1).check_resolution()["resolved"] is True
+    # V itself is right there (so the width is a statement about the exact field)
+    f = fn.solve(problem, h=0.05)
+    r = np.linalg.norm(f.mesh.p.T, axis=1)
+    Vex = -lam * annulus_log_psi(np.clip(r, a, b), a, b, 0.0, wall, lam, 0.0)
+    assert np.max(np.abs(f.V[: len(r)] - Vex)) < 0.05
+
+
+def test_readme_world_is_flagged():
+    problem = fn.NavigationProblem(README, sigma=2.0, lam=1.0, costs=COSTS)
+    res = fn.solve(problem, h=0.2).check_resolution()
+    assert not res["resolved"] and res["layer_width"] < 1e-6 and res["fraction_resolved"] == 0.0

@@ -274,3 +274,13 @@ def test_certificate_without_exits_is_inconclusive(cert_field):
     assert cert.verdict()[0].startswith("inconclusive")
     full = fn.certify(cert_field, x0, n_paths=2000, seed=0, dt=4e-3, feynman_kac=False)
     assert full.verdict(COST_DT_TOL)[0] == ("holds" if full.holds(COST_DT_TOL)[0] else "fails")
+
+
+def test_control_matrix_returning_nan_is_an_error():
+    w = fn.World(fn.box((0, 0), (4, 4)), goals={"g": fn.disc((3, 3), 0.3)})
+    f = fn.solve(fn.NavigationProblem(w), h=0.4)
+    bad = f.with_control_matrix(lambda x: np.full((len(x), 2, 2), np.nan))
+    with pytest.raises(fn.ProblemError, match="non-finite"):
+        bad.control([1.0, 1.0])
+    with pytest.raises(fn.ProblemError, match="non-finite"):
+        bad.simulate([1.0, 1.0], n_paths=3)

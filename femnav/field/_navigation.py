@@ -371,6 +371,9 @@ class NavigationField:
         if Gx.ndim != 3 or Gx.shape[:2] != g.shape or Gx.shape[2] != len(self._Rinv):
             raise ProblemError(f"G returned shape {Gx.shape}; expected ({len(x)}, {self.dim}, "
                                f"{len(self._Rinv)}) for {len(x)} points")
+        if not np.all(np.isfinite(Gx)):
+            raise ProblemError("G returned non-finite values (NaN or inf) at "
+                               f"{int((~np.isfinite(Gx)).any(axis=(1, 2)).sum())} of {len(x)} points")
         return -(np.einsum("ndm,nd->nm", Gx, g) @ self._Rinv.T)
 
     def control(self, x):

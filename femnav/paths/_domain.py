@@ -322,5 +322,10 @@ def _apply_G(G, x, u):
     if G is None:
         return u
     if callable(G):
-        return np.einsum("ndm,nm->nd", np.asarray(G(x), dtype=float), u)
+        Gx = np.asarray(G(x), dtype=float)
+        if not np.all(np.isfinite(Gx)):
+            from ..errors import ProblemError
+
+            raise ProblemError("G returned non-finite values (NaN or inf)")
+        return np.einsum("ndm,nm->nd", Gx, u)
     return u @ np.asarray(G).T

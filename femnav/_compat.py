@@ -3,12 +3,13 @@
 manifold3d 4.0 removed ``FillRule``: a non-zero-winding cross-section is
 ``CrossSection.non_zero(contours)`` there and ``CrossSection(contours,
 FillRule.NonZero)`` in 3.x. Every other manifold3d call femnav makes has the
-same signature in 3.x and 4.x.
+same signature in 3.x and 4.x. pyamg renamed gmres' ``restrt`` to ``restart``
+after 5.0.
 """
 
 from __future__ import annotations
 
-__all__ = ["nonzero_section"]
+__all__ = ["nonzero_section", "gmres_restart_keyword"]
 
 
 def nonzero_section(contours):
@@ -25,3 +26,13 @@ def nonzero_section(contours):
     if hasattr(cs, "non_zero"):  # manifold3d >= 4
         return cs.non_zero(contours)
     return cs(contours, m3d.FillRule.NonZero)  # manifold3d 3.x
+
+
+def gmres_restart_keyword() -> str:
+    """The name of ``pyamg.krylov.gmres``'s restart argument: ``restart`` or (pyamg 5.0)
+    ``restrt``."""
+    import inspect
+
+    from pyamg.krylov import gmres
+
+    return "restart" if "restart" in inspect.signature(gmres).parameters else "restrt"

@@ -26,6 +26,8 @@ class _Stop(Exception):
         self.status = status
 
 
+
+
 def guarded_krylov(A, b: np.ndarray, M, *, method: str = "bicgstab", tol: float = 1e-10,
                    maxiter: int = 500, x0: np.ndarray | None = None,
                    deadline: float | None = None) -> tuple[np.ndarray, list, str]:
@@ -54,6 +56,8 @@ def guarded_krylov(A, b: np.ndarray, M, *, method: str = "bicgstab", tol: float 
     """
     from pyamg.krylov import bicgstab, gmres
 
+    from .._compat import gmres_restart_keyword
+
     res: list = []
     best = {"r": np.inf, "x": np.zeros_like(b) if x0 is None else x0.copy()}
 
@@ -73,7 +77,7 @@ def guarded_krylov(A, b: np.ndarray, M, *, method: str = "bicgstab", tol: float 
     with np.errstate(all="ignore"):
         try:
             if method == "gmres":
-                x, flag = gmres(A, b, x0=x0, tol=tol, restart=GMRES_RESTART,
+                x, flag = gmres(A, b, x0=x0, tol=tol, **{gmres_restart_keyword(): GMRES_RESTART},
                                 maxiter=max(1, maxiter // GMRES_RESTART), M=M, callback=watch,
                                 residuals=res)
             else:

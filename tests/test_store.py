@@ -94,8 +94,10 @@ def test_grid_and_costmap_exports_read_back(tmp_path, capsys):
     np.testing.assert_array_equal(g["V"].ravel(), f.value(pts))  # the field itself, cell centres
     inside = np.linalg.norm(pts - [3, 2], axis=1) < 0.7  # well inside the pillar
     assert np.all(np.isnan(g["V"].ravel()[inside])) and not g["free"].ravel()[inside].any()
-    np.testing.assert_allclose(g["control"].reshape(-1, 2)[~inside & g["free"].ravel()],
-                               f.control(pts[~inside & g["free"].ravel()]))
+    fr = g["free"].ravel()
+    np.testing.assert_allclose(g["control"].reshape(-1, 2)[fr], f.control(pts[fr]))
+    np.testing.assert_allclose(g["grad_V"].reshape(-1, 2)[fr], f.gradient(pts[fr]))
+    assert np.all(np.isnan(g["grad_V"].reshape(-1, 2)[~fr]))
     # costmap: the YAML a map server reads, and the image: lethal exactly off the free space,
     # cost increasing with V elsewhere
     meta = dict(line.split(": ", 1) for line in (tmp_path / "map.yaml").read_text().splitlines()

@@ -4,8 +4,8 @@
 regular grid (NaN outside the free space); ``write_grid`` stores that as
 ``.npz``; ``write_costmap`` writes the PGM + YAML pair that ROS map servers read
 (``mode: raw``): V scaled linearly onto the costmap range 0–253 over
-``[min V, v_max]``, everything that is not free space (obstacles, walls, outside
-the domain) lethal (254).
+``[min V, v_max]`` in the free space and the goals, everything else (obstacles,
+outside the domain) lethal (254).
 """
 
 from __future__ import annotations
@@ -40,8 +40,10 @@ def grid_of(field, resolution: float, bounds=None) -> dict:
     dict
         ``x``, ``y`` (and ``z``): ``(n_axis,)`` cell-centre coordinates; ``V``:
         ``(ny, nx)`` (or ``(nz, ny, nx)``); ``grad_V`` and ``control``: the same
-        with a trailing axis of length d; ``free``: bool; NaN outside the free
-        space. Arrays are indexed ``[iy, ix]`` (row = y), as images are.
+        with a trailing axis of length d; ``free``: bool, True in the free space
+        and inside goals (where V is the goal's cost and u* = 0); NaN elsewhere
+        (obstacles, outside the domain). Arrays are indexed ``[iy, ix]`` (row = y),
+        as images are.
     """
     res = positive_number("resolution", resolution)
     d = field.dim
@@ -60,12 +62,11 @@ def grid_of(field, resolution: float, bounds=None) -> dict:
     mesh = np.meshgrid(*axes[::-1], indexing="ij")[::-1]  # [iz,] iy, ix order
     pts = np.column_stack([m.ravel() for m in mesh])
     shape = mesh[0].shape
-    V = field.value(pts)
+    V, g = field.value_and_gradient(pts)  # one location pass for both
     free = np.isfinite(V)
-    g = np.full(pts.shape, np.nan)
+    g[~free] = np.nan
     u = np.full(pts.shape, np.nan)
     if free.any():
-        g[free] = field.gradient(pts[free])
         c = field.control(pts[free])
         u = np.full((len(pts), c.shape[1]), np.nan)
         u[free] = c

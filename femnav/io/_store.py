@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -72,33 +73,40 @@ class StoredWorld:
         """The names of the goal parts."""
         return tuple(n for n in self.part_names if self.classes[n] == "goal")
 
+    @cached_property
+    def _facet_tree(self):
+        """KD-tree of the facets' sample points and the facet of each point, built once:
+        2D the facet midpoints (candidates for the exact segment distance), 3D the
+        vertices and centres."""
+        from scipy.spatial import cKDTree
+
+        F = self.facet_points
+        if self.dim == 2:
+            return cKDTree(F.mean(axis=1)), np.arange(len(F))
+        pts = np.concatenate([F.reshape(-1, self.dim), F.mean(axis=1)])
+        owner = np.concatenate([np.repeat(np.arange(len(F)), self.dim), np.arange(len(F))])
+        return cKDTree(pts), owner
+
     def part_at(self, x) -> np.ndarray:
         """``(N,) int``: −1 in the mesh (free space), else the part of the nearest
         boundary facet (its vertices and centre stand for it in 3D)."""
-        from scipy.spatial import cKDTree
-
+        from .._simplex import closest_on_segment
         from .._validate import points
 
         x = points(x, self.dim)[0]
         out = np.full(len(x), -1, dtype=int)
         outside = ~self.locator.contains(x)
         if outside.any():
-            F = self.facet_points
+            F, (tree, owner) = self.facet_points, self._facet_tree
+            xo = x[outside]
             if self.dim == 2:
                 k = min(8, len(F))
-                mid = F.mean(axis=1)
-                _, cand = cKDTree(mid).query(x[outside], k=k)
-                cand = np.atleast_2d(cand.T).T if k == 1 else cand
-                from .._simplex import closest_on_segment
-
-                c, _ = closest_on_segment(x[outside][:, None], F[cand, 0], F[cand, 1])
-                dist = np.linalg.norm(c - x[outside][:, None], axis=-1)
-                best = cand[np.arange(len(cand)), np.argmin(dist, axis=1)]
+                cand = tree.query(xo, k=k)[1].reshape(len(xo), k)
+                c, _ = closest_on_segment(xo[:, None], F[cand, 0], F[cand, 1])
+                best = cand[np.arange(len(cand)), np.argmin(
+                    np.linalg.norm(c - xo[:, None], axis=-1), axis=1)]
             else:
-                pts = np.concatenate([F.reshape(-1, self.dim), F.mean(axis=1)])
-                owner = np.concatenate([np.repeat(np.arange(len(F)), self.dim),
-                                        np.arange(len(F))])
-                best = owner[cKDTree(pts).query(x[outside])[1]]
+                best = owner[tree.query(xo)[1]]
             out[outside] = self.facet_part[best]
         return out
 

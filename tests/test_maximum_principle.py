@@ -4,6 +4,8 @@
 import warnings
 
 import numpy as np
+import pytest
+import scipy.sparse as sp
 
 import femnav as fn
 
@@ -36,3 +38,78 @@ def test_warning_where_the_matrix_is_not_an_m_matrix():
         field = fn.solve(fn.NavigationProblem(world), h=0.3)
     assert field.info["m_matrix"] is False
     assert any("maximum principle is not guaranteed" in str(w.message) for w in caught)
+
+
+# -- over random worlds ----------------------------------------------------------------
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+def p1_laplace_matrix(field):
+    """The P1 matrix of −∇·(Σ/2 ∇Ψ), assembled here with skfem from the field's mesh
+    (independent of femnav's assembly and of its own ``m_matrix`` record)."""
+    from skfem import Basis, BilinearForm, ElementTriP1, asm
+    from skfem.helpers import dot, grad
+
+    S = field.problem.sigma
+
+    @BilinearForm
+    def a(u, v, w):
+        gu = grad(u)
+        return 0.5 * dot((S[0, 0] * gu[0] + S[0, 1] * gu[1], S[1, 0] * gu[0] + S[1, 1] * gu[1]),
+                         grad(v))
+
+    return asm(a, Basis(field.mesh, ElementTriP1())).tocsr()
+
+
+@st.composite
+def crowded_world(draw):
+    """Many small overlapping discs, rectangles touching at edges or corners, anisotropic Σ."""
+    n = draw(st.integers(5, 40))
+    xy = st.floats(0.3, 3.7)
+    discs = [((draw(xy), draw(xy)), draw(st.floats(0.02, 0.25))) for _ in range(n)]
+    x0, y0, w = draw(xy), draw(xy), draw(st.floats(0.1, 0.6))
+    touch = draw(st.sampled_from(["edge", "corner", "none"]))
+    rects = [((x0, y0), (x0 + w, y0 + w))]
+    if touch == "edge":
+        rects.append(((x0 + w, y0), (x0 + 2 * w, y0 + w / 2)))
+    elif touch == "corner":
+        rects.append(((x0 + w, y0 + w), (x0 + 2 * w, y0 + 2 * w)))
+    ratio = draw(st.sampled_from([1.0, 10.0, 100.0]))
+    th = draw(st.floats(0, np.pi))
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    sigma = R @ np.diag([1.0, 1.0 / ratio]) @ R.T
+    costs = {"goal": draw(st.floats(0, 3)), "obstacle": draw(st.floats(5, 20)),
+             "wall": draw(st.floats(5, 20))}
+    h = draw(st.sampled_from([0.1, 0.15, 0.25]))
+    return discs, rects, sigma, costs, h
+
+
+@pytest.mark.slow
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(crowded_world())
+def test_random_crowded_worlds_keep_the_maximum_principle(sc):
+    discs, rects, sigma, costs, h = sc
+    obstacles = {f"d{i}": fn.disc(c, r) for i, (c, r) in enumerate(discs)}
+    obstacles.update({f"r{i}": fn.rectangle(lo, hi) for i, (lo, hi) in enumerate(rects)})
+    world = fn.World(fn.box((0, 0), (4, 4)), obstacles=obstacles,
+                     goals={"goal": fn.disc((3.85, 3.85), 0.1)})
+    problem = fn.NavigationProblem(world, sigma=sigma, lam=1.0, costs=costs)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            field = fn.solve(problem, h=h)
+    except fn.FemnavError as e:  # e.g. the goal sealed off by discs: said, not solved
+        assert str(e)
+        return
+    A = p1_laplace_matrix(field)
+    interior = np.setdiff1d(np.arange(A.shape[0]), field.mesh.boundary_nodes())
+    off = (A - sp.diags(A.diagonal())).tocsr()[interior].tocoo()  # rows of the unknowns
+    d = A.diagonal()
+    worst = (off.data / np.sqrt(d[interior][off.row] * d[off.col])).max(initial=0.0)
+    assert worst <= 1e-9, f"positive off-diagonal a_ij/sqrt(a_ii a_jj) = {worst:.3g}"
+    assert field.info["m_matrix"] is True
+    assert not any("maximum principle" in str(w.message) for w in caught)
+    lo, hi = min(costs.values()), max(costs.values())
+    assert field.V.min() >= lo - 1e-9 and field.V.max() <= hi + 1e-9, (field.V.min(), field.V.max())

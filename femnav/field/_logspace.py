@@ -16,8 +16,12 @@ as a log-sum-exp of ``log bₖ − Vₖ/λ`` instead (exact, no underflow).
 P2: shape functions go negative, and where Ψ varies by large factors over an
 element the quadratic Ψ_h can approach or cross zero. Where
 ``Σ Nₖ eₖ ≤ P2_FLOOR · Σ |Nₖ| eₖ`` (Ψ_h is not resolved by the element there),
-V and ∇V fall back to the quadratic interpolant of V itself (finite and
-continuous, the pre-log-space evaluation).
+:func:`log_p2` says so and the caller (:func:`femnav.field._p2.eval_p2`) takes the
+log-space P1 interpolant on the element's red refinement (its DOFs as the
+vertices of 4 triangles / 8 tetrahedra): Ψ > 0 there by construction. The
+quadratic interpolant of V, used before, overshoots in a wall layer and turned
+u* towards the wall at the far side of the wall element (P2 robots collided 20 %
+in the README world).
 """
 
 from __future__ import annotations
@@ -103,18 +107,16 @@ def log_p2(Vd, N, dN, lam, want_grad=True):
     -------
     V : (K,) float
     grad : (K, d) float or None
-        Where Ψ_h is not positive enough (``Σ Nₖ eₖ ≤ P2_FLOOR · Σ |Nₖ| eₖ``)
-        both come from the interpolant of V (``Σ Nₖ Vₖ``, ``Σ ∇Nₖ Vₖ``).
+    ok : (K,) bool
+        False where Ψ_h is not positive enough (``Σ Nₖ eₖ ≤ P2_FLOOR · Σ |Nₖ| eₖ``):
+        V and ∇V are not meaningful there (the caller evaluates another way).
     """
     m = Vd.min(axis=1)
     e = np.exp(-(Vd - m[:, None]) / lam)
     s = np.einsum("nk,nk->n", N, e)
     ok = s > P2_FLOOR * np.einsum("nk,nk->n", np.abs(N), e)
-    V = np.where(ok, m - lam * np.log(np.where(ok, s, 1.0)), np.einsum("nk,nk->n", N, Vd))
+    sd = np.where(ok, s, 1.0)
+    V = m - lam * np.log(sd)
     if not want_grad:
-        return V, None
-    g = -lam * np.einsum("nk,nkd->nd", e, dN) / np.where(ok, s, 1.0)[:, None]
-    if not ok.all():
-        bad = ~ok
-        g[bad] = np.einsum("nk,nkd->nd", Vd[bad], dN[bad])
-    return V, g
+        return V, None, ok
+    return V, -lam * np.einsum("nk,nkd->nd", e, dN) / sd[:, None], ok

@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed h
 __all__ = ["NavigationField"]
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
-_SHARED = ("locator", "nodal_gradient", "psi_gradient", "_smooth_table", "_theta", "_t", "_p1_table", "_cell_dofs", "_lambda_grad",
+_SHARED = ("locator", "nodal_gradient", "psi_gradient", "_smooth_table", "_theta", "_t", "_cell_dofs", "_lambda_grad",
            "_curved", "rollout_domain")
 
 @dataclass(frozen=True, eq=False)
@@ -189,12 +189,6 @@ class NavigationField:
     @cached_property
     def _t(self):
         return np.ascontiguousarray(self.mesh.t.T, dtype=np.intp)
-
-    @cached_property
-    def _p1_table(self):
-        """``(n_vertices, 1 + d)``: V and the recovered ∇V, interpolated together."""
-        nv = self.mesh.nvertices
-        return np.ascontiguousarray(np.column_stack([self.V[:nv], self.nodal_gradient]))
 
     @cached_property
     def _cell_dofs(self):

@@ -12,14 +12,14 @@ import numpy as np
 from .._validate import count, points, seed_sequence
 from ..errors import FemnavWarning, GeometryError, ProblemError
 from ._results import Certificate, Rollouts
-from ._rollouts import psi_estimate, simulate
+from ._rollouts import WALL_STEP, psi_estimate, simulate
 
 __all__ = ["rollouts", "certify"]
 
 
 def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
              t_max: float | None = None, policy="optimal", bridge: bool = True,
-             drift_step: float | None = 0.5) -> Rollouts:
+             drift_step: float | None = 0.5, wall_step: float | None = WALL_STEP) -> Rollouts:
     """Euler–Maruyama rollouts of the model ``dx = (f + G u) dt + F dW`` (``FFᵀ = Σ``).
 
     :func:`~femnav.paths.simulate` with the policy given by name.
@@ -33,7 +33,8 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
         Paths per start.
     dt : float, optional
         Default ``h²/(4 σ²_max)`` (h the mean mesh edge); a step is shortened so
-        that ``|f + G u| dt ≤ drift_step · h``.
+        that ``|f + G u| dt ≤ drift_step · h`` and, near walls, that the noise
+        drift per step is at most ``wall_step`` × the distance (see :func:`simulate`).
     seed : int, SeedSequence or None
     t_max : float, optional
         Default ``10 · size² / tr Σ``.
@@ -52,7 +53,7 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
     return simulate(field, X0, n_paths, dt, seed, t_max, controlled=policy is not None,
                     policy=policy if callable(policy) else None, bridge=bridge,
-                    drift_step=drift_step)
+                    drift_step=drift_step, wall_step=wall_step)
 
 
 def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,

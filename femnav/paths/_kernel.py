@@ -21,6 +21,8 @@ from ._results import Rollouts
 
 __all__ = ["noise_factor", "run_rollouts"]
 
+_WALL_FLOOR = 1e-6  # shortest step near walls, as a fraction of dt (below it: the bridge)
+
 
 def noise_factor(sigma: np.ndarray) -> np.ndarray:
     """``F : (d, r)`` with ``F Fᵀ = Σ`` for a positive semi-definite Σ of rank r."""
@@ -50,7 +52,7 @@ def _call_policy(policy, X, m, k):
 
 
 def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, controlled,
-                 policy, record, bridge, drift_step, max_steps) -> Rollouts:
+                 policy, record, bridge, drift_step, max_steps, wall_step=None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` on ``dom``.
 
     Arguments are validated by the callers (:func:`~femnav.paths.simulate`, the
@@ -65,12 +67,10 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     S = problem.sigma
     L = noise_factor(S).T
     s2 = S[0, 0] if np.allclose(S, S[0, 0] * np.eye(d)) else None
-    # one nodal table: distance to the boundary, to obstacles/walls, nᵀΣn (, V, ∇V)
+    noisy = 1e-9 * np.trace(S)  # nᵀΣn above this: noise acts across the nearest wall
+    # one nodal table: distance to the boundary, to obstacles/walls, nᵀΣn
     T = dom.noise_table(S)[:, [0, 1, 3]]
     u_star = controlled and policy is None
-    p1 = u_star and fld.order == 1
-    if p1:
-        T = np.ascontiguousarray(np.column_stack([T, fld._p1_table]))
     bridge = bridge and dom.bridge
     has_q = problem.q is not None or problem.alpha > 0
     moving = controlled or problem.drift is not None
@@ -104,19 +104,22 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
         vel = problem.drift_at(Xw) if problem.drift is not None else 0.0
         rate = problem.state_cost(Xw) if has_q else 0.0
         if controlled:
-            if p1:
-                u = fld._control_from_gradient(Xw, info[:, 4:])
-            elif u_star:
+            if u_star:  # the field's own ∇V (what field.control gives)
                 u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
             else:
                 u = _call_policy(policy, Xw, m, len(R))
             vel = vel + _apply_G(G, Xw, u)
             rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
         step = np.minimum(dt, t_max - tp)
-        if moving and drift_step is not None:
+        if moving and (drift_step is not None or wall_step is not None):
             with np.errstate(divide="ignore"):
-                step = np.minimum(step, drift_step * dom.h / np.sqrt(np.einsum("nd,nd->n",
-                                                                                vel, vel)))
+                speed = np.sqrt(np.einsum("nd,nd->n", vel, vel))
+                if drift_step is not None:
+                    step = np.minimum(step, drift_step * dom.h / speed)
+                if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall,
+                    # where noise acts across it (the layer where u* ~ λ/d)
+                    lim = np.maximum(wall_step * info[:, 1] / speed, _WALL_FLOOR * dt)
+                    step = np.where(info[:, 2] > noisy, np.minimum(step, lim), step)
         dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
         if moving:
             dX += vel * step[:, None]

@@ -45,7 +45,9 @@ from ._domain import RolloutDomain
 from ._kernel import run_rollouts
 from ._results import MIN_GOAL_PATHS, FeynmanKac, Rollouts
 
-__all__ = ["simulate", "feynman_kac"]
+__all__ = ["simulate", "feynman_kac", "WALL_STEP"]
+
+WALL_STEP = 0.05  # |f + G u| dt / distance to the boundary
 
 
 def _resolve(field, controlled, policy, domain, h):
@@ -75,6 +77,7 @@ def _steps(dom, sigma, n_paths, dt, t_max, max_steps):
 def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
              t_max: float | None = None, controlled: bool = True, policy=None, record=False,
              *, bridge: bool = True, drift_step: float | None = 0.5,
+             wall_step: float | None = WALL_STEP,
              max_steps: int | None = None, domain=None, h: float | None = None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` until exit.
 
@@ -91,9 +94,7 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     n_paths : int
     dt : float, optional
         Time step; default ``h²/(4σ²_max)`` (h the mean mesh edge): a noise step
-        of about half an element. Near costly walls a larger dt lets the discrete
-        u* under-repel (corridor world, h = 0.2: 0.2% collisions at the default,
-        10% at 4× the default).
+        of about half an element. Steps are shortened near walls (``wall_step``).
     seed : int, SeedSequence or None
         Default 0 (reproducible); None: fresh entropy.
     t_max : float, optional
@@ -108,7 +109,15 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
         Brownian-bridge exit test between steps (see the module notes).
     drift_step : float or None
         A path's step is shortened so that ``|f + G u| dt ≤ drift_step · h``
-        (strong drift near costly walls); None: always ``dt``.
+        (strong drift); None: no such limit.
+    wall_step : float or None
+        A step is also shortened so that ``|f + G u| dt ≤ wall_step · d``, d the
+        distance to the nearest obstacle or wall, where the noise acts across it
+        (``nᵀΣn > 0``), down to ``1e−6 dt`` (the bridge test covers the rest). Next to a costly wall Ψ is linear, so u* grows like λ/d, a drift
+        that Euler steps of a fixed dt cannot follow: without this limit, README
+        world, P1 h = 0.2, 16 % of the paths hit walls (the bound from V is
+        0.06 %) and the mean cost was 14.1 against V = 12.6; with 0.05, 0.1 % and
+        12.72 ± 0.08 (12.52 ± 0.08 at dt/2). None: no such limit.
     max_steps : int, optional
         Limit on steps; default ``20 · t_max / dt``.
     domain : PathDomain, optional
@@ -128,13 +137,16 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
         raise ProblemError(f"record={record!r} must be True, False or a whole number >= 0")
     if drift_step is not None:
         drift_step = finite("drift_step", drift_step, 0, strict=True)
+    if wall_step is not None:
+        wall_step = finite("wall_step", wall_step, 0, strict=True)
     if policy is not None and not callable(policy):
         raise ProblemError(f"policy must be None or a callable (N, {problem.dim}) -> (N, m), "
                            f"got {policy!r}")
     n_paths, dt, t_max, max_steps = _steps(dom, problem.sigma, n_paths, dt, t_max, max_steps)
     return run_rollouts(dom, problem, fld, X0, single, n_paths=n_paths, dt=dt, t_max=t_max,
                         seed=seed_sequence(seed), controlled=controlled, policy=policy, record=record,
-                        bridge=bridge, drift_step=drift_step, max_steps=max_steps)
+                        bridge=bridge, drift_step=drift_step, max_steps=max_steps,
+                        wall_step=wall_step)
 
 
 def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"):

@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed h
 __all__ = ["NavigationField"]
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
-_SHARED = ("locator", "nodal_gradient", "psi_gradient", "_smooth_table", "_theta", "_t", "_cell_dofs", "_lambda_grad",
+_SHARED = ("locator", "nodal_gradient", "psi_gradient", "_theta", "_t", "_cell_dofs", "_lambda_grad",
            "_curved", "rollout_domain")
 
 @dataclass(frozen=True, eq=False)
@@ -123,7 +123,7 @@ class NavigationField:
 
         nv = self.mesh.nvertices
         live = np.isfinite(self._lambda_grad[:, 0, 0])  # zero-area simplices carry no data
-        return recover_gradient(self.mesh.p.T[:nv], self._t[live], self.V[:nv])
+        return np.ascontiguousarray(recover_gradient(self.mesh.p.T[:nv], self._t[live], self.V[:nv]))
 
     @cached_property
     def psi_gradient(self) -> np.ndarray:
@@ -143,7 +143,7 @@ class NavigationField:
             g = recover_gradient(p, t, np.exp(-z))
             sel = band == j
             out[sel] = -lam * g[sel] * np.exp(z[sel])[:, None]
-        return out
+        return np.ascontiguousarray(out)
 
     @cached_property
     def _theta(self):
@@ -171,20 +171,6 @@ class NavigationField:
         hn = np.bincount(t.ravel(), np.repeat(size, t.shape[1]), nv) / np.maximum(
             np.bincount(t.ravel(), minlength=nv), 1)
         return np.clip((rate * hn - 0.1) / 0.4, 0.0, 1.0)
-
-    @cached_property
-    def _smooth_table(self):
-        """``(n_vertices, d)`` nodal ∇V of the smooth P1 gradient (interpolated Ψ-weighted).
-
-        :attr:`psi_gradient` (exact where Ψ is linear: wall layers) blended
-        into :attr:`nodal_gradient` (exact where V is linear) by :attr:`_theta`.
-        """
-        theta = self._theta[:, None]
-        if not theta.any():
-            return self.psi_gradient
-        if (theta == 1).all():
-            return self.nodal_gradient
-        return (1 - theta) * self.psi_gradient + theta * self.nodal_gradient
 
     @cached_property
     def _t(self):
@@ -223,9 +209,12 @@ class NavigationField:
     def _eval_located(self, cells, bary, want_grad=True, smooth=True):
         """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0).
 
-        V is −λ log Ψ_h in log space (:mod:`._logspace`). P1 ∇V: ``smooth`` the
-        Ψ-weighted interpolant ``Σₖ bₖ wₖ gₖ`` of the recovered nodal gradient
-        (continuous; exact where Ψ is linear and gₖ is), else ``−λ∇Ψ_h/Ψ_h``.
+        V is −λ log Ψ_h in log space (:mod:`._logspace`), blended by θ into the
+        linear interpolant of V. P1 ∇V: ``smooth`` the Ψ-weighted interpolant
+        ``Σₖ bₖ wₖ gₖ`` of :attr:`psi_gradient` (continuous; exact where Ψ is
+        linear and gₖ is) blended by θ into the plain interpolant of
+        :attr:`nodal_gradient` (the two weighted apart: gₖ at a costly wall is
+        ~λ/w, and only the Ψ-weights make it finite), else ``−λ∇Ψ_h/Ψ_h``.
         """
         if self.order == 2:
             return self._eval_p2(cells, bary, want_grad)
@@ -238,12 +227,17 @@ class NavigationField:
             V[lin] += theta[lin] * (np.einsum("nk,nk->n", bary[lin], Vn[lin]) - V[lin])
         if not want_grad:
             return V, None
-        if smooth:  # weights Σ = 1: Ψ-weighted, blended into the barycentrics by θ
+        if smooth:  # (1 − θ) Ψ-weighted psi_gradient + θ plain nodal_gradient
             b = np.maximum(bary, 0.0)
-            wb = w * b
-            if lin.size:
-                wb[lin] += theta[lin, None] * (b[lin] - wb[lin])
-            return V, np.einsum("nk,nkd->nd", wb, np.take(self._smooth_table, nodes, axis=0))
+            if not lin.size:
+                return V, np.einsum("nk,nkd->nd", w * b, np.take(self.psi_gradient, nodes, axis=0))
+            g = np.einsum("nk,nkd->nd", b, np.take(self.nodal_gradient, nodes, axis=0))
+            psi = np.flatnonzero(theta < 1)
+            if psi.size:  # weighted separately: psi_gradient is huge at costly walls
+                gp = np.einsum("nk,nkd->nd", (w * b)[psi],
+                               np.take(self.psi_gradient, nodes[psi], axis=0))
+                g[psi] = gp + theta[psi, None] * (g[psi] - gp)
+            return V, g
         lg = np.take(self._lambda_grad, cells, axis=0)
         g = -self.lam * np.einsum("nk,nkd->nd", w, lg)
         if lin.size:
@@ -267,7 +261,7 @@ class NavigationField:
             return v[0], (g[0] if want_grad else None)
         V, w = log_p1_one(self.V[nodes].tolist(), b, self.lam)
         wb = [max(bk, 0.0) * wk for bk, wk in zip(b, w)]
-        return V, np.dot(wb, self._smooth_table[nodes])
+        return V, np.dot(wb, self.psi_gradient[nodes])
 
     def _goal_values(self, x):
         """For points ``x : (K, d)`` outside the mesh: the cost of the goal each is

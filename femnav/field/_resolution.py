@@ -1,12 +1,21 @@
-"""Is a mesh fine enough for closed-loop use near costly walls?
+"""How thin are the wall layers of V against the mesh?
 
 Near a wall of cost φ that is well above V nearby, Ψ is linear across a thin
 layer and V = −λ log Ψ drops by λ within ``w = λ / |∇V|_wall`` of the wall,
 with ``∇V_wall = −λ ∇Ψ_h / Ψ_wall`` (finite even where Ψ underflows: computed
 as ``Σₖ ∇λₖ exp(−(Vₖ − V_wall)/λ)`` in the cell on the wall). Where w ≪ h the
-repulsion that keeps the controlled robot off the wall lives inside one cell,
-and rollouts under the discrete u* pay for it (README world, σ² = 2, λ = 1,
-P1, h = 0.2: mean closed-loop cost 16.2 ± 0.2 against V = 12.6).
+repulsion that keeps the controlled robot off the wall lives inside one cell.
+
+What that costs depends on how the field is read. V and u* come from Ψ_h in
+log space, which is exact for a Ψ that is linear across the cell, so a layer far
+thinner than h costs nothing where Ψ is linear there (Laplace walls; screened
+walls with κh small): README world, σ² = 2, λ = 1, P1, h = 0.2, w/h ≈ 1e−8,
+mean closed-loop cost 12.70 ± 0.08 against V = 12.60 (tests/test_certificates.py).
+It did cost before (the linear interpolant of V and fixed Euler steps: 16.2 ± 0.2).
+Where Ψ is not linear over the wall cells (κh ≳ 1, strong drift) or in 3D (no
+maximum principle on the mesh; a 3D room at h = 0.25: 16.4 ± 0.15 against V =
+15.2, closing as h → 0: 0.51 at 0.18, 0.30 at 0.125), ``ratio`` is the number
+to refine by. Rollouts remain the check.
 """
 
 from __future__ import annotations
@@ -35,8 +44,9 @@ def check_resolution(field, layer: float = 1.0) -> dict:
         longest edge of that cell), ``ratio`` = layer_width / h, ``part`` (its
         boundary part), ``costly_facets`` (how many), ``fraction_resolved``
         (share of costly facets with w ≥ their h) and ``resolved``
-        (``ratio ≥ 1``; True when no wall is costly). Vertex values only
-        (P2: the straight cells through the vertices).
+        (``ratio ≥ 1``; True when no wall is costly): a statement about the
+        layer, not a verdict on the closed loop (see the module notes). Vertex
+        values only (P2: the straight cells through the vertices).
     """
     wm, lam = field.wmesh, field.lam
     mesh = wm.mesh

@@ -69,7 +69,7 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     s2 = S[0, 0] if np.allclose(S, S[0, 0] * np.eye(d)) else None
     noisy = 1e-9 * np.trace(S)  # nᵀΣn above this: noise acts across the nearest wall
     # one nodal table: distance to the boundary, to obstacles/walls, nᵀΣn
-    T = dom.noise_table(S)[:, [0, 1, 3]]
+    T = np.ascontiguousarray(dom.noise_table(S)[:, [0, 1, 3]])  # C order: fast row gathers
     u_star = controlled and policy is None
     bridge = bridge and dom.bridge
     has_q = problem.q is not None or problem.alpha > 0

@@ -13,6 +13,7 @@ from ._star_world import (StarObstacle, StarWorld, ellipse_obstacle, polygon_sta
                           star_navigation_function, star_navigation_gradient, star_log_ratio)
 from ._grid_fdm import GridField, solve_grid, rasterize, grid_parts
 from ._comparison import compare, CompareResult, MethodResult, rk_world, COLUMNS, METHODS
+from ._mppi import MPPIRun, mppi_rollouts, straight_line_cost
 
 __all__ = ["SphereWorld", "DescentResult", "KappaResult", "beta", "navigation_function",
            "navigation_gradient", "navigation_log_ratio", "sample_free", "gradient_descent",
@@ -20,4 +21,5 @@ __all__ = ["SphereWorld", "DescentResult", "KappaResult", "beta", "navigation_fu
            "star_obstacle", "unit_directions", "boundary_points", "h_lambda", "h_jacobian",
            "star_navigation_function", "star_navigation_gradient", "star_log_ratio",
            "GridField", "solve_grid", "rasterize", "grid_parts",
-           "compare", "CompareResult", "MethodResult", "rk_world", "COLUMNS", "METHODS"]
+           "compare", "CompareResult", "MethodResult", "rk_world", "COLUMNS", "METHODS",
+           "MPPIRun", "mppi_rollouts", "straight_line_cost"]

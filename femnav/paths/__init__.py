@@ -5,6 +5,7 @@ Feynman–Kac and certificates.
 Modules here are private; this package's public names are the ones below."""
 
 from ._domain import PathDomain, RolloutDomain, boundary_crossing, CROSSING_BISECTIONS
+from ._domain import _apply_G as apply_control_matrix
 from ._results import Rollouts, RolloutResult, FeynmanKac, Certificate, MIN_GOAL_PATHS, MAX_TIMEOUT
 from ._kernel import noise_factor
 from ._integrate import Descent, integrate
@@ -25,6 +26,7 @@ __all__ = [
     "simulate",
     "feynman_kac",
     "noise_factor",
+    "apply_control_matrix",
     "rollouts",
     "certify",
     "trajectory",

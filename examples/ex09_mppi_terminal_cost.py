@@ -33,9 +33,9 @@ from femnav.baselines import mppi_rollouts, straight_line_cost
 
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
 DT = 0.005  # control step (s); the robot's noise over a step is √(σ² DT) = 0.1
-EPISODES, SAMPLES = (6, 128) if COARSE else (24, 256)
+EPISODES, SAMPLES = (6, 96) if COARSE else (24, 256)
 HORIZONS = (4, 20)  # 0.02 s and 0.1 s
-T_MAX = 15.0 if COARSE else 30.0
+T_MAX = 10.0 if COARSE else 30.0
 COSTS = {"goal": 0.0, "obstacle": 20.0, "wall": 20.0}
 
 WORLDS = {

@@ -27,8 +27,8 @@ _LAZY = {
     **dict.fromkeys(["WorldMesh", "load_mesh", "mesh_world", "mesh_world3d", "grid_mesh"],
                     ".mesh"),
     "NavigationField": ".field",
-    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics", "solve"],
-                    ".pde"),
+    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics", "solve",
+                     "solve_basis", "SuperpositionBasis"], ".pde"),
     **dict.fromkeys(["Descent", "FeynmanKac", "RolloutDomain", "Rollouts", "descend",
                      "feynman_kac", "simulate", "certify"], ".paths"),
     **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
@@ -68,5 +68,6 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d
     from .paths import (Descent, FeynmanKac, RolloutDomain, Rollouts, certify, descend,
                         feynman_kac, simulate)
-    from .pde import NO_CONDITION, Condition, NavigationProblem, from_dynamics, solve
+    from .pde import (NO_CONDITION, Condition, NavigationProblem, SuperpositionBasis,
+                      from_dynamics, solve, solve_basis)
     from .studies import sweep

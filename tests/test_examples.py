@@ -163,15 +163,34 @@ def check_ex07_module(r, ns):
     assert abs(c.psi_mc[near] - c.psi[near]) <= 3 * c.psi_stderr[near] + 0.01
 
 
+def check_ex09(r, ns):
+    # u* and MPPI + V reach the goal; the straight-line MPPI with the short horizon
+    # presses into the block between start and goal (the case the example is about)
+    rows = {(x["controller"], x["horizon"]): x for x in r["TABLE"]["corridor"]}
+    assert rows[("u*", 0)]["success"] >= 0.9
+    short = min(h for c, h in rows if c == "MPPI + V")
+    assert rows[("MPPI + V", short)]["success"] > rows[("MPPI + line", short)]["success"]
+    assert rows[("MPPI + line", short)]["success"] <= 0.5
+    for x in rows.values():  # no controller beats V(x0) (beyond 3 SE; runs without timeouts)
+        if x["timeout"] == 0:
+            assert x["mean_cost"] >= r["V0"]["corridor"] - 3 * x["stderr"], x
+
+
+def check_ex10(r, ns):
+    ns["check"](r)  # the example's own checks against fn.solve and Monte Carlo
+
+
 #: Examples not yet binding RESULTS; remove a name once its example does.
 LEGACY = set()
 
 CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
           "ex03_maze.py": check_ex03, "ex04_minimum_time.py": check_ex04,
           "ex05_room.py": check_ex05_paths, "ex06_grasping.py": check_ex06,
-          "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08}
+          "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08,
+          "ex09_mppi_terminal_cost.py": check_ex09, "ex10_superposition.py": check_ex10}
 #: the slowest examples (seconds in coarse mode, measured): marked ``slow``
-SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py"}
+SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py",
+        "ex09_mppi_terminal_cost.py"}
 
 
 def _figures(name):

@@ -6,6 +6,7 @@ from ._locate import PointLocator, interpolate_p1, p1_cell_gradients
 from ._recover import average_gradient, recover_gradient
 from ._navigation import NavigationField
 from ._resolution import check_resolution
+from ._error import error_estimate
 
 __all__ = [
     "PointLocator",
@@ -15,4 +16,5 @@ __all__ = [
     "recover_gradient",
     "NavigationField",
     "check_resolution",
+    "error_estimate",
 ]

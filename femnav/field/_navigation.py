@@ -458,6 +458,13 @@ class NavigationField:
 
         return check_resolution(self, layer)
 
+    def error_estimate(self, norm: str = "max") -> dict:
+        """Per-cell a posteriori indicators of V's error and a global estimate
+        (recovery-based; P1); see :func:`femnav.field.error_estimate`."""
+        from ._error import error_estimate
+
+        return error_estimate(self, norm)
+
     def to_grid(self, resolution: float, bounds=None) -> dict:
         """V, ∇V and u* at the cell centres of a regular grid (NaN off the free space);
         see :func:`femnav.io.grid_of` for the arrays."""

@@ -21,6 +21,8 @@ from ._linear import scaled_solve, DIRECT_LIMIT, DIRECT_LIMIT_3D, SYMMETRIC_SPRE
 from ._estimate import estimate_value, max_plus_bound
 from ._sweeps import sweep_solve
 from ._driver import solve
+from ._superpose import SuperpositionBasis
+from ._superpose_solve import solve_basis
 
 __all__ = [
     "NavigationProblem",
@@ -40,6 +42,8 @@ __all__ = [
     "p1_diffusion_and_mass",
     "P1Basis",
     "solve",
+    "solve_basis",
+    "SuperpositionBasis",
     "sweep_solve",
     "scaled_solve",
     "estimate_value",

@@ -43,6 +43,10 @@ __all__ = ["NavigationField"]
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "_theta", "_t", "_cell_dofs", "_lambda_grad",
            "_curved", "rollout_domain")
 
+# caches that do not depend on V (nor on the boundary costs): shared by with_values
+_V_FREE = ("locator", "_theta", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain")
+
+
 @dataclass(frozen=True, eq=False)
 class NavigationField:
     """Solution of a navigation problem on a mesh.
@@ -391,6 +395,30 @@ class NavigationField:
         if ok.any():
             u[ok] = self._control_from_gradient(np.asarray(x, float)[ok], g[ok])
         return u
+
+    def with_values(self, V: np.ndarray, problem=None, info: dict | None = None) -> NavigationField:
+        """The same mesh and basis with other DOF values (e.g. composed by superposition).
+
+        Shares every cache that does not depend on V: the point locator, the rollout
+        domain and the cell tables, and the blend θ when ``problem`` has the same
+        noise, state cost and drift (it is meant for other boundary costs).
+
+        Parameters
+        ----------
+        V : (n_dofs,) float
+        problem : NavigationProblem, optional
+            Default this field's.
+        info : dict, optional
+        """
+        V = np.asarray(V, dtype=float)
+        if V.shape != self.V.shape:
+            raise ProblemError(f"V has shape {V.shape}; this field has {self.V.shape} DOFs")
+        new = replace(self, V=V, problem=self.problem if problem is None else problem,
+                      info={} if info is None else info)
+        for key in _V_FREE:
+            if key in self.__dict__:
+                new.__dict__[key] = self.__dict__[key]
+        return new
 
     def with_control_matrix(self, G=None, R=None):
         """A new field with control matrix ``G`` and control cost ``R``.

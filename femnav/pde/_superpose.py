@@ -75,8 +75,6 @@ __all__ = ["SuperpositionBasis"]
 #: column sum ≥ _TINY by < 1e-20 relative, and smaller sums take the log-sum-exp path
 _FLUSH = 1e-150
 _TINY = 1e-130
-#: field caches that do not depend on V (the mesh's point locator, rollout distances)
-_SHARED = ("locator", "rollout_domain")
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,12 +240,7 @@ class SuperpositionBasis:
         info = {"solver": "superposition", "unknowns": ref.info.get("unknowns"),
                 "mesh": ref.info.get("mesh", {}), "seconds": {"compose": time.perf_counter() - t0},
                 "superposition": {"costs": c, "basis_functions": len(self.groups)}}
-        new = type(ref)(problem=problem, wmesh=ref.wmesh, basis=ref.basis, V=V, info=info,
-                        G=ref.G, R=ref.R)
-        for key in _SHARED:
-            if key in ref.__dict__:
-                new.__dict__[key] = ref.__dict__[key]
-        return new
+        return ref.with_values(V, problem, info)
 
     def probabilities(self, x: np.ndarray, costs: Mapping | None = None) -> dict:
         """Probability that the optimally controlled robot from ``x`` ends at each part.

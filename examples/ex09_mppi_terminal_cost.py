@@ -14,10 +14,12 @@ an obstacle. Three controllers drive the same noisy robot
 
 Each MPPI runs with a short and a long horizon. What the numbers show (see the
 README's table): with V as its terminal cost MPPI reaches the goal at every
-horizon — the sampled sequences only need to improve on V locally — while the
-straight-line guess makes short-horizon MPPI press into the obstacle between
-robot and goal (the case MPPI users report for goals behind the robot in a
-corridor); u* costs the least and ~1000× less compute per step.
+horizon more often than with the straight-line guess, which makes MPPI press
+into the obstacle between robot and goal (the case MPPI users report for goals
+behind the robot in a corridor); u* needs ~30–500× less compute per step. Held
+at a fixed control rate, u* (and MPPI) also hit walls far more often than V
+predicts: next to a costly wall u* grows like λ/d and needs the short steps
+that ``simulate`` takes there.
 
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: corridor world only, fewer
 episodes and samples): ``TABLE`` (rows: world, controller, horizon, success,
@@ -63,6 +65,11 @@ def run_world(world, x0, goal):
     runs = [("u*", 0, dict(policy="optimal", n_episodes=4 * EPISODES))]
     for H in HORIZONS:
         runs += [("MPPI + V", H, dict(terminal="value")), ("MPPI + line", H, dict(terminal=line))]
+    r = field.simulate(x0, n_paths=4 * EPISODES, seed=1, t_max=T_MAX)  # u* as a continuous feedback
+    rows.append({"controller": "u* (simulate)", "horizon": 0, "success": float(r.success),
+                 "collision": float(r.collision), "timeout": float(r.timeout),
+                 "mean_cost": float(r.mean_cost), "stderr": float(r.cost_stderr),
+                 "ms_per_step": float("nan"), "episodes": len(r.outcome)})
     for name, H, extra in runs:
         m = mppi_rollouts(field, x0, horizon=max(H, 1), n_samples=SAMPLES, **(kw | extra))
         r = m.rollouts

@@ -33,6 +33,7 @@ _LAZY = {
                      "feynman_kac", "simulate", "certify"], ".paths"),
     **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
     "compare": ".baselines",
+    "progress": "._progress",
     **dict.fromkeys(["load_scene", "parse_scene", "load_field"], ".io"),
     "sweep": ".studies",
 }
@@ -56,6 +57,7 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # static analysers and IDEs see the real names
+    from ._progress import progress
     from .baselines import compare
     from .cspace import CSpace, RigidRobot, solve_cspace
     from .errors import (FemnavError, FemnavWarning, GeometryError, MeshError, ProblemError,

@@ -167,7 +167,7 @@ def check_ex09(r, ns):
     # u* and MPPI + V reach the goal; the straight-line MPPI with the short horizon
     # presses into the block between start and goal (the case the example is about)
     rows = {(x["controller"], x["horizon"]): x for x in r["TABLE"]["corridor"]}
-    assert rows[("u*", 0)]["success"] >= 0.9
+    assert rows[("u* (simulate)", 0)]["success"] >= 0.9
     short = min(h for c, h in rows if c == "MPPI + V")
     assert rows[("MPPI + V", short)]["success"] > rows[("MPPI + line", short)]["success"]
     assert rows[("MPPI + line", short)]["success"] <= 0.5

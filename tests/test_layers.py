@@ -21,7 +21,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "femnav"
 
 LAYERS = {
-    "errors": 0, "_compat": 0, "_version": 0, "_validate": 0.5, "_simplex": 0.5,
+    "errors": 0, "_compat": 0, "_version": 0, "_progress": 0, "_validate": 0.5, "_simplex": 0.5,
     "geometry": 1, "mesh": 2, "field": 3, "pde": 4, "paths": 5,
     "cspace": 6, "baselines": 6, "io": 7, "studies": 7.5, "cli": 8, "__main__": 8.5, "__init__": 9,
 }

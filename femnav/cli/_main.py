@@ -76,6 +76,9 @@ def build_parser():
                                 "by finite elements.")
     p.add_argument("--version", action="version", version=f"femnav {__version__}")
     p.add_argument("--verbose", action="store_true", help="show the traceback on failure")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bars and stage times on stderr (default: when stderr is "
+                   "a terminal)")
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="solve the built-in corridor world", formatter_class=fmt,
                        description="Solve the paper's two-corridor world (Sigma = 2I, "
@@ -157,8 +160,12 @@ def main(argv=None):
         previous = signal.signal(signal.SIGTERM, _on_term)
     except ValueError:  # not the main thread (e.g. called from a worker): leave SIGTERM alone
         pass
+    show = sys.stderr.isatty() if args.progress is None else args.progress
     try:
-        return cmd(args)
+        from .._progress import progress
+
+        with progress(show):
+            return cmd(args)
     except KeyboardInterrupt:
         _cleanup()
         print("femnav: interrupted", file=sys.stderr)

@@ -43,6 +43,14 @@ Shapes: ``box`` / ``rectangle`` {lower, upper}; ``disc`` {center, radius};
 ``ellipse`` {center, semi_axes, angle}; ``polygon`` {vertices}; ``star``
 {center, r_outer, r_inner, n_points, angle}; transforms ``translate`` [dx, dy],
 ``rotate``, ``scale``, ``offset``.
+
+3D scenes (a solid ``[domain]`` makes a :class:`~femnav.geometry.World3D`; see
+``examples/room.toml``): ``box3`` {lower, upper}; ``ball`` {center, radius};
+``cylinder`` {p0, p1, radius} (or {p0, radius, height, axis}); ``capsule`` {p0,
+p1, radius}; ``mesh`` {file} (STL / OBJ / PLY, relative to the scene file);
+transforms ``translate`` [dx, dy, dz], ``rotate`` {degrees, axis, about},
+``scale``, ``offset``; the same booleans. ``sigma`` is then a scalar or a 3 × 3
+matrix.
 """
 
 from __future__ import annotations
@@ -67,7 +75,19 @@ MAX_SCENE_BYTES = 1 << 20
 #: deepest nesting of boolean shapes
 MAX_DEPTH = 32
 
+def _mesh_file(file, _base=None):
+    path = Path(file)
+    if not path.is_absolute() and _base is not None:
+        path = Path(_base) / path
+    return geo.mesh_from_file(path)
+
+
 _SHAPES = {
+    "box3": (geo.box3, ("lower", "upper")),
+    "ball": (geo.ball, ("center", "radius")),
+    "cylinder": (geo.cylinder, ("p0", "p1", "radius", "height", "axis")),
+    "capsule": (geo.capsule, ("p0", "p1", "radius")),
+    "mesh": (_mesh_file, ("file",)),
     "box": (geo.box, ("lower", "upper")),
     "rectangle": (geo.rectangle, ("lower", "upper")),
     "disc": (geo.disc, ("center", "radius")),
@@ -95,9 +115,10 @@ class Scene:
 
 
 class _Ctx:
-    def __init__(self, text, source):
+    def __init__(self, text, source, base=None):
         self.lines = text.splitlines()
         self.source = source
+        self.base = base  # folder that relative mesh files are read from
 
     def line_of(self, where):
         """Line number of the key ``where`` (dotted, with ``[i]`` list indices): its
@@ -180,7 +201,7 @@ def shape_from_spec(spec, where="shape", ctx=None, depth=0):
             if bad:
                 raise ctx.error(f"{w}.{bad[0]}", f"unknown key; accepted: {list(keys)}")
             _no_bools(args, w, ctx)
-            out = fn(**args)
+            out = fn(**args, _base=ctx.base) if kind == "mesh" else fn(**args)
     except SceneError:
         raise
     except FemnavError as exc:
@@ -217,9 +238,12 @@ def _check_table(ctx, data, name, allowed):
     return tab
 
 
-def parse_scene(text: str, source: str = "<scene>") -> Scene:
-    """Parse scene TOML ``text``; raise :class:`SceneError` naming key and line."""
-    ctx = _Ctx(text, source)
+def parse_scene(text: str, source: str = "<scene>", base=None) -> Scene:
+    """Parse scene TOML ``text``; raise :class:`SceneError` naming key and line.
+
+    ``base``: the folder relative ``mesh = { file = ... }`` paths are read from
+    (default: the current folder; :func:`load_scene` passes the scene's own)."""
+    ctx = _Ctx(text, source, base)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -276,4 +300,4 @@ def load_scene(path) -> Scene:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise SceneError(f"scene file {str(path)!r} is not UTF-8 text: {exc}") from None
-    return parse_scene(text, str(path))
+    return parse_scene(text, str(path), path.parent)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._progress import stage
 from ..errors import ProblemError
 from ._domain import _apply_G
 from ._results import Rollouts
@@ -91,76 +92,78 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     acc = np.zeros((idx.size, 3))  # running cost, length, clearance of the running paths
     acc[:, 2] = info[:, 1]
 
-    def leave(j, rows):
-        run[j], length[j], clear[j] = acc[rows].T
+    with stage("rollouts", total=n, unit="path") as bar:
+        def leave(j, rows):
+            run[j], length[j], clear[j] = acc[rows].T
+            bar.update(len(j))
 
-    history = [(idx[:np.searchsorted(idx, n_rec)], X[:np.searchsorted(idx, n_rec)])]
-    warm = True
-    for k in range(max_steps):
-        if idx.size == 0:
-            break
-        m = idx.size
-        Xw = dom.wrap(X)
-        vel = problem.drift_at(Xw) if problem.drift is not None else 0.0
-        rate = problem.state_cost(Xw) if has_q else 0.0
-        if controlled:
-            if u_star:  # the field's own ∇V (what field.control gives)
-                u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
-            else:
-                u = _call_policy(policy, Xw, m, len(R))
-            vel = vel + _apply_G(G, Xw, u)
-            rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
-        step = np.minimum(dt, t_max - tp)
-        if moving and (drift_step is not None or wall_step is not None):
-            with np.errstate(divide="ignore"):
-                speed = np.sqrt(np.einsum("nd,nd->n", vel, vel))
-                if drift_step is not None:
-                    step = np.minimum(step, drift_step * dom.h / speed)
-                if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall,
-                    # where noise acts across it (the layer where u* ~ λ/d)
-                    lim = np.maximum(wall_step * info[:, 1] / speed, _WALL_FLOOR * dt)
-                    step = np.where(info[:, 2] > noisy, np.minimum(step, lim), step)
-        dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
-        if moving:
-            dX += vel * step[:, None]
-        Xn = X + dX
-        acc[:, 0] += rate * step
-        acc[:, 1] += np.sqrt(np.einsum("nd,nd->n", dX, dX))
-        tp = tp + step
-        # warm starts pay while most paths stay in their cell; else try again now and then
-        cells, bary, stay = dom.advance(X, Xn, cells, warm)
-        warm = stay > 0.5 if warm else k % 64 == 63
-        ins = cells >= 0
-        d_prev = info[:, 0]
-        if not ins.all():
-            j, o = idx[~ins], ~ins
-            code[j], a_pt[j], b_pt[j], t_exit[j] = 1, X[o], Xn[o], tp[o]
-            leave(j, o)
-            idx, Xn, cells, bary, d_prev, tp, step, acc = (
-                v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
-        X = Xn
-        info = dom.interpolate(T, cells, bary)
-        np.minimum(acc[:, 2], info[:, 1], out=acc[:, 2])
-        keep = tp < t_max * (1 - 1e-12)  # False: timed out
-        if bridge and idx.size:
-            # nᵀΣn = 0 (no noise across the nearest boundary): no bridge crossing
-            nsn = s2 if s2 is not None else info[:, 2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                expo = np.where(nsn > 0, 2 * d_prev * info[:, 0] / (nsn * step), np.inf)
-            near = np.flatnonzero(expo < 40)
-            kill = near[rng.random(near.size) < np.exp(-expo[near])]
-            if kill.size:
-                j = idx[kill]
-                code[j], b_pt[j], t_exit[j] = 2, X[kill], tp[kill]
-                keep[kill] = False
-        if not keep.all():
-            leave(idx[~keep], ~keep)
-            idx, X, cells, bary, info, tp, acc = (
-                v[keep] for v in (idx, X, cells, bary, info, tp, acc))
-        if n_rec:
-            r = np.searchsorted(idx, n_rec)
-            history.append((idx[:r], X[:r].copy()))
-    leave(idx, slice(None))  # still running: timeouts (or max_steps)
+        history = [(idx[:np.searchsorted(idx, n_rec)], X[:np.searchsorted(idx, n_rec)])]
+        warm = True
+        for k in range(max_steps):
+            if idx.size == 0:
+                break
+            m = idx.size
+            Xw = dom.wrap(X)
+            vel = problem.drift_at(Xw) if problem.drift is not None else 0.0
+            rate = problem.state_cost(Xw) if has_q else 0.0
+            if controlled:
+                if u_star:  # the field's own ∇V (what field.control gives)
+                    u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
+                else:
+                    u = _call_policy(policy, Xw, m, len(R))
+                vel = vel + _apply_G(G, Xw, u)
+                rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
+            step = np.minimum(dt, t_max - tp)
+            if moving and (drift_step is not None or wall_step is not None):
+                with np.errstate(divide="ignore"):
+                    speed = np.sqrt(np.einsum("nd,nd->n", vel, vel))
+                    if drift_step is not None:
+                        step = np.minimum(step, drift_step * dom.h / speed)
+                    if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall,
+                        # where noise acts across it (the layer where u* ~ λ/d)
+                        lim = np.maximum(wall_step * info[:, 1] / speed, _WALL_FLOOR * dt)
+                        step = np.where(info[:, 2] > noisy, np.minimum(step, lim), step)
+            dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
+            if moving:
+                dX += vel * step[:, None]
+            Xn = X + dX
+            acc[:, 0] += rate * step
+            acc[:, 1] += np.sqrt(np.einsum("nd,nd->n", dX, dX))
+            tp = tp + step
+            # warm starts pay while most paths stay in their cell; else try again now and then
+            cells, bary, stay = dom.advance(X, Xn, cells, warm)
+            warm = stay > 0.5 if warm else k % 64 == 63
+            ins = cells >= 0
+            d_prev = info[:, 0]
+            if not ins.all():
+                j, o = idx[~ins], ~ins
+                code[j], a_pt[j], b_pt[j], t_exit[j] = 1, X[o], Xn[o], tp[o]
+                leave(j, o)
+                idx, Xn, cells, bary, d_prev, tp, step, acc = (
+                    v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
+            X = Xn
+            info = dom.interpolate(T, cells, bary)
+            np.minimum(acc[:, 2], info[:, 1], out=acc[:, 2])
+            keep = tp < t_max * (1 - 1e-12)  # False: timed out
+            if bridge and idx.size:
+                # nᵀΣn = 0 (no noise across the nearest boundary): no bridge crossing
+                nsn = s2 if s2 is not None else info[:, 2]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    expo = np.where(nsn > 0, 2 * d_prev * info[:, 0] / (nsn * step), np.inf)
+                near = np.flatnonzero(expo < 40)
+                kill = near[rng.random(near.size) < np.exp(-expo[near])]
+                if kill.size:
+                    j = idx[kill]
+                    code[j], b_pt[j], t_exit[j] = 2, X[kill], tp[kill]
+                    keep[kill] = False
+            if not keep.all():
+                leave(idx[~keep], ~keep)
+                idx, X, cells, bary, info, tp, acc = (
+                    v[keep] for v in (idx, X, cells, bary, info, tp, acc))
+            if n_rec:
+                r = np.searchsorted(idx, n_rec)
+                history.append((idx[:r], X[:r].copy()))
+        leave(idx, slice(None))  # still running: timeouts (or max_steps)
     # classify the exits, evaluate the boundary cost
     part, ex = np.full(n, -1), np.full((n, d), np.nan)
     j = np.flatnonzero(code == 1)

@@ -16,6 +16,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from .._progress import stage
 from .._validate import count, seed_sequence
 from ..errors import FemnavError
 
@@ -157,7 +158,12 @@ def _run_distributed(client, task_args):
         client = Client(client)
         own = client
     try:
+        from distributed import as_completed
+
         futures = [client.submit(_task, *a, pure=False) for a in task_args]
+        with stage("sweep", total=len(futures), unit="task") as bar:
+            for _ in as_completed(futures):
+                bar.update()
         return client.gather(futures)
     finally:
         if own is not None:

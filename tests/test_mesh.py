@@ -205,3 +205,27 @@ def test_budget_holds_for_a_narrow_channel():
         else:
             assert wm.mesh.nelements <= budget
     assert fn.mesh_world(w, 0.3, max_elements=50_000).mesh.nelements > 4000
+
+
+def test_size_field_refines_where_asked_and_keeps_names_and_the_m_matrix():
+    """mesh_world(size=...): smaller triangles where the size function asks for them."""
+    import femnav as fn
+    from femnav.mesh import mesh_world
+
+    world = fn.World(fn.box((0, 0), (4, 2)), obstacles={"o": fn.disc((3, 1), 0.4)},
+                     goals={"g": fn.disc((0.5, 1), 0.2)})
+    fine = lambda x: np.where(x[:, 0] < 2, 0.05, 1.0)  # noqa: E731
+    wm = mesh_world(world, 0.2, size=fine, sigma=np.diag([1.0, 0.3]))
+    p, t = wm.mesh.p.T, wm.mesh.t.T
+    c = p[t].mean(axis=1)
+    edge = np.max(np.linalg.norm(p[t][:, [0, 1, 2]] - p[t][:, [1, 2, 0]], axis=2), axis=1)
+    left, right = c[:, 0] < 1.8, c[:, 0] > 2.2
+    assert np.median(edge[left]) < 0.4 * np.median(edge[right])
+    assert set(wm.mesh.boundaries) == {"o", "g", "wall"}
+    problem = fn.NavigationProblem(world, sigma=np.diag([1.0, 0.3]))
+    field = fn.solve(problem, mesh=wm)
+    assert field.info["m_matrix"] is True
+    with pytest.raises(fn.MeshError, match="size"):
+        mesh_world(world, 0.2, size=0.1)
+    with pytest.raises(fn.MeshError, match="size"):
+        mesh_world(world, 0.2, size=lambda x: -np.ones(len(x)))

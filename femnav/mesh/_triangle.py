@@ -31,7 +31,7 @@ from ._worldmesh import (
     with_named_boundaries,
 )
 
-__all__ = ["mesh_world", "p2_mesh", "delaunay_flips"]
+__all__ = ["mesh_world", "p2_mesh", "delaunay_flips", "is_delaunay"]
 _EQ_AREA = math.sqrt(3) / 4  # area of the equilateral triangle of unit side
 
 
@@ -124,7 +124,8 @@ def _hole_points(vertices, segments, polys):
 
 
 def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=None,
-               min_angle: float = 30.0, max_elements: int = DEFAULT_MAX_ELEMENTS) -> WorldMesh:
+               min_angle: float = 30.0, max_elements: int = DEFAULT_MAX_ELEMENTS,
+               size=None) -> WorldMesh:
     """Mesh the free space of ``world`` with quality triangles of size about ``h``.
 
     Parameters
@@ -134,6 +135,11 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         Target edge length (triangle areas ≤ that of the equilateral of side h).
     goal_h : float, optional
         Finer size at the goal boundaries, graded to ``h`` away from them.
+    size : callable, optional
+        ``size(x : (N, 2)) -> (N,)``: a target edge length at points, capped at
+        ``h`` (e.g. a size field from :meth:`~femnav.NavigationField.error_estimate`);
+        applied like ``goal_h``, by refining triangles whose centroid asks for a
+        smaller size (a few rounds of Triangle's refinement).
     sigma : (2, 2) float, optional
         Constant SPD diffusion; when anisotropic, the mesh is Delaunay in the
         metric Σ⁻¹ (made in coordinates where Σ is isotropic).
@@ -160,6 +166,8 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         raise MeshError(f"min_angle={min_angle:g} must be <= 33 degrees: Triangle does not "
                         "terminate above about 34")
     max_elements = count("max_elements", max_elements, 1, MeshError)
+    if size is not None and not callable(size):
+        raise MeshError(f"size={size!r} must be None or a callable x (N, 2) -> (N,) sizes")
     if not isinstance(world, World):
         raise MeshError(f"world must be a femnav World, got {type(world).__name__}")
     times = {}
@@ -218,14 +226,23 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     opts = f"pq{min_angle:g}a{np.format_float_positional(_EQ_AREA * hy**2, trim='-')}QS{cap}"
     out = _triangulate(inp, opts)
     check_cap(out, len(vtx), cap, max_elements, h)
-    if goal_h < h:
-        gpts = vy[np.isin(labels[seg[:, 0]], [names.index(g) for g in world.goals])]
-        gtree = cKDTree(gpts) if len(gpts) else None
-        for _ in range(3):
+    if goal_h < h or size is not None:
+        gtree = None
+        if goal_h < h:
+            gpts = vy[np.isin(labels[seg[:, 0]], [names.index(g) for g in world.goals])]
+            gtree = cKDTree(gpts) if len(gpts) else None
+        Tinv = np.linalg.inv(T)
+        for _ in range(3 if size is None else 8):
             c = out["vertices"][out["triangles"]].mean(axis=1)
-            d, _ = gtree.query(c)
-            size = np.minimum(hy, gy + 0.3 * d)
-            out["triangle_max_area"] = _EQ_AREA * size**2
+            s_t = np.full(len(c), hy)
+            if gtree is not None:
+                s_t = np.minimum(s_t, gy + 0.3 * gtree.query(c)[0])
+            if size is not None:
+                want = np.asarray(size(c @ Tinv.T), dtype=float).reshape(-1)
+                if want.shape != (len(c),) or not np.all(np.isfinite(want) & (want > 0)):
+                    raise MeshError("size(x) must return one finite size > 0 per point")
+                s_t = np.minimum(s_t, smin * want)
+            out["triangle_max_area"] = _EQ_AREA * s_t**2
             area_t = volumes(out["vertices"], out["triangles"])
             if np.all(area_t <= out["triangle_max_area"] * 1.01):
                 break
@@ -253,9 +270,13 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     # the projection moves boundary vertices off Triangle's Delaunay positions:
     # flip back to a (constrained) Delaunay mesh in the Σ-metric, so every edge
     # with an interior end keeps a non-positive P1 stiffness entry
-    tri, n_flips = delaunay_flips(p @ T.T, tri)
     mesh = simplex_mesh(p, tri)
     ent = mesh_entities(mesh)
+    n_flips = 0
+    if not is_delaunay(p @ T.T, mesh.t, ent):  # checked on the facets the mesh needs anyway
+        tri, n_flips = delaunay_flips(p @ T.T, tri)
+        mesh = simplex_mesh(p, tri)
+        ent = mesh_entities(mesh)
     fidx = facet_index(mesh, bseg, ent[0])
     if np.any(fidx < 0):
         raise MeshError("internal: a boundary segment from Triangle is not a mesh facet")
@@ -273,6 +294,41 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
              "outline_cleaned": cleaned}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      fidx[keep], bc[keep], curves, stats, entities=ent)
+
+
+def is_delaunay(p, t, entities) -> bool:
+    """Whether every interior edge is locally Delaunay (``cot α + cot β ≥ 0``, see
+    :func:`delaunay_flips`), read off the mesh's facets.
+
+    Parameters
+    ----------
+    p : (n, 2) float
+        Vertex positions in the metric.
+    t : (3, nt) int
+    entities : tuple
+        ``(facets, t2f, f2t)`` of the mesh (:func:`~._worldmesh.mesh_entities`).
+
+    Returns
+    -------
+    bool
+
+    Notes
+    -----
+    Triangle's constrained Delaunay meshes only lose the property where
+    boundary vertices were moved onto their curves, so this one pass over the
+    facets (0.6 s at 1e6 vertices) usually replaces the flip rounds' own edge
+    sort (4.7 s there).
+    """
+    facets, _, f2t = entities
+    inner = np.flatnonzero(f2t[1] >= 0)
+    a, b = facets[0, inner], facets[1, inner]
+    viol = np.zeros(len(inner))
+    for c in f2t[:, inner]:
+        o = t[:, c].sum(axis=0) - a - b  # the vertex opposite the edge in cell c
+        u, v = p[a] - p[o], p[b] - p[o]
+        cross = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+        viol += (u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1]) / np.maximum(cross, 1e-300)
+    return not np.any(viol < -1e-10)
 
 
 def delaunay_flips(p, tri, max_rounds: int = 1000) -> tuple[np.ndarray, int]:

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 import skfem
 from skfem import BilinearForm, asm
 
-from .._simplex import safe_inv
+from .._simplex import affine_maps
 from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals, p2_mesh
 from ._problem import NavigationProblem
@@ -46,7 +46,7 @@ def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarra
     Exact for P1 (the gradients are constant per cell); the same matrices as
     scikit-fem's assembly with the vertex rule, about 5× faster on large meshes.
     A flat cell contributes nothing: zero volume relative to the largest cell
-    (|det| ≤ 1e-13 max |det|) or to its own edges (:func:`femnav._simplex.safe_inv`).
+    (|det| ≤ 1e-13 max |det|) or to its own edges (:func:`femnav._simplex.affine_maps`).
 
     Parameters
     ----------
@@ -61,23 +61,28 @@ def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarra
     """
     p, t = mesh.p.T, mesh.t.T
     d = p.shape[1]
-    J = (p[t[:, 1:]] - p[t[:, :1]]).transpose(0, 2, 1)
-    det = np.linalg.det(J)
+    # adjugate formula (no batched LAPACK det/inv: 2.4 → 1.0 s at 650k vertices)
+    _, tinv, det, flat = affine_maps(p, t)
     # a zero-volume cell (a sliver where two parts touch) contributes nothing: flat
-    # relative to the mesh (|det| ≤ 1e-13 max |det|) or to its own edges (safe_inv's NaN)
-    flat = np.abs(det) <= 1e-13 * np.abs(det).max()
-    J[flat] = np.eye(d)
-    Jinv = safe_inv(J)
-    flat |= ~np.isfinite(Jinv).all(axis=(1, 2))
-    Jinv[flat] = 0.0
-    det[flat] = 0.0
-    G = np.concatenate([-Jinv.sum(axis=1, keepdims=True), Jinv], axis=1)  # (nc, d+1, d)
+    # relative to the mesh (|det| ≤ 1e-13 max |det|) or to its own edges
+    flat |= np.abs(det) <= 1e-13 * np.abs(det).max(initial=0.0)
+    tinv[flat] = 0.0
+    det = np.where(flat, 0.0, det)
+    G = np.concatenate([-tinv.sum(axis=1, keepdims=True), tinv], axis=1)  # (nc, d+1, d)
     vol = np.abs(det) / np.prod(np.arange(1, d + 1))
-    K = (G @ (0.5 * S)) @ G.transpose(0, 2, 1) * vol[:, None, None]  # batched, not einsum
+    SG = G @ (0.5 * S)  # (nc, d+1, d)
+    # only the pairs i < j of each cell: the rows of the cell matrix sum to zero
+    # (Σᵢ ∇λᵢ = 0), so the diagonal is minus the off-diagonal row sums (one value
+    # per vertex instead of d + 1 per cell); the pattern keeps exact zeros (right
+    # triangles), which the shortest-path estimate reads as edges
+    ii, jj = np.triu_indices(d + 1, 1)
+    K = vol[:, None] * np.einsum("cpa,cpa->cp", SG[:, ii], G[:, jj])  # (nc, pairs)
     n = mesh.nvertices
-    rows = np.repeat(t, d + 1, axis=1).ravel()
-    cols = np.tile(t, (1, d + 1)).ravel()
-    D = sp.csr_matrix((K.ravel(), (rows, cols)), shape=(n, n))
+    r, c = t[:, ii].ravel(), t[:, jj].ravel()
+    k = K.ravel()
+    diag = -np.bincount(r, k, minlength=n) - np.bincount(c, k, minlength=n)
+    D = sp.coo_matrix((np.r_[k, k, diag], (np.r_[r, c, np.arange(n)], np.r_[c, r, np.arange(n)])),
+                      shape=(n, n)).tocsr()  # sums duplicates
     D.sum_duplicates()
     m = np.bincount(t.ravel(), np.repeat(vol / (d + 1), d + 1), minlength=n)
     return D, m

@@ -15,8 +15,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
+from .._progress import stage
 from .._validate import count, finite, positive_number
 from ..errors import FemnavWarning, MeshError, ProblemError, SolverError
+from ..geometry import ImplicitWorld
 from ..mesh import WorldMesh, check_mesh_matches, components_without_goal, mesh_world
 from ._assemble import (assemble, assemble_parts, dirichlet_data, make_basis, smooth_nodal,
                         wave_vectors)
@@ -27,9 +29,10 @@ from ._sweeps import REPAIR_LIMIT, sweep_solve
 if TYPE_CHECKING:
     from ..field import NavigationField
 
-__all__ = ["solve"]
+__all__ = ["solve", "KH_LIMIT"]
 
 _SOLVERS = ("auto", "direct", "amg")
+KH_LIMIT = 300.0  # largest κh (longest edge) a solve accepts: the scaled entries reach e^{±2κh}
 _AMGS = ("auto", "air", "rs", "sa")
 
 
@@ -53,7 +56,10 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         A mesh made by :func:`~femnav.mesh.mesh_world` or read by
         :func:`~femnav.mesh.load_mesh`.
     goal_h : float, optional
-        Finer mesh size at the goals.
+        Finer mesh size at the goals. Where κh ≫ 1 the relative error of V is
+        largest in the first ring of nodes around a curved goal (measured on
+        the exact annulus with α = 1e6, κh ≈ 70: 3.2 % at h = 0.05, 1.0 % with
+        goal_h = 0.01).
     solver : {"auto", "direct", "amg"}
     tol : float
         Relative residual of the iterative solve (on the scaled system).
@@ -104,7 +110,15 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     MeshError
         A bad ``h`` or ``goal_h``, or a mesh over budget.
     ProblemError
-        A bad ``max_sweeps``, ``maxiter``, ``tol``, ``fit_rtol`` or ``fit_kh``.
+        A bad ``max_sweeps``, ``maxiter``, ``tol``, ``fit_rtol`` or ``fit_kh``;
+        a state cost too large for the mesh: κh > :data:`KH_LIMIT` with
+        κ = √(2 max q/(λ σ²_min)) and h the longest edge (the scaled system's
+        entries and the fitted reaction reach e^{±2κh}, which leaves double
+        range near κh ≈ 350; measured on the exact annulus: α = 1e8 at
+        κh = 707 gave V 11 % off with stalled sweeps, q ≡ 1e300 a V wrong by
+        146 orders of magnitude without an error). The message gives the
+        largest accepted α (or max q) for the mesh and the h that would take
+        the given one.
     SolverError
         A bad ``order``, ``solver``, ``amg`` or ``monotone``; a solve that does
         not converge or loses positivity.
@@ -131,24 +145,33 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     if mesh is not None and not isinstance(mesh, WorldMesh):
         raise MeshError(f"mesh={mesh!r} must be a WorldMesh (from femnav.mesh_world, "
                         "mesh_world3d, grid_mesh or load_mesh)")
+    if isinstance(problem.world, ImplicitWorld):  # a grid, not a mesh
+        from ._implicit import solve_implicit
+
+        if mesh is not None or order != 1:
+            raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
+                               "order=1")
+        return solve_implicit(problem, problem.world.scale / 50 if h is None else h,
+                              max_sweeps=max(max_sweeps, 1), solver=solver, tol=tol)
     timing = {}
-    t0 = time.perf_counter()
-    if mesh is not None:
-        check_mesh_matches(mesh, problem.world)
-    if mesh is None:
-        if h is None:
-            h = problem.world.scale / 50
-        kw = {} if max_elements is None else {"max_elements": max_elements}
-        S = problem.sigma
-        # a singular Σ has no metric to stretch the mesh by (see _singular_mesh)
-        aniso = not np.allclose(S, S[0, 0] * np.eye(len(S))) and not problem.singular
-        mesher = mesh_world
-        if problem.dim == 3:
-            from ..mesh import mesh_world3d as mesher
-        mesh = _singular_mesh(problem, h) if problem.singular else None
+    with stage("solve: mesh"):
+        t0 = time.perf_counter()
+        if mesh is not None:
+            check_mesh_matches(mesh, problem.world)
         if mesh is None:
-            mesh = mesher(problem.world, h, goal_h=goal_h, sigma=S if aniso else None, **kw)
-    timing["mesh"] = time.perf_counter() - t0
+            if h is None:
+                h = problem.world.scale / 50
+            kw = {} if max_elements is None else {"max_elements": max_elements}
+            S = problem.sigma
+            # a singular Σ has no metric to stretch the mesh by (see _singular_mesh)
+            aniso = not np.allclose(S, S[0, 0] * np.eye(len(S))) and not problem.singular
+            mesher = mesh_world
+            if problem.dim == 3:
+                from ..mesh import mesh_world3d as mesher
+            mesh = _singular_mesh(problem, h) if problem.singular else None
+            if mesh is None:
+                mesh = mesher(problem.world, h, goal_h=goal_h, sigma=S if aniso else None, **kw)
+        timing["mesh"] = time.perf_counter() - t0
     for piece in components_without_goal(mesh):
         costs = {n: problem.cost_of(n) for n in piece["parts"]}
         warnings.warn(
@@ -157,59 +180,85 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
             f"its V is set by its boundary costs {costs}, so a robot there cannot reach "
             "a goal", FemnavWarning, stacklevel=2)
 
-    t0 = time.perf_counter()
-    basis = make_basis(mesh, order)
-    p1 = order == 1
-    parts = assemble_parts(problem, basis, lumped=p1)
-    A = assemble(problem, basis, lumped=p1, upwind=p1, parts=parts, monotone=monotone is True and p1)
-    bdofs, phi = dirichlet_data(problem, mesh, basis)
-    if len(bdofs) == 0:
-        raise SolverError("the mesh has no boundary DOFs; nothing fixes the solution")
-    if p1:
-        info_m = _check_m_matrix(A, bdofs, singular=problem.singular)
-    timing["assemble"] = time.perf_counter() - t0
+    with stage("solve: assemble"):
+        t0 = time.perf_counter()
+        basis = make_basis(mesh, order)
+        p1 = order == 1
+        parts = assemble_parts(problem, basis, lumped=p1)
+        A = assemble(problem, basis, lumped=p1, upwind=p1, parts=parts, monotone=monotone is True and p1)
+        bdofs, phi = dirichlet_data(problem, mesh, basis)
+        if len(bdofs) == 0:
+            raise SolverError("the mesh has no boundary DOFs; nothing fixes the solution")
+        if p1:
+            info_m = _check_m_matrix(A, bdofs, singular=problem.singular)
+        timing["assemble"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    x = basis.doflocs.T
-    n = basis.N
-    interior = np.setdiff1d(np.arange(n), bdofs)
-    W = estimate_value(problem, A, x, bdofs, phi)
-    fit = fitted and p1 and parts["M"] is not None
-    if fit:  # plane-wave fitting only matters where κh is not small
-        e = mesh.mesh.p[:, mesh.facets]
-        hmax = np.max(np.linalg.norm(e[:, 0] - e[:, 1], axis=0))
-        ev = np.linalg.eigvalsh(problem.sigma)
-        smin = ev[ev > 1e-12 * ev[-1]][0]  # the smallest diffusion that acts
-        fit = np.sqrt(2 * parts["q"].max() / smin) * hmax > fit_kh
+    with stage("solve: linear solves"):
+        t0 = time.perf_counter()
+        x = basis.doflocs.T
+        n = basis.N
+        interior = np.setdiff1d(np.arange(n), bdofs)
+        kh = _kappa_h(problem, mesh, parts["q"])
+        W = estimate_value(problem, A, x, bdofs, phi)
+        # plane-wave fitting only matters where κh is not small
+        fit = fitted and p1 and parts["M"] is not None and kh > fit_kh
 
-    def refit(W):
-        from ..field import average_gradient
+        def refit(W):
+            from ..field import average_gradient
 
-        g = smooth_nodal(mesh.mesh, average_gradient(mesh.mesh.p.T, mesh.mesh.t.T, W))
-        return assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]),
-                        monotone=monotone is True)
+            g = smooth_nodal(mesh.mesh, average_gradient(mesh.mesh.p.T, mesh.mesh.t.T, W))
+            return assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]),
+                            monotone=monotone is True)
 
-    hint = ("use order=1 (maximum principle) or refine the mesh" if order == 2 else
-            "the matrix is not an M-matrix on this mesh (3D or loaded meshes); pass "
-            "monotone=True to enforce the maximum principle, or refine the mesh")
-    V, info = sweep_solve(A, interior, bdofs, phi, W, problem.lam,
-                          max_sweeps=max_sweeps if fit else 3, refit=refit if fit else None,
-                          fit_rtol=fit_rtol, repair=monotone == "auto" and p1,
-                          repair_limit=REPAIR_LIMIT, what="the solve", unit="DOFs", hint=hint,
-                          solver=solver, tol=tol, maxiter=maxiter, amg=amg,
-                          dim3=problem.dim == 3)
-    if "monotone_repaired" in info:
-        warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
-                      f"positivity; repaired the maximum principle at {info['monotone_repaired']} "
-                      f"of {n} DOFs (first-order there); refine the mesh or pass monotone=True",
-                      FemnavWarning, stacklevel=2)
-    timing["solve"] = time.perf_counter() - t0
+        hint = ("use order=1 (maximum principle) or refine the mesh" if order == 2 else
+                "the matrix is not an M-matrix on this mesh (3D or loaded meshes); pass "
+                "monotone=True to enforce the maximum principle, or refine the mesh")
+        V, info = sweep_solve(A, interior, bdofs, phi, W, problem.lam,
+                              max_sweeps=max_sweeps if fit else 3, refit=refit if fit else None,
+                              fit_rtol=fit_rtol, repair=monotone == "auto" and p1,
+                              repair_limit=REPAIR_LIMIT, what="the solve", unit="DOFs", hint=hint,
+                              solver=solver, tol=tol, maxiter=maxiter, amg=amg,
+                              dim3=problem.dim == 3)
+        if "monotone_repaired" in info:
+            warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
+                          f"positivity; repaired the maximum principle at {info['monotone_repaired']} "
+                          f"of {n} DOFs (first-order there); refine the mesh or pass monotone=True",
+                          FemnavWarning, stacklevel=2)
+        timing["solve"] = time.perf_counter() - t0
     info["seconds"] = timing
     if p1:
         info["m_matrix"] = info_m
     info["mesh"] = dict(mesh.stats)
     return NavigationField(problem=problem, wmesh=mesh, basis=basis, V=V, info=info,
                            G=getattr(problem, "G", None))
+
+
+def _kappa_h(problem, mesh, q_over_lam) -> float:
+    """The largest κh, κ = √(2q/(λσ²_min)) and h the longest edge; a
+    :class:`ProblemError` naming ``alpha`` (or ``q``) past :data:`KH_LIMIT`."""
+    if q_over_lam is None or len(q_over_lam) == 0:
+        return 0.0
+    e = mesh.mesh.p[:, mesh.facets]
+    hmax = float(np.max(np.linalg.norm(e[:, 0] - e[:, 1], axis=0)))
+    ev = np.linalg.eigvalsh(problem.sigma)
+    smin = ev[ev > 1e-12 * ev[-1]][0]  # the smallest diffusion that acts
+    with np.errstate(over="ignore"):
+        qmax = float(np.max(q_over_lam))
+        kh = float(np.sqrt(2 * qmax / smin) * hmax)
+    if kh <= KH_LIMIT:
+        return kh
+    lam = problem.lam
+    largest = KH_LIMIT ** 2 * lam * smin / (2 * hmax ** 2)
+    with np.errstate(over="ignore", divide="ignore"):
+        need = KH_LIMIT / np.sqrt(2 * qmax / smin)
+    what = (f"alpha={problem.alpha:g}" if problem.q is None else
+            f"q (largest value {qmax * lam:.3g})")
+    limit = "alpha" if problem.q is None else "max q"
+    raise ProblemError(
+        f"{what} is too large for this mesh: κh = √(2q/(λσ²_min))·h = {kh:.3g} exceeds "
+        f"{KH_LIMIT:g} (h = {hmax:.3g} the longest edge, λ = {lam:g}), beyond which the "
+        f"scaled system leaves double range (its entries reach e^(±2κh)); accepted: {limit} "
+        f"≤ {largest:.3g} on this mesh, or refine the mesh to h ≤ {need:.3g}")
 
 
 def _singular_mesh(problem, h):

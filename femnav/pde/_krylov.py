@@ -4,7 +4,11 @@
 residual is not finite (BiCGStab's ``ρ/ρ_old`` breakdown), has stagnated (no
 halving over :data:`STALL_WINDOW` iterations), or the time budget is spent —
 instead of iterating on NaN. :func:`krylov_chain` tries preconditioner/method
-pairs in turn, each refined on the true residual, and keeps the best iterate.
+pairs in turn, each refined on the true residual, and keeps the best iterate; an
+attempt whose refinement stops reducing the true residual has reached the
+rounding floor of the system, and the chain stops there (the other
+preconditioners cannot beat rounding: measured on the α = 100 maze at 418k
+unknowns, four attempts in a row ended at 1.2e−8 and cost 59 s).
 """
 
 from __future__ import annotations
@@ -13,19 +17,19 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import scipy.sparse.linalg as spla
 
-__all__ = ["guarded_krylov", "krylov_chain", "STALL_WINDOW", "GMRES_RESTART"]
+__all__ = ["guarded_krylov", "krylov_chain", "conjugated_solve", "STALL_WINDOW", "GMRES_RESTART"]
 
 STALL_WINDOW = 40  # iterations without halving the best residual count as stagnation
 GMRES_RESTART = 40
+_TINY = 1e-200  # preconditioned corrections below this are set to 0 (Φ = O(1))
 
 
 class _Stop(Exception):
     def __init__(self, status):
         super().__init__(status)
         self.status = status
-
-
 
 
 def guarded_krylov(A, b: np.ndarray, M, *, method: str = "bicgstab", tol: float = 1e-10,
@@ -100,7 +104,8 @@ def guarded_krylov(A, b: np.ndarray, M, *, method: str = "bicgstab", tol: float 
 
 def krylov_chain(A, b: np.ndarray, attempts: Sequence[tuple[str, Callable, str]], *,
                  tol: float, maxiter: int, accept: float, budget: float = 300.0,
-                 refinements: int = 4) -> tuple[np.ndarray, dict]:
+                 refinements: int = 4, x0: np.ndarray | None = None,
+                 floor: float = 0.0) -> tuple[np.ndarray, dict]:
     """Try ``(name, make_preconditioner, method)`` in turn until the true residual ≤ ``accept``.
 
     Each attempt builds its preconditioner (``make_preconditioner() ->
@@ -120,6 +125,14 @@ def krylov_chain(A, b: np.ndarray, attempts: Sequence[tuple[str, Callable, str]]
         Per Krylov solve.
     budget : float
         Seconds for the whole chain; an attempt still running then stops.
+    refinements : int
+        Refinements on the true residual per attempt.
+    x0 : (n,) float, optional
+        Initial iterate (default 0); used only where its residual is below ‖b‖.
+    floor : float
+        True relative residual at or below which an attempt whose Krylov solve
+        converged but whose refinement no longer halves the true residual ends
+        the chain (status ``"floor"``): the rounding floor of the system.
 
     Returns
     -------
@@ -128,11 +141,17 @@ def krylov_chain(A, b: np.ndarray, attempts: Sequence[tuple[str, Callable, str]]
     info : dict
         ``method``, ``iterations`` (all attempts), ``residual`` (true, relative),
         ``levels``, ``attempts`` (list of ``"name-method: status (k it, s)"``),
-        ``converged`` (bool).
+        ``converged`` (bool), ``floor`` (bool: stopped at the rounding floor),
+        ``preconditioner`` (the best attempt's, or None).
     """
     nb = max(float(np.linalg.norm(b)), 1e-300)
     deadline = time.perf_counter() + budget
     x, best_rel, total, log, levels, method = np.zeros_like(b), 1.0, 0, [], 0, ""
+    if x0 is not None and np.all(np.isfinite(x0)):
+        r0 = float(np.linalg.norm(b - A @ x0)) / nb
+        if r0 < best_rel:
+            x, best_rel = np.array(x0, dtype=float), r0
+    best_M, at_floor = None, False
     for name, make, kind in attempts:
         if time.perf_counter() > deadline:
             log.append(f"{name}-{kind}: skipped (time budget {budget:g} s spent)")
@@ -144,27 +163,76 @@ def krylov_chain(A, b: np.ndarray, attempts: Sequence[tuple[str, Callable, str]]
             log.append(f"{name}: setup failed ({exc})")
             continue
         xa, its, status = x.copy(), 0, "converged"
+        nr = float(np.linalg.norm(b - A @ xa))
         for _ in range(refinements + 1):
-            r = b - A @ xa
-            nr = float(np.linalg.norm(r))
             if nr <= accept * nb:
                 break
-            dx, res, status = guarded_krylov(A, r, M, method=kind,
+            dx, res, status = guarded_krylov(A, b - A @ xa, M, method=kind,
                                              tol=min(0.1, tol * nb / nr), maxiter=maxiter,
                                              deadline=deadline)
             its += max(len(res) - 1, 0)
             xn = xa + dx
-            if np.linalg.norm(b - A @ xn) < nr:
-                xa = xn
+            nn = float(np.linalg.norm(b - A @ xn))
+            if nn < nr:
+                xa, gain, nr = xn, nn / nr, nn
+            else:
+                gain = 1.0
             if status != "converged":
                 break
-        rel = float(np.linalg.norm(b - A @ xa) / nb)
+            if gain > 0.5 and nr <= floor * nb:
+                status = "floor"  # converged, but the true residual no longer falls
+                break
+        rel = nr / nb
         total += its
         log.append(f"{name}-{kind}: {status}, residual {rel:.1e} ({its} it, "
                    f"{time.perf_counter() - t0:.1f} s)")
-        if rel < best_rel:
-            x, best_rel, levels, method = xa, rel, lev, f"{name}-{kind} (scaled)"
-        if best_rel <= accept:
+        if rel < best_rel or best_M is None and rel <= best_rel:
+            x, best_rel, levels, method, best_M = xa, rel, lev, f"{name}-{kind} (scaled)", M
+        if best_rel <= accept or status == "floor":
+            at_floor = status == "floor" and best_rel > accept
             break
     return x, {"method": method or "none", "iterations": total, "residual": best_rel,
-               "levels": levels, "attempts": log, "converged": best_rel <= accept}
+               "levels": levels, "attempts": log, "converged": best_rel <= accept,
+               "floor": at_floor, "preconditioner": best_M}
+
+
+def conjugated_solve(A, b: np.ndarray, M0, d: np.ndarray, *, name: str, levels: int,
+                     tol: float, maxiter: int, budget: float,
+                     floor: float) -> tuple[np.ndarray, dict]:
+    """BiCGStab from x = 1 preconditioned by ``Δ⁻¹ M₀ Δ``, ``Δ = diag(d)``.
+
+    A scaled system in new scales is the old one conjugated by Δ (``Ã' = Δ⁻¹ÃΔ``,
+    see :func:`~._linear.scaled_solve`), so the old factorization or multigrid
+    ``M₀`` (an object with ``solve`` or ``matvec``) conjugated the same way
+    preconditions it as well as it did the old one. Corrections below 1e−200
+    are cut: they decay like ``e^{−κ·distance}`` away from their source and
+    would turn subnormal, which slows every later vector operation.
+
+    Parameters
+    ----------
+    A : (n, n) sparse
+    b : (n,) float
+    M0 : SuperLU or LinearOperator
+    d : (n,) float
+    name : str
+    levels : int
+    tol, maxiter, budget, floor
+        As in :func:`krylov_chain` (``accept = 10·tol``).
+
+    Returns
+    -------
+    x : (n,) float
+    info : dict
+        As :func:`krylov_chain`'s.
+    """
+    apply = M0.solve if hasattr(M0, "solve") else M0.matvec
+
+    def precondition(v):
+        z = apply(d * np.ravel(v)) / d
+        z[np.abs(z) < _TINY] = 0.0
+        return z
+
+    M = spla.LinearOperator(A.shape, matvec=precondition, dtype=float)
+    return krylov_chain(A, b, [(name, lambda: (M, levels), "bicgstab")], tol=tol,
+                        maxiter=maxiter, accept=10 * tol, budget=budget,
+                        x0=np.ones_like(b), floor=floor)

@@ -10,23 +10,35 @@ does not).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
-from ._krylov import krylov_chain
+from ._krylov import conjugated_solve, krylov_chain
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 
 __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D",
-           "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK", "TIME_BUDGET"]
+           "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK", "TIME_BUDGET",
+           "REUSE_SPREAD", "REUSE_MAXITER", "DIRECT_LIMIT_SCALED", "DROP"]
 
 DIRECT_LIMIT = 200_000  # unknowns up to which solver="auto" uses a direct solve (2D)
 DIRECT_LIMIT_3D = 20_000  # the same in 3D, where sparse LU fills in much more
+DIRECT_LIMIT_SCALED = 1_000_000  # 2D: the same for the scaled nonsymmetric system (see scaled_solve)
 STAGNATION_RESIDUAL = 1e-7  # accepted when iterative refinement stops improving above tol
 SYMMETRIC_SPREAD = 20.0  # max (max W − min W)/λ for the unscaled symmetric AMG path
 DIRECT_FALLBACK = 1_000_000  # 2D P1-equivalent unknowns up to which a failed AMG falls back to LU
 TIME_BUDGET = 300.0  # seconds for all AMG-Krylov attempts of one scaled solve
+REUSE_SPREAD = 30.0  # max |W − W_old|/λ at which a stored factorization/hierarchy is reused
+REUSE_MAXITER = 40  # BiCGStab iterations a reused preconditioner gets before a fresh build
+DROP = 1e-20  # scaled entries below this (unit diagonal) are left out of LU / multigrid setup
+# SA setup without pyamg's spectral-radius estimates (Arnoldi on every level: 14 of the
+# 17 s of the setup at 1e6 unknowns): Jacobi prolongation smoothing weighted by the
+# rows' Gershgorin bounds, ω = 1.6 (measured on the 5-point Poisson matrix at 1e6:
+# setup 13.0 → 3.7 s, CG iterations 12 → 13; the default ω = 4/3 took 18)
+SA_OPTIONS = {"smooth": ("jacobi", {"weighting": "local", "omega": 1.6})}
 _ROW_NNZ = {False: 7.0, True: 15.0}  # nonzeros per row of P1 (2D, 3D): the limits' reference
 
 
@@ -57,7 +69,7 @@ def direct_is_cheaper(n: int, nnz: int, dim3: bool = False, limit: float | None 
     return n * max(1.0, c / ref) <= limit
 
 
-def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info):
+def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None):
     """Small dynamic range, no drift: SA + CG on the unscaled symmetric system.
 
     The tolerance is tightened by ``e^{-spread}``, the spread being the range of
@@ -75,16 +87,41 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info):
     tol_eff = max(1e-13, min(tol, 1e-5 * np.exp(-spread)))
     w0 = Wi.min()
     rhs = -np.bincount(AIB.row, AIB.data * np.exp((w0 - phi[AIB.col]) / lam), minlength=n)
-    ml = pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric", max_coarse=500)
+    nb = max(float(np.linalg.norm(rhs)), 1e-300)
+    old = None if reuse is None else reuse.get("sa")
+    if old is not None and old.levels[0].A.shape == Aii.shape:
+        # the hierarchy of an earlier sweep (a re-fitted matrix differs on the diagonal)
+        from pyamg.krylov import cg
+
+        res = []
+        with np.errstate(all="ignore"):
+            psi, _ = cg(Aii, rhs, tol=tol_eff, maxiter=REUSE_MAXITER,
+                        M=old.aspreconditioner(cycle="V"), residuals=res)
+        rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
+        if np.all(np.isfinite(psi)) and rel <= 10 * tol_eff:
+            info.update(method="sa-cg reused (unscaled, symmetric)", iterations=len(res) - 1,
+                        residual=rel, levels=len(old.levels), reused=True)
+            return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
+    ml = pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric", max_coarse=500,
+                                           **SA_OPTIONS)
+    if reuse is not None:
+        reuse.clear()
+        reuse["sa"] = ml
     res = []
     psi = ml.solve(rhs, tol=tol_eff, maxiter=maxiter, accel="cg", residuals=res)
-    rel = float(np.linalg.norm(rhs - Aii @ psi) / max(np.linalg.norm(rhs), 1e-300))
+    rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
     info.update(method="sa-cg (unscaled, symmetric)", iterations=len(res) - 1, residual=rel,
                 levels=len(ml.levels))
     if not rel <= 10 * tol_eff:
         raise SolverError(f"AMG-Krylov did not converge: relative residual {rel:.2e} after "
                           f"{len(res) - 1} iterations (tol={tol_eff:g}); try solver='direct' "
                           "or a finer/better-shaped mesh")
+    return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
+
+
+def _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info):
+    """Project Ψ onto the maximum-principle bounds (an M-matrix); return Φ."""
+    n = Aii.shape[0]
     off = Aii.copy()
     off.setdiag(0.0)
     if off.data.max(initial=0.0) <= 0 and AIB.data.max(initial=0.0) <= 0:  # an M-matrix
@@ -100,7 +137,8 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info):
 
 def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: np.ndarray,
                  lam: float, *, solver: str = "auto", tol: float = 1e-10, maxiter: int = 500,
-                 amg: str = "auto", dim3: bool = False) -> tuple[np.ndarray, dict]:
+                 amg: str = "auto", dim3: bool = False,
+                 reuse: dict | None = None) -> tuple[np.ndarray, dict]:
     """Solve ``A Ψ = 0`` with ``Ψ = exp(−φ/λ)`` on ``bdofs`` in scaled unknowns.
 
     Parameters
@@ -117,7 +155,12 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     solver : {"auto", "direct", "amg"}
         ``"auto"``: sparse LU where :func:`direct_is_cheaper` predicts it
         (:data:`DIRECT_LIMIT` P1 unknowns in 2D, :data:`DIRECT_LIMIT_3D` in 3D,
-        fewer for denser rows such as P2), else AMG.
+        fewer for denser rows such as P2), else AMG. In 2D the scaled system
+        of a problem without drift whose W spans more than
+        :data:`SYMMETRIC_SPREAD`·λ goes to LU up to :data:`DIRECT_LIMIT_SCALED`
+        (with drift the limit stays :data:`DIRECT_LIMIT`): measured on the
+        α = 100 maze at 418k unknowns (κh = 1), SuperLU took 5 s, AIR's setup
+        alone 8 s and its BiCGStab stopped at the rounding floor (1.2e−8).
     tol : float
         Relative residual of the iterative solve.
     maxiter : int
@@ -135,6 +178,17 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     dim3 : bool
         A 3D problem: the direct limit is :data:`DIRECT_LIMIT_3D`, and "auto"
         multigrid is Ruge–Stüben (AIR's setup dominates in 3D).
+    reuse : dict, optional
+        Kept by the caller across solves of nearby systems (the sweeps of
+        :func:`~._sweeps.sweep_solve`): the LU factors or the multigrid of the
+        last fresh solve and the W they were built for. A later system in
+        scales W' is the earlier one conjugated by ``Δ = diag(e^{−(W'−W)/λ})``
+        (``Ã' = Δ⁻¹ÃΔ`` for the same A), so ``Δ⁻¹ M Δ`` preconditions BiCGStab
+        from Φ = 1; it is tried first where ``|W' − W| ≤`` :data:`REUSE_SPREAD`·λ
+        and kept when it converges within :data:`REUSE_MAXITER` iterations
+        and the time the last fresh solve took (a re-fitted A differs only on
+        the diagonal); else a fresh solve replaces it. Not used with ``solver="direct"`` (a fresh LU each time). Measured on the α = 100 maze at 418k unknowns: 2–4
+        iterations, 1.4–1.7 s against 5 s for a new LU and 8 s for AIR's setup.
 
     Returns
     -------
@@ -143,7 +197,8 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     info : dict
         ``solver``, ``unknowns``, ``residual``, ``iterations`` (and ``method``,
         ``levels``, ``attempts``, ``upper_weight``, ``stagnated`` for AMG;
-        ``clipped`` on the symmetric path).
+        ``clipped`` on the symmetric path; ``reused`` when a stored
+        preconditioner solved it).
 
     Raises
     ------
@@ -157,15 +212,22 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     Aii = Aint[:, interior].tocsr()
     AIB = Aint[:, bdofs].tocoo()
     n = len(interior)
-    if solver == "auto":
-        solver = "direct" if direct_is_cheaper(n, Aii.nnz, dim3) else "amg"
     info = {"solver": solver, "unknowns": n}
     if n == 0:
         return np.zeros(0), info
-    if solver == "amg":
-        spread = float(np.ptp(Wi)) / lam
-        if spread <= SYMMETRIC_SPREAD and abs(Aii - Aii.T).max() <= 1e-12 * abs(Aii).max():
-            return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info)
+    no_drift = abs(Aii - Aii.T).max() <= 1e-12 * abs(Aii).max()
+    symmetric = no_drift and float(np.ptp(Wi)) / lam <= SYMMETRIC_SPREAD
+    if solver == "direct":
+        reuse = None  # asked for: a fresh LU every time
+    if solver == "auto":
+        cheap = direct_is_cheaper(n, Aii.nnz, dim3)
+        if no_drift and not (cheap or symmetric or dim3):  # the scaled system of a large
+            # spread (minimum time): LU is cheaper further (drift keeps the AMG limit)
+            cheap = direct_is_cheaper(n, Aii.nnz, dim3, limit=DIRECT_LIMIT_SCALED)
+        solver = "direct" if cheap else "amg"
+        info["solver"] = solver
+    if solver == "amg" and symmetric:
+        return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse)
     AII = Aii.tocoo()
     data = AII.data * np.exp((Wi[AII.row] - Wi[AII.col]) / lam)
     At = sp.csr_matrix((data, (AII.row, AII.col)), shape=AII.shape)
@@ -175,32 +237,94 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     dinv = 1.0 / At.diagonal()
     At = (sp.diags(dinv) @ At).tocsr()
     b = dinv * b
-    if solver == "direct":
-        x = _direct(At, b, info)
-    elif solver == "amg":
-        x = _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info)
-    else:
+    if solver not in ("direct", "amg"):
         raise SolverError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
+    if reuse is not None:
+        x = _reused(At, b, Wi, lam, reuse, tol, info)
+        if x is not None:
+            return x, info
+    t_fresh = time.perf_counter()
+    Ad = _dropped(At)
+    if solver == "direct":
+        x, M = _direct(At, b, info, Ad)
+    else:
+        x, M = _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info, Ad)
+    if reuse is not None:
+        reuse.clear()
+        if M is not None:
+            reuse.update(M=M, W=Wi.copy(), name=info.get("method", "lu").split(" ")[0],
+                         levels=info.get("levels", 1))
     return x, info
 
 
-def _direct(At, b, info):
-    """Sparse LU of the row-scaled system (diagonal pivots preferred)."""
+def _reused(At, b, Wi, lam, reuse, tol, info):
+    """Solve with the stored preconditioner (:func:`~._krylov.conjugated_solve`), or None."""
+    M0 = reuse.get("M")
+    if M0 is None or len(reuse["W"]) != len(Wi):
+        return None
+    dW = (Wi - reuse["W"]) / lam
+    if not np.max(np.abs(dW), initial=0.0) <= REUSE_SPREAD:
+        return None
+    # at most the cost of the fresh solve it replaces
+    x, chain = conjugated_solve(At, b, M0, np.exp(-dW), name=reuse["name"],
+                                levels=reuse["levels"], tol=tol, maxiter=REUSE_MAXITER,
+                                budget=max(reuse.get("seconds", TIME_BUDGET), 0.05),
+                                floor=STAGNATION_RESIDUAL)
+    ok = chain["converged"] or (chain["floor"] and chain["residual"] <= STAGNATION_RESIDUAL)
+    if not ok:
+        return None
+    info.update(method=f"{reuse['name']} reused (scaled)", iterations=chain["iterations"],
+                residual=chain["residual"], levels=reuse["levels"], reused=True)
+    if not chain["converged"]:
+        info["stagnated"] = True
+    return x
+
+
+def _dropped(At):
+    """``At`` without its entries below :data:`DROP` (the setup matrix of LU and multigrid).
+
+    Where κh ≫ 1 the row-scaled entries towards higher W are ``O(e^{−2κh})``
+    (down to 1e−58 at κh = 50); their fill-in in the LU factors is subnormal,
+    which made every triangular solve ~4× slower and tripled the fill (the
+    α = 1e6 annulus, 17.7k unknowns: 1.12M → 0.36M factor entries). The
+    solves still run on the full ``At`` (one refinement step after LU, the
+    Krylov iterations of the multigrid), so the answer does not change.
+    """
+    small = np.abs(At.data) < DROP
+    if not small.any():
+        return At
+    Ad = At.copy()
+    Ad.data[small] = 0.0
+    Ad.eliminate_zeros()
+    return Ad
+
+
+def _direct(At, b, info, Ad=None):
+    """Sparse LU of the row-scaled system (diagonal pivots preferred), of ``Ad`` (default
+    ``At``) with one refinement step on ``At``."""
     # an M-matrix needs no pivoting, and row interchanges would mix rows of very
     # different scales
+    Ad = At if Ad is None else Ad
     try:
-        lu = spla.splu(At.tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0,
+        lu = spla.splu(Ad.tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": False})
     except RuntimeError as exc:
         raise SolverError(f"the sparse LU failed ({exc}); the scaled system is out of "
                           "range: refine the mesh (κh too large) or keep fitted=True") from None
     x = lu.solve(b)
-    info["residual"] = float(np.linalg.norm(b - At @ x) / max(np.linalg.norm(b), 1e-300))
+    nb = max(float(np.linalg.norm(b)), 1e-300)
+    r = b - At @ x
+    if Ad is not At:
+        xn = x + lu.solve(r)
+        rn = b - At @ xn
+        if np.linalg.norm(rn) < np.linalg.norm(r):
+            x, r = xn, rn
+    info["residual"] = float(np.linalg.norm(r) / nb)
     info["iterations"] = 1
-    return x
+    return x, lu
 
 
-def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info):
+def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info, Ad=None):
     """The scaled nonsymmetric solve: preconditioned Krylov attempts, then LU, then an error.
 
     ``amg="auto"``: where the system is nearly triangular in increasing-W order
@@ -214,6 +338,7 @@ def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info):
     """
     import pyamg
 
+    Ad = At if Ad is None else Ad  # the setup matrix (see _dropped)
     names = ("air", "rs", "sa")
     if amg not in names + ("auto",):
         raise SolverError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
@@ -225,17 +350,17 @@ def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info):
         def make():
             if name not in cache:
                 if name == "air":
-                    cache[name] = pyamg.air_solver(At, max_coarse=500)
+                    cache[name] = pyamg.air_solver(Ad, max_coarse=500)
                 elif name == "rs":
-                    cache[name] = pyamg.ruge_stuben_solver(At, max_coarse=500)
+                    cache[name] = pyamg.ruge_stuben_solver(Ad, max_coarse=500)
                 else:
                     cache[name] = pyamg.smoothed_aggregation_solver(
-                        At, symmetry="nonsymmetric", max_coarse=500)
+                        Ad, symmetry="nonsymmetric", max_coarse=500)
             return cache[name].aspreconditioner(), len(cache[name].levels)
         return make
 
     def ordered():
-        return ordered_gauss_seidel(At, Wi), 1
+        return ordered_gauss_seidel(Ad, Wi), 1
 
     if amg == "auto":
         primary = "air" if not dim3 and abs(At - At.T).max() > 0.5 else "rs"
@@ -247,21 +372,21 @@ def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info):
     if amg == "auto" and weight <= TRIANGULAR_WEIGHT:
         attempts.insert(0, ("ordered-gs", ordered, "bicgstab"))
     x, chain = krylov_chain(At, b, attempts, tol=tol, maxiter=maxiter, accept=10 * tol,
-                            budget=TIME_BUDGET)
+                            budget=TIME_BUDGET, floor=STAGNATION_RESIDUAL)
     info.update(method=chain["method"], iterations=chain["iterations"], residual=chain["residual"],
                 levels=chain["levels"], attempts=chain["attempts"])
     if chain["converged"]:
-        return x
+        return x, chain["preconditioner"]
     if chain["residual"] <= STAGNATION_RESIDUAL:
         # refinement stagnated at the rounding floor of the scaled system
         # (its entries span e^{±κh}); Φ is then accurate to about this residual
         info["stagnated"] = True
-        return x
+        return x, chain["preconditioner"]
     n = At.shape[0]
     if direct_is_cheaper(n, At.nnz, dim3, limit=DIRECT_FALLBACK * (0.1 if dim3 else 1.0)):
         info["attempts"].append("direct: fall-back")
         info["method"] = "direct (after AMG-Krylov failed)"
-        return _direct(At, b, info)
+        return _direct(At, b, info, Ad)
     raise SolverError(
         f"AMG-Krylov did not converge: best relative residual {chain['residual']:.2e} "
         f"(tol={tol:g}) after {'; '.join(chain['attempts'])}; the system is too large for "

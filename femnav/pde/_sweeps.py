@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 
 from .._validate import count
+from .._progress import advance, logger
 from ..errors import FemnavWarning, ProblemError, SolverError
 from ._assemble import enforce_m_matrix
 from ._estimate import max_plus_bound
@@ -120,7 +121,9 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         Words of the positivity error: ``"{what} lost positivity at k of n
         {unit} (min Φ = …); {hint}"``.
     solver, tol, maxiter, amg, dim3
-        Passed to :func:`~._linear.scaled_solve`.
+        Passed to :func:`~._linear.scaled_solve`, with one ``reuse`` store for
+        all sweeps (its LU or multigrid, conjugated to the new scaling,
+        preconditions the later sweeps).
 
     Returns
     -------
@@ -145,6 +148,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     x[bdofs] = phi
     mask = np.zeros(n, bool) if repair else None
     info, history, anderson = {}, [], []
+    reuse = {}  # the last fresh factorization / multigrid, reused across sweeps
     stalled = False
     for sweep in range(max_sweeps):
         scale = x
@@ -157,7 +161,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
             scale = np.minimum(x, max_plus_bound(A, bdofs, phi, lam))
         for _attempt in range(_ATTEMPTS):
             Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
-                                     maxiter=maxiter, amg=amg, dim3=dim3)
+                                     maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse)
             bad = ~(np.isfinite(Phi) & (Phi > 0))
             if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
                 break
@@ -184,6 +188,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         # the fixed point x = F(x) of "re-assemble from x, solve": its residual
         r = V[interior] - x[interior]
         history.append(float(np.max(np.abs(r), initial=0.0)))
+        logger.info("%s: sweep %d changed V by %.3g", what, sweep + 1, history[-1])
+        advance(1, sweep=sweep + 1, change=f"{history[-1]:.3g}")
         tol_ = fit_rtol * max(np.ptp(V), lam)
         if scaled and sweep > 0 and history[-1] <= tol_:
             x = V

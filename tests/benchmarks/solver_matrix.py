@@ -15,7 +15,7 @@ iterations, sweeps, seconds of mesh / assemble / solve / total, the error, and
 ``ratio`` = total / the reference (:func:`reference.reference_seconds`: pyamg
 SA + CG on a 5-point Poisson matrix of the same size, medians, measured in
 this run). ``--quick``: sizes ≤ 1e5. Prints ``uptime`` before and after.
-Not collected by pytest.
+Runs with one BLAS thread (``OPENBLAS_NUM_THREADS=1`` unless set). Not collected by pytest.
 """
 
 from __future__ import annotations
@@ -26,7 +26,12 @@ import subprocess
 import sys
 import time
 
-import numpy as np
+# one BLAS thread: on a loaded 2-core machine OpenBLAS's threads spin against each
+# other in the Krylov solves' vector operations (measured: a 17k-unknown BiCGStab
+# 6× slower, numpy's norm 250× slower), which made the reference itself vary 3×
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:0] = [HERE, os.path.dirname(HERE)]
@@ -112,7 +117,7 @@ def run(regime, order, dim, n, ref_cache):
         err = f"viol {max(0.0, f.V.max() - 20.0, -f.V.min()):.1e}"
     else:
         err = "-"
-    method = info.get("method", "lu") if info["solver"] == "amg" else "lu"
+    method = info.get("method", "lu")
     return (f"{regime:15s} P{order} {dim}D {N:>8} {method:28s} {info.get('iterations', 0):>4} "
             f"{info.get('sweeps', 0):>2} {s['mesh']:7.2f} {s['assemble']:7.2f} {s['solve']:7.2f} "
             f"{total:7.2f} {ref:6.2f} {total / ref:6.1f}  {err}")

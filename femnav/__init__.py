@@ -22,13 +22,14 @@ _LAZY = {
     **dict.fromkeys(["FemnavError", "FemnavWarning", "GeometryError", "MeshError",
                      "ProblemError", "SceneError", "SolverError"], ".errors"),
     **dict.fromkeys(["Shape", "World", "box", "disc", "ellipse", "polygon", "rectangle", "star",
-                     "Solid", "World3D", "ball", "box3", "capsule", "cylinder", "mesh_from_file",
+                     "Solid", "World3D", "ImplicitWorld", "ball", "box3", "capsule", "cylinder",
+                     "mesh_from_file",
                      "corridor_world", "maze_world", "two_corridor_world"], ".geometry"),
     **dict.fromkeys(["WorldMesh", "load_mesh", "mesh_world", "mesh_world3d", "grid_mesh"],
                     ".mesh"),
     "NavigationField": ".field",
     **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics", "solve",
-                     "solve_basis", "SuperpositionBasis"], ".pde"),
+                     "solve_basis", "SuperpositionBasis", "solve_implicit"], ".pde"),
     **dict.fromkeys(["Descent", "FeynmanKac", "RolloutDomain", "Rollouts", "descend",
                      "feynman_kac", "simulate", "certify"], ".paths"),
     **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
@@ -63,7 +64,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .errors import (FemnavError, FemnavWarning, GeometryError, MeshError, ProblemError,
                          SceneError, SolverError)
     from .field import NavigationField
-    from .geometry import (Shape, Solid, World, World3D, ball, box, box3, capsule,
+    from .geometry import (ImplicitWorld, Shape, Solid, World, World3D, ball, box, box3, capsule,
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
                            polygon, rectangle, star, two_corridor_world)
     from .io import load_field, load_scene, parse_scene
@@ -71,5 +72,5 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .paths import (Descent, FeynmanKac, RolloutDomain, Rollouts, certify, descend,
                         feynman_kac, simulate)
     from .pde import (NO_CONDITION, Condition, NavigationProblem, SuperpositionBasis,
-                      from_dynamics, solve, solve_basis)
+                      from_dynamics, solve, solve_basis, solve_implicit)
     from .studies import sweep

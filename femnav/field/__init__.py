@@ -7,6 +7,7 @@ from ._recover import average_gradient, recover_gradient
 from ._navigation import NavigationField
 from ._resolution import check_resolution
 from ._error import error_estimate
+from ._grid import GridFieldND
 
 __all__ = [
     "PointLocator",
@@ -17,4 +18,5 @@ __all__ = [
     "NavigationField",
     "check_resolution",
     "error_estimate",
+    "GridFieldND",
 ]

@@ -26,6 +26,7 @@ from ._shapes2d import (
 )
 from ._world2d import World
 from ._world3d import World3D
+from ._implicit import ImplicitWorld
 from ._solids import (
     Solid,
     Surface,
@@ -59,6 +60,7 @@ __all__ = [
     "Solid",
     "Surface",
     "World3D",
+    "ImplicitWorld",
     "box3",
     "ball",
     "cylinder",

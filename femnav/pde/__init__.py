@@ -23,6 +23,7 @@ from ._sweeps import sweep_solve
 from ._driver import solve
 from ._superpose import SuperpositionBasis
 from ._superpose_solve import solve_basis
+from ._implicit import solve_implicit
 
 __all__ = [
     "NavigationProblem",
@@ -43,6 +44,7 @@ __all__ = [
     "P1Basis",
     "solve",
     "solve_basis",
+    "solve_implicit",
     "SuperpositionBasis",
     "sweep_solve",
     "scaled_solve",

@@ -49,7 +49,9 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     problem : NavigationProblem
     h : float
         Mesh size (ignored when ``mesh`` is given). Default: domain size / 50.
-        Any real number > 0 (numpy scalars too).
+        Any real number > 0 (numpy scalars too). On an
+        :class:`~femnav.geometry.ImplicitWorld` the grid spacing, one number or
+        one per axis (:func:`~femnav.pde.solve_implicit`).
     order : {1, 2}
         P1 (maximum principle) or P2 (isoparametric, higher order).
     mesh : WorldMesh, optional
@@ -133,6 +135,14 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         raise SolverError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
     if monotone not in ("auto", True, False):
         raise SolverError(f"monotone={monotone!r} must be 'auto', True or False")
+    if isinstance(problem.world, ImplicitWorld):  # a grid, not a mesh
+        from ._implicit import solve_implicit
+
+        if mesh is not None or order != 1:
+            raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
+                               "order=1")
+        return solve_implicit(problem, problem.world.scale / 50 if h is None else h,
+                              max_sweeps=count("max_sweeps", max_sweeps, 1, ProblemError), solver=solver, tol=tol)
     if h is not None:
         h = positive_number("h", h, MeshError)
     if goal_h is not None:
@@ -145,14 +155,6 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     if mesh is not None and not isinstance(mesh, WorldMesh):
         raise MeshError(f"mesh={mesh!r} must be a WorldMesh (from femnav.mesh_world, "
                         "mesh_world3d, grid_mesh or load_mesh)")
-    if isinstance(problem.world, ImplicitWorld):  # a grid, not a mesh
-        from ._implicit import solve_implicit
-
-        if mesh is not None or order != 1:
-            raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
-                               "order=1")
-        return solve_implicit(problem, problem.world.scale / 50 if h is None else h,
-                              max_sweeps=max(max_sweeps, 1), solver=solver, tol=tol)
     timing = {}
     with stage("solve: mesh"):
         t0 = time.perf_counter()

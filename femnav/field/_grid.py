@@ -1,0 +1,151 @@
+"""The field of a Cartesian-grid solve in n dimensions (:func:`femnav.pde.solve_implicit`).
+
+V is stored at every node (solved at free nodes, φ at Dirichlet nodes).
+Between nodes it is evaluated like the finite-element fields: the multilinear
+interpolant of Ψ, in log space (``V = m − λ log Σₖ wₖ e^{−(Vₖ − m)/λ}`` over the
+cell's 2ⁿ corners, ``m = minₖ Vₖ``), and ``∇V = −λ ∇Ψ_h / Ψ_h`` of the same
+interpolant: no underflow, and exact where Ψ is linear (wall layers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import product
+
+import numpy as np
+
+from ..errors import GeometryError
+
+__all__ = ["GridFieldND"]
+
+
+@dataclass(frozen=True, eq=False)
+class GridFieldND:
+    """V on a Cartesian grid with the query interface of a NavigationField.
+
+    Attributes
+    ----------
+    problem : NavigationProblem
+        On an :class:`~femnav.geometry.ImplicitWorld`.
+    origin : (n,) float
+    h : (n,) float
+        Node spacing per axis; node ``i`` is ``origin + h·i``.
+    V : (n_0, …, n_{n−1}) float
+    free : same shape, bool
+        The unknowns (False: Dirichlet nodes, inside a part or on the box).
+    info : dict
+    """
+
+    problem: object
+    origin: np.ndarray
+    h: np.ndarray
+    V: np.ndarray
+    free: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def dim(self) -> int:
+        return self.V.ndim
+
+    @property
+    def lam(self) -> float:
+        return self.problem.lam
+
+    @property
+    def periodic(self) -> tuple:
+        return self.problem.world.periodic
+
+    @cached_property
+    def _corners(self):
+        return np.array(list(product((0, 1), repeat=self.dim)))  # (2ⁿ, n)
+
+    def _locate(self, x):
+        x = np.asarray(x, dtype=float)
+        single = x.ndim == 1
+        x = np.atleast_2d(x)
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise GeometryError(f"points must have shape (N, {self.dim}) or ({self.dim},), "
+                                f"got {np.shape(x)}")
+        shape = np.array(self.V.shape)
+        s = (x - self.origin) / self.h
+        ok = np.all(np.isfinite(s), axis=1)
+        s = np.where(np.isfinite(s), s, 0.0)
+        i = np.floor(s).astype(np.int64)
+        for k, per in enumerate(self.periodic):
+            if per:
+                s[:, k] = np.mod(s[:, k], shape[k])
+                i[:, k] = np.floor(s[:, k]).astype(np.int64)
+            else:
+                ok &= (s[:, k] >= 0) & (s[:, k] <= shape[k] - 1)
+                i[:, k] = np.clip(i[:, k], 0, shape[k] - 2)
+        t = s - i
+        return single, ok, i, t
+
+    def _corner_index(self, i):
+        """Flat indices ``(N, 2ⁿ)`` of the cell corners (periodic axes wrap)."""
+        shape = np.array(self.V.shape)
+        idx = i[:, None, :] + self._corners[None]
+        for k, per in enumerate(self.periodic):
+            if per:
+                idx[..., k] %= shape[k]
+        return np.ravel_multi_index(tuple(np.moveaxis(idx, -1, 0)), self.V.shape)
+
+    def _eval(self, x, want_grad=True):
+        single, ok, i, t = self._locate(x)
+        n = len(t)
+        val = np.full(n, np.nan)
+        grad = np.full((n, self.dim), np.nan) if want_grad else None
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            ci = self._corner_index(i[idx])
+            free = self.free.ravel()[ci].any(axis=1)  # a cell with a free corner
+            idx, ci = idx[free], ci[free]
+        if idx.size:
+            tt = t[idx]
+            C = self._corners
+            # multilinear weights and their derivatives per axis
+            f = np.where(C[None] == 1, tt[:, None, :], 1.0 - tt[:, None, :])  # (K, 2ⁿ, n)
+            w = f.prod(axis=2)
+            Vc = self.V.ravel()[ci]
+            m = Vc.min(axis=1)
+            e = np.exp(-(Vc - m[:, None]) / self.lam)
+            s = np.maximum(np.einsum("kc,kc->k", w, e), 1e-300)
+            val[idx] = m - self.lam * np.log(s)
+            if want_grad:
+                sign = np.where(C == 1, 1.0, -1.0)  # d f / d t per axis
+                for k in range(self.dim):
+                    others = np.prod(np.delete(f, k, axis=2), axis=2) if self.dim > 1 else 1.0
+                    dw = sign[None, :, k] * others / self.h[k]
+                    grad[idx, k] = -self.lam * np.einsum("kc,kc->k", dw, e) / s
+        if single:
+            return val[0], (grad[0] if want_grad else None)
+        return val, grad
+
+    def contains(self, x):
+        """True where V is defined: the point's cell has a free corner, ``(N,)``."""
+        v, _ = self._eval(x, want_grad=False)
+        return np.isfinite(v)
+
+    def value(self, x):
+        """V at ``x : (N, n)`` → ``(N,)`` (NaN outside)."""
+        return self._eval(x, want_grad=False)[0]
+
+    def desirability(self, x):
+        return np.exp(-self.value(x) / self.lam)
+
+    def gradient(self, x):
+        """∇V at ``x : (N, n)`` → ``(N, n)``."""
+        return self._eval(x)[1]
+
+    def value_and_gradient(self, x):
+        return self._eval(x)
+
+    def control(self, x):
+        """``u* = −R⁻¹Gᵀ∇V`` (G the problem's constant control matrix, else I)."""
+        g = self.gradient(x)
+        R = self.problem.control_cost
+        G = self.problem.G
+        GT = np.eye(self.dim) if G is None else np.asarray(G).T
+        return -(np.atleast_2d(g) @ (np.linalg.solve(R, GT)).T).reshape(
+            np.shape(g)[:-1] + (len(R),))

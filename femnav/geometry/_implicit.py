@@ -1,0 +1,154 @@
+"""Worlds given by the user's own functions, in any dimension up to 6.
+
+An :class:`ImplicitWorld` is a box ``bounds`` (some axes periodic) with named
+obstacles and goals, each a vectorised function ``f(X : (N, n)) -> (N,)``: a
+signed distance (float, negative inside) or a predicate (bool, True inside) —
+the way motion-planning libraries take a "state validity checker". The box's
+faces (non-periodic axes) are the part ``"wall"``. Nothing is meshed: femnav
+solves on a Cartesian grid (:func:`femnav.pde.solve_implicit`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..errors import GeometryError
+
+__all__ = ["ImplicitWorld", "MAX_DIM"]
+
+MAX_DIM = 6
+
+
+def _check_parts(kind, parts):
+    if not isinstance(parts, Mapping):
+        raise GeometryError(f"{kind} must be a mapping name -> function, got {parts!r}")
+    out = {}
+    for name, f in parts.items():
+        if not isinstance(name, str) or not name or name == "wall":
+            raise GeometryError(f"{kind}: part name {name!r} must be a non-empty str other "
+                                "than 'wall'")
+        if not callable(f):
+            raise GeometryError(f"{kind}[{name!r}] must be a callable X (N, n) -> (N,), "
+                                f"got {f!r}")
+        out[name] = f
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ImplicitWorld:
+    """A box with obstacles and goals given by functions.
+
+    Parameters
+    ----------
+    bounds : sequence of (lo, hi)
+        One interval per axis, ``n = len(bounds)`` in 1…6.
+    periodic : sequence of bool, optional
+        Axes identified at lo and hi (angles); default none.
+    obstacles, goals : dict of str to callable
+        ``f(X : (N, n)) -> (N,)``: float (a signed distance, < 0 inside) or bool
+        (True inside). At least one goal.
+
+    Raises
+    ------
+    GeometryError
+        Bad bounds, names or functions.
+    """
+
+    bounds: tuple
+    periodic: tuple = None
+    obstacles: Mapping = field(default_factory=dict)
+    goals: Mapping = field(default_factory=dict)
+
+    def __post_init__(self):
+        try:
+            b = np.asarray(self.bounds, dtype=float)
+        except (TypeError, ValueError):
+            raise GeometryError(f"bounds={self.bounds!r} must be a sequence of (lo, hi)") from None
+        if b.ndim != 2 or b.shape[1] != 2 or not 1 <= len(b) <= MAX_DIM:
+            raise GeometryError(f"bounds must be 1 to {MAX_DIM} pairs (lo, hi), got shape "
+                                f"{b.shape}")
+        if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
+            raise GeometryError(f"bounds={b.tolist()} must be finite with lo < hi on every axis")
+        per = (False,) * len(b) if self.periodic is None else tuple(self.periodic)
+        if len(per) != len(b) or not all(isinstance(p, (bool, np.bool_)) for p in per):
+            raise GeometryError(f"periodic={self.periodic!r} must be {len(b)} booleans")
+        object.__setattr__(self, "bounds", tuple(map(tuple, b.tolist())))
+        object.__setattr__(self, "periodic", tuple(bool(p) for p in per))
+        obs, goals = _check_parts("obstacles", self.obstacles), _check_parts("goals", self.goals)
+        if not goals:
+            raise GeometryError("goals is empty: an ImplicitWorld needs at least one goal")
+        both = set(obs) & set(goals)
+        if both:
+            raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")
+        object.__setattr__(self, "obstacles", obs)
+        object.__setattr__(self, "goals", goals)
+
+    @property
+    def dim(self) -> int:
+        return len(self.bounds)
+
+    @property
+    def scale(self) -> float:
+        """Diagonal of the box."""
+        b = np.asarray(self.bounds)
+        return float(np.linalg.norm(b[:, 1] - b[:, 0]))
+
+    @property
+    def part_names(self) -> tuple:
+        """``"wall"`` (when an axis is not periodic), the obstacles', the goals'."""
+        wall = ("wall",) if not all(self.periodic) else ()
+        return wall + tuple(self.obstacles) + tuple(self.goals)
+
+    def part_class(self, name: str) -> str:
+        if name == "wall":
+            return "wall"
+        return "obstacle" if name in self.obstacles else "goal"
+
+    def evaluate(self, name: str, X: np.ndarray) -> np.ndarray:
+        """The part's function at ``X : (N, n)`` → ``(N,)`` float: the signed
+        distance, or −1 / +1 for a predicate's inside / outside."""
+        f = {**self.obstacles, **self.goals}[name]
+        try:
+            out = np.asarray(f(X))
+        except Exception as exc:
+            raise GeometryError(f"part {name!r}: its function raised {type(exc).__name__}: "
+                                f"{exc}") from exc
+        if out.shape != (len(X),):
+            raise GeometryError(f"part {name!r}: its function returned shape {out.shape}, "
+                                f"expected ({len(X)},)")
+        if out.dtype == bool:
+            return np.where(out, -1.0, 1.0)
+        out = out.astype(float)
+        if not np.all(np.isfinite(out)):
+            raise GeometryError(f"part {name!r}: its function returned NaN or inf")
+        return out
+
+    def inside(self, X: np.ndarray, chunk: int = 1 << 18) -> dict:
+        """``{part: (N,) bool}``: which points each obstacle / goal contains."""
+        X = np.asarray(X, dtype=float)
+        out = {n: np.zeros(len(X), bool) for n in (*self.obstacles, *self.goals)}
+        for s in range(0, len(X), chunk):
+            for n in out:
+                out[n][s:s + chunk] = self.evaluate(n, X[s:s + chunk]) <= 0.0
+        return out
+
+    def part_at(self, X: np.ndarray) -> np.ndarray:
+        """Index into :attr:`part_names` of the part containing each point ``(N,)``
+        (an obstacle first, then a goal; the wall outside the box), −1 in free space."""
+        X = np.asarray(X, dtype=float)
+        out = np.full(len(X), -1)
+        names = self.part_names
+        b = np.asarray(self.bounds)
+        outside = np.zeros(len(X), bool)
+        for k, per in enumerate(self.periodic):
+            if not per:
+                outside |= (X[:, k] <= b[k, 0]) | (X[:, k] >= b[k, 1])
+        ins = self.inside(X)
+        for n in reversed((*self.obstacles, *self.goals)):
+            out[ins[n]] = names.index(n)
+        if "wall" in names:
+            out[outside] = names.index("wall")
+        return out

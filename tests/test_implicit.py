@@ -1,0 +1,122 @@
+"""ImplicitWorld: worlds given by functions, solved on n-dimensional grids (n ≤ 6)."""
+
+import numpy as np
+import pytest
+
+import femnav as fn
+
+LAM, PHI_B, A_IN, B_OUT = 1.0, 3.0, 0.2, 1.0
+
+
+def shell(n, predicate=False):
+    """Goal ball of radius A_IN inside the ball of radius B_OUT (obstacle outside)."""
+    if predicate:
+        out, goal = (lambda X: np.linalg.norm(X, axis=1) >= B_OUT,
+                     lambda X: np.linalg.norm(X, axis=1) <= A_IN)
+    else:
+        out, goal = (lambda X: B_OUT - np.linalg.norm(X, axis=1),
+                     lambda X: np.linalg.norm(X, axis=1) - A_IN)
+    world = fn.ImplicitWorld(bounds=[(-1.05, 1.05)] * n, obstacles={"outside": out},
+                             goals={"goal": goal})
+    return fn.NavigationProblem(world, sigma=1.0, lam=LAM,
+                                costs={"goal": 0.0, "outside": PHI_B, "wall": PHI_B})
+
+
+def shell_error(field, n, margin, seed=0):
+    """Max and mean |V − V_exact| at random points a margin away from both spheres:
+    Laplace in n dimensions, Ψ = A + B r^{2−n}."""
+    gb = np.exp(-PHI_B / LAM)
+    B = (1 - gb) / (A_IN ** (2 - n) - B_OUT ** (2 - n))
+    A = 1 - B * A_IN ** (2 - n)
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(5000, n))
+    r = rng.uniform(A_IN + margin, B_OUT - margin, len(X))
+    X *= (r / np.linalg.norm(X, axis=1))[:, None]
+    err = np.abs(field.value(X) + LAM * np.log(A + B * r ** (2 - n)))
+    return err.max(), err.mean()
+
+
+def test_four_dimensional_shell_converges_to_the_exact_solution():
+    e = [shell_error(fn.solve(shell(4), h), 4, margin=0.2) for h in (0.2, 0.1)]
+    # measured max 1.15 -> 0.31: the staircase boundary, first order or better
+    assert e[1][0] < 0.4 and np.log2(e[0][0] / e[1][0]) > 0.8, e
+
+
+def test_five_dimensional_shell_keeps_the_maximum_principle():
+    field = fn.solve(shell(5), 0.2)
+    assert field.info["unknowns"] > 10_000
+    V = field.V[field.free]
+    assert V.min() >= 0.0 and V.max() <= PHI_B + 1e-9
+    mx, mean = shell_error(field, 5, margin=0.25)
+    assert mean < 0.5, (mx, mean)  # measured mean 0.42 at 11^5 nodes
+
+
+def test_predicates_work_like_signed_distances():
+    f_sdf, f_pred = fn.solve(shell(3), 0.1), fn.solve(shell(3, predicate=True), 0.1)
+    assert np.allclose(f_sdf.V, f_pred.V)  # the same nodes are inside: the same solution
+
+
+def test_periodic_strip_is_exact_for_a_linear_desirability():
+    """x periodic, goal y ≤ 0.2, wall y = 1: Ψ is linear in y (Laplace), which central
+    differences reproduce exactly; V must not depend on x."""
+    world = fn.ImplicitWorld(bounds=[(0.0, 2 * np.pi), (0.0, 1.0)], periodic=[True, False],
+                             goals={"band": lambda X: X[:, 1] - 0.2})
+    problem = fn.NavigationProblem(world, sigma=0.5, lam=0.5, costs={"band": 0.0, "wall": 2.0})
+    field = fn.solve(problem, (2 * np.pi / 40, 0.05))
+    y = np.linspace(0.25, 0.95, 15)
+    X = np.c_[np.random.default_rng(1).uniform(-3, 10, len(y)), y]  # x beyond the period too
+    gb = np.exp(-2.0 / 0.5)
+    exact = -0.5 * np.log(1 + (gb - 1) * (y - 0.2) / 0.8)
+    assert np.allclose(field.value(X), exact, atol=1e-9)
+    g = field.gradient(X)
+    assert np.allclose(g[:, 0], 0.0, atol=1e-9)
+
+
+def test_screened_strip_converges_at_second_order():
+    world = fn.ImplicitWorld(bounds=[(0.0, 1.0), (0.0, 1.0)], periodic=[True, False],
+                             goals={"band": lambda X: X[:, 1] - 0.2})
+    lam, s2, alpha = 0.5, 0.5, 2.0
+    problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha,
+                                   costs={"band": 0.0, "wall": 2.0})
+    k = np.sqrt(2 * alpha / (lam * s2))
+    gb = np.exp(-2.0 / lam)
+    y = np.linspace(0.25, 0.95, 15)
+    psi = (np.sinh(k * (1 - y)) + gb * np.sinh(k * (y - 0.2))) / np.sinh(0.8 * k)
+    errs = []
+    for h in (0.05, 0.025):
+        f = fn.solve(problem, (0.1, h))
+        errs.append(np.abs(f.value(np.c_[np.full_like(y, 0.3), y]) + lam * np.log(psi)).max())
+    assert np.log2(errs[0] / errs[1]) > 1.7, errs  # nodes on the lines y = kh: no staircase
+
+
+def test_two_dimensional_implicit_world_agrees_with_the_finite_elements():
+    disc = fn.World(fn.box((0, 0), (4, 4)), obstacles={"o": fn.disc((2, 2), 0.7)},
+                    goals={"g": fn.disc((3.5, 3.5), 0.3)})
+    implicit = fn.ImplicitWorld(bounds=[(0, 4), (0, 4)],
+                                obstacles={"o": lambda X: np.linalg.norm(X - 2, axis=1) - 0.7},
+                                goals={"g": lambda X: np.linalg.norm(X - 3.5, axis=1) - 0.3})
+    costs = {"g": 0.0, "o": 5.0, "wall": 5.0}
+    fem = fn.solve(fn.NavigationProblem(disc, sigma=1.0, lam=1.0, costs=costs), h=0.04)
+    grid = fn.solve(fn.NavigationProblem(implicit, sigma=1.0, lam=1.0, costs=costs), 0.02)
+    rng = np.random.default_rng(2)
+    X = rng.uniform(0.3, 3.7, (4000, 2))
+    far = (np.linalg.norm(X - 2, axis=1) > 0.9) & (np.linalg.norm(X - 3.5, axis=1) > 0.5)
+    d = np.abs(fem.value(X[far]) - grid.value(X[far]))
+    assert np.nanmax(d) < 0.15 and np.nanmean(d) < 0.05, (np.nanmax(d), np.nanmean(d))
+
+
+def test_bad_worlds_and_problems():
+    with pytest.raises(fn.GeometryError, match="bounds"):
+        fn.ImplicitWorld(bounds=[(0, 1)] * 7, goals={"g": lambda X: X[:, 0]})
+    with pytest.raises(fn.GeometryError, match="lo < hi"):
+        fn.ImplicitWorld(bounds=[(1, 0), (0, 1)], goals={"g": lambda X: X[:, 0]})
+    with pytest.raises(fn.GeometryError, match="at least one goal"):
+        fn.ImplicitWorld(bounds=[(0, 1), (0, 1)])
+    w = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)], goals={"g": lambda X: X[:, :1]})
+    with pytest.raises(fn.GeometryError, match="shape"):
+        fn.solve(fn.NavigationProblem(w), 0.1)
+    ok = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)], goals={"g": lambda X: X[:, 0] - 0.1})
+    with pytest.raises(fn.ProblemError, match="diagonal sigma"):
+        fn.solve(fn.NavigationProblem(ok, sigma=[[1.0, 0.3], [0.3, 1.0]]), 0.1)
+    with pytest.raises(fn.ProblemError, match="max_nodes"):
+        fn.solve_implicit(fn.NavigationProblem(ok), 1e-4)

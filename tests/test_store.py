@@ -1,5 +1,7 @@
 """femnav's own field file: save, load without the World, identical queries."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -112,3 +114,57 @@ def test_grid_and_costmap_exports_read_back(tmp_path, capsys):
     assert np.all(np.diff(img[free][order].astype(int)) >= 0)  # monotone in V
     vmin, span = v.min(), f.V.max() - v.min()  # the documented scaling, from the grid and V
     assert np.array_equal(img[free], np.clip(np.rint(253 * (v - vmin) / span), 0, 253))
+
+
+# -- .vtu loads back ----------------------------------------------------------------------
+def _vtu_world():
+    return fn.World(fn.box((0, 0), (4, 3)), obstacles={"post": fn.disc((2, 1.5), 0.5)},
+                    goals={"dock": fn.disc((3.5, 2.5), 0.3)})
+
+
+def test_vtu_round_trip_answers_as_the_original(tmp_path):
+    problem = fn.NavigationProblem(_vtu_world(), sigma=[[1.0, 0.2], [0.2, 0.6]], lam=0.7,
+                                   alpha=0.5, costs={"dock": 0.0, "post": 8.0, "wall": 6.0})
+    field = fn.solve(problem, h=0.2)
+    path = field.save(tmp_path / "f.vtu")
+    import meshio
+
+    assert "V" in meshio.read(path).point_data  # still a plain VTU for ParaView
+    back = fn.load_field(path)
+    x = np.random.default_rng(0).uniform((0, 0), (4, 3), (500, 2))
+    assert np.array_equal(np.isnan(field.value(x)), np.isnan(back.value(x)))
+    ok = np.isfinite(field.value(x))
+    assert np.allclose(field.value(x)[ok], back.value(x)[ok], rtol=0, atol=1e-12)
+    assert np.allclose(field.control(x)[ok], back.control(x)[ok], rtol=0, atol=1e-9)
+    assert set(back.mesh.boundaries) == set(field.mesh.boundaries)
+    assert back.lam == field.lam and np.allclose(back.problem.sigma, problem.sigma)
+
+
+def test_vtu_of_a_p2_field_loads_as_p1_and_says_so(tmp_path):
+    problem = fn.NavigationProblem(_vtu_world(), sigma=1.0, costs={"dock": 0.0, "post": 8.0})
+    field = fn.solve(problem, h=0.3, order=2)
+    back = fn.load_field(field.save(tmp_path / "f.vtu"))
+    assert back.order == 1 and "P1 from the vertex values of a P2" in back.info["loaded_as"]
+    nv = field.mesh.nvertices
+    assert np.allclose(back.V, field.V[:nv])
+
+
+def test_vtu_3d_round_trip(tmp_path):
+    import femnav.geometry as g3
+
+    world = g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)), goals={"g": g3.ball((1.5, 1.5, 1.5), 0.3)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fn.FemnavWarning)
+        field = fn.solve(fn.NavigationProblem(world), h=0.4)
+    back = fn.load_field(field.save(tmp_path / "f3.vtu"))
+    x = np.random.default_rng(1).uniform(0.1, 1.9, (200, 3))
+    assert np.allclose(field.value(x), back.value(x), equal_nan=True)
+
+
+def test_a_foreign_vtu_is_refused_clearly(tmp_path):
+    import meshio
+
+    p = tmp_path / "other.vtu"
+    meshio.write(p, meshio.Mesh(np.random.rand(3, 3), [("triangle", np.array([[0, 1, 2]]))]))
+    with pytest.raises(fn.FemnavError, match="no femnav field data"):
+        fn.load_field(p)

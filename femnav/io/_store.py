@@ -1,5 +1,10 @@
 """femnav's own field file (``.npz``): save a solved field, load it back without the World.
 
+A ``.vtu`` written by :func:`save_field` loads back too: beside Ψ, V and ∇V for
+ParaView it carries the same description as a UInt8 field-data array
+``femnav_meta`` (JSON) and the blend θ as point data; it holds vertex values
+only, so a P2 field comes back as P1.
+
 A robot that drives with a field needs V, the mesh it lives on, the part names
 of its boundary, and the problem's plain parameters (λ, Σ, R, a constant G, α,
 constant costs) — not the CSG recipe of the world or the user's callables.
@@ -214,25 +219,8 @@ def _plain_costs(problem, names):
     return costs, missing
 
 
-def save_npz(fld, path) -> Path:
-    """Write ``fld`` to femnav's own field file ``path`` (``.npz``), atomically.
-
-    Parameters
-    ----------
-    fld : NavigationField
-    path : str or Path
-        Ends in ``.npz``.
-
-    Returns
-    -------
-    Path
-
-    Warns
-    -----
-    FemnavWarning
-        Naming each feature that is a callable and is therefore not stored.
-    """
-    path = check_output_path(path, (".npz",), "field file")
+def _field_meta(fld):
+    """The stored description of a field: ``meta`` (JSON-able) and its arrays."""
     wm, problem = fld.wmesh, fld.problem
     mesh = wm.mesh
     names = list(mesh.boundaries or {})
@@ -264,6 +252,29 @@ def save_npz(fld, path) -> Path:
             "names": names, "classes": {n: wm.part_class.get(n, "obstacle") for n in names},
             "costs": costs, "missing": sorted(set(missing)),
             "degenerate": bool(getattr(problem, "degenerate", False))}
+    return meta, arrays
+
+
+def save_npz(fld, path) -> Path:
+    """Write ``fld`` to femnav's own field file ``path`` (``.npz``), atomically.
+
+    Parameters
+    ----------
+    fld : NavigationField
+    path : str or Path
+        Ends in ``.npz``.
+
+    Returns
+    -------
+    Path
+
+    Warns
+    -----
+    FemnavWarning
+        Naming each feature that is a callable and is therefore not stored.
+    """
+    path = check_output_path(path, (".npz",), "field file")
+    meta, arrays = _field_meta(fld)
     if meta["missing"]:
         warnings.warn(f"{path.name}: not stored (Python callables): "
                       f"{', '.join(meta['missing'])}; a loaded field answers value, gradient, "
@@ -276,7 +287,11 @@ def save_npz(fld, path) -> Path:
 
 
 def load_field(path):
-    """Read a field written by ``field.save("f.npz")``; no World or callables needed.
+    """Read a field written by ``field.save("f.npz")`` or ``field.save("f.vtu")``; no
+    World or callables needed.
+
+    A ``.vtu`` holds V at the mesh vertices only: a P2 field comes back as the P1
+    field of its vertex values (``info["loaded_as"]`` says so); ``.npz`` is exact.
 
     Parameters
     ----------
@@ -303,12 +318,15 @@ def load_field(path):
     path = Path(path)
     if not path.is_file():
         raise FemnavError(f"field file {str(path)!r} does not exist or is not a file")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-        meta = json.loads(str(arrays.pop("meta")))
-    except Exception as exc:
-        raise FemnavError(f"{str(path)!r} is not a femnav field file ({exc})") from None
+    if path.suffix.lower() == ".vtu":
+        arrays, meta = _read_vtu(path)
+    else:
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+            meta = json.loads(str(arrays.pop("meta")))
+        except Exception as exc:
+            raise FemnavError(f"{str(path)!r} is not a femnav field file ({exc})") from None
     if meta.get("format") != FORMAT:
         raise FemnavError(f"{str(path)!r}: format {meta.get('format')!r}; this femnav "
                           f"({__version__}) reads {FORMAT!r}")
@@ -346,6 +364,9 @@ def load_field(path):
                             dict(meta["costs"]), arrays["R"], arrays.get("G"),
                             tuple(meta["missing"]), str(path), meta["degenerate"])
     info = {"loaded_from": str(path), "femnav_version": meta["femnav"], "mesh": wm.stats}
+    if meta.get("stored_order", meta["order"]) != meta["order"]:
+        info["loaded_as"] = (f"P1 from the vertex values of a P{meta['stored_order']} field "
+                             "(a .vtu holds no edge DOFs; save .npz to keep them)")
     out = NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
                           G=arrays.get("G"))
     if "theta" in arrays:  # the stored per-vertex blend (see save_npz); a cached property
@@ -363,12 +384,67 @@ def save_field(field, path):
     if path.suffix.lower() == ".npz":  # femnav's own format: loads back (load_field)
         return save_npz(field, path)
     m = field_to_meshio(field)
+    vtu = path.suffix.lower() == ".vtu"
+    if vtu:  # what load_field needs, beside what ParaView shows
+        meta, arrays = _field_meta(field)
+        nv = field.mesh.nvertices
+        meta.update(order=1, stored_order=field.order,
+                    **{k: arrays[k].tolist() for k in ("sigma", "R", "G") if k in arrays})
+        m.point_data["femnav_theta"] = np.asarray(arrays["theta"], float)[:nv]
     with atomic_path(path) as tmp:
         try:
             meshio.write(tmp, m, file_format={".vtu": "vtu", ".vtk": "vtk",
                                               ".xdmf": "xdmf"}[path.suffix.lower()])
+            if vtu:
+                _add_field_data(tmp, json.dumps(meta).encode())
         except FemnavError:
             raise
         except Exception as exc:
             raise FemnavError(f"cannot write {str(path)!r}: {exc}") from exc
     return path
+
+
+_VTU_META = "femnav_meta"
+
+
+def _add_field_data(path, payload: bytes):
+    """Put ``payload`` into a written ``.vtu`` as the UInt8 field-data array
+    ``femnav_meta`` (meshio writes no field data to VTU; ParaView lists it)."""
+    text = Path(path).read_text()
+    tag = "<UnstructuredGrid>"
+    i = text.index(tag) + len(tag)
+    arr = (f'<FieldData><DataArray type="UInt8" Name="{_VTU_META}" '
+           f'NumberOfTuples="{len(payload)}" format="ascii">{" ".join(map(str, payload))}'
+           "</DataArray></FieldData>")
+    Path(path).write_text(text[:i] + arr + text[i:])
+
+
+def _read_vtu(path):
+    """``(arrays, meta)`` of a ``.vtu`` written by :func:`save_field`, in the
+    layout of the ``.npz`` file."""
+    import meshio
+
+    try:
+        m = meshio.read(path)
+        meta = json.loads(bytes(np.asarray(m.field_data[_VTU_META], np.uint8)).decode())
+    except KeyError:
+        raise FemnavError(f"{str(path)!r} has no femnav field data ({_VTU_META}); it was not "
+                          "written by femnav's field.save, or was re-saved by another "
+                          "program") from None
+    except Exception as exc:
+        raise FemnavError(f"{str(path)!r} is not a readable femnav .vtu ({exc})") from None
+    d = int(meta["dim"])
+    cell, facet = {2: ("triangle", "line"), 3: ("tetra", "triangle")}[d]
+    blocks = [(c.type, c.data, i) for i, c in enumerate(m.cells)]
+    t = np.vstack([data for typ, data, _ in blocks if typ == cell])
+    arrays = {"p": np.ascontiguousarray(m.points[:, :d].T), "t": np.ascontiguousarray(t.T),
+              "V": np.asarray(m.point_data["V"], float),
+              "theta": np.asarray(m.point_data["femnav_theta"], float)}
+    for k in ("sigma", "R", "G"):
+        if k in meta:
+            arrays[k] = np.asarray(meta.pop(k), float)
+    for k, name in enumerate(meta["names"]):
+        col = m.cell_data[f"part:{name}"]
+        arrays[f"facets_{k}"] = np.ascontiguousarray(np.vstack(
+            [data[np.asarray(col[i]) == 1] for typ, data, i in blocks if typ == facet]).T)
+    return arrays, meta

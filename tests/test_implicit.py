@@ -120,3 +120,23 @@ def test_bad_worlds_and_problems():
         fn.solve(fn.NavigationProblem(ok, sigma=[[1.0, 0.3], [0.3, 1.0]]), 0.1)
     with pytest.raises(fn.ProblemError, match="max_nodes"):
         fn.solve_implicit(fn.NavigationProblem(ok), 1e-4)
+
+
+def test_closed_loop_in_four_dimensions_checks_the_users_functions():
+    """Rollouts on a 4D grid field: exits found by the user's own functions; the mean
+    cost under u* is V(x0) within 3 SE + the dt-bias + the grid's |V_h − V_2h|
+    (measured: V 1.024 (0.96 at 2h), cost 1.124 ± 0.039 at dt, 0.993 ± 0.035 at dt/2)."""
+    world = fn.ImplicitWorld(bounds=[(-1.05, 1.05)] * 4,
+                             obstacles={"outside": lambda X: 1.0 - np.linalg.norm(X, axis=1)},
+                             goals={"goal": lambda X: np.linalg.norm(X, axis=1) - 0.3})
+    problem = fn.NavigationProblem(world, sigma=0.5, lam=0.5,
+                                   costs={"goal": 0.0, "outside": 4.0, "wall": 4.0})
+    fine, coarse = fn.solve(problem, 0.1), fn.solve(problem, 0.15)
+    x0 = np.array([0.6, 0.0, 0.0, 0.0])
+    V0, disc = float(fine.value(x0)), abs(float(fine.value(x0) - coarse.value(x0)))
+    r1 = fine.simulate(x0, n_paths=1000, seed=0)
+    r2 = fine.simulate(x0, n_paths=1000, seed=1, dt=r1.dt / 2)
+    assert r2.success > 0.9 and set(r2.outcome) <= {"goal", "collision"}
+    ends = r2.exit_point[r2.outcome == "goal"]
+    assert np.all(np.abs(np.linalg.norm(ends, axis=1) - 0.3) < 0.02)  # on the goal sphere
+    assert abs(r2.mean_cost - V0) <= 3 * r2.cost_stderr + abs(r1.mean_cost - r2.mean_cost) + disc

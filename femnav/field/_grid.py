@@ -91,18 +91,18 @@ class GridFieldND:
                 idx[..., k] %= shape[k]
         return np.ravel_multi_index(tuple(np.moveaxis(idx, -1, 0)), self.V.shape)
 
-    def _eval(self, x, want_grad=True):
-        single, ok, i, t = self._locate(x)
+    def _eval_cells(self, i, t, want_grad=True):
+        """V ``(K,)`` and ∇V ``(K, n)`` in the cells with lower corners ``i : (K, n)``
+        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner."""
         n = len(t)
         val = np.full(n, np.nan)
         grad = np.full((n, self.dim), np.nan) if want_grad else None
-        idx = np.flatnonzero(ok)
+        if n == 0:
+            return val, grad
+        ci = self._corner_index(i)
+        idx = np.flatnonzero(self.free.ravel()[ci].any(axis=1))  # a cell with a free corner
         if idx.size:
-            ci = self._corner_index(i[idx])
-            free = self.free.ravel()[ci].any(axis=1)  # a cell with a free corner
-            idx, ci = idx[free], ci[free]
-        if idx.size:
-            tt = t[idx]
+            ci, tt = ci[idx], t[idx]
             C = self._corners
             # multilinear weights and their derivatives per axis
             f = np.where(C[None] == 1, tt[:, None, :], 1.0 - tt[:, None, :])  # (K, 2ⁿ, n)
@@ -118,9 +118,57 @@ class GridFieldND:
                     others = np.prod(np.delete(f, k, axis=2), axis=2) if self.dim > 1 else 1.0
                     dw = sign[None, :, k] * others / self.h[k]
                     grad[idx, k] = -self.lam * np.einsum("kc,kc->k", dw, e) / s
+        return val, grad
+
+    def _eval(self, x, want_grad=True):
+        single, ok, i, t = self._locate(x)
+        val = np.full(len(t), np.nan)
+        grad = np.full((len(t), self.dim), np.nan) if want_grad else None
+        idx = np.flatnonzero(ok)
+        v, g = self._eval_cells(i[idx], t[idx], want_grad)
+        val[idx] = v
+        if want_grad:
+            grad[idx] = g
         if single:
             return val[0], (grad[0] if want_grad else None)
         return val, grad
+
+    # -- what the rollout kernel reads (as of a NavigationField) ---------------
+    order = 1
+
+    @property
+    def G(self):
+        return self.problem.G
+
+    @property
+    def control_cost(self) -> np.ndarray:
+        return self.problem.control_cost
+
+    @cached_property
+    def _gain(self):
+        """``R⁻¹Gᵀ : (m, n)``."""
+        GT = np.eye(self.dim) if self.G is None else np.asarray(self.G, dtype=float).T
+        return np.linalg.solve(self.control_cost, GT)
+
+    def _control_from_gradient(self, x, g):
+        return -(g @ self._gain.T)
+
+    def _eval_located(self, cells, t, want_grad=True, smooth=True):
+        i = np.array(np.unravel_index(cells, self.V.shape)).T
+        return self._eval_cells(i, t, want_grad)
+
+    @cached_property
+    def rollout_domain(self):
+        """The :class:`~femnav.paths.GridDomain` of this field (user functions at each step)."""
+        from ..paths import GridDomain
+
+        return GridDomain.from_field(self)
+
+    def simulate(self, x0, **kwargs):
+        """Closed-loop rollouts under u*; see :func:`femnav.paths.simulate`."""
+        from ..paths import simulate
+
+        return simulate(self, x0, **kwargs)
 
     def contains(self, x):
         """True where V is defined: the point's cell has a free corner, ``(N,)``."""
@@ -142,10 +190,12 @@ class GridFieldND:
         return self._eval(x)
 
     def control(self, x):
-        """``u* = −R⁻¹Gᵀ∇V`` (G the problem's constant control matrix, else I)."""
+        """``u* = −R⁻¹Gᵀ∇V`` (G the problem's constant control matrix, else I):
+        ``(N, n)`` → ``(N, m)``."""
+        if callable(self.G):
+            from ..errors import ProblemError
+
+            raise ProblemError("grid fields support a constant control matrix G only")
         g = self.gradient(x)
-        R = self.problem.control_cost
-        G = self.problem.G
-        GT = np.eye(self.dim) if G is None else np.asarray(G).T
-        return -(np.atleast_2d(g) @ (np.linalg.solve(R, GT)).T).reshape(
-            np.shape(g)[:-1] + (len(R),))
+        return self._control_from_gradient(None, np.atleast_2d(g)).reshape(
+            np.shape(g)[:-1] + (len(self.control_cost),))

@@ -12,10 +12,12 @@ from ._integrate import Descent, integrate
 from ._descent import descend, Track, trajectory
 from ._rollouts import simulate, feynman_kac
 from ._certify import rollouts, certify
+from ._grid_domain import GridDomain
 
 __all__ = [
     "PathDomain",
     "RolloutDomain",
+    "GridDomain",
     "boundary_crossing",
     "CROSSING_BISECTIONS",
     "Descent",

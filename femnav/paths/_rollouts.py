@@ -39,7 +39,7 @@ import numpy as np
 
 from .._validate import count, finite, points, seed_sequence
 from ..errors import FemnavWarning, GeometryError, ProblemError
-from ..field import NavigationField
+from ..field import GridFieldND, NavigationField
 from ..pde import NavigationProblem
 from ._domain import RolloutDomain
 from ._kernel import run_rollouts
@@ -51,7 +51,7 @@ WALL_STEP = 0.05  # |f + G u| dt / distance to the boundary
 
 
 def _resolve(field, controlled, policy, domain, h):
-    if isinstance(field, NavigationField):
+    if isinstance(field, (NavigationField, GridFieldND)):
         return field, field.problem, domain or field.rollout_domain
     if isinstance(field, NavigationProblem):
         if controlled and policy is None:

@@ -113,9 +113,13 @@ def _wait_for(proc, pattern, timeout=60):
                                               (signal.SIGTERM, EXIT_TERMINATED, "terminated")])
 def test_signals_one_line_and_no_temporary_files(tmp_path, sig, code, word):
     """A signal during a long solve: one line on stderr, the shell's exit code, no temp files."""
+    # a background job of a non-interactive shell (e.g. a CI step run with `&`) starts with
+    # SIGINT ignored, and Python then installs no KeyboardInterrupt handler: restore the
+    # default disposition in the child, as an interactive shell would
     proc = subprocess.Popen([sys.executable, "-m", "femnav", "demo", "--out", str(tmp_path),
                              "--h", "0.012"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "MPLBACKEND": "Agg"})
+                            text=True, env={**os.environ, "MPLBACKEND": "Agg"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         _wait_for(proc, "femnav demo")
         time.sleep(1.0)

@@ -48,6 +48,9 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
             starts = _sample_starts(field, 5)
             if len(starts):
                 plot_paths(field.descend(starts), ax, color="w", lw=1.2)
+        if field.mesh.dim() == 3:  # plot_field draws the middle horizontal slice
+            lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
+            title = f"{title} (slice z = {0.5 * (lo[2] + hi[2]):.3g})"
         ax.set_title(title)
         save_figure(fig, png, dpi=120, bbox_inches="tight")
         plt.close(fig)

@@ -140,3 +140,14 @@ def test_closed_loop_in_four_dimensions_checks_the_users_functions():
     ends = r2.exit_point[r2.outcome == "goal"]
     assert np.all(np.abs(np.linalg.norm(ends, axis=1) - 0.3) < 0.02)  # on the goal sphere
     assert abs(r2.mean_cost - V0) <= 3 * r2.cost_stderr + abs(r1.mean_cost - r2.mean_cost) + disc
+
+
+def test_gradient_paths_in_four_dimensions_reach_the_goal_downhill():
+    field = fn.solve(shell(4), 0.15)
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(size=(8, 4))
+    x0 *= (rng.uniform(0.4, 0.9, 8) / np.linalg.norm(x0, axis=1))[:, None]
+    for d in field.descend(x0):
+        assert d.reason == "goal", d.reason
+        assert abs(np.linalg.norm(d.path[-1]) - A_IN) < 1e-2  # ends on the goal sphere
+        assert np.all(np.diff(field.value(d.path[:-1])) <= 1e-9)  # V never rises

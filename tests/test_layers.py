@@ -33,6 +33,7 @@ UPWARD = {
     ("femnav.field._navigation", "save"), ("femnav.field._navigation", "rollout_domain"),
     ("femnav.field._navigation", "to_grid"),
     ("femnav.field._grid", "rollout_domain"), ("femnav.field._grid", "simulate"),
+    ("femnav.field._grid", "descend"),
     ("femnav.cspace._field", "descend"), ("femnav.cspace._field", "simulate"),
     ("femnav.cspace._field", "rollout"), ("femnav.cspace._field", "save"),
     ("femnav.baselines._comparison", "figure"),

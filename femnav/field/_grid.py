@@ -164,6 +164,12 @@ class GridFieldND:
 
         return GridDomain.from_field(self)
 
+    def descend(self, x0, **kwargs):
+        """Gradient-flow paths of V; see :func:`femnav.paths.descend`."""
+        from ..paths import descend
+
+        return descend(self, x0, **kwargs)
+
     def simulate(self, x0, **kwargs):
         """Closed-loop rollouts under u*; see :func:`femnav.paths.simulate`."""
         from ..paths import simulate

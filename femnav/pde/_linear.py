@@ -299,6 +299,13 @@ def _dropped(At):
     return Ad
 
 
+def _norm(v) -> float:
+    """2-norm without overflow (entries of scaled systems reach 1e200: their squares
+    overflow in a plain ``np.linalg.norm``)."""
+    m = float(np.max(np.abs(v), initial=0.0))
+    return m * float(np.linalg.norm(v / m)) if m > 0 and np.isfinite(m) else m
+
+
 def _direct(At, b, info, Ad=None):
     """Sparse LU of the row-scaled system (diagonal pivots preferred), of ``Ad`` (default
     ``At``) with one refinement step on ``At``."""
@@ -312,14 +319,14 @@ def _direct(At, b, info, Ad=None):
         raise SolverError(f"the sparse LU failed ({exc}); the scaled system is out of "
                           "range: refine the mesh (κh too large) or keep fitted=True") from None
     x = lu.solve(b)
-    nb = max(float(np.linalg.norm(b)), 1e-300)
+    nb = max(_norm(b), 1e-300)
     r = b - At @ x
     if Ad is not At:
         xn = x + lu.solve(r)
         rn = b - At @ xn
-        if np.linalg.norm(rn) < np.linalg.norm(r):
+        if _norm(rn) < _norm(r):
             x, r = xn, rn
-    info["residual"] = float(np.linalg.norm(r) / nb)
+    info["residual"] = float(_norm(r) / nb)
     info["iterations"] = 1
     return x, lu
 

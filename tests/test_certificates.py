@@ -73,7 +73,10 @@ def test_the_certificate_can_fail():
     problem = fn.NavigationProblem(README, sigma=2.0, lam=1.0, costs=COSTS)
     field = fn.solve(problem, h=0.2)
     V0, out = closed_loop(field, X0, n_paths=1000, wall_step=None)
-    assert out[0][2] > 0.05 and not cost_holds(V0, out)[0], out  # measured 16 % collisions
+    # measured 16-20 % collisions against a bound of 0.06 %, and a mean cost 1.4-2.3 above V
+    # at both dt (beyond 3 SE; the dt-bias estimate itself is then large, 0.3-0.9)
+    assert out[0][2] > 0.05 and out[1][2] > 0.05, out
+    assert all(m > V0 + 3 * se for m, se, _ in out), (V0, out)
 
 
 @pytest.mark.slow

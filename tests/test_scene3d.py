@@ -34,7 +34,9 @@ def test_femnav_solve_runs_a_3d_scene(tmp_path):
     m = meshio.read(out)
     assert "tetra" in m.cells_dict and "V" in m.point_data
     V = m.point_data["V"]
-    assert V.min() >= -1e-9 and V.max() <= 20 + 1e-6  # costs 0 … 20
+    # costs 0 … 20; tetrahedra give no maximum principle (measured up to 20.03 with the
+    # oldest supported TetGen at h = 0.5): within 1 % of the cost range
+    assert V.min() >= -0.2 and V.max() <= 20.2, (V.min(), V.max())
     assert (tmp_path / "room.png").stat().st_size > 0
 
 

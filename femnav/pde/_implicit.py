@@ -46,7 +46,7 @@ def _axes(world, h):
     return b[:, 0].copy(), spacing, counts
 
 
-def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 20_000_000,
+def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_000,
                    solver: str = "auto", tol: float = 1e-10):
     """Solve a navigation problem on an ImplicitWorld by finite differences on a grid.
 
@@ -60,7 +60,9 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 20_000_0
     max_sweeps : int
         Scaled sweeps (see :func:`~femnav.pde.sweep_solve`).
     max_nodes : int
-        Budget of grid nodes; a larger grid is refused.
+        Budget of grid nodes (free or not); a larger grid is refused. The
+        default 4e7 keeps the peak memory of a 6D grid under ~10 GB (measured:
+        16⁶ = 1.7e7 nodes, 3.5 GB).
     solver : {"auto", "direct", "amg"}
         ``auto``: multigrid for 3–6D grids above 5000 unknowns (4D, 49.6k
         unknowns: SA + CG 0.75 s, SuperLU 451 s), else as in :func:`solve`.

@@ -1,7 +1,7 @@
 """field.error_estimate(): recovery-based indicators of V's error, against the exact annulus.
 
-Measured (h = 0.16 / 0.08 / 0.04; max norm; 250k random points, a quarter of
-them within 0.01 of each circle): effectivity (estimate / true max error) 1.3 /
+Measured (h = 0.16 / 0.08 / 0.04; max norm; 300k random points, a third of
+them within 0.01 of a circle): effectivity (estimate / true max error) 1.3 /
 1.8 / 2.5 for Laplace, 2.3 / 4.9 / 5.3 screened at α = 2, 3.3 / 2.8 / 3.5 at
 α = 50 (κh = 1.6 / 0.8 / 0.4); the cell of the largest true error is always
 among the 10 % largest indicators.

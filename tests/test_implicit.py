@@ -38,7 +38,7 @@ def shell_error(field, n, margin, seed=0):
 
 def test_four_dimensional_shell_converges_to_the_exact_solution():
     e = [shell_error(fn.solve(shell(4), h), 4, margin=0.2) for h in (0.2, 0.1)]
-    # measured max 1.15 -> 0.31: the staircase boundary, first order or better
+    # measured max 1.14 -> 0.26: the staircase boundary, first order or better
     assert e[1][0] < 0.4 and np.log2(e[0][0] / e[1][0]) > 0.8, e
 
 
@@ -48,7 +48,7 @@ def test_five_dimensional_shell_keeps_the_maximum_principle():
     V = field.V[field.free]
     assert V.min() >= 0.0 and V.max() <= PHI_B + 1e-9
     mx, mean = shell_error(field, 5, margin=0.25)
-    assert mean < 0.5, (mx, mean)  # measured mean 0.42 at 11^5 nodes
+    assert mean < 0.5, (mx, mean)  # measured mean 0.40 (max 0.78) at 11^5 nodes
 
 
 def test_predicates_work_like_signed_distances():

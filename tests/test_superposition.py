@@ -201,9 +201,10 @@ def test_degenerate_exit_rule():
 def test_amg_basis_solves(order):
     """AMG basis solves (the unscaled symmetric path first, then scaled by V_g) are as exact
     as the LU: a basis function decays much faster than its graph estimate (Ψ_g = 0 on
-    every other part)."""
+    every other part), and sweep_solve sweeps again where V spans more than the unscaled
+    path's tolerance was set for (P1 measured 9e-12 of the range; 2.4e-9 without)."""
     basis = fn.solve_basis(problem(0.1), h=0.1 * order, order=order, solver="amg")
     assert any("unscaled" in str(g["solver"]) or g["retry"] for g in basis.info["groups"])
     for costs in COSTS:
         close(basis.field(costs), fn.solve(problem(0.1, **costs), mesh=basis.reference.wmesh,
-                                           order=order, solver="direct"))
+                                           order=order, solver="direct"), rtol=1e-10)

@@ -16,6 +16,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..errors import GeometryError
+from ._parts import set_parts
 
 __all__ = ["ImplicitWorld", "MAX_DIM"]
 
@@ -77,14 +78,8 @@ class ImplicitWorld:
             raise GeometryError(f"periodic={self.periodic!r} must be {len(b)} booleans")
         object.__setattr__(self, "bounds", tuple(map(tuple, b.tolist())))
         object.__setattr__(self, "periodic", tuple(bool(p) for p in per))
-        obs, goals = _check_parts("obstacles", self.obstacles), _check_parts("goals", self.goals)
-        if not goals:
-            raise GeometryError("goals is empty: an ImplicitWorld needs at least one goal")
-        both = set(obs) & set(goals)
-        if both:
-            raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")
-        object.__setattr__(self, "obstacles", obs)
-        object.__setattr__(self, "goals", goals)
+        set_parts(self, _check_parts("obstacles", self.obstacles),
+                  _check_parts("goals", self.goals))
 
     @property
     def dim(self) -> int:
@@ -107,9 +102,8 @@ class ImplicitWorld:
             return "wall"
         return "obstacle" if name in self.obstacles else "goal"
 
-    def evaluate(self, name: str, X: np.ndarray) -> np.ndarray:
-        """The part's function at ``X : (N, n)`` → ``(N,)`` float: the signed
-        distance, or −1 / +1 for a predicate's inside / outside."""
+    def _call(self, name, X):
+        """The part's function at ``X : (N, n)``, checked: ``(N,)`` bool or finite float."""
         f = {**self.obstacles, **self.goals}[name]
         try:
             out = np.asarray(f(X))
@@ -119,12 +113,23 @@ class ImplicitWorld:
         if out.shape != (len(X),):
             raise GeometryError(f"part {name!r}: its function returned shape {out.shape}, "
                                 f"expected ({len(X)},)")
-        if out.dtype == bool:
-            return np.where(out, -1.0, 1.0)
-        out = out.astype(float)
-        if not np.all(np.isfinite(out)):
-            raise GeometryError(f"part {name!r}: its function returned NaN or inf")
+        if out.dtype != bool:
+            out = out.astype(float)
+            if not np.all(np.isfinite(out)):
+                raise GeometryError(f"part {name!r}: its function returned NaN or inf")
         return out
+
+    def evaluate(self, name: str, X: np.ndarray) -> np.ndarray:
+        """The part's function at ``X : (N, n)`` → ``(N,)`` float: the signed
+        distance, or −1 / +1 for a predicate's inside / outside."""
+        out = self._call(name, X)
+        return np.where(out, -1.0, 1.0) if out.dtype == bool else out
+
+    def distance(self, name: str, X: np.ndarray):
+        """The part's signed distance at ``X : (N, n)`` → ``(N,)``, or None when the
+        part is given by a predicate (no distance known)."""
+        out = self._call(name, X)
+        return None if out.dtype == bool else out
 
     def inside(self, X: np.ndarray, chunk: int = 1 << 18) -> dict:
         """``{part: (N,) bool}``: which points each obstacle / goal contains."""

@@ -15,7 +15,7 @@ import numpy as np
 from .._validate import finite, points, positive_number, vector
 from ..errors import GeometryError
 
-__all__ = ["CLASS_NAMES", "WorldParts"]
+__all__ = ["CLASS_NAMES", "WorldParts", "set_parts"]
 
 CLASS_NAMES = ("wall", "obstacle", "goal")
 
@@ -81,6 +81,19 @@ def _check_names(kind, parts, cls):
     return out
 
 
+def set_parts(world, obstacles: dict, goals: dict) -> None:
+    """Check that ``world`` (a frozen dataclass) has a goal and no name that is both an
+    obstacle and a goal, then store the checked parts on it."""
+    if not goals:
+        raise GeometryError(f"goals is empty: a {type(world).__name__} needs at least one "
+                            "goal region")
+    both = set(obstacles) & set(goals)
+    if both:
+        raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")
+    object.__setattr__(world, "obstacles", obstacles)
+    object.__setattr__(world, "goals", goals)
+
+
 class WorldParts:
     """Named boundary parts of a world: checks and names shared by 2D and 3D worlds.
 
@@ -93,16 +106,8 @@ class WorldParts:
                                 f"{type(self).__name__}, got {type(self.domain).__name__} "
                                 "(World takes a 2D Shape, or a 3D Solid and then builds a "
                                 "World3D)")
-        obs = _check_names("obstacles", self.obstacles, cls)
-        goals = _check_names("goals", self.goals, cls)
-        if not goals:
-            raise GeometryError(f"goals is empty: a {type(self).__name__} needs at least one "
-                                "goal region")
-        both = set(obs) & set(goals)
-        if both:
-            raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")
-        object.__setattr__(self, "obstacles", obs)
-        object.__setattr__(self, "goals", goals)
+        set_parts(self, _check_names("obstacles", self.obstacles, cls),
+                  _check_names("goals", self.goals, cls))
 
     @property
     def part_names(self):

@@ -54,13 +54,11 @@ class GridDomain:
             if not per:
                 tab[:, 1] = np.minimum(tab[:, 1], np.minimum(X[:, k] - b[k, 0], b[k, 1] - X[:, k]))
         for name in (*world.obstacles, *world.goals):
-            f = {**world.obstacles, **world.goals}[name]
-            out = np.asarray(f(X[:1]))
-            if out.dtype == bool:
+            d = world.distance(name, X)
+            if d is None:
                 continue  # a predicate: no distance
-            d = np.maximum(world.evaluate(name, X), 0.0)
             col = 1 if name in world.obstacles else 2
-            tab[:, col] = np.minimum(tab[:, col], d)
+            tab[:, col] = np.minimum(tab[:, col], np.maximum(d, 0.0))
         tab[:, 0] = np.minimum(tab[:, 1], tab[:, 2])
         tab[:, 3] = 0.0
         return cls(field, tab)
@@ -139,5 +137,8 @@ class GridDomain:
         C = f._corners
         w = np.where(C[None] == 1, bary[:, None, :], 1.0 - bary[:, None, :]).prod(axis=2)
         vals = table[ci]  # (K, 2ⁿ, cols)
-        with np.errstate(invalid="ignore"):  # inf distances stay inf
-            return np.einsum("kc,kcj->kj", w, np.where(np.isfinite(vals), vals, 1e300))
+        # unknown (inf) distances stay inf: a plain product would give 0·inf = NaN
+        inf = ~np.isfinite(vals).all(axis=1)
+        out = np.einsum("kc,kcj->kj", w, np.where(np.isfinite(vals), vals, 0.0))
+        out[inf] = np.inf
+        return out

@@ -179,7 +179,6 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     timing["solve"] = time.perf_counter() - t0
     V = np.where(free, 0.0, phi_node)
     V[fi] = W[:nf]
-    V[~np.isfinite(V)] = 0.0
     info.update(unknowns=nf, grid=tuple(int(s) for s in shape), h=hs.tolist(), seconds=timing)
     return GridFieldND(problem=problem, origin=origin, h=hs, V=V.reshape(shape),
                        free=free.reshape(shape), info=info)

@@ -85,6 +85,7 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None):
     n = Aii.shape[0]
     spread = max(float(np.ptp(Wi)), float(np.ptp(phi))) / lam
     tol_eff = max(1e-13, min(tol, 1e-5 * np.exp(-spread)))
+    info["spread"] = spread  # the range of V/λ this tolerance is good for (see sweep_solve)
     w0 = Wi.min()
     rhs = -np.bincount(AIB.row, AIB.data * np.exp((w0 - phi[AIB.col]) / lam), minlength=n)
     nb = max(float(np.linalg.norm(rhs)), 1e-300)

@@ -155,22 +155,14 @@ def _positive_sweeps(A, interior, dofs, phi, W, lam, what, kw):
     less than :data:`~femnav.pde.SYMMETRIC_SPREAD` λ the first sweep is the
     unscaled symmetric AMG solve, whose clipped iterate is then 0 where Ψ_g is
     tiny (measured: 13 of 2.3e5 DOFs behind the shelves of the warehouse at
-    h = 0.025). The LU solves the scaled system, which has no such floor. Where
-    the unscaled path succeeded, its tolerance was set by the spread of W, not
-    of V_g: the solve is repeated from the V_g it gave.
+    h = 0.025). The LU solves the scaled system, which has no such floor.
     """
     hint = "refine the mesh or pass monotone=True"
     try:
-        V, info = sweep_solve(A, interior, dofs, phi, W, lam, max_sweeps=3, what=what,
-                              hint=hint, **kw)
-        if "unscaled" in str(info.get("method")):
-            # the unscaled path tightens its tolerance by the spread of W, which for a
-            # basis function underestimates the spread of V_g (measured: 1.5e-6 of the
-            # range of V at 2.3e5 DOFs): once more, scaled by (the spread of) V_g itself
-            V, info = sweep_solve(A, interior, dofs, phi, V, lam, max_sweeps=3, what=what,
-                                  hint=hint, **kw)
-            info["retried"] = "scaled by the first V_g"
-        return V, info
+        # (where the unscaled symmetric path's tolerance did not cover the range of V_g,
+        # sweep_solve itself sweeps once more, scaled by V_g)
+        return sweep_solve(A, interior, dofs, phi, W, lam, max_sweeps=3, what=what,
+                           hint=hint, **kw)
     except SolverError as exc:
         limit = DIRECT_FALLBACK * (0.1 if kw["dim3"] else 1.0)
         n = len(interior)

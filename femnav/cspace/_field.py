@@ -4,15 +4,31 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from ..field import NavigationField
-from ..pde import NavigationProblem
+from ..pde import NavigationProblem, make_basis
 from ._mesh import CSpaceMesh
 from ._space import CSpace, _poses
 
 __all__ = ["CSpaceField"]
+
+
+@dataclass(frozen=True, eq=False)
+class _PeriodicField(NavigationField):
+    """NavigationField on the unreduced mesh with the periodic recovered gradient."""
+
+    cmesh: object = None
+
+    @cached_property
+    def locator(self):
+        return self.cmesh.locator
+
+    @cached_property
+    def nodal_gradient(self):
+        return self.cmesh.periodic_gradient(self.V[: self.cmesh.n_theta * self.cmesh.n2])
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +53,30 @@ class CSpaceField:
     V: np.ndarray
     nav: NavigationField
     info: dict
+
+    @classmethod
+    def from_values(cls, mesh: CSpaceMesh, problem, V: np.ndarray, info: dict | None = None, *,
+                    basis=None) -> "CSpaceField":
+        """The field of reduced nodal values ``V : (n_red,)`` on ``mesh`` (no solve).
+
+        Parameters
+        ----------
+        mesh : CSpaceMesh
+        problem : NavigationProblem
+            Or a stored problem (a loaded field); its world is ``mesh.cspace``.
+        V : (n_red,) float
+        info : dict, optional
+        basis : skfem.CellBasis, optional
+            The P1 basis of ``mesh.wmesh`` (made when not given).
+        """
+        V = np.asarray(V, float)
+        if V.shape != (mesh.P.shape[1],):
+            raise ValueError(f"V has shape {V.shape}; the mesh has {mesh.P.shape[1]} reduced DOFs")
+        info = {} if info is None else info
+        basis = make_basis(mesh.wmesh, 1) if basis is None else basis
+        nav = _PeriodicField(problem=problem, wmesh=mesh.wmesh, basis=basis, V=mesh.P @ V,
+                             info=info, G=problem.G, cmesh=mesh)
+        return cls(mesh.cspace, mesh, problem, V, nav, info)
 
     def _eval(self, poses, fn):
         p, single = _poses(poses)
@@ -108,11 +148,19 @@ class CSpaceField:
 
     rollout = simulate  # the former name
 
-    def save(self, path) -> None:
-        """Write ``nav``'s mesh with Ψ, V and ∇V to ``.vtu`` (atomically).
+    def save(self, path):
+        """Write the field atomically; returns the path.
 
-        That is :meth:`NavigationField.save` of :attr:`nav`: the unreduced extruded
-        tetrahedral mesh in scaled coordinates ``(x, y, ℓ_θ θ)`` (layers
-        0..n_theta, the seam layer θ = 2π repeating θ = 0), ∇V with ∂/∂s.
+        ``.npz``: femnav's own file, read back by :func:`femnav.load_field` as a
+        CSpaceField (mesh, values, the problem's plain parameters and the C-space's
+        polygons, so ``contains``, ``descend`` and ``simulate`` work without the
+        original shapes). ``.vtu``/``.vtk``/``.xdmf``: :meth:`NavigationField.save`
+        of :attr:`nav` for ParaView — the unreduced extruded tetrahedral mesh in
+        scaled coordinates ``(x, y, ℓ_θ θ)`` (layers 0..n_theta, the seam layer
+        θ = 2π repeating θ = 0), ∇V with ∂/∂s.
         """
-        self.nav.save(path)
+        from ..io import save_field, save_npz
+
+        if str(path).lower().endswith(".npz"):
+            return save_npz(self, path)
+        return save_field(self.nav, path)

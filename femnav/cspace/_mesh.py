@@ -57,7 +57,7 @@ from ..mesh import (
 )
 from ._space import TWO_PI, CSpace, _poses
 
-__all__ = ["CSpaceMesh", "mesh_cspace", "grid_triangles", "extrude"]
+__all__ = ["CSpaceMesh", "mesh_cspace", "extruded_mesh", "grid_triangles", "extrude"]
 
 
 
@@ -109,6 +109,9 @@ class CSpaceMesh:
     labels : (n_red,) int
         Exact node labels (index into ``cspace.part_names`` or −1), from the
         θ slices; boundary-facet nodes that are otherwise free carry their part.
+    stats : dict
+    edges : dict of str to (k, 2) int
+        The 2D mesh's boundary edges by part name.
     """
 
     cspace: CSpace
@@ -119,6 +122,7 @@ class CSpaceMesh:
     P: sp.csr_matrix
     labels: np.ndarray
     stats: dict = field(default_factory=dict)
+    edges: dict = field(default_factory=dict)
 
     @property
     def n2(self):
@@ -260,6 +264,34 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
         b = cspace.bounds
         p2, t2, e = grid_triangles(b[:2], b[2:], h)
         named = {"wall": e}
+    return extruded_mesh(cspace, p2, t2, named, n_theta, h=h, t0=t0)
+
+
+def extruded_mesh(cspace: CSpace, p2, t2, named, n_theta: int, labels=None, *,
+                  h: float | None = None, t0: float | None = None) -> CSpaceMesh:
+    """The periodic C-space mesh of a given 2D mesh (what :func:`mesh_cspace` builds
+    after meshing, and what a loaded C-space field rebuilds).
+
+    Parameters
+    ----------
+    cspace : CSpace
+    p2 : (n2, 2) float
+    t2 : (m, 3) int
+        The 2D mesh of the reference point's domain.
+    named : dict of str to (k, 2) int
+        Its boundary edges by part name.
+    n_theta : int
+    labels : (n_theta * n2,) int, optional
+        Node labels; default: classified exactly (:meth:`CSpace.label_slice`).
+    h : float, optional
+        The mesh size (for the message of an empty free space or goal).
+
+    Returns
+    -------
+    CSpaceMesh
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    p2, t2 = np.asarray(p2, float), np.asarray(t2, int)
     n2 = len(p2)
     p, t = extrude(p2, t2, 0, n_theta, n_theta, cspace.ell)
     mesh = simplex_mesh(p, t)
@@ -276,13 +308,19 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     mesh = with_named_boundaries(mesh, bnd)
     nf, nr = (n_theta + 1) * n2, n_theta * n2
     P = sp.csr_matrix((np.ones(nf), (np.arange(nf), np.arange(nf) % nr)), shape=(nf, nr))
-    labels = np.concatenate([cspace.label_slice(p2, TWO_PI * kk / n_theta)
-                             for kk in range(n_theta)])
-    for name, f in bnd.items():
-        v = np.unique(ent[0][:, f]) % nr
-        labels[v[labels[v] < 0]] = cspace.part_names.index(name)
-    _check_labels(cspace, labels, h, n_theta)
+    if labels is None:
+        labels = np.concatenate([cspace.label_slice(p2, TWO_PI * kk / n_theta)
+                                 for kk in range(n_theta)])
+        for name, f in bnd.items():
+            v = np.unique(ent[0][:, f]) % nr
+            labels[v[labels[v] < 0]] = cspace.part_names.index(name)
+        _check_labels(cspace, labels, h or float('nan'), n_theta)
+    else:
+        labels = np.asarray(labels, int)
+        if labels.shape != (nr,):
+            raise MeshError(f"labels has shape {labels.shape}; the mesh has {nr} reduced nodes")
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices, "n_dofs": nr,
              "n2": n2, "n_theta": n_theta, "seconds": time.perf_counter() - t0}
     wm = WorldMesh(mesh, {n: cspace.part_class(n) for n in bnd}, stats=stats, entities=ent)
-    return CSpaceMesh(cspace, wm, p2, t2, n_theta, P, labels, stats)
+    edges = {n: np.asarray(e, int).reshape(-1, 2) for n, e in named.items()}
+    return CSpaceMesh(cspace, wm, p2, t2, n_theta, P, labels, stats, edges)

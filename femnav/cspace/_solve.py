@@ -6,14 +6,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
 from .._validate import count, positive_number
 from ..errors import MeshError, ProblemError, SolverError
-from ..field import NavigationField
 from ..pde import assemble, assemble_parts, dirichlet_data, make_basis
 from ..pde import estimate_value, max_plus_bound, sweep_solve
 from ..pde import DIRECT_LIMIT_3D, NavigationProblem
@@ -22,21 +19,6 @@ from ._mesh import CSpaceMesh, mesh_cspace
 from ._space import TWO_PI, CSpace
 
 __all__ = ["solve_cspace", "DIRECT_LIMIT_3D"]  # DIRECT_LIMIT_3D: the one of femnav.pde
-
-
-@dataclass(frozen=True, eq=False)
-class _PeriodicField(NavigationField):
-    """NavigationField on the unreduced mesh with the periodic recovered gradient."""
-
-    cmesh: object = None
-
-    @cached_property
-    def locator(self):
-        return self.cmesh.locator
-
-    @cached_property
-    def nodal_gradient(self):
-        return self.cmesh.periodic_gradient(self.V[: self.cmesh.n_theta * self.cmesh.n2])
 
 
 def _embedding(cmesh):
@@ -161,6 +143,4 @@ def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
                           maxiter=maxiter, amg=amg, dim3=True)
     timing["solve"] = time.perf_counter() - t0
     info.update(seconds=timing, mesh=dict(cmesh.stats))
-    nav = _PeriodicField(problem=problem, wmesh=cmesh.wmesh, basis=basis, V=P @ W, info=info,
-                         G=problem.G, cmesh=cmesh)
-    return CSpaceField(cspace, cmesh, problem, W, nav, info)
+    return CSpaceField.from_values(cmesh, problem, W, info, basis=basis)

@@ -35,6 +35,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import FemnavError, FemnavWarning
+from ..cspace import CSpaceField, cspace_arrays, cspace_from_arrays, extruded_mesh
 from ._files import FIELD_FORMATS, atomic_path, check_output_path, field_to_meshio
 
 __all__ = ["save_field", "save_npz", "load_field", "StoredProblem", "StoredWorld", "FORMAT"]
@@ -255,12 +256,32 @@ def _field_meta(fld):
     return meta, arrays
 
 
+def _cspace_meta(fld):
+    """:func:`_field_meta` of a C-space field's extruded field, with the C-space."""
+    meta, arrays = _field_meta(fld.nav)
+    # every C-space part has a cost (C-obstacles and the C-goal are not mesh boundaries)
+    costs, missing = _plain_costs(fld.problem, fld.cspace.part_names)
+    meta["costs"] = costs
+    meta["missing"] = sorted(set(meta["missing"]) | set(missing))
+    cs_meta, cs_arrays = cspace_arrays(fld.cspace)
+    cm = fld.mesh
+    arrays.update({f"cs_{k}": v for k, v in cs_arrays.items()})
+    arrays.update(cs_p2=cm.p2, cs_t2=cm.t2, cs_labels=cm.labels, cs_V=np.asarray(fld.V, float))
+    names = list(cm.edges)
+    for k, name in enumerate(names):
+        arrays[f"cs_edges_{k}"] = cm.edges[name]
+    meta.update(kind="cspace", cspace=cs_meta, n_theta=int(cm.n_theta), edge_names=names)
+    return meta, arrays
+
+
 def save_npz(fld, path) -> Path:
     """Write ``fld`` to femnav's own field file ``path`` (``.npz``), atomically.
 
     Parameters
     ----------
-    fld : NavigationField
+    fld : NavigationField or CSpaceField
+        A C-space field stores its C-space too (the polygons its pose tests use:
+        see :mod:`femnav.cspace`'s stored form), its 2D mesh, θ layers and node labels.
     path : str or Path
         Ends in ``.npz``.
 
@@ -274,7 +295,10 @@ def save_npz(fld, path) -> Path:
         Naming each feature that is a callable and is therefore not stored.
     """
     path = check_output_path(path, (".npz",), "field file")
-    meta, arrays = _field_meta(fld)
+    if isinstance(fld, CSpaceField):
+        meta, arrays = _cspace_meta(fld)
+    else:
+        meta, arrays = _field_meta(fld)
     if meta["missing"]:
         warnings.warn(f"{path.name}: not stored (Python callables): "
                       f"{', '.join(meta['missing'])}; a loaded field answers value, gradient, "
@@ -299,8 +323,10 @@ def load_field(path):
 
     Returns
     -------
-    NavigationField
+    NavigationField or CSpaceField
         With a :class:`StoredProblem`; ``field.problem.missing`` lists what was not stored.
+        A C-space field comes back as a :class:`~femnav.cspace.CSpaceField` on its
+        rebuilt C-space (whose pose tests are the original's).
 
     Raises
     ------
@@ -330,6 +356,8 @@ def load_field(path):
     if meta.get("format") != FORMAT:
         raise FemnavError(f"{str(path)!r}: format {meta.get('format')!r}; this femnav "
                           f"({__version__}) reads {FORMAT!r}")
+    if meta.get("kind") == "cspace":
+        return _load_cspace(path, meta, arrays)
     p, t = arrays["p"], arrays["t"]
     mesh = simplex_mesh(p.T, t.T)
     bounds = {}
@@ -371,6 +399,26 @@ def load_field(path):
                           G=arrays.get("G"))
     if "theta" in arrays:  # the stored per-vertex blend (see save_npz); a cached property
         out.__dict__["_theta"] = arrays["theta"]
+    return out
+
+
+def _load_cspace(path, meta, arrays):
+    """The :class:`~femnav.cspace.CSpaceField` of a file written from one."""
+    cs = cspace_from_arrays(meta["cspace"], {k[3:]: v for k, v in arrays.items()
+                                             if k.startswith("cs_")})
+    edges = {n: arrays[f"cs_edges_{k}"] for k, n in enumerate(meta["edge_names"])}
+    cm = extruded_mesh(cs, arrays["cs_p2"], arrays["cs_t2"], edges, meta["n_theta"],
+                       labels=arrays["cs_labels"])
+    if cm.wmesh.mesh.nvertices != arrays["p"].shape[1] or not np.array_equal(
+            cm.wmesh.mesh.t, arrays["t"]):
+        raise FemnavError(f"{str(path)!r}: the stored C-space mesh does not rebuild the "
+                          "stored extruded mesh")
+    problem = StoredProblem(cs, arrays["sigma"], meta["lam"], meta["alpha"],
+                            dict(meta["costs"]), arrays["R"], arrays.get("G"),
+                            tuple(meta["missing"]), str(path), meta["degenerate"])
+    info = {"loaded_from": str(path), "femnav_version": meta["femnav"], "mesh": cm.stats}
+    out = CSpaceField.from_values(cm, problem, arrays["cs_V"], info)
+    out.nav.__dict__["_theta"] = arrays["theta"]
     return out
 
 

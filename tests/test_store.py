@@ -149,16 +149,20 @@ def test_vtu_of_a_p2_field_loads_as_p1_and_says_so(tmp_path):
     assert np.allclose(back.V, field.V[:nv])
 
 
-def test_vtu_3d_round_trip(tmp_path):
+@pytest.mark.parametrize("suffix", [".vtu", ".npz"])
+def test_3d_round_trip(tmp_path, suffix):
     import femnav.geometry as g3
 
     world = g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)), goals={"g": g3.ball((1.5, 1.5, 1.5), 0.3)})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", fn.FemnavWarning)
         field = fn.solve(fn.NavigationProblem(world), h=0.4)
-    back = fn.load_field(field.save(tmp_path / "f3.vtu"))
+    back = fn.load_field(field.save(tmp_path / f"f3{suffix}"))
     x = np.random.default_rng(1).uniform(0.1, 1.9, (200, 3))
     assert np.allclose(field.value(x), back.value(x), equal_nan=True)
+    if suffix == ".npz":  # femnav's own file is exact
+        for q in ("value", "gradient", "control", "contains"):
+            np.testing.assert_array_equal(getattr(back, q)(x), getattr(field, q)(x), err_msg=q)
 
 
 def test_a_foreign_vtu_is_refused_clearly(tmp_path):

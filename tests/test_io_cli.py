@@ -116,3 +116,17 @@ def test_readme_scene_example_parses():
     scene = fn.parse_scene(toml, "README.md")
     assert set(scene.problem.world.obstacles) == {"west", "post", "ring"}
     assert scene.goal_h == 0.05 and scene.order == 1
+
+
+@pytest.mark.parametrize("command", [[], ["demo"], ["solve"], ["compare"], ["sweep"],
+                                     ["export"], ["info"]])
+def test_help_is_plain_text_with_each_default_once(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(command + ["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "``" not in out and ":func:" not in out and ":class:" not in out  # no reST markup
+    assert "(default: None)" not in out
+    flat = " ".join(out.split())
+    for line in flat.split(" -"):  # one option's text: its default said at most once
+        assert line.count("(default") <= 1, line

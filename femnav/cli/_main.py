@@ -67,10 +67,22 @@ def _int_arg(text):
 _positive_float, _positive_int = _argument(_float_arg), _argument(_int_arg)
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds "(default: …)" only where the help text does not already say it, and not for
+    options without a value (flags) or without a default."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "(default" in text or action.nargs == 0 or any(
+                action.default is d for d in (None, False, argparse.SUPPRESS)):
+            return text
+        return super()._get_help_string(action)
+
+
 def build_parser():
     from .._version import __version__
 
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = _DefaultsFormatter
     p = argparse.ArgumentParser(prog="femnav", formatter_class=fmt,
                                 description="Optimal navigation functions for noisy robots "
                                 "by finite elements.")

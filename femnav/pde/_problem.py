@@ -246,6 +246,41 @@ class NavigationProblem:
 
         return from_dynamics(world, f, G, B, noise_cov, R, q=q, costs=costs, tol=tol, **kwargs)
 
+    def with_costs(self, costs: Mapping | None = None, **changes) -> "NavigationProblem":
+        """A copy with some boundary costs changed (the others kept), and optionally
+        other fields (``lam=``, ``alpha=``, …), validated like a new problem.
+
+        Parameters
+        ----------
+        costs : dict of str to float or callable, optional
+            Costs by part name or class (``"goal"``, ``"obstacle"``, ``"wall"``) that
+            replace or add to :attr:`costs`.
+        **changes
+            Other fields of the problem.
+
+        Returns
+        -------
+        NavigationProblem
+
+        Examples
+        --------
+        >>> import femnav as fn
+        >>> w = fn.World(fn.box((0, 0), (2, 1)), goals={"dock": fn.disc((1.7, 0.5), 0.2)})
+        >>> p = fn.NavigationProblem(w, costs={"wall": 10.0})
+        >>> p.with_costs({"dock": 1.5}).costs == {"wall": 10.0, "dock": 1.5}
+        True
+        """
+        from dataclasses import fields, replace
+
+        if costs is not None and not isinstance(costs, Mapping):
+            raise ProblemError(f"costs must be a mapping name -> cost, got {costs!r}")
+        known = {f.name for f in fields(self)}
+        bad = sorted(set(changes) - known)
+        if bad:
+            raise ProblemError(f"with_costs: {bad} are no fields of NavigationProblem; "
+                               f"accepted: {sorted(known)}")
+        return replace(self, costs={**dict(self.costs), **dict(costs or {})}, **changes)
+
     @property
     def singular(self) -> bool:
         """Whether Σ is singular (rank-deficient noise)."""

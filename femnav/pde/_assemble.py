@@ -76,14 +76,17 @@ def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarra
     # per vertex instead of d + 1 per cell); the pattern keeps exact zeros (right
     # triangles), which the shortest-path estimate reads as edges
     ii, jj = np.triu_indices(d + 1, 1)
-    K = vol[:, None] * np.einsum("cpa,cpa->cp", SG[:, ii], G[:, jj])  # (nc, pairs)
+    # one pair at a time: no (nc, pairs, d) copies (3× faster than one fancy-indexed einsum)
+    K = np.stack([np.einsum("ca,ca->c", SG[:, i], G[:, j]) for i, j in zip(ii, jj)], axis=1)
+    K *= vol[:, None]  # (nc, pairs)
     n = mesh.nvertices
     r, c = t[:, ii].ravel(), t[:, jj].ravel()
     k = K.ravel()
     diag = -np.bincount(r, k, minlength=n) - np.bincount(c, k, minlength=n)
-    D = sp.coo_matrix((np.r_[k, k, diag], (np.r_[r, c, np.arange(n)], np.r_[c, r, np.arange(n)])),
+    ar = np.arange(n, dtype=r.dtype)  # one index dtype: np.r_ of mixed dtypes cost 2×
+    D = sp.coo_matrix((np.concatenate([k, k, diag]),
+                       (np.concatenate([r, c, ar]), np.concatenate([c, r, ar]))),
                       shape=(n, n)).tocsr()  # sums duplicates
-    D.sum_duplicates()
     m = np.bincount(t.ravel(), np.repeat(vol / (d + 1), d + 1), minlength=n)
     return D, m
 

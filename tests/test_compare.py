@@ -122,3 +122,20 @@ def test_compare_command(tmp_path):
     assert code == 0
     table = (tmp_path / "t.md").read_text()
     assert "femnav" in table and "grid_fdm" in table and "rimon" not in table
+
+
+def test_figure_has_a_colorbar_and_labels_per_panel(sphere_run):
+    import matplotlib.pyplot as plt
+
+    res = sphere_run[0]
+    fig = res.figure()
+    try:
+        panels = [ax for ax in fig.axes if ax.get_title()]
+        bars = [ax for ax in fig.axes if not ax.get_title()]
+        assert len(panels) == len(res.methods) == len(bars)  # one colorbar each
+        assert all(ax.get_xlabel() == "x" and ax.get_ylabel() == "y" for ax in panels)
+        assert "φ_κ" in bars[-1].get_ylabel() and "V" in bars[0].get_ylabel()
+        texts = [t.get_text() for t in panels[0].get_legend().get_texts()]
+        assert {"goal", "obstacle", "start"} <= set(texts)
+    finally:
+        plt.close(fig)

@@ -101,8 +101,10 @@ class CompareResult:
                 f"dt = {s.get('dt', float('nan')):.3g}, seed {s.get('seed')}")
         return "\n\n".join([head, "\n".join(lines)] + (["\n".join(notes)] if notes else [])) + "\n"
 
-    def figure(self, path=None, n_show=12, resolution=160):
-        """Level sets of each method side by side with ``n_show`` sample paths.
+    def figure(self, path=None, n_show=6, resolution=160):
+        """Level sets of each method side by side (a colorbar each) with ``n_show``
+        representative noisy paths (as many per start; a collision among them when one
+        occurred) and the exit points of all paths.
 
         Levels are quantiles of each method's function over the free space (V for
         femnav and grid_fdm, φ_κ for Rimon–Koditschek), so the panels are comparable
@@ -114,7 +116,7 @@ class CompareResult:
         """
         import matplotlib.pyplot as plt
 
-        from ..io import plot_paths, plot_world, save_figure
+        from ..io import plot_rollouts, plot_world, save_figure
 
         shown = [m for m in self.methods if m.level is not None]
         world = self.problem.world
@@ -122,21 +124,27 @@ class CompareResult:
         X, Y = np.meshgrid(np.linspace(b[0], b[2], resolution), np.linspace(b[1], b[3], resolution))
         pts = np.c_[X.ravel(), Y.ravel()]
         free = world.part_at(pts) == -1
-        fig, axes = plt.subplots(1, max(1, len(shown)), figsize=(4.6 * max(1, len(shown)), 4.6),
+        fig, axes = plt.subplots(1, max(1, len(shown)), figsize=(5.2 * max(1, len(shown)), 4.3),
                                  squeeze=False)
-        for ax, m in zip(axes[0], shown):
+        for i, (ax, m) in enumerate(zip(axes[0], shown)):
             Z = np.full(len(pts), np.nan)
             Z[free] = m.level(pts[free])
             ok = np.isfinite(Z)
             if ok.sum() > 10:
                 lv = np.unique(np.nanquantile(Z[ok], np.linspace(0, 1, 21)))
                 if len(lv) > 1:
-                    ax.contourf(X, Y, Z.reshape(X.shape), levels=lv, cmap="viridis")
+                    cs = ax.contourf(X, Y, Z.reshape(X.shape), levels=lv, cmap="viridis")
                     ax.contour(X, Y, Z.reshape(X.shape), levels=lv, colors="k",
                                linewidths=0.3, alpha=0.6)
-            plot_world(world, ax)
-            if m.rollouts is not None and m.rollouts.paths:
-                plot_paths(m.rollouts.paths[:n_show], ax, color="tab:red", lw=0.7, alpha=0.8)
+                    # each panel its own scale: V for femnav and grid_fdm, φ_κ ∈ [0, 1] for RK
+                    cb = fig.colorbar(cs, ax=ax, shrink=0.8, format="%.3g",
+                                      label="φ_κ (levels: quantiles)" if m.name ==
+                                      "rimon_koditschek" else "V (levels: quantiles)")
+                    cb.ax.tick_params(labelsize=7)
+            plot_world(world, ax, legend=i == 0)  # one legend: the panels share it
+            if m.rollouts is not None and m.rollouts.paths:  # white reads on viridis
+                plot_rollouts(m.rollouts, ax, max_paths=n_show, lw=0.5, alpha=0.8,
+                              colors={"goal": "white"})
             r = m.row
             ax.set_title(f"{m.name}: success {r['success']:.2f}, J {r['mean J']:.2f}", fontsize=9)
             ax.set_xlim(b[0], b[2])

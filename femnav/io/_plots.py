@@ -66,8 +66,9 @@ def _legend(ax, obstacle_color=OBSTACLE_COLOR, goal_color=GOAL_COLOR, obstacles=
     if obstacles:
         kinds.append(Patch(facecolor=obstacle_color, edgecolor="k", label="obstacle"))
     keep = [(h, lab) for h, lab in zip(handles, labels) if lab not in ("goal", "obstacle")]
+    # a grey frame: white paths (on viridis) stay visible in the legend too
     ax.legend(handles=kinds + [h for h, _ in keep], loc="upper left", fontsize=7,
-              framealpha=0.85)
+              framealpha=0.85, facecolor="0.72", edgecolor="0.4")
 
 
 def plot_field(field, ax=None, *, levels=30, cmap="viridis", colorbar=True, lines=True):
@@ -240,6 +241,35 @@ def _refresh_legend(ax):
 _OUTCOME_COLORS = {"goal": "tab:blue", "collision": "tab:red", "timeout": "tab:orange"}
 
 
+def representative_paths(rollouts, k: int) -> np.ndarray:
+    """Indices of at most ``k`` recorded paths to draw: as many from each start, and
+    each outcome that occurred (a collision, a timeout) among them when there is room.
+
+    Parameters
+    ----------
+    rollouts : Rollouts
+    k : int
+
+    Returns
+    -------
+    (m,) int, m ≤ k
+    """
+    n = len(rollouts.paths or [])
+    if n == 0 or k <= 0:
+        return np.zeros(0, int)
+    start, outcome = np.asarray(rollouts.start)[:n], np.asarray(rollouts.outcome)[:n]
+    picked = []
+    for out in ("collision", "timeout"):  # one of each rare outcome first
+        hit = np.flatnonzero(outcome == out)
+        if hit.size and len(picked) < k // 2:
+            picked.append(int(hit[0]))
+    per = max(1, (k - len(picked)) // max(1, len(np.unique(start))))
+    for s in np.unique(start):
+        rest = [int(i) for i in np.flatnonzero(start == s) if i not in picked]
+        picked += rest[:per]
+    return np.array(sorted(picked[:k]), int)
+
+
 def plot_rollouts(rollouts, ax=None, *, max_paths=12, lw=0.6, alpha=0.7, exits=True,
                   colors=None):
     """Recorded rollout paths coloured by outcome, and the exit points; returns the axes.
@@ -261,8 +291,9 @@ def plot_rollouts(rollouts, ax=None, *, max_paths=12, lw=0.6, alpha=0.7, exits=T
     ax = ax or plt.gca()
     colors = {**_OUTCOME_COLORS, **(colors or {})}
     seen = set()
-    for i, p in enumerate((rollouts.paths or [])[:max_paths]):
-        out = rollouts.outcome[i]
+    paths = rollouts.paths or []
+    for i in representative_paths(rollouts, max_paths):
+        p, out = paths[i], rollouts.outcome[i]
         ax.plot(p[:, 0], p[:, 1], color=colors[out], lw=lw, alpha=alpha, zorder=5,
                 label=None if out in seen else f"noisy path ({out})")
         seen.add(out)

@@ -28,7 +28,10 @@ from skfem import BilinearForm, asm
 from .._simplex import affine_maps
 from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals, p2_mesh
+from ._assemble_p2 import p2_diffusion_and_mass
 from ._problem import NavigationProblem
+
+_P2_ELEMENTS = (skfem.ElementTriP2, skfem.ElementTetP2)
 
 __all__ = ["assemble", "assemble_parts", "enforce_m_matrix", "dirichlet_data", "exit_vertices",
            "fitted_reaction", "wave_vectors", "smooth_nodal", "make_basis",
@@ -113,6 +116,15 @@ def assemble_parts(problem: NavigationProblem, basis, *, lumped: bool = True) ->
         parts["D"], m = p1_diffusion_and_mass(mesh, S)
         if has_q:  # vertex rule: q/λ at the vertices times the lumped mass
             parts["M"] = sp.diags(m * parts["q"]).tocsr()
+    elif basis.elem.maxdeg == 2 and isinstance(basis.elem, _P2_ELEMENTS):
+        const_q = has_q and problem.q is None  # q ≡ α: (α/λ) times the mass matrix
+        parts["D"], M = p2_diffusion_and_mass(basis, S, mass=const_q)
+        if const_q:
+            parts["M"] = (problem.alpha / problem.lam) * M
+        elif has_q:
+            X, shp = _quad_points(basis)
+            qv = problem.state_cost(X).reshape(shp) / problem.lam
+            parts["M"] = asm(BilinearForm(lambda u, v, w: w.qv * u * v), basis, qv=qv).tocsr()
     else:
         @BilinearForm
         def diffusion(u, v, w):

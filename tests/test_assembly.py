@@ -1,0 +1,41 @@
+"""The closed-form P2 assembly equals scikit-fem's quadrature, on curved (isoparametric) meshes."""
+
+import numpy as np
+import pytest
+from skfem import BilinearForm, asm
+
+import femnav as fn
+import femnav.geometry as g3
+from femnav.pde import make_basis
+from femnav.pde._assemble_p2 import _curved_cells, p2_diffusion_and_mass
+
+
+def _quadrature(basis, S):
+    d = len(S)
+
+    @BilinearForm
+    def diffusion(u, v, _):
+        return 0.5 * sum(S[a, c] * u.grad[c] * v.grad[a] for a in range(d) for c in range(d))
+
+    return asm(diffusion, basis), asm(BilinearForm(lambda u, v, _: u * v), basis)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_p2_matrices_equal_quadrature(dim):
+    if dim == 2:
+        world = fn.World(fn.box((0, 0), (6, 4)), obstacles={"p": fn.disc((3, 2), 0.8)},
+                         goals={"g": fn.disc((5.3, 3.3), 0.3)})
+        wm, S = fn.mesh_world(world, 0.3), np.array([[1.5, 0.3], [0.3, 0.8]])
+    else:
+        world = g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)),
+                           obstacles={"o": g3.ball((0.8, 0.8, 0.8), 0.35)},
+                           goals={"g": g3.ball((1.5, 1.5, 1.5), 0.3)})
+        wm, S = fn.mesh_world3d(world, 0.35), np.array([[1.0, 0.2, 0], [0.2, 2.0, 0], [0, 0, 0.5]])
+    basis = make_basis(wm, 2)
+    assert 0 < len(_curved_cells(basis)) < basis.mesh.nelements  # both kinds of cell occur
+    D0, M0 = _quadrature(basis, S)
+    D, M = p2_diffusion_and_mass(basis, S, mass=True)
+    assert abs(D - D0).max() <= 1e-12 * abs(D0).max()
+    assert abs(M - M0).max() <= 1e-12 * abs(M0).max()
+    D1, none = p2_diffusion_and_mass(basis, S, mass=False)
+    assert none is None and abs(D1 - D0).max() <= 1e-12 * abs(D0).max()

@@ -39,3 +39,31 @@ def test_p2_matrices_equal_quadrature(dim):
     assert abs(M - M0).max() <= 1e-12 * abs(M0).max()
     D1, none = p2_diffusion_and_mass(basis, S, mass=False)
     assert none is None and abs(D1 - D0).max() <= 1e-12 * abs(D0).max()
+
+
+@pytest.mark.parametrize("case", ["tri_curved", "tet_curved", "tet_straight"])
+def test_lazy_basis_numbers_dofs_as_scikit_fem(case):
+    import skfem
+
+    from femnav.pde import LazyBasis
+
+    if case == "tri_curved":
+        world = fn.World(fn.box((0, 0), (6, 4)), obstacles={"p": fn.disc((3, 2), 0.8)},
+                         goals={"g": fn.disc((5.3, 3.3), 0.3)})
+        wm = fn.mesh_world(world, 0.5)
+    elif case == "tet_curved":
+        wm = fn.mesh_world3d(g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)),
+                                        obstacles={"o": g3.ball((0.8, 0.8, 0.8), 0.35)},
+                                        goals={"g": g3.ball((1.5, 1.5, 1.5), 0.3)}), 0.5)
+    else:
+        wm = fn.mesh_world3d(g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)),
+                                        goals={"g": g3.box3((1.5, 1.5, 1.5), (1.9, 1.9, 1.9))}),
+                             0.5)
+    for order in (1, 2):
+        lazy = make_basis(wm, order)
+        assert isinstance(lazy, LazyBasis) and lazy._cb is None
+        cb = skfem.CellBasis(lazy.mesh, lazy.elem, intorder=2)
+        assert lazy.N == cb.N
+        np.testing.assert_array_equal(lazy.element_dofs, cb.element_dofs)
+        np.testing.assert_allclose(lazy.doflocs, cb.doflocs, rtol=0, atol=1e-14)
+        assert lazy._cb is None  # nothing above built the quadrature basis

@@ -246,7 +246,7 @@ def _field_meta(fld):
     # without those callables
     arrays["theta"] = np.asarray(fld._theta, float)
     if fld.order == 2:
-        arrays["p2_doflocs"] = fld.basis.mesh.doflocs
+        arrays["p2_doflocs"] = fld.basis.doflocs  # every DOF (a straight mesh: edge midpoints)
         arrays["p2_t"] = fld.basis.mesh.t
     meta = {"format": FORMAT, "femnav": __version__, "order": fld.order, "dim": fld.dim,
             "lam": float(problem.lam), "alpha": float(getattr(problem, "alpha", 0.0) or 0.0),
@@ -337,7 +337,7 @@ def load_field(path):
 
     from ..field import NavigationField
     from ..mesh import WorldMesh, facet_index, simplex_mesh
-    from ..pde import make_basis
+    from ..pde import LazyBasis, make_basis
 
     if not isinstance(path, (str, Path)):
         raise FemnavError(f"field file {path!r} must be a file name (str or Path)")
@@ -375,7 +375,7 @@ def load_field(path):
         cls, elem = ((skfem.MeshTri2, skfem.ElementTriP2()) if meta["dim"] == 2
                      else (skfem.MeshTet2, skfem.ElementTetP2()))
         m2 = cls(arrays["p2_doflocs"], arrays["p2_t"]).with_boundaries(bounds)
-        basis = skfem.CellBasis(m2, elem, intorder=4)
+        basis = LazyBasis(m2, elem, intorder=4)
     V = arrays["V"]
     if V.shape != (basis.N,):
         raise FemnavError(f"{str(path)!r}: {V.size} values for {basis.N} DOFs")

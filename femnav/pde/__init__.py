@@ -13,10 +13,9 @@ from ._assemble import (
     fitted_reaction,
     wave_vectors,
     smooth_nodal,
-    make_basis,
     p1_diffusion_and_mass,
-    P1Basis,
 )
+from ._basis import LazyBasis, P1Basis, make_basis
 from ._linear import scaled_solve, DIRECT_LIMIT, DIRECT_LIMIT_3D, SYMMETRIC_SPREAD
 from ._estimate import estimate_value, max_plus_bound
 from ._sweeps import sweep_solve
@@ -24,6 +23,7 @@ from ._driver import solve
 from ._superpose import SuperpositionBasis
 from ._superpose_solve import solve_basis
 from ._implicit import solve_implicit
+from ._adapt import solve_adaptive
 
 __all__ = [
     "NavigationProblem",
@@ -42,9 +42,11 @@ __all__ = [
     "make_basis",
     "p1_diffusion_and_mass",
     "P1Basis",
+    "LazyBasis",
     "solve",
     "solve_basis",
     "solve_implicit",
+    "solve_adaptive",
     "SuperpositionBasis",
     "sweep_solve",
     "scaled_solve",

@@ -27,15 +27,15 @@ from skfem import BilinearForm, asm
 
 from .._simplex import affine_maps
 from ..errors import ProblemError
-from ..mesh import WorldMesh, outward_normals, p2_mesh
+from ..mesh import WorldMesh, outward_normals
 from ._assemble_p2 import p2_diffusion_and_mass
 from ._problem import NavigationProblem
 
 _P2_ELEMENTS = (skfem.ElementTriP2, skfem.ElementTetP2)
 
 __all__ = ["assemble", "assemble_parts", "enforce_m_matrix", "dirichlet_data", "exit_vertices",
-           "fitted_reaction", "wave_vectors", "smooth_nodal", "make_basis",
-           "p1_diffusion_and_mass", "P1Basis"]
+           "fitted_reaction", "wave_vectors", "smooth_nodal",
+           "p1_diffusion_and_mass"]
 
 
 def _quad_points(basis):
@@ -366,51 +366,3 @@ def dirichlet_data(problem: NavigationProblem, wm: WorldMesh,
     return dofs, phi[dofs]
 
 
-class P1Basis:
-    """P1 Lagrange basis on a simplex mesh whose scikit-fem ``CellBasis`` is built lazily.
-
-    The DOFs are the vertices, so ``N``, ``doflocs`` and ``element_dofs`` need no
-    quadrature; building the ``CellBasis`` (quadrature values of all basis
-    functions, ~5 s at 1e6 vertices) happens only when an attribute of it is
-    used (e.g. ``interpolate``, or the drift assembly).
-    """
-
-    def __init__(self, mesh, elem):
-        self.mesh, self.elem = mesh, elem
-        self._cb = None
-
-    @property
-    def N(self):
-        return self.mesh.nvertices
-
-    @property
-    def doflocs(self):
-        return self.mesh.p
-
-    @property
-    def element_dofs(self):
-        return self.mesh.t
-
-    @property
-    def cell_basis(self):
-        if self._cb is None:
-            self._cb = skfem.CellBasis(self.mesh, self.elem)
-        return self._cb
-
-    def __getattr__(self, name):
-        if name.startswith("__") or name in ("mesh", "elem", "_cb"):
-            raise AttributeError(name)
-        return getattr(self.cell_basis, name)
-
-
-def make_basis(wm: WorldMesh, order: int) -> P1Basis | skfem.CellBasis:
-    """P1 or (isoparametric) P2 Lagrange basis on a triangle or tetrahedron mesh."""
-    tet = isinstance(wm.mesh, skfem.MeshTet)
-    if order == 1:
-        return P1Basis(wm.mesh, skfem.ElementTetP1() if tet else skfem.ElementTriP1())
-    if tet:
-        from ..mesh import p2_mesh3d
-
-        m = p2_mesh3d(wm) if len(wm.curve_facets) else wm.mesh
-        return skfem.CellBasis(m, skfem.ElementTetP2(), intorder=4)
-    return skfem.CellBasis(p2_mesh(wm), skfem.ElementTriP2(), intorder=4)

@@ -20,8 +20,8 @@ from .._validate import count, finite, positive_number
 from ..errors import FemnavWarning, MeshError, ProblemError, SolverError
 from ..geometry import ImplicitWorld
 from ..mesh import WorldMesh, check_mesh_matches, components_without_goal, mesh_world
-from ._assemble import (assemble, assemble_parts, dirichlet_data, make_basis, smooth_nodal,
-                        wave_vectors)
+from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, wave_vectors
+from ._basis import make_basis
 from ._estimate import estimate_value
 from ._problem import NavigationProblem
 from ._sweeps import REPAIR_LIMIT, sweep_solve
@@ -41,7 +41,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           tol: float = 1e-10, max_elements: int | None = None, fitted: bool = True,
           max_sweeps: int = 20, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
           maxiter: int = 500, amg: str = "auto",
-          monotone: bool | str = "auto") -> NavigationField:
+          monotone: bool | str = "auto", mesher: str | None = None) -> NavigationField:
     """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
 
     Parameters
@@ -102,6 +102,11 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         the Σ⁻¹ metric, so their P1 diffusion needs no repair; 3D
         tetrahedral meshes are not (about a quarter of their off-diagonals
         are positive).
+    mesher : str, optional
+        The mesher that makes the mesh (ignored when ``mesh`` is given):
+        ``"triangle"``, ``"cdt"`` or ``"gmsh"`` in 2D, ``"tetgen"`` or
+        ``"gmsh"`` in 3D (see :func:`~femnav.mesh.mesh_world`,
+        :func:`~femnav.mesh.mesh_world3d`). Default: their default.
 
     Returns
     -------
@@ -164,15 +169,17 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
             if h is None:
                 h = problem.world.scale / 50
             kw = {} if max_elements is None else {"max_elements": max_elements}
+            if mesher is not None:
+                kw["mesher"] = mesher
             S = problem.sigma
             # a singular Σ has no metric to stretch the mesh by (see _singular_mesh)
             aniso = not np.allclose(S, S[0, 0] * np.eye(len(S))) and not problem.singular
-            mesher = mesh_world
+            make = mesh_world
             if problem.dim == 3:
-                from ..mesh import mesh_world3d as mesher
+                from ..mesh import mesh_world3d as make
             mesh = _singular_mesh(problem, h) if problem.singular else None
             if mesh is None:
-                mesh = mesher(problem.world, h, goal_h=goal_h, sigma=S if aniso else None, **kw)
+                mesh = make(problem.world, h, goal_h=goal_h, sigma=S if aniso else None, **kw)
         timing["mesh"] = time.perf_counter() - t0
     for piece in components_without_goal(mesh):
         costs = {n: problem.cost_of(n) for n in piece["parts"]}

@@ -1,0 +1,98 @@
+"""Lagrange bases whose scikit-fem ``CellBasis`` is built only when it is needed.
+
+The solve needs a basis's DOF count, DOF locations and element-to-DOF map, which
+follow from the mesh alone: for P1 the vertices; for P2 the vertices, then one
+DOF per edge (triangles: per facet, in ``t2f`` order; tetrahedra: per edge, in
+``t2e`` order), located at the mesh's quadratic nodes (isoparametric meshes) or
+at the edge midpoints — scikit-fem's own numbering (a test checks it against
+``CellBasis``). Building the ``CellBasis`` itself (quadrature values of every
+basis function on every cell: seconds at 1e6 DOFs) happens only when an
+attribute of it is used, e.g. the drift or a state-cost quadrature.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import skfem
+
+from ..mesh import WorldMesh, p2_mesh
+
+__all__ = ["LazyBasis", "P1Basis", "make_basis"]
+
+
+class LazyBasis:
+    """A P1 or P2 Lagrange basis on a simplex mesh; the ``CellBasis`` is built lazily.
+
+    Parameters
+    ----------
+    mesh : skfem.MeshTri, MeshTri2, MeshTet or MeshTet2
+    elem : skfem.Element
+        ``ElementTriP1/P2`` or ``ElementTetP1/P2``.
+    intorder : int, optional
+        Quadrature order of the ``CellBasis`` when it is built.
+    """
+
+    def __init__(self, mesh, elem, intorder: int | None = None):
+        self.mesh, self.elem, self.intorder = mesh, elem, intorder
+        self._cb = None
+        self._dofs = None
+
+    @property
+    def _edges(self):
+        """Edge DOFs: (2, n_edges) vertex pairs and (n_edge_dofs, n_cells) cell map."""
+        m = self.mesh
+        return (m.facets, m.t2f) if m.dim() == 2 else (m.edges, m.t2e)
+
+    @property
+    def N(self) -> int:
+        n = self.mesh.nvertices
+        return n if self.elem.maxdeg == 1 else n + self._edges[0].shape[1]
+
+    @property
+    def element_dofs(self) -> np.ndarray:
+        """``(n_local, n_cells) int``."""
+        if self.elem.maxdeg == 1:
+            return self.mesh.t
+        if self._dofs is None:
+            self._dofs = np.vstack([self.mesh.t, self.mesh.nvertices + self._edges[1]])
+        return self._dofs
+
+    @property
+    def doflocs(self) -> np.ndarray:
+        """``(d, N) float``."""
+        m = self.mesh
+        if self.elem.maxdeg == 1:
+            return m.p[:, : m.nvertices]
+        loc = getattr(m, "doflocs", None)
+        if loc is not None and loc.shape[1] == self.N:  # quadratic mesh: its own nodes
+            return loc
+        e = self._edges[0]
+        return np.hstack([m.p, 0.5 * (m.p[:, e[0]] + m.p[:, e[1]])])
+
+    @property
+    def cell_basis(self) -> skfem.CellBasis:
+        if self._cb is None:
+            kw = {} if self.intorder is None else {"intorder": self.intorder}
+            self._cb = skfem.CellBasis(self.mesh, self.elem, **kw)
+        return self._cb
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name in ("mesh", "elem", "intorder", "_cb", "_dofs"):
+            raise AttributeError(name)
+        return getattr(self.cell_basis, name)
+
+
+P1Basis = LazyBasis  # the former name (P1 only)
+
+
+def make_basis(wm: WorldMesh, order: int) -> LazyBasis:
+    """P1 or (isoparametric) P2 Lagrange basis on a triangle or tetrahedron mesh."""
+    tet = isinstance(wm.mesh, skfem.MeshTet)
+    if order == 1:
+        return LazyBasis(wm.mesh, skfem.ElementTetP1() if tet else skfem.ElementTriP1())
+    if tet:
+        from ..mesh import p2_mesh3d
+
+        m = p2_mesh3d(wm) if len(wm.curve_facets) else wm.mesh
+        return LazyBasis(m, skfem.ElementTetP2(), intorder=4)
+    return LazyBasis(p2_mesh(wm), skfem.ElementTriP2(), intorder=4)

@@ -69,6 +69,25 @@ class LazyBasis:
         e = self._edges[0]
         return np.hstack([m.p, 0.5 * (m.p[:, e[0]] + m.p[:, e[1]])])
 
+    def coarse_prolongation(self):
+        """``(N, n_vertices)`` csr: the P1 functions of the vertices as P2 functions
+        (1 at its vertex, ½ at the edges around it), or None for P1.
+
+        Coarse DOF ``j`` is fine DOF ``j`` (the vertices come first), so a solver can
+        restrict it to the interior DOFs; the multigrid of P2 systems uses it as its
+        first coarse level (:func:`~femnav.pde.scaled_solve`, ``coarse=``).
+        """
+        if self.elem.maxdeg == 1:
+            return None
+        import scipy.sparse as sp
+
+        nv, e = self.mesh.nvertices, self._edges[0]
+        ne = e.shape[1]
+        rows = np.concatenate([np.arange(nv), nv + np.arange(ne), nv + np.arange(ne)])
+        cols = np.concatenate([np.arange(nv), e[0], e[1]])
+        vals = np.concatenate([np.ones(nv), np.full(2 * ne, 0.5)])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(self.N, nv))
+
     @property
     def cell_basis(self) -> skfem.CellBasis:
         if self._cb is None:

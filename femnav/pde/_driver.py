@@ -227,7 +227,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                               fit_rtol=fit_rtol, repair=monotone == "auto" and p1,
                               repair_limit=REPAIR_LIMIT, what="the solve", unit="DOFs", hint=hint,
                               solver=solver, tol=tol, maxiter=maxiter, amg=amg,
-                              dim3=problem.dim == 3)
+                              dim3=problem.dim == 3, coarse=basis.coarse_prolongation())
         if "monotone_repaired" in info:
             warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
                           f"positivity; repaired the maximum principle at {info['monotone_repaired']} "

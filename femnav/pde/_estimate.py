@@ -81,11 +81,14 @@ def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray
     tiny = 1e-12 * lam
     w = np.maximum(w, tiny)
     pmin = phi.min()
-    rows = np.r_[i, j, np.full(len(bdofs), n)]
-    cols = np.r_[j, i, bdofs]
-    vals = np.r_[w, w, phi - pmin + tiny]
+    # each edge once and an undirected search: a shortest path from the source never
+    # returns to it, so the source's edges need no direction (half the graph to build)
+    idx = np.int32 if n < 2**31 - 2 else np.int64
+    rows = np.concatenate([i.astype(idx), np.full(len(bdofs), n, dtype=idx)])
+    cols = np.concatenate([j.astype(idx), np.asarray(bdofs, dtype=idx)])
+    vals = np.concatenate([w, phi - pmin + tiny])
     G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
-    dist = dijkstra(G, directed=True, indices=n)[:n]
+    dist = dijkstra(G, directed=False, indices=n)[:n]
     if not np.all(np.isfinite(dist)):
         raise SolverError(f"{np.sum(~np.isfinite(dist))} DOFs are not connected to any "
                           "boundary; the mesh has free-floating nodes")

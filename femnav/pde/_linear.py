@@ -69,7 +69,35 @@ def direct_is_cheaper(n: int, nnz: int, dim3: bool = False, limit: float | None 
     return n * max(1.0, c / ref) <= limit
 
 
-def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None):
+def _sa_hierarchy(Aii, P=None):
+    """Smoothed aggregation for the symmetric system ``Aii``.
+
+    With ``P`` (interior fine DOFs × interior coarse DOFs: the P1 space inside P2)
+    the first coarse level is the Galerkin operator ``PᵀAP`` — a P1-like matrix —
+    with smoothed aggregation below it and symmetric Gauss–Seidel on every level
+    (p-multigrid). Measured on a 2D P2 Laplace system of 230k unknowns, tol 1e−13:
+    19 CG iterations against 37 for SA on the P2 matrix, setup 0.4 s against 1.5 s,
+    solve 2.7 s against 5.6 s (a loaded machine).
+    """
+    import pyamg
+
+    if P is None:
+        return pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric", max_coarse=500,
+                                                 **SA_OPTIONS)
+    from pyamg.multilevel import MultilevelSolver
+    from pyamg.relaxation.smoothing import change_smoothers
+
+    below = pyamg.smoothed_aggregation_solver((P.T @ Aii @ P).tocsr(), symmetry="symmetric",
+                                              max_coarse=500, **SA_OPTIONS)
+    top = MultilevelSolver.Level()
+    top.A, top.P, top.R = Aii, P, P.T.tocsr()
+    ml = MultilevelSolver([top] + list(below.levels), coarse_solver="pinv")
+    gs = ("gauss_seidel", {"sweep": "symmetric"})
+    change_smoothers(ml, presmoother=gs, postsmoother=gs)
+    return ml
+
+
+def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=None):
     """Small dynamic range, no drift: SA + CG on the unscaled symmetric system.
 
     The tolerance is tightened by ``e^{-spread}``, the spread being the range of
@@ -103,16 +131,16 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None):
             info.update(method="sa-cg reused (unscaled, symmetric)", iterations=len(res) - 1,
                         residual=rel, levels=len(old.levels), reused=True)
             return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
-    ml = pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric", max_coarse=500,
-                                           **SA_OPTIONS)
+    ml = _sa_hierarchy(Aii, P)
     if reuse is not None:
         reuse.clear()
         reuse["sa"] = ml
     res = []
     psi = ml.solve(rhs, tol=tol_eff, maxiter=maxiter, accel="cg", residuals=res)
     rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
-    info.update(method="sa-cg (unscaled, symmetric)", iterations=len(res) - 1, residual=rel,
-                levels=len(ml.levels))
+    info.update(method="sa-cg (unscaled, symmetric" + (", P1 coarse level)" if P is not None
+                                                        else ")"),
+                iterations=len(res) - 1, residual=rel, levels=len(ml.levels))
     if not rel <= 10 * tol_eff:
         raise SolverError(f"AMG-Krylov did not converge: relative residual {rel:.2e} after "
                           f"{len(res) - 1} iterations (tol={tol_eff:g}); try solver='direct' "
@@ -139,7 +167,7 @@ def _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info):
 def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: np.ndarray,
                  lam: float, *, solver: str = "auto", tol: float = 1e-10, maxiter: int = 500,
                  amg: str = "auto", dim3: bool = False,
-                 reuse: dict | None = None) -> tuple[np.ndarray, dict]:
+                 reuse: dict | None = None, coarse=None) -> tuple[np.ndarray, dict]:
     """Solve ``A Ψ = 0`` with ``Ψ = exp(−φ/λ)`` on ``bdofs`` in scaled unknowns.
 
     Parameters
@@ -190,6 +218,10 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         and the time the last fresh solve took (a re-fitted A differs only on
         the diagonal); else a fresh solve replaces it. Not used with ``solver="direct"`` (a fresh LU each time). Measured on the α = 100 maze at 418k unknowns: 2–4
         iterations, 1.4–1.7 s against 5 s for a new LU and 8 s for AIR's setup.
+    coarse : (n, n_c) sparse, optional
+        A coarse space for the symmetric multigrid path (P2: the P1 functions,
+        :meth:`~femnav.pde.LazyBasis.coarse_prolongation`); coarse DOF ``j`` is
+        DOF ``j``. Restricted to the interior DOFs and used as the first coarse level.
 
     Returns
     -------
@@ -228,7 +260,11 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         solver = "direct" if cheap else "amg"
         info["solver"] = solver
     if solver == "amg" and symmetric:
-        return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse)
+        P = None
+        if coarse is not None:
+            keep = interior[interior < coarse.shape[1]]
+            P = sp.csr_matrix(coarse)[interior][:, keep].tocsr()
+        return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse, P)
     AII = Aii.tocoo()
     data = AII.data * np.exp((Wi[AII.row] - Wi[AII.col]) / lam)
     At = sp.csr_matrix((data, (AII.row, AII.col)), shape=AII.shape)

@@ -67,7 +67,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
                 repair: bool = False, repair_limit: float = REPAIR_LIMIT,
                 what: str = "the solve", unit: str = "DOFs", hint: str = "",
                 solver: str = "auto", tol: float = 1e-10, maxiter: int = 500, amg: str = "auto",
-                dim3: bool = False) -> tuple[np.ndarray, dict]:
+                dim3: bool = False, coarse=None) -> tuple[np.ndarray, dict]:
     """V from ``A Ψ = 0``, ``Ψ = exp(−φ/λ)`` on ``bdofs``, by scaled solves in sweeps.
 
     Each sweep solves in the unknowns ``Ψ = exp(−W/λ) Φ`` and sets
@@ -120,7 +120,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     what, unit, hint : str
         Words of the positivity error: ``"{what} lost positivity at k of n
         {unit} (min Φ = …); {hint}"``.
-    solver, tol, maxiter, amg, dim3
+    solver, tol, maxiter, amg, dim3, coarse
         Passed to :func:`~._linear.scaled_solve`, with one ``reuse`` store for
         all sweeps (its LU or multigrid, conjugated to the new scaling,
         preconditions the later sweeps).
@@ -161,7 +161,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
             scale = np.minimum(x, max_plus_bound(A, bdofs, phi, lam))
         for _attempt in range(_ATTEMPTS):
             Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
-                                     maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse)
+                                     maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse,
+                                     coarse=coarse)
             bad = ~(np.isfinite(Phi) & (Phi > 0))
             if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
                 break

@@ -128,6 +128,7 @@ BAD_INPUTS += [
      lambda: fn.mesh_world(_gap_world(1e-3), 0.3, max_elements=2000), fn.MeshError),
     ("min_angle = 40", lambda: fn.mesh_world(WORLD, 0.5, min_angle=40), fn.MeshError),
     ("max_elements = 0", lambda: fn.mesh_world(WORLD, 0.5, max_elements=0), fn.MeshError),
+    ("mesher = 'delaunay'", lambda: fn.mesh_world(WORLD, 0.5, mesher="delaunay"), fn.MeshError),
     ("descend(t_max=nan)", lambda: _field().descend((0.5, 3.0), t_max=float("nan")),
      fn.ProblemError),
     ("simulate(t_max=inf)", lambda: _field().simulate((0.5, 3.0), t_max=float("inf")),

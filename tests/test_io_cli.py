@@ -130,3 +130,20 @@ def test_help_is_plain_text_with_each_default_once(command, capsys):
     flat = " ".join(out.split())
     for line in flat.split(" -"):  # one option's text: its default said at most once
         assert line.count("(default") <= 1, line
+
+
+def test_mesher_from_the_scene_and_the_command_line(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    base = ('[domain]\nbox = { lower = [0, 0], upper = [4, 4] }\n[goals.g]\n'
+            'disc = { center = [3, 3], radius = 0.3 }\n[mesh]\nh = 0.3\n')
+    scene.write_text(base + 'mesher = "cdt"\n')
+    assert fn.load_scene(scene).mesher == "cdt"
+    assert main(["solve", str(scene), "-o", str(tmp_path / "a.npz")]) == 0
+    assert fn.load_field(tmp_path / "a.npz").info  # solved and saved
+    assert main(["solve", str(scene), "-o", str(tmp_path / "b.npz"), "--mesher", "triangle"]) == 0
+    a, b = (fn.load_field(tmp_path / f"{k}.npz") for k in "ab")
+    assert a.mesh.nvertices != b.mesh.nvertices or not np.array_equal(a.mesh.p, b.mesh.p)
+    scene.write_text(base + 'mesher = "tetgen"\n')
+    assert main(["solve", str(scene), "-o", str(tmp_path / "c.npz")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "line 7" in err and "'tetgen' is not a 2D mesher" in err and "cdt" in err

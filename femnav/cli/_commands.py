@@ -22,13 +22,14 @@ def _report(field, stages, out=sys.stdout):
     print("  seconds   " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()), file=out)
 
 
-def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None):
+def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None, mesher=None):
     from ..io import plot_field, save_figure
     from ..pde import solve
 
     stages = {}
     t = time.perf_counter()
-    field = solve(problem, h=h, order=order, goal_h=goal_h, max_elements=max_elements)
+    field = solve(problem, h=h, order=order, goal_h=goal_h, max_elements=max_elements,
+                  mesher=mesher)
     stages.update(field.info["seconds"])
     t0 = time.perf_counter()
     field.save(vtu)
@@ -75,7 +76,7 @@ def _cmd_demo(args):
     print("femnav demo: the paper's two-corridor world (Navigation PDE, "
           "Σ = 2I, λ = 1, narrow corridor 1.5)")
     _solve_and_write(problem, args.h, args.order, None, out / "demo.vtu", out / "demo.png",
-                     "femnav demo: V for the corridor world")
+                     "femnav demo: V for the corridor world", mesher=args.mesher)
     return 0
 
 
@@ -90,7 +91,7 @@ def _cmd_solve(args):
           f"parts {', '.join(scene.problem.world.part_names)}")
     _solve_and_write(scene.problem, h, order, scene.goal_h, Path(args.output),
                      Path(args.plot) if args.plot else None, f"V for {Path(args.scene).name}",
-                     scene.max_elements)
+                     scene.max_elements, args.mesher or scene.mesher)
     return 0
 
 
@@ -214,6 +215,8 @@ def _cmd_sweep(args):
         solve_kw["h"] = scene.h
     if scene.goal_h is not None:
         solve_kw["goal_h"] = scene.goal_h
+    if scene.mesher is not None:
+        solve_kw["mesher"] = scene.mesher
     starts = _parse_starts(args.starts) if args.starts else None
     client = "serial" if args.scheduler == "serial" else (args.scheduler or None)
     n = 1

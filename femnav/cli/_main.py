@@ -81,6 +81,7 @@ class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 def build_parser():
     from .._version import __version__
+    from ..mesh import MESHERS_2D, MESHERS_3D
 
     fmt = _DefaultsFormatter
     p = argparse.ArgumentParser(prog="femnav", formatter_class=fmt,
@@ -98,6 +99,8 @@ def build_parser():
     d.add_argument("--out", default=".", help="folder for demo.vtu and demo.png")
     d.add_argument("--h", type=_positive_float, default=0.1, help="mesh size")
     d.add_argument("--order", type=int, choices=(1, 2), default=1, help="element order")
+    d.add_argument("--mesher", choices=MESHERS_2D, help="2D mesher (default: triangle; "
+                   "cdt is the permissively licensed one)")
     s = sub.add_parser("solve", help="solve a scene file", formatter_class=fmt,
                        description="Solve the navigation problem of a TOML scene file and "
                        "write V, Psi and grad V for ParaView.")
@@ -107,6 +110,9 @@ def build_parser():
     s.add_argument("--h", type=_positive_float, help="mesh size (default: the scene's)")
     s.add_argument("--order", type=int, choices=(1, 2), help="element order "
                    "(default: the scene's)")
+    s.add_argument("--mesher", choices=tuple(dict.fromkeys(MESHERS_2D + MESHERS_3D)),
+                   help="mesher: triangle, cdt, gmsh (2D), tetgen, gmsh (3D) (default: the "
+                   "scene's, else triangle / tetgen)")
     c = sub.add_parser("compare", formatter_class=fmt,
                        help="compare femnav, the paper's grid method and Rimon-Koditschek",
                        description="Compare femnav, the paper's grid method and "

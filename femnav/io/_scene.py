@@ -34,6 +34,7 @@ Format (see ``examples/corridor.toml``)::
     h = 0.1
     order = 1            # 1 or 2
     goal_h = 0.05        # optional
+    mesher = "cdt"       # optional: triangle (default), cdt, gmsh; 3D: tetgen (default), gmsh
 
 Limits (so that no scene can make femnav hang or run out of memory while
 reading it): a scene file is a regular file of at most :data:`MAX_SCENE_BYTES`;
@@ -100,7 +101,7 @@ _TRANSFORMS = ("translate", "rotate", "scale", "offset")
 _TOP = {"domain", "obstacles", "goals", "problem", "costs", "mesh"}
 _PROBLEM = {"sigma": (int, float, list), "lam": (int, float), "alpha": (int, float)}
 _MESH = {"h": (int, float), "order": (int,), "goal_h": (int, float),
-         "max_elements": (int,)}
+         "max_elements": (int,), "mesher": (str,)}
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,7 @@ class Scene:
     order: int = 1
     goal_h: float | None = None
     max_elements: int | None = None
+    mesher: str | None = None
 
 
 class _Ctx:
@@ -276,8 +278,16 @@ def parse_scene(text: str, source: str = "<scene>", base=None) -> Scene:
         problem = NavigationProblem(world, costs=costs, **prob)
     except FemnavError as exc:
         raise SceneError(f"{source}: {exc}") from None
+    mesher = mesh.get("mesher")
+    if mesher is not None:
+        from ..mesh import MESHERS_2D, MESHERS_3D
+
+        known = MESHERS_3D if getattr(world, "dim", 2) == 3 else MESHERS_2D
+        if mesher not in known:
+            raise ctx.error("mesh.mesher", f"{mesher!r} is not a {getattr(world, 'dim', 2)}D "
+                            f"mesher; accepted: {', '.join(known)}")
     return Scene(problem, mesh.get("h"), mesh.get("order", 1), mesh.get("goal_h"),
-                 mesh.get("max_elements"))
+                 mesh.get("max_elements"), mesher)
 
 
 def load_scene(path) -> Scene:

@@ -1,4 +1,4 @@
-"""Body-fitted simplex meshes of a world's free space with named boundaries: Triangle (2D), TetGen (3D), structured grids, readers.
+"""Body-fitted simplex meshes of a world's free space with named boundaries: Triangle, PythonCDT or gmsh (2D), TetGen or gmsh (3D), structured grids, readers.
 
 Modules here are private; this package's public names are the ones below."""
 
@@ -15,6 +15,7 @@ from ._worldmesh import (
 )
 from ._triangle import mesh_world, p2_mesh, delaunay_flips
 from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME
+from ._backends import MESHERS_2D, MESHERS_3D
 from ._grids import grid_mesh, structured_grid
 from ._match import check_mesh_matches
 
@@ -37,4 +38,6 @@ __all__ = [
     "grid_mesh",
     "mesh_entities",
     "structured_grid",
+    "MESHERS_2D",
+    "MESHERS_3D",
 ]

@@ -109,13 +109,14 @@ def steiner_cap(max_elements: int, n_input: int) -> int:
     return max(max_elements // 2 + n_input // 2, 16)
 
 
-def check_cap(out: dict, n_before: int, cap: int, max_elements: int, h: float) -> None:
-    """Raise :class:`MeshError` when Triangle used up its Steiner cap or the budget."""
+def check_cap(out: dict, n_before: int, cap: int, max_elements: int, h: float,
+              mesher: str = "Triangle") -> None:
+    """Raise :class:`MeshError` when the mesher used up its Steiner cap or the budget."""
     added = len(out.get("vertices", ())) - n_before
     nt = len(out.get("triangles", ()))
     if added >= cap or nt > max_elements:
         raise MeshError(f"h={h:g} needs more than max_elements={max_elements} triangles "
-                        f"(Triangle stopped at {nt} triangles): the world has features "
+                        f"({mesher} stopped at {nt} triangles): the world has features "
                         "much smaller than h (narrow gaps, tiny parts, dense outlines); "
                         "use a larger h, simplify the geometry or raise max_elements")
 

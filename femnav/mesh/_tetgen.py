@@ -45,6 +45,7 @@ from .._simplex import facet_normals, orient, signed_volumes
 from .._validate import count, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World3D
+from ._backends import DEFAULT_MESHER_3D, NAMES, check_mesher, tetgen_backend
 from ._budget import tetgen_quality as _quality
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
@@ -253,7 +254,8 @@ def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
 
 def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma=None,
                  refine: int = 0, min_ratio: float = 2.0, min_dihedral: float = 10.0,
-                 max_elements: int = DEFAULT_MAX_ELEMENTS) -> WorldMesh:
+                 max_elements: int = DEFAULT_MAX_ELEMENTS,
+                 mesher: str = DEFAULT_MESHER_3D) -> WorldMesh:
     """Mesh the free space of a :class:`~femnav.geometry.World3D` with quality tets.
 
     Parameters
@@ -280,7 +282,15 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         Budget; the tet count is estimated first (volume / h³; features much
         smaller than h add more) and :class:`MeshError` raised above it. TetGen
         itself is bounded too: at most ``budget/3`` Steiner points (``-S``), and a
-        :class:`MeshError` when it uses them all or returns more tetrahedra.
+        :class:`MeshError` when it uses them all or returns more tetrahedra
+        (gmsh: checked on its result).
+    mesher : {"tetgen", "gmsh"}
+        The backend that fills the marked free-space surface with tetrahedra
+        (:mod:`._backends`): ``"tetgen"`` (AGPL-3.0) or ``"gmsh"``
+        (GPL-2.0-or-later, ``pip install gmsh``; keeps the surface triangles,
+        Delaunay volume mesh of size h; ``min_ratio``/``min_dihedral`` are
+        TetGen's and not used). The surface, budget, refinement, snapping and
+        part names are the same code for both.
 
     Returns
     -------
@@ -293,10 +303,12 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     Raises
     ------
     MeshError
-        Bad ``h``, budget exceeded or a TetGen failure.
+        Bad ``h``, budget exceeded, a mesher failure, an unknown mesher or one
+        whose package is not installed.
     """
-    import tetgen
-
+    backend = tetgen_backend
+    if check_mesher(mesher, 3) == "gmsh":
+        from ._gmsh import gmsh_backend_3d as backend
     h = positive_number("h", real("h", h, MeshError), MeshError)
     if goal_h is not None:
         goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
@@ -327,27 +339,16 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     t0 = time.perf_counter()
     budget = max(max_elements // 8 ** refine, 1)  # tets of the TetGen stage
     cap = max(budget // 3, 64)  # Steiner points: a quality mesh has ~5-6 tets per vertex
-    try:
-        tg = tetgen.TetGen(V @ T.T, F.astype(np.int32), (leaf + 1).astype(np.int32))
-        for x in holes @ T.T:
-            tg.add_hole(x)
-        node, elem, _, _ = tg.tetrahedralize(
-            quality=True, minratio=float(min_ratio), mindihedral=float(min_dihedral),
-            maxvolume=float(vmax), fixedvolume=True, steinerleft=cap)
-        faces = np.asarray(tg.trifaces, dtype=np.int64)
-        fleaf = np.asarray(tg.triface_markers, dtype=np.int64).ravel() - 1
-    except (RuntimeError, ValueError) as exc:
-        raise MeshError(f"TetGen failed on the free-space surface ({len(F)} triangles): "
-                        f"{exc}. Parts that touch in a point or an edge, or slivers thinner "
-                        "than h, are the usual cause: move or offset them slightly, or "
-                        "try another h") from None
-    times["tetgen"] = time.perf_counter() - t0
+    node, elem, faces, fleaf = backend(V @ T.T, F, leaf, holes @ T.T, vmax=vmax, size=H * smin,
+                                       min_ratio=min_ratio, min_dihedral=min_dihedral, cap=cap)
+    times[mesher] = time.perf_counter() - t0
     if len(elem) == 0:
-        raise MeshError("TetGen returned no tetrahedra; check that the world has free space")
+        raise MeshError(f"{NAMES[mesher]} returned no tetrahedra; check that the world has "
+                        "free space")
     n_tetgen = len(elem)
     if len(node) - len(V) >= cap or n_tetgen > budget:
         raise MeshError(f"h={h:g} needs more than max_elements={max_elements} tetrahedra "
-                        f"(TetGen stopped at {n_tetgen} tetrahedra, {len(node) - len(V)} added "
+                        f"({NAMES[mesher]} stopped at {n_tetgen} tetrahedra, {len(node) - len(V)} added "
                         "points): the world has features much smaller than h (thin gaps, "
                         "small parts, fine surfaces) or the quality bounds are too strict; use "
                         "a larger h, min_ratio nearer 2, a smaller min_dihedral, or raise "
@@ -384,7 +385,8 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     times["facets"] = time.perf_counter() - t0
     stats = {"n_elements": int(mesh.nelements), "n_vertices": int(mesh.nvertices),
              "n_tetgen": n_tetgen, "estimated_elements": float(est),
-             "n_surface_triangles": len(F), "n_holes": len(holes), "seconds": times}
+             "n_surface_triangles": len(F), "n_holes": len(holes), "seconds": times,
+             "mesher": mesher}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      bf[on_surf], ci[bleaf[on_surf]], curves, stats, entities=ent)
 

@@ -1,26 +1,29 @@
 """Body-fitted triangle meshes of a world's free space with named boundaries.
 
-The mesher is Shewchuk's Triangle (through the ``triangle`` wheel): constrained
-Delaunay quality meshes (minimum angle 30°) that carry a marker onto every
-piece of an input segment they split, so each boundary facet knows the part it
-lies on. For an anisotropic Σ the mesh is made in the coordinates
-``y = T x`` in which Σ becomes isotropic (``T = (Σ/s)^{-1/2}``) and mapped back:
-a Delaunay mesh in y is what makes the P1 matrix of ``Tr(Σ∇²)`` an M-matrix.
+One pipeline for every 2D mesher (:mod:`._backends`: Triangle, PythonCDT,
+gmsh): the free-space outline becomes a planar straight-line graph whose
+segments carry a marker; the backend makes quality constrained Delaunay
+triangles and hands the marker back on every piece of a segment it split, so
+each boundary facet knows the part it lies on. The rest is shared: boundary
+vertices inserted on chords are projected onto their curve, the mesh is
+flipped back to Delaunay in the Σ-metric, facets named. For an anisotropic Σ
+the mesh is made in the coordinates ``y = T x`` in which Σ becomes isotropic
+(``T = (Σ/s)^{-1/2}``) and mapped back: a Delaunay mesh in y is what makes the
+P1 matrix of ``Tr(Σ∇²)`` an M-matrix.
 """
-
 from __future__ import annotations
 
 import math
 import time
+
 import numpy as np
 import skfem
-import triangle as tr
 from scipy.spatial import cKDTree
 
-from .._simplex import volumes
 from .._validate import count, finite, positive_number, real, spd
 from ..errors import MeshError
-from ..geometry import World, inside_contours
+from ..geometry import World
+from ._backends import DEFAULT_MESHER_2D, NAMES, PSLG, check_mesher, triangle_backend
 from ._budget import check_cap, clean_outline, estimate_elements, steiner_cap
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
@@ -77,13 +80,15 @@ def _curve_of_edges(world, names, labels, a, b, seg, scale):
     return tuple(curves), out
 
 
-def _triangulate(inp, opts):
-    try:
-        return tr.triangulate(inp, opts)
-    except RuntimeError as exc:
-        raise MeshError(f"Triangle failed on the free-space outline ({exc}); parts that touch "
-                        "in a sliver or at a point can cause this: move them apart or merge "
-                        "them") from None
+def _backend(mesher):
+    """The 2D backend function of ``mesher`` (:mod:`._backends`, :mod:`._cdt`, :mod:`._gmsh`)."""
+    if check_mesher(mesher, 2) == "triangle":
+        return triangle_backend
+    if mesher == "cdt":
+        from ._cdt import cdt_backend
+        return cdt_backend
+    from ._gmsh import gmsh_backend_2d
+    return gmsh_backend_2d
 
 
 def _split_at_vertices(v, seg, marks, tol):
@@ -114,18 +119,9 @@ def _split_at_vertices(v, seg, marks, tol):
     return np.asarray(out_s, int).reshape(-1, 2), np.asarray(out_m, int)
 
 
-def _hole_points(vertices, segments, polys):
-    """Points inside every removed region, from a first unrefined triangulation."""
-    t = _triangulate({"vertices": vertices, "segments": segments}, "pQ")
-    if "triangles" not in t or len(t["triangles"]) == 0:
-        raise MeshError("Triangle failed to triangulate the free-space outline")
-    c = t["vertices"][t["triangles"]].mean(axis=1)
-    return c[~inside_contours(c, polys)]
-
-
 def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=None,
                min_angle: float = 30.0, max_elements: int = DEFAULT_MAX_ELEMENTS,
-               size=None) -> WorldMesh:
+               size=None, mesher: str = DEFAULT_MESHER_2D) -> WorldMesh:
     """Mesh the free space of ``world`` with quality triangles of size about ``h``.
 
     Parameters
@@ -139,24 +135,42 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         ``size(x : (N, 2)) -> (N,)``: a target edge length at points, capped at
         ``h`` (e.g. a size field from :meth:`~femnav.NavigationField.error_estimate`);
         applied like ``goal_h``, by refining triangles whose centroid asks for a
-        smaller size (a few rounds of Triangle's refinement).
+        smaller size (a few rounds of the mesher's refinement; gmsh: a size
+        callback).
     sigma : (2, 2) float, optional
         Constant SPD diffusion; when anisotropic, the mesh is Delaunay in the
         metric Σ⁻¹ (made in coordinates where Σ is isotropic).
     min_angle : float
-        Minimum angle in degrees (in the Σ-metric), at most 33.
+        Minimum angle in degrees (in the Σ-metric), at most 33 (Triangle and
+        CDT refine to it; gmsh's Frontal-Delaunay triangles measured ≥ 30°
+        but are not bounded by it).
     max_elements : int
         Budget: the element count is estimated before meshing (area, and the
         graded layers around outline edges shorter than h) and a
-        :class:`MeshError` raised when it would exceed the budget; Triangle
-        itself is capped (Steiner points), so a world whose features are far
-        below h raises instead of growing. Free space thinner than 1e−3·h is
-        removed before meshing (see :mod:`._budget`).
+        :class:`MeshError` raised when it would exceed the budget; the mesher
+        itself is capped (Steiner points; gmsh: checked on its result), so a
+        world whose features are far below h raises instead of growing. Free
+        space thinner than 1e−3·h is removed before meshing (see :mod:`._budget`).
+    mesher : {"triangle", "cdt", "gmsh"}
+        The backend that triangulates the outline (:mod:`._backends`):
+        ``"triangle"`` (Shewchuk's Triangle; free for research, not for
+        commercial use), ``"cdt"`` (PythonCDT, MPL-2.0; ``pip install
+        PythonCDT``) or ``"gmsh"`` (GPL-2.0-or-later; ``pip install gmsh``).
+        Everything else (part names, curve projection, Delaunay flips in the
+        Σ-metric, sizes, budget) is the same code for all three.
 
     Returns
     -------
     WorldMesh
+        ``stats["mesher"]`` names the backend, ``stats["seconds"][mesher]`` its time.
+
+    Raises
+    ------
+    MeshError
+        Bad arguments, a budget exceeded, an unknown mesher or one whose
+        package is not installed (the message says what to install).
     """
+    backend = _backend(mesher)
     h = positive_number("h", real("h", h, MeshError), MeshError)
     if goal_h is not None:
         goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
@@ -216,24 +230,20 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     _, uniq = np.unique(srt, axis=0, return_index=True)
     good &= np.isin(np.arange(len(seg)), uniq)
     vtx = vy[first]
+    contour = np.repeat(np.arange(len(polys)), n)
     segs, marks = _split_at_vertices(vtx, seg_m[good], (np.arange(len(seg)) + 1)[good],
                                      1e-9 * world.scale)
-    inp = {"vertices": vtx, "segments": segs, "segment_markers": marks}
-    holes = _hole_points(vtx, segs, [p @ T.T for p in polys])
-    if len(holes):
-        inp["holes"] = holes
-    cap = steiner_cap(max_elements, len(vtx))
-    opts = f"pq{min_angle:g}a{np.format_float_positional(_EQ_AREA * hy**2, trim='-')}QS{cap}"
-    out = _triangulate(inp, opts)
-    check_cap(out, len(vtx), cap, max_elements, h)
+    pslg = PSLG(vtx, segs, marks, contour[marks - 1], [p @ T.T for p in polys])
+    sizing = None
     if goal_h < h or size is not None:
         gtree = None
         if goal_h < h:
             gpts = vy[np.isin(labels[seg[:, 0]], [names.index(g) for g in world.goals])]
             gtree = cKDTree(gpts) if len(gpts) else None
         Tinv = np.linalg.inv(T)
-        for _ in range(3 if size is None else 8):
-            c = out["vertices"][out["triangles"]].mean(axis=1)
+
+        def sizing(c):
+            """Target edge length (meshing coordinates) at points ``c : (N, 2)``."""
             s_t = np.full(len(c), hy)
             if gtree is not None:
                 s_t = np.minimum(s_t, gy + 0.3 * gtree.query(c)[0])
@@ -242,34 +252,27 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
                 if want.shape != (len(c),) or not np.all(np.isfinite(want) & (want > 0)):
                     raise MeshError("size(x) must return one finite size > 0 per point")
                 s_t = np.minimum(s_t, smin * want)
-            out["triangle_max_area"] = _EQ_AREA * s_t**2
-            area_t = volumes(out["vertices"], out["triangles"])
-            if np.all(area_t <= out["triangle_max_area"] * 1.01):
-                break
-            left = cap - (len(out["vertices"]) - len(vtx))
-            n_now = len(out["vertices"])
-            out = _triangulate({k: out[k] for k in ("vertices", "triangles", "segments",
-                                                      "segment_markers", "triangle_max_area")}
-                                 | ({"holes": holes} if len(holes) else {}),
-                                 f"rpq{min_angle:g}aQS{max(left, 0)}")
-            check_cap(out, n_now, max(left, 1), max_elements, h)
-    times["triangle"] = time.perf_counter() - t0
-    if "triangles" not in out or len(out["triangles"]) == 0:
-        raise MeshError("Triangle returned no triangles; check that the world has free space")
+            return s_t
+        sizing.rounds = 3 if size is None else 8  # refinement rounds of Triangle's 'r'
+    cap = steiner_cap(max_elements, len(vtx))
+    out = backend(pslg, max_area=_EQ_AREA * hy**2, min_angle=min_angle, cap=cap, sizing=sizing)
+    check_cap(out, len(vtx), cap, max_elements, h, NAMES[mesher])
+    times[mesher] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     p = out["vertices"] @ np.linalg.inv(T).T
     tri = out["triangles"]
     bseg = np.sort(out["segments"], axis=1)
     bmark = out["segment_markers"].reshape(-1) - 1
-    # put boundary vertices that Triangle inserted on chords back on their curve
+    # put boundary vertices that the mesher inserted on chords back on their curve
     bc = ecurve[bmark]
     for ci in np.unique(bc[bc >= 0]):
         nodes = np.unique(bseg[bc == ci])
         p[nodes] = curves[ci].project(p[nodes])
-    # the projection moves boundary vertices off Triangle's Delaunay positions:
-    # flip back to a (constrained) Delaunay mesh in the Σ-metric, so every edge
-    # with an interior end keeps a non-positive P1 stiffness entry
+    # the projection moves boundary vertices off the mesher's Delaunay positions
+    # (and gmsh's meshes need not be Delaunay at all): flip back to a
+    # (constrained) Delaunay mesh in the Σ-metric, so every edge with an interior
+    # end keeps a non-positive P1 stiffness entry
     mesh = simplex_mesh(p, tri)
     ent = mesh_entities(mesh)
     n_flips = 0
@@ -279,7 +282,7 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         ent = mesh_entities(mesh)
     fidx = facet_index(mesh, bseg, ent[0])
     if np.any(fidx < 0):
-        raise MeshError("internal: a boundary segment from Triangle is not a mesh facet")
+        raise MeshError(f"internal: a boundary segment from {NAMES[mesher]} is not a mesh facet")
     bnd = np.flatnonzero(ent[2][1] == -1)
     if not np.all(np.isin(bnd, fidx)):
         raise MeshError(f"{np.sum(~np.isin(bnd, fidx))} boundary facets carry no part name")
@@ -291,7 +294,7 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     times["facets"] = time.perf_counter() - t0
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices,
              "estimated_elements": est, "delaunay_flips": n_flips, "seconds": times,
-             "outline_cleaned": cleaned}
+             "outline_cleaned": cleaned, "mesher": mesher}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      fidx[keep], bc[keep], curves, stats, entities=ent)
 

@@ -38,6 +38,41 @@ _POINTS = {
 }
 
 
+def _layer_weight(field, t, h, g):
+    """``(n_live, n_points)`` factors ``min(1, λ ρ_T/(h_T |∇V_h|))`` of the gradient
+    differences, ``ρ_T = max(1, κ_T h_T)`` the change of V over a cell (in units of
+    λ) that the PDE itself makes, κ_T = √(2q/(λσ²_min)) + |f|/σ²_min at the centroid.
+
+    Where V changes by ≤ λρ_T over the cell the factor is 1 and η_T is V's error.
+    In a costly wall's log layer V changes by far more: Ψ_h → 0 at the wall and
+    V's true error is λ|Ψ − Ψ_h|/Ψ ≈ λ h|∇²Ψ|/(2|∇Ψ|) ≈ λ|∇Ψ_rec − ∇Ψ_h|/|∇Ψ_h|,
+    while ``|∇V_rec − ∇V_h| = λ|∇Ψ_rec − ∇Ψ_h|/Ψ_h`` (θ = 0): the factor turns
+    the one into the other. Without it the indicators of the first wall cells
+    stayed at ~20× the true error and did not fall with h (annulus, wall cost 20,
+    λ = 0.7, see tests/test_error_estimate_wall.py), which drew every adaptive
+    step into the wall. With κh ≫ 1 (minimum time) V is linear, ρ_T = κh, and only
+    the cells where V climbs to a wall's cost far faster than the travel cost
+    λκ are damped: there the field's V is that of an unresolved layer whatever
+    the mesh away from it. ``g`` is the larger of |∇V_h| and |∇V_rec|: on a cell
+    whose vertices all lie on one costly wall (a corner) ∇V_h = 0 while the
+    recovered gradient grows like 1/h (seen: η = 20 → 1e5 on one refinement of a
+    box corner), and such a cell's η stays ≤ λρ_T.
+    """
+    pr = field.problem
+    lam = field.lam
+    rho = np.ones(len(t))
+    if pr.q is not None or pr.alpha != 0 or pr.drift is not None:
+        ev = np.linalg.eigvalsh(pr.sigma)
+        smin = ev[ev > 1e-12 * ev[-1]][0]
+        xc = field.mesh.p.T[t].mean(axis=1)
+        rate = np.sqrt(2 * pr.state_cost(xc) / (lam * smin))
+        if pr.drift is not None:
+            rate = rate + np.linalg.norm(pr.drift_at(xc), axis=1) / smin
+        rho = np.maximum(1.0, rate * h)
+    with np.errstate(divide="ignore"):
+        return np.minimum(1.0, lam * rho[:, None] / (h[:, None] * g))
+
+
 def error_estimate(field, norm: str = "max") -> dict:
     """Per-cell error indicators of V and a global estimate.
 
@@ -53,8 +88,12 @@ def error_estimate(field, norm: str = "max") -> dict:
     Returns
     -------
     dict
-        ``cells`` ``(n_cells,)`` the indicators (0 on zero-volume cells),
-        ``estimate`` float, ``norm``.
+        ``cells`` ``(n_cells,)`` the indicators (0 on zero-volume cells and on
+        cells whose vertices all lie on the boundary with one value),
+        ``estimate`` float, ``norm``, ``fallback_cells`` (cells where the
+        recovered gradient of the field was not finite and the patch recovery of
+        V's interpolant stood in: :attr:`~NavigationField.psi_gradient` can
+        overflow where V spans many bands of 600 λ, seen in the maze at λ = 0.01).
 
     Raises
     ------
@@ -70,15 +109,29 @@ def error_estimate(field, norm: str = "max") -> dict:
     nc, nv = t.shape
     pts = _POINTS[nv]
     live = np.isfinite(field._lambda_grad[:, 0, 0])
+    # a cell with every vertex on the boundary and one value there (a corner of a
+    # wall) carries that value: its V_h says nothing about its error, which is
+    # λ·O(1) next to a costly wall at every h (refining only shrinks the cell)
+    on_b = np.zeros(field.mesh.nvertices, bool)
+    on_b[field.mesh.boundary_nodes()] = True
+    Vt = field.V[: field.mesh.nvertices][t]
+    live &= ~(on_b[t].all(axis=1) & (np.ptp(Vt, axis=1) == 0))
     cells = np.repeat(np.flatnonzero(live), len(pts))
     bary = np.tile(pts, (int(live.sum()), 1))
     g_h = field._eval_located(cells, bary, smooth=False)[1]
-    g_r = field._eval_located(cells, bary, smooth=True)[1]
-    diff = np.linalg.norm(g_r - g_h, axis=1).reshape(-1, len(pts))
+    with np.errstate(over="ignore", invalid="ignore"):
+        g_r = field._eval_located(cells, bary, smooth=True)[1]
+    bad = ~np.all(np.isfinite(g_r), axis=1)
+    if bad.any():  # psi_gradient overflowed (see the notes): the recovery of V instead
+        nodes = t[cells[bad]]
+        g_r[bad] = np.einsum("nk,nkd->nd", bary[bad], field.nodal_gradient[nodes])
     x = field.mesh.p.T[t[live]]
+    h = np.max(np.linalg.norm(x[:, :, None] - x[:, None], axis=-1), axis=(1, 2))
+    steep = np.maximum(np.linalg.norm(g_h, axis=1), np.linalg.norm(g_r, axis=1))
+    diff = np.linalg.norm(g_r - g_h, axis=1).reshape(-1, len(pts)) * _layer_weight(
+        field, t[live], h, steep.reshape(-1, len(pts)))
     eta = np.zeros(nc)
     if norm == "max":
-        h = np.max(np.linalg.norm(x[:, :, None] - x[:, None], axis=-1), axis=(1, 2))
         eta[live] = h * diff.max(axis=1)
         estimate = float(eta.max(initial=0.0))
     else:
@@ -86,4 +139,5 @@ def error_estimate(field, norm: str = "max") -> dict:
         vol = np.abs(np.linalg.det(e)) / (2.0 if nv == 3 else 6.0)
         eta[live] = np.sqrt(vol * np.mean(diff ** 2, axis=1))
         estimate = float(np.sqrt(np.sum(eta ** 2)))
-    return {"cells": eta, "estimate": estimate, "norm": norm}
+    return {"cells": eta, "estimate": estimate, "norm": norm,
+            "fallback_cells": int(np.unique(cells[bad]).size)}

@@ -1,0 +1,313 @@
+"""Adaptive meshes for V: estimate → mark → re-mesh with a size field → solve.
+
+Each step reads the recovery-based indicators η_T of the current P1 field
+(:func:`femnav.field.error_estimate`, on V, with its wall-layer weight) and
+turns them into a target edge length per cell, from the rate at which η_T
+falls with h_T on that cell:
+
+    h_new = h_T · clip((tol_T / η_T)^{1/p_T}, 1/4, 2)
+
+with ``p_T = 2`` where V is smooth on the cell and ``p_T = 1`` in the log
+layer of a costly wall (cells over which V varies by more than λ, i.e. Ψ by
+more than a factor e): there V's error is λ times the *relative* error of
+Ψ_h, and Ψ → 0 at the wall, so it falls only like h (≈ λh/(2R) on a circle
+of radius R: 0.019 at h = 0.16 on the annulus of the tests, measured 0.015).
+Last session's draft lost to uniform meshes because the indicators of those
+wall cells were ~20× the true error and did not fall at all (fixed in the
+estimator), so every step poured unknowns into the wall.
+
+``norm="max"`` equidistributes: every cell aims at ``tol_T = theta · tol``;
+cells below a quarter of it are coarsened (to half of it, at most 2× per
+step) — without that margin the cells near the target were coarsened and
+refined in turn and the estimate stalled at 1.1–1.3 tol. ``norm="energy"``
+marks by Dörfler — the fewest cells holding the fraction ``theta`` of Σ η_T²
+— and halves their size (``tol_T = η_T / 2^{p_T}``); the others keep theirs.
+
+The sizes, taken cell by cell on the old mesh (a background mesh), drive a new
+mesh of the whole world (:func:`~femnav.mesh.mesh_world` with ``size=``), so
+every adapted mesh is made the way every femnav mesh is: part names kept,
+vertices inserted on curved parts projected onto the curve, Delaunay in the
+Σ⁻¹ metric (an M-matrix, checked by the solve). Re-meshing rather than nested
+bisection: one mesh pipeline, and coarsening for free. Two limits of that
+pipeline are worked around here: the goals' chord length follows the cells
+(``goal_h``, :func:`_goal_size`) and the cells next to curved obstacles are
+kept above a few chord gaps (:func:`_hole_floor`); see those.
+
+Curved walls: P1's straight chords leave a gap h_b²/(8R) between a boundary
+edge of length h_b and a circle of radius R, which no estimator of the
+discrete solution sees; on a costly wall V is wrong by ~λ·gap/d at distance d
+from it. ``curvature_tol`` grades the boundary edges so that the gap is at most
+``curvature_tol`` (``h_b ≤ √(8 R · curvature_tol)``).
+
+Warm start: :func:`solve` takes no initial V (its fitted sweeps start from its
+own estimate, :func:`estimate_value`), so each mesh is solved from scratch.
+Laplace problems take one solve per mesh anyway; screened ones 1–3 sweeps
+(measured in ``tests/benchmarks/adapt.py``).
+
+Measured (``tests/benchmarks/adapt.py``, annulus a = 0.05, b = 3, wall cost
+20, λ = 0.7): max error of V at ≥ 0.01 from the wall 4.9e−4 with 62k
+unknowns (tol = 0.002), against 1.2e−3 with 331k on a uniform h = 0.0125.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from .._simplex import volumes
+from .._validate import count, finite
+from ..errors import FemnavWarning, MeshError, ProblemError
+from ..geometry import World
+from ..mesh import mesh_world
+from ._driver import solve
+
+__all__ = ["solve_adaptive"]
+
+_EQ_AREA = np.sqrt(3) / 4  # area of the equilateral triangle of unit side
+_SHRINK, _GROW = 0.25, 2.0  # per-step limits on the size change of a cell
+
+
+def _longest_edges(p, t):
+    """Longest edge per cell ``(n_cells,)`` of points ``p : (n, 2)`` and cells ``t : (n_cells, 3)``."""
+    x = p[t]
+    return np.max(np.linalg.norm(x - np.roll(x, 1, axis=1), axis=-1), axis=1)
+
+
+def cell_rates(field) -> np.ndarray:
+    """Rate ``p_T`` at which V's error on each cell falls with h ``(n_cells,)``: 1 in a
+    wall's log layer (V varies by more than λ over the cell), else 2."""
+    V = field.V[: field.mesh.nvertices][field.mesh.t.T]
+    return np.where(np.ptp(V, axis=1) > field.lam, 1.0, 2.0)
+
+
+def target_sizes(field, eta, norm, tol, theta) -> np.ndarray:
+    """Target edge length per cell of ``field``'s mesh ``(n_cells,)`` from indicators
+    ``eta : (n_cells,)`` (see the module docstring for the rule)."""
+    h = _longest_edges(field.mesh.p.T, field.mesh.t.T)
+    rate = cell_rates(field)
+    if norm == "max":
+        goal = np.full_like(eta, theta * tol)
+        marked = np.ones(len(eta), bool)
+    else:
+        order = np.argsort(eta)[::-1]
+        c = np.cumsum(eta[order] ** 2)
+        k = int(np.searchsorted(c, theta * c[-1])) + 1
+        marked = np.zeros(len(eta), bool)
+        marked[order[:k]] = True
+        goal = eta / 2.0 ** rate
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(eta > 0, (goal / eta) ** (1.0 / rate), _GROW)
+        # coarsen only far below the goal, and to half of it: without this margin
+        # the cells near the goal were coarsened and refined in turn and the
+        # estimate stalled at 1.1–1.3 tol (annulus, norm="max")
+        grow = np.where(eta > 0, (0.5 * goal / eta) ** (1.0 / rate), _GROW)
+        f = np.where(eta < 0.25 * goal, np.maximum(grow, 1.0), np.minimum(f, 1.0))
+    return np.where(marked, h * np.clip(f, _SHRINK, _GROW), h)
+
+
+def _curvature_size(world, curvature_tol):
+    """``size(x : (N, 2)) -> (N,)`` capping the edge length near each curved part at
+    ``√(8 R · curvature_tol)``, R the part's smallest radius of curvature (``s²_min/s_max``
+    of an ellipse); None when no part is curved."""
+    shapes = [world.domain, *world.obstacles.values(), *world.goals.values()]
+    conics = []
+    for c in (c for s in shapes for c in s.curves()):
+        s = np.linalg.svd(np.asarray(c.matrix, float), compute_uv=False)
+        conics.append((c, np.sqrt(8.0 * s[1] ** 2 / s[0] * curvature_tol), s[1]))
+    if not conics:
+        return None
+
+    def size(x):
+        out = np.full(len(x), np.inf)
+        for c, hb, smin in conics:
+            near = c.residual(x) * smin <= 2.0 * hb  # within about 2 h_b of the curve
+            out = np.where(near, np.minimum(out, hb), out)
+        return out
+
+    return size
+
+
+def _hole_floor(world, h0):
+    """``floor(x : (N, 2)) -> (N,)``: the smallest size that is safe near a curved
+    obstacle (0 elsewhere), or None when no obstacle is curved.
+
+    Obstacles are holes cut into chords of length ``h0`` whose vertices lie on the
+    curve; :func:`~femnav.mesh.mesh_world` projects the vertices Triangle inserts
+    on those chords outwards onto the curve, into the free space, by up to the gap
+    ``h0²/(8R)``: cells smaller than a few gaps there get tangled (seen: an
+    obstacle of radius 0.5 at h0 = 0.3, estimate 20 → 1e5). Goals get chords that
+    follow the cells (``goal_h``, :func:`_goal_size`); obstacles cannot (the
+    chord length of the domain and obstacles is ``h``), so their cells are kept
+    ≥ 4 gaps.
+    """
+    conics = []
+    for c in (c for s in world.obstacles.values() for c in s.curves()):
+        sv = np.linalg.svd(np.asarray(c.matrix, float), compute_uv=False)
+        gap = h0 ** 2 / (8.0 * sv[1] ** 2 / sv[0])
+        conics.append((c, 4.0 * gap, sv[1]))
+    if not conics:
+        return None
+
+    def floor(x):
+        out = np.zeros(len(x))
+        for c, lo, smin in conics:
+            near = c.residual(x) * smin <= 2.0 * h0
+            out = np.where(near, np.maximum(out, lo), out)
+        return out
+
+    return floor
+
+
+def _goal_size(wm, size, world, h0):
+    """The smallest target size on cells at a goal boundary: the goals' chord length.
+
+    :func:`~femnav.mesh.mesh_world` cuts curved parts into chords of ``goal_h``
+    (goals) or ``h`` (the rest) and projects the vertices it inserts on them onto
+    the curve; a chord far longer than the cells along it moves those vertices
+    by more than a cell and tangles the mesh (seen at a goal of radius 0.05
+    with h0 = 0.2), so the goals' chords follow the cells."""
+    m = wm.mesh
+    facets = [np.asarray(m.boundaries[g]) for g in world.goals if g in (m.boundaries or {})]
+    if not facets:
+        return None
+    cells = m.f2t[0, np.concatenate(facets)]
+    return float(max(np.min(size[cells]), 1e-3 * h0))
+
+
+def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
+                   max_unknowns: int = 200_000, max_steps: int = 10, theta: float = 0.5,
+                   curvature_tol: float | None = None, order: int = 1, callback=None,
+                   solve_tol: float | None = None, **solve_kwargs):
+    """Solve on a sequence of meshes adapted to the error estimate of V.
+
+    Parameters
+    ----------
+    problem : NavigationProblem
+        A 2D problem on a :class:`~femnav.World`.
+    h0 : float
+        The first (uniform) mesh size, and the largest size later meshes use.
+    tol : float
+        Target: ``field.error_estimate(norm)["estimate"] ≤ tol``.
+    norm : {"max", "energy"}
+        See :func:`femnav.field.error_estimate`; the marking rule of each is in
+        the module docstring.
+    max_unknowns : int
+        Stop before a mesh would exceed this many vertices (predicted from the sizes).
+    max_steps : int
+        At most this many re-meshings.
+    theta : float in (0, 1]
+        ``max``: the fraction of ``tol`` every cell aims at; ``energy``: the
+        Dörfler fraction.
+    curvature_tol : float, optional
+        Largest gap between a boundary chord and its curve (see the module
+        docstring); default none (boundary edges are sized by η only).
+    order : {1}
+        P1 only (the estimator is for P1 fields).
+    callback : callable, optional
+        ``callback(field, estimate)`` after each solve (every mesh of the
+        sequence, the first uniform one included), e.g. to keep the meshes.
+    solve_tol : float, optional
+        :func:`solve`'s ``tol`` (relative residual of the iterative solve; the
+        name ``tol`` is this function's target).
+    **solve_kwargs
+        Passed to :func:`solve` (not ``h``, ``mesh``, ``goal_h``).
+
+    Returns
+    -------
+    field : NavigationField
+        The last field; ``field.info["adapt"]`` holds ``history`` (per mesh: the
+        unknowns, cells, the estimate and the seconds to mesh and to solve),
+        ``stopped`` ("tol", "max_unknowns" or "max_steps"), ``tol``, ``norm``.
+
+    Raises
+    ------
+    ProblemError
+        A bad ``tol``, ``norm``, ``theta``, ``max_unknowns``, ``max_steps``,
+        ``curvature_tol`` or ``order``; a 3D problem; ``mesh=``/``h=``/``goal_h=``
+        in ``solve_kwargs``.
+
+    Warns
+    -----
+    FemnavWarning
+        When ``tol`` is not reached within ``max_steps`` or ``max_unknowns``.
+    """
+    if norm not in ("max", "energy"):
+        raise ProblemError(f"norm={norm!r} must be 'max' or 'energy'")
+    if order != 1:
+        raise ProblemError(f"order={order!r}: solve_adaptive is P1 only (the error estimate "
+                           "is for P1 fields)")
+    bad = {"mesh", "h", "goal_h"} & set(solve_kwargs)
+    if callback is not None and not callable(callback):
+        raise ProblemError(f"callback={callback!r} must be None or callable(field, estimate)")
+    if bad:
+        raise ProblemError(f"solve_adaptive makes its own meshes; do not pass {sorted(bad)}")
+    if not isinstance(problem.world, World):
+        raise ProblemError(f"solve_adaptive needs a 2D femnav World (meshed by Triangle), got "
+                           f"a {type(problem.world).__name__}")
+    if problem.dim != 2:
+        raise ProblemError(f"solve_adaptive: 2D worlds only, got a {problem.dim}D problem "
+                           "(TetGen re-meshing by a size field is not wired)")
+    h0 = finite("h0", h0, 0, strict=True)
+    tol = finite("tol", tol, 0, strict=True)
+    theta = finite("theta", theta, 0, strict=True)
+    if theta > 1:
+        raise ProblemError(f"theta={theta:g} must be in (0, 1]")
+    max_unknowns = count("max_unknowns", max_unknowns)
+    max_steps = count("max_steps", max_steps, 0)
+    curv = None
+    if curvature_tol is not None:
+        curv = _curvature_size(problem.world,
+                               finite("curvature_tol", curvature_tol, 0, strict=True))
+    S = problem.sigma
+    sigma = None if np.allclose(S, S[0, 0] * np.eye(2)) else S
+    if solve_tol is not None:
+        solve_kwargs["tol"] = solve_tol
+    floor = _hole_floor(problem.world, h0)
+    history, reason = [], "max_steps"
+    t0 = time.perf_counter()
+    first = None if curv is None else (lambda x: np.minimum(curv(x), h0))
+    wm = mesh_world(problem.world, h0, sigma=sigma, size=first)
+    for step in range(max_steps + 1):
+        t_mesh = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        field = solve(problem, mesh=wm, **solve_kwargs)
+        t_solve = time.perf_counter() - t0
+        e = field.error_estimate(norm)
+        history.append({"unknowns": int(field.mesh.nvertices), "cells": int(field.mesh.nelements),
+                        "estimate": e["estimate"], "mesh_seconds": t_mesh,
+                        "solve_seconds": t_solve, "sweeps": field.info.get("sweeps")})
+        if callback is not None:
+            callback(field, e)
+        if e["estimate"] <= tol:
+            reason = "tol"
+            break
+        if step == max_steps:
+            break
+        size = target_sizes(field, e["cells"], norm, tol, theta)
+        area = volumes(field.mesh.p.T, field.mesh.t.T)
+        predicted = float(np.sum(area / (_EQ_AREA * np.minimum(size, h0) ** 2)) / 2)
+        if predicted > max_unknowns:
+            reason = "max_unknowns"
+            break
+
+        def size_at(x, loc=field.locator, size=size):
+            c = loc.locate(x)[0]
+            s = np.where(c >= 0, size[np.maximum(c, 0)], h0)
+            if floor is not None:
+                s = np.maximum(s, floor(x))
+            return s if curv is None else np.minimum(s, curv(x))
+
+        t0 = time.perf_counter()
+        try:
+            wm = mesh_world(problem.world, h0, size=size_at, sigma=sigma,
+                            goal_h=_goal_size(field.wmesh, size, problem.world, h0))
+        except MeshError as exc:
+            raise MeshError(f"solve_adaptive step {step + 1}: {exc}") from exc
+    field.info["adapt"] = {"history": history, "stopped": reason, "tol": tol, "norm": norm}
+    if reason != "tol":
+        warnings.warn(f"solve_adaptive: estimate {history[-1]['estimate']:.3g} > tol={tol:g} "
+                      f"after {len(history) - 1} re-meshings ({reason}); raise max_steps or "
+                      "max_unknowns, or loosen tol", FemnavWarning, stacklevel=2)
+    return field

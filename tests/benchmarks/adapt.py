@@ -1,0 +1,245 @@
+"""Adaptive against uniform meshes, in the same run (issue 21).
+
+Cases:
+
+* ``annulus``: goal disc of radius 0.05 (cost 0) inside a disc of radius 3 (wall
+  cost 20), σ² = 1.5, λ = 0.7, α = 0 (and ``annulus2``: α = 2), so V ≤ 3.6 in
+  the interior and the wall layer is logarithmic (φ/λ ≈ 29). V's error is
+  measured against the exact solution (tests/exact.py) at 400k random points:
+  area-uniform, plus 100k each in geometric bands within 0.3 of both circles;
+  the max is reported over the points at least ε from the outer wall, for
+  ε = 0 (the whole domain), 1e−3, 3e−3 and 1e−2. Below ε ≈ (h_b²/8R)·λ/tol
+  the error is that of P1's straight chords (V wrong by λ·gap/d at distance
+  d from the wall; the estimator does not see it; ``curvature_tol`` grades the
+  boundary against it).
+* ``maze``: the minimum-time maze (examples/ex04_minimum_time.py), V/√(2αR)
+  against scikit-fmm's geodesic distance over the maze (nodes with d ≥ 0.5,
+  ≥ 0.1 from every wall, √(2αR)·d ≤ 0.9 φ_wall), for λ = 0.16 … 0.0025.
+
+Printed per mesh: unknowns, seconds, the estimate, the errors. ``uptime``
+before and after.
+
+* ``effectivity``: estimate / true max error on uniform meshes of the exact
+  solutions: the annulus (α = 0, 2, 50), the elliptic annulus, the
+  dynamic-range annulus (κ(b − a) = 2000) and the 3D shell.
+
+Run:  nice python tests/benchmarks/adapt.py [--cases effectivity annulus annulus2 maze]
+Not collected by pytest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+import warnings
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:0] = [HERE, os.path.dirname(HERE)]
+
+import femnav as fn  # noqa: E402
+from exact import annulus_log_psi  # noqa: E402
+from femnav.pde import solve_adaptive  # noqa: E402
+
+A, B, LAM, S2, PHI = 0.05, 3.0, 0.7, 1.5, 20.0
+EPS = (0.0, 1e-3, 3e-3, 1e-2)
+
+
+def annulus(alpha):
+    world = fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), A)})
+    return fn.NavigationProblem(world, sigma=S2, lam=LAM, alpha=alpha,
+                                costs={"goal": 0.0, "wall": PHI})
+
+
+def annulus_points(n=200_000, seed=0):
+    rng = np.random.default_rng(seed)
+    r = np.r_[np.sqrt(rng.uniform(A**2, B**2, n)), B - np.geomspace(1e-5, 0.3, n // 2),
+              A + np.geomspace(1e-5, 0.3, n // 2)]
+    t = rng.uniform(0, 2 * np.pi, r.size)
+    return np.c_[r * np.cos(t), r * np.sin(t)], r
+
+
+def annulus_errors(field, x, r, kappa):
+    """Max |V − V_exact| over the points ≥ ε from the wall, per ε in :data:`EPS`."""
+    v = field.value(x)
+    ok = np.isfinite(v)
+    e = np.abs(v - (-LAM * annulus_log_psi(r, A, B, 0.0, PHI, LAM, kappa)))
+    return {eps: float(np.max(e[ok & (B - r >= eps)])) for eps in EPS}
+
+
+def row(label, field, seconds, errs):
+    est = field.error_estimate()["estimate"]
+    print(f"  {label:<26} N={field.mesh.nvertices:>7} {seconds:6.1f}s est={est:.3g} "
+          + " ".join(f"e[{k:g}]={v:.3g}" for k, v in errs.items())
+          + f"  eff[3e-3]={est / errs[3e-3]:.2f}", flush=True)
+
+
+def run_annulus(alpha, hs, tols):
+    kappa = np.sqrt(2 * alpha / (LAM * S2))
+    problem = annulus(alpha)
+    x, r = annulus_points()
+    print(f"annulus α={alpha:g}: a={A}, b={B}, λ={LAM}, σ²={S2}, wall cost {PHI}")
+    for h in hs:
+        t0 = time.perf_counter()
+        f = fn.solve(problem, h=h)
+        row(f"uniform h={h:g}", f, time.perf_counter() - t0, annulus_errors(f, x, r, kappa))
+    for h in hs:
+        t0 = time.perf_counter()
+        f = fn.solve(problem, h=h, goal_h=h / 8)
+        row(f"uniform h={h:g} goal_h=h/8", f, time.perf_counter() - t0,
+            annulus_errors(f, x, r, kappa))
+    for tol in tols:
+        for ct in (None, tol * 3e-3 / LAM):
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fn.FemnavWarning)
+                f = solve_adaptive(problem, 0.2, tol=tol, curvature_tol=ct, max_unknowns=600_000)
+            steps = f.info["adapt"]["history"]
+            lab = f"adapt tol={tol:g}" + ("" if ct is None else " curv")
+            row(lab, f, time.perf_counter() - t0, annulus_errors(f, x, r, kappa))
+            print("     steps (N, est):", [(s["unknowns"], round(s["estimate"], 5)) for s in steps],
+                  "stopped:", f.info["adapt"]["stopped"], flush=True)
+
+
+MAZE_LAMS = (0.16, 0.04, 0.01, 0.0025)
+
+
+def run_maze(hs=(0.1, 0.05), budget=80_000, tau=0.03, lams=MAZE_LAMS):
+    """The minimum-time maze: uniform h against adaptive (tol = √(2αR)·tau, at most
+    ``budget`` unknowns), error of V/√(2αR) against the geodesic distance."""
+    from femnav.geometry import MAZE_COSTS, maze_world
+    from min_time import geodesic
+
+    world = maze_world()
+    d_at = geodesic(world, (0.0, 0.0), 0.6, 0.01)
+    g = np.arange(0.05, 10, 0.1)
+    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    alpha, s2, phi = 100.0, 2.0, MAZE_COSTS["wall"]
+    print(f"maze: α={alpha:g}, σ²={s2:g}; error of V/c against d on a 0.1-grid, d ≥ 0.5, "
+          "≥ 0.3 from walls, c·d ≤ 18")
+
+    def measure(f, c):
+        dom = f.rollout_domain
+        cells, bary = dom.locator.locate(grid)
+        P, cells, bary = grid[cells >= 0], cells[cells >= 0], bary[cells >= 0]
+        dw = dom.interpolate(dom.table, cells, bary)[:, 1]
+        d = d_at(P)
+        keep = (dw >= 0.3) & (d >= 0.5) & np.isfinite(d) & (c * d <= 0.9 * phi)
+        rel = np.abs(f.value(P[keep]) / c - d[keep]) / d[keep]
+        return rel.mean(), rel.max()
+
+    for lam in lams:
+        c = np.sqrt(2 * alpha * lam / s2)
+        problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=MAZE_COSTS)
+        for h in hs:
+            t0 = time.perf_counter()
+            f = fn.solve(problem, h=h)
+            mean, mx = measure(f, c)
+            print(f"  λ={lam:<7g} uniform h={h:<5g} N={f.mesh.nvertices:>7} "
+                  f"{time.perf_counter() - t0:6.1f}s mean {mean:.2%} max {mx:.2%} "
+                  f"est/c={f.error_estimate()['estimate'] / c:.3g}", flush=True)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fn.FemnavWarning)
+            f = solve_adaptive(problem, hs[0], tol=c * tau, max_unknowns=budget, max_steps=6)
+        mean, mx = measure(f, c)
+        print(f"  λ={lam:<7g} adaptive tol=c·{tau:g} N={f.mesh.nvertices:>7} "
+              f"{time.perf_counter() - t0:6.1f}s mean {mean:.2%} max {mx:.2%} steps "
+              f"{[(s['unknowns'], round(float(s['estimate']) / c, 4)) for s in f.info['adapt']['history']]}"
+              f" {f.info['adapt']['stopped']}", flush=True)
+
+
+def run_effectivity():
+    """Estimate / true max error of V on the exact solutions (uniform meshes)."""
+    import femnav.geometry as g3
+
+    rng = np.random.default_rng(0)
+    print("effectivity (max norm; true error at random points, off the chord band h/4 "
+          "at the outer wall):")
+
+    def table(name, solve_at, hs, exact, sample):
+        cells = []
+        for h in hs:
+            f = solve_at(h)
+            x, r = sample(h)
+            v = f.value(x)
+            ok = np.isfinite(v)
+            err = np.max(np.abs(v[ok] - exact(r[ok])))
+            est = f.error_estimate()["estimate"]
+            cells.append(f"h={h:g}: {est:.3g}/{err:.3g} = {est / err:.2f}")
+        print(f"  {name:<34}" + " | ".join(cells), flush=True)
+
+    def ring(a, b, d=2):
+        def sample(h, n=100_000):
+            r = np.r_[np.sqrt(rng.uniform(a**2, (b - h / 4) ** 2, n)),
+                      rng.uniform(b - h / 4 - 0.01, b - h / 4, n // 4),
+                      rng.uniform(a, a + 0.01, n // 4)]
+            u = rng.normal(size=(r.size, d))
+            return u / np.linalg.norm(u, axis=1, keepdims=True) * r[:, None], r
+        return sample
+
+    a, b, lam, s2, phi = 0.5, 3.0, 0.7, 1.5, 5.0
+    world = fn.World(fn.disc((0, 0), b), goals={"goal": fn.disc((0, 0), a)})
+    for alpha in (0.0, 2.0, 50.0):
+        k = np.sqrt(2 * alpha / (lam * s2))
+        pr = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha,
+                                  costs={"goal": 0.0, "wall": phi})
+        table(f"annulus α={alpha:g}", lambda h, pr=pr: fn.solve(pr, h=h), (0.16, 0.08, 0.04),
+              lambda r, k=k: -lam * annulus_log_psi(r, a, b, 0.0, phi, lam, k), ring(a, b))
+    D = np.diag([1.6, 0.7])
+    ew = fn.World(fn.ellipse((0, 0), (b * 1.6, b * 0.7)),
+                  goals={"goal": fn.ellipse((0, 0), (a * 1.6, a * 0.7))})
+    pe = fn.NavigationProblem(ew, sigma=s2 * D @ D, lam=lam, costs={"goal": 0.0, "wall": phi})
+
+    def ell_sample(h):
+        x, r = ring(a, b)(h / 1.6)
+        return x @ D, r
+    table("elliptic annulus (Σ = 1.5 D²)", lambda h: fn.solve(pe, h=h), (0.16, 0.08, 0.04),
+          lambda r: -lam * annulus_log_psi(r, a, b, 0.0, phi, lam, 0.0), ell_sample)
+    # dynamic range: κ(b − a) = 2000, wall cost 2000 λ (tests/test_numerics.py)
+    ai, bo = 0.5, 1.5
+    kd = 2000.0 / (bo - ai)
+    dw = fn.World(fn.disc((0, 0), bo), goals={"goal": fn.disc((0, 0), ai)})
+    pd = fn.NavigationProblem(dw, sigma=1.0, lam=1.0, alpha=0.5 * kd**2,
+                              costs={"goal": 0.0, "wall": 2000.0})
+    table("dynamic-range annulus", lambda h: fn.solve(pd, h=h), (0.08, 0.04),
+          lambda r: -annulus_log_psi(r, ai, bo, 0.0, 2000.0, 1.0, kd), ring(ai, bo))
+    # shell (3D P1), Laplace, Ψ(a) = 1, Ψ(b) = e^{-1}
+    sh = g3.World3D(g3.ball((0, 0, 0), 1.0), goals={"goal": g3.ball((0, 0, 0), 0.5)})
+    ps = fn.NavigationProblem(sh, sigma=1.0, lam=1.0, costs={"goal": 0.0, "wall": 1.0})
+    gb = np.exp(-1.0)
+    c1 = (1 - gb) / (1 / 0.5 - 1)
+
+    def shell_exact(r):
+        return -np.log(1 - c1 / 0.5 + c1 / r)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fn.FemnavWarning)
+        table("shell (3D)", lambda h: fn.solve(ps, h=h), (0.2, 0.14, 0.1), shell_exact,
+              ring(0.5, 1.0, 3))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cases", nargs="+", default=["effectivity", "annulus", "annulus2", "maze"])
+    ap.add_argument("--lams", nargs="+", type=float, default=list(MAZE_LAMS))
+    args = ap.parse_args()
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+    if "annulus" in args.cases:
+        run_annulus(0.0, (0.05, 0.025, 0.0125), (0.01, 0.004, 0.002, 0.001))
+    if "annulus2" in args.cases:
+        run_annulus(2.0, (0.05, 0.025, 0.0125), (0.01, 0.004, 0.002))
+    if "effectivity" in args.cases:
+        run_effectivity()
+    if "maze" in args.cases:
+        run_maze(lams=args.lams)
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+
+
+if __name__ == "__main__":
+    main()

@@ -169,3 +169,18 @@ def test_energy_norm_doerfler_refines_where_the_error_is():
     e = f2.mesh.p.T[f2.mesh.t.T[:, 1:]] - f2.mesh.p.T[f2.mesh.t.T[:, :1]]
     area = 0.5 * np.abs(e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0])
     assert np.median(area[c < 0.3]) < 0.1 * np.median(area[(c > 1.0) & (c < 2.0)])
+
+
+def test_solve_adapt_keyword_is_solve_adaptive():
+    """fn.solve(adapt=...) is the adaptive loop: the same sequence as solve_adaptive."""
+    world = fn.World(fn.disc((0, 0), 3.0), goals={"g": fn.disc((0, 0), 0.5)})
+    problem = fn.NavigationProblem(world, sigma=1.0, lam=0.7, costs={"g": 0.0, "wall": 3.0})
+    a = fn.solve(problem, h=0.5, adapt={"tol": 0.05, "max_steps": 2})
+    b = fn.pde.solve_adaptive(problem, 0.5, tol=0.05, max_steps=2)
+    assert [r["unknowns"] for r in a.info["adapt"]["history"]] == \
+        [r["unknowns"] for r in b.info["adapt"]["history"]]
+    np.testing.assert_array_equal(a.V, b.V)
+    with pytest.raises(fn.ProblemError, match="tol"):
+        fn.solve(problem, h=0.5, adapt={"max_steps": 2})
+    with pytest.raises(fn.ProblemError, match="mesh"):
+        fn.solve(problem, mesh=fn.mesh_world(world, 0.5), adapt={"tol": 0.1})

@@ -180,6 +180,14 @@ def check_ex10(r, ns):
     ns["check"](r)  # the example's own checks against fn.solve and Monte Carlo
 
 
+def check_ex14(r, ns):
+    """Adaptive vs uniform against the exact annulus: less true error with fewer unknowns."""
+    a, u = r["adaptive"], r["uniform"]
+    assert a["error"][-1] < u["error"][-1] and a["unknowns"][-1] < u["unknowns"][-1]
+    assert r["fewer_unknowns"] >= 2  # coarse mode measured 3.3
+    assert all(0.5 <= e / t <= 8 for e, t in zip(a["estimate"][1:], a["error"][1:]))
+
+
 #: Examples not yet binding RESULTS; remove a name once its example does.
 LEGACY = set()
 
@@ -187,7 +195,8 @@ CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
           "ex03_maze.py": check_ex03, "ex04_minimum_time.py": check_ex04,
           "ex05_room.py": check_ex05_paths, "ex06_grasping.py": check_ex06,
           "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08,
-          "ex09_mppi_terminal_cost.py": check_ex09, "ex10_superposition.py": check_ex10}
+          "ex09_mppi_terminal_cost.py": check_ex09, "ex10_superposition.py": check_ex10,
+          "ex14_adaptive.py": check_ex14}
 #: the slowest examples (seconds in coarse mode, measured): marked ``slow``
 SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py",
         "ex09_mppi_terminal_cost.py"}

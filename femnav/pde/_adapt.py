@@ -264,11 +264,13 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     sigma = None if np.allclose(S, S[0, 0] * np.eye(2)) else S
     if solve_tol is not None:
         solve_kwargs["tol"] = solve_tol
+    # the mesher's own options go to every mesh_world of the sequence
+    mesh_kw = {k: solve_kwargs.pop(k) for k in ("mesher", "max_elements") if k in solve_kwargs}
     floor = _hole_floor(problem.world, h0)
     history, reason = [], "max_steps"
     t0 = time.perf_counter()
     first = None if curv is None else (lambda x: np.minimum(curv(x), h0))
-    wm = mesh_world(problem.world, h0, sigma=sigma, size=first)
+    wm = mesh_world(problem.world, h0, sigma=sigma, size=first, **mesh_kw)
     for step in range(max_steps + 1):
         t_mesh = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -302,7 +304,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         t0 = time.perf_counter()
         try:
             wm = mesh_world(problem.world, h0, size=size_at, sigma=sigma,
-                            goal_h=_goal_size(field.wmesh, size, problem.world, h0))
+                            goal_h=_goal_size(field.wmesh, size, problem.world, h0), **mesh_kw)
         except MeshError as exc:
             raise MeshError(f"solve_adaptive step {step + 1}: {exc}") from exc
     field.info["adapt"] = {"history": history, "stopped": reason, "tol": tol, "norm": norm}

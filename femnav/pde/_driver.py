@@ -41,7 +41,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           tol: float = 1e-10, max_elements: int | None = None, fitted: bool = True,
           max_sweeps: int = 20, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
           maxiter: int = 500, amg: str = "auto",
-          monotone: bool | str = "auto", mesher: str | None = None) -> NavigationField:
+          monotone: bool | str = "auto", mesher: str | None = None,
+          adapt: dict | None = None) -> NavigationField:
     """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
 
     Parameters
@@ -107,6 +108,12 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         ``"triangle"``, ``"cdt"`` or ``"gmsh"`` in 2D, ``"tetgen"`` or
         ``"gmsh"`` in 3D (see :func:`~femnav.mesh.mesh_world`,
         :func:`~femnav.mesh.mesh_world3d`). Default: their default.
+    adapt : dict, optional
+        Adaptive refinement from the uniform mesh of size ``h``: the keywords of
+        :func:`~femnav.pde.solve_adaptive` (``tol`` required; ``norm``,
+        ``max_unknowns``, ``max_steps``, ``theta``, ``curvature_tol``,
+        ``callback``). 2D, P1, no ``mesh`` or ``goal_h``. The returned field's
+        ``info["adapt"]`` holds the sequence (unknowns, estimates).
 
     Returns
     -------
@@ -152,6 +159,21 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         h = positive_number("h", h, MeshError)
     if goal_h is not None:
         goal_h = positive_number("goal_h", goal_h, MeshError)
+    if adapt is not None:
+        if not isinstance(adapt, dict) or "tol" not in adapt:
+            raise ProblemError(f"adapt={adapt!r} must be a dict of solve_adaptive's keywords "
+                               "with at least 'tol', e.g. adapt={'tol': 1e-3}")
+        if mesh is not None or goal_h is not None:
+            raise ProblemError("adapt= makes its own meshes: give h (the first mesh size), "
+                               "not mesh= or goal_h=")
+        from ._adapt import solve_adaptive  # here: _adapt calls this function
+
+        return solve_adaptive(problem, problem.world.scale / 50 if h is None else h, **adapt,
+                              order=order, solve_tol=tol, solver=solver, fitted=fitted,
+                              max_sweeps=max_sweeps, fit_rtol=fit_rtol, fit_kh=fit_kh,
+                              maxiter=maxiter, amg=amg, monotone=monotone,
+                              **({} if mesher is None else {"mesher": mesher}),
+                              **({} if max_elements is None else {"max_elements": max_elements}))
     max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
     maxiter = count("maxiter", maxiter, 1, ProblemError)
     tol = finite("tol", tol, 0.0, strict=True)

@@ -159,3 +159,25 @@ def test_bad_input_raises():
         n = len(flat)
         with pytest.raises(GeometryError, match="zero volume"):
             fn(flat, np.vstack([t, [[n - 3, n - 2, n - 1]]]), np.zeros(n))
+
+
+def test_psi_gradient_is_finite_across_many_bands():
+    """V spanning 1e4 λ (minimum-time regime on a fine mesh): the banded patch recovery of Ψ
+    stays finite (it overflowed to NaN with Ψ up to e^700), and |∇V| along the corridor is
+    the eikonal's √(2αλ)/σ (the physical minimum-time limit)."""
+    import warnings
+
+    import femnav as fn
+
+    world = fn.World(fn.box((0, 0), (4, 1)), goals={"g": fn.disc((0.3, 0.5), 0.2)})
+    lam, alpha = 0.01, 100.0
+    problem = fn.NavigationProblem(world, sigma=1.0, lam=lam, alpha=alpha,
+                                   costs={"g": 0.0, "wall": 100.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fn.FemnavWarning)  # fitted sweeps at κh ≈ 2.8
+        f = fn.solve(problem, h=0.02)
+    assert np.ptp(f.V) / lam > 1200  # several 600 λ bands
+    assert np.all(np.isfinite(f.psi_gradient))
+    x = np.c_[np.linspace(1.0, 3.0, 50), np.full(50, 0.5)]
+    speed = np.linalg.norm(f.gradient(x), axis=1)
+    np.testing.assert_allclose(speed, np.sqrt(2 * alpha * lam), rtol=0.02)

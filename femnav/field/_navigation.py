@@ -31,17 +31,23 @@ from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
 from ..mesh import WorldMesh
 from ._locate import PointLocator
-from ._logspace import log_p1_one, psi_weights
-from ._p2 import P2_EDGES, eval_p2
+from ._logspace import P2_FLOOR, log_p1_one, psi_weights
+from ._p2 import _SUB_MAPS, P2_EDGES, SUB_SIMPLICES, eval_p2
 
 if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed here
     from ..pde import NavigationProblem
 
 __all__ = ["NavigationField"]
 
+#: |V − c|/λ cap of the scaled Ψ in :attr:`NavigationField.psi_gradient`: a band spans
+#: ±300 (600 λ wide), its neighbours up to ±600, so Ψ ≤ e^600 ≈ 1e260 leaves the patch
+#: recovery (gradients ~Ψ/h, slopes ~Ψ/h²) 1e48 of headroom; e^700 overflowed to NaN ∇V
+#: where a patch straddled two bands on a fine mesh
+_Z_CAP = 600.0
+
 # caches that do not depend on the control matrix: shared by with_control_matrix
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "_theta", "_t", "_cell_dofs", "_lambda_grad",
-           "_curved", "rollout_domain")
+           "_curved", "rollout_domain", "_eval_tables")
 
 # caches that do not depend on V (nor on the boundary costs): shared by with_values
 _V_FREE = ("locator", "_theta", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain")
@@ -143,7 +149,7 @@ class NavigationField:
         band = np.floor((V - lo) / (600 * lam)).astype(int)
         for j in np.unique(band):
             c = lo + (j + 0.5) * 600 * lam
-            z = np.clip((V - c) / lam, -700, 700)
+            z = np.clip((V - c) / lam, -_Z_CAP, _Z_CAP)
             g = recover_gradient(p, t, np.exp(-z))
             sel = band == j
             out[sel] = -lam * g[sel] * np.exp(z[sel])[:, None]
@@ -208,6 +214,28 @@ class NavigationField:
         if callable(self.G):
             return None
         return self._Rinv if self.G is None else self._Rinv @ np.asarray(self.G).T
+
+    @cached_property
+    def _eval_tables(self) -> dict:
+        """The arrays :meth:`_eval_located` reads (∇V, smooth), C-contiguous, for the
+        compiled rollout kernel (:mod:`femnav.paths._compiled_eval`): ``order``,
+        ``lam``, ``t``, ``V``; P1 ``theta``, ``psi_gradient``, ``nodal_gradient``; P2
+        ``dofs``, ``lambda_grad``, ``curved``, ``doflocs``, ``p``, ``sub_maps``,
+        ``sub_simplices``, ``edges``, ``floor``."""
+        c = np.ascontiguousarray
+        out = {"order": self.order, "lam": float(self.lam), "t": c(self._t, dtype=np.int64),
+               "V": c(self.V, dtype=float)}
+        if self.order == 1:
+            out.update(theta=c(self._theta, dtype=float), psi_gradient=c(self.psi_gradient),
+                       nodal_gradient=c(self.nodal_gradient))
+            return out
+        nv = self.dim + 1
+        out.update(dofs=c(self._cell_dofs, dtype=np.int64), lambda_grad=c(self._lambda_grad),
+                   curved=c(self._curved, dtype=np.bool_), doflocs=c(self.basis.doflocs.T, float),
+                   p=c(self.mesh.p.T, dtype=float), sub_maps=c(_SUB_MAPS[nv]),
+                   sub_simplices=np.array(SUB_SIMPLICES[nv], np.int64),
+                   edges=np.array(P2_EDGES[nv], np.int64), floor=float(P2_FLOOR))
+        return out
 
     # -- evaluation at located points ---------------------------------------
     def _eval_located(self, cells, bary, want_grad=True, smooth=True):

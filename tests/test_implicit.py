@@ -38,8 +38,8 @@ def shell_error(field, n, margin, seed=0):
 
 def test_four_dimensional_shell_converges_to_the_exact_solution():
     e = [shell_error(fn.solve(shell(4), h), 4, margin=0.2) for h in (0.2, 0.1)]
-    # measured max 1.14 -> 0.26: the staircase boundary, first order or better
-    assert e[1][0] < 0.4 and np.log2(e[0][0] / e[1][0]) > 0.8, e
+    # measured max 0.275 -> 0.051 (Shortley–Weller; the staircase 1.14 -> 0.26)
+    assert e[1][0] < 0.1 and np.log2(e[0][0] / e[1][0]) > 1.5, e
 
 
 def test_five_dimensional_shell_keeps_the_maximum_principle():
@@ -48,11 +48,13 @@ def test_five_dimensional_shell_keeps_the_maximum_principle():
     V = field.V[field.free]
     assert V.min() >= 0.0 and V.max() <= PHI_B + 1e-9
     mx, mean = shell_error(field, 5, margin=0.25)
-    assert mean < 0.5, (mx, mean)  # measured mean 0.40 (max 0.78) at 11^5 nodes
+    assert mean < 0.2, (mx, mean)  # measured mean 0.084 (max 0.27) at 11^5 nodes
+    # (the staircase: mean 0.40, max 0.78)
 
 
-def test_predicates_work_like_signed_distances():
-    f_sdf, f_pred = fn.solve(shell(3), 0.1), fn.solve(shell(3, predicate=True), 0.1)
+def test_predicates_work_like_signed_distances_on_the_staircase():
+    f_sdf = fn.solve_implicit(shell(3), 0.1, shortley_weller=False)
+    f_pred = fn.solve(shell(3, predicate=True), 0.1)
     assert np.allclose(f_sdf.V, f_pred.V)  # the same nodes are inside: the same solution
 
 
@@ -116,8 +118,8 @@ def test_bad_worlds_and_problems():
     with pytest.raises(fn.GeometryError, match="shape"):
         fn.solve(fn.NavigationProblem(w), 0.1)
     ok = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)], goals={"g": lambda X: X[:, 0] - 0.1})
-    with pytest.raises(fn.ProblemError, match="diagonal sigma"):
-        fn.solve(fn.NavigationProblem(ok, sigma=[[1.0, 0.3], [0.3, 1.0]]), 0.1)
+    with pytest.raises(fn.ProblemError, match="diagonally dominant"):
+        fn.solve(fn.NavigationProblem(ok, sigma=[[1.0, 0.8], [0.8, 1.0]]), (0.1, 0.2))
     with pytest.raises(fn.ProblemError, match="max_nodes"):
         fn.solve_implicit(fn.NavigationProblem(ok), 1e-4)
 
@@ -125,7 +127,9 @@ def test_bad_worlds_and_problems():
 def test_closed_loop_in_four_dimensions_checks_the_users_functions():
     """Rollouts on a 4D grid field: exits found by the user's own functions; the mean
     cost under u* is V(x0) within 3 SE + the dt-bias + the grid's |V_h − V_2h|
-    (measured: V 1.024 (0.96 at 2h), cost 1.124 ± 0.039 at dt, 0.993 ± 0.035 at dt/2)."""
+    (measured with the staircase: V 1.024 (0.96 at 2h), cost 1.124 ± 0.039 at dt,
+    0.993 ± 0.035 at dt/2; with Shortley–Weller V is 0.859, exact 0.869, see
+    test_implicit_boundary)."""
     world = fn.ImplicitWorld(bounds=[(-1.05, 1.05)] * 4,
                              obstacles={"outside": lambda X: 1.0 - np.linalg.norm(X, axis=1)},
                              goals={"goal": lambda X: np.linalg.norm(X, axis=1) - 0.3})

@@ -39,6 +39,8 @@ UPWARD = {
     ("femnav.baselines._comparison", "figure"),
     # within pde: the classmethod NavigationProblem.from_dynamics builds on the problem class
     ("femnav.pde._problem", "from_dynamics"),
+    # within pde: solve(adapt=...) hands over to the adaptive loop, which calls solve per mesh
+    ("femnav.pde._driver", "_adaptive"),
 }
 
 

@@ -5,6 +5,10 @@ Between nodes it is evaluated like the finite-element fields: the multilinear
 interpolant of Ψ, in log space (``V = m − λ log Σₖ wₖ e^{−(Vₖ − m)/λ}`` over the
 cell's 2ⁿ corners, ``m = minₖ Vₖ``), and ``∇V = −λ ∇Ψ_h / Ψ_h`` of the same
 interpolant: no underflow, and exact where Ψ is linear (wall layers).
+Nodes just beyond a surface hold ghost values (extrapolated Ψ, possibly
+negative: :attr:`GridFieldND.sign`) so that the interpolant meets the
+boundary value at the surface itself rather than at the node; V there is
+−λ log of a tiny number past the surface (outside the free space).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ class GridFieldND:
     free : same shape, bool
         The unknowns (False: Dirichlet nodes, inside a part or on the box).
     info : dict
+    sign : same shape, int8, optional
+        −1 at ghost nodes beyond a surface whose extrapolated Ψ is negative
+        (V holds ``−λ log|Ψ|`` there); None: Ψ > 0 at every node.
     """
 
     problem: object
@@ -43,6 +50,7 @@ class GridFieldND:
     V: np.ndarray
     free: np.ndarray
     info: dict = field(default_factory=dict)
+    sign: np.ndarray | None = None
 
     @property
     def dim(self) -> int:
@@ -110,6 +118,13 @@ class GridFieldND:
             Vc = self.V.ravel()[ci]
             m = Vc.min(axis=1)
             e = np.exp(-(Vc - m[:, None]) / self.lam)
+            if self.sign is not None:
+                neg = self.sign.ravel()[ci] < 0
+                es = np.where(neg, -e, e)
+                # Ψ_h ≤ 0 at a free point (ghosts of several links meeting): drop the
+                # negative ghosts there (the staircase value 0 of Ψ beyond the surface)
+                bad = np.einsum("kc,kc->k", w, es) <= 1e-9 * np.einsum("kc,kc->k", w, e)
+                e = np.where(bad[:, None] & neg, 0.0, es)
             s = np.maximum(np.einsum("kc,kc->k", w, e), 1e-300)
             val[idx] = m - self.lam * np.log(s)
             if want_grad:

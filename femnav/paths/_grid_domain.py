@@ -11,7 +11,11 @@ a thin obstacle crossed within one step is missed; the step is at most about
 half a cell (the default dt), so features thinner than that can be. Distances
 to the boundary (the wall-step limit, clearance) come from the parts given as
 signed distances and from the box faces; predicate parts have none (no limit
-there). No Brownian-bridge test (no projection onto the user's surfaces).
+there). The wall-step limit applies where ``nᵀΣn > 0`` for the normal n of the
+nearest boundary (a box face's axis, or the central-difference gradient of
+the nearest part's distance within 3 cells), as on meshes: with noise on the
+velocity only, not at a position obstacle. No Brownian-bridge test (no
+projection onto the user's surfaces).
 """
 
 from __future__ import annotations
@@ -36,11 +40,15 @@ class GridDomain:
     table : (n_nodes, 4) float
         Per node: distance to the boundary, to obstacles and walls, to goals
         (inf where unknown), and 0 (filled by :meth:`noise_table`).
+    _normals : (n_nodes, n) float
+        Unit normal of the nearest boundary (NaN where unknown), set by
+        :meth:`from_field`.
     """
 
     field: object
     table: np.ndarray
     bridge = False
+    _normals = None
 
     @classmethod
     def from_field(cls, field) -> GridDomain:
@@ -50,18 +58,49 @@ class GridDomain:
         X = field.origin + np.indices(shape).reshape(n, -1).T * field.h
         tab = np.full((len(X), 4), np.inf)
         b = np.asarray(world.bounds)
+        near = np.full(len(X), -1)  # nearest boundary: a box axis k, or n + the part's index
         for k, per in enumerate(world.periodic):
             if not per:
-                tab[:, 1] = np.minimum(tab[:, 1], np.minimum(X[:, k] - b[k, 0], b[k, 1] - X[:, k]))
-        for name in (*world.obstacles, *world.goals):
+                d = np.minimum(X[:, k] - b[k, 0], b[k, 1] - X[:, k])
+                near[d < tab[:, 0]] = k
+                tab[:, 1] = np.minimum(tab[:, 1], d)
+                tab[:, 0] = np.minimum(tab[:, 0], d)
+        names = (*world.obstacles, *world.goals)
+        for p, name in enumerate(names):
             d = world.distance(name, X)
             if d is None:
                 continue  # a predicate: no distance
+            d = np.maximum(d, 0.0)
             col = 1 if name in world.obstacles else 2
-            tab[:, col] = np.minimum(tab[:, col], np.maximum(d, 0.0))
-        tab[:, 0] = np.minimum(tab[:, 1], tab[:, 2])
+            near[d < tab[:, 0]] = n + p
+            tab[:, col] = np.minimum(tab[:, col], d)
+            tab[:, 0] = np.minimum(tab[:, 0], d)
         tab[:, 3] = 0.0
-        return cls(field, tab)
+        out = cls(field, tab)
+        object.__setattr__(out, "_normals", out._nearest_normals(X, near, names))
+        return out
+
+    def _nearest_normals(self, X, near, names):
+        """Unit normal ``(N, n)`` of the nearest boundary at each node: the box face's
+        axis, or the central-difference gradient of the nearest part's signed
+        distance (step h/2) within 3 cells of it; NaN elsewhere (unknown)."""
+        n = X.shape[1]
+        nrm = np.full(X.shape, np.nan)
+        for k in range(n):
+            nrm[near == k] = np.eye(n)[k]
+        reach = 3 * float(np.max(self.field.h))
+        for p, name in enumerate(names):
+            sel = np.flatnonzero((near == n + p) & (self.table[:, 0] < reach))
+            if sel.size == 0:
+                continue
+            g = np.empty((sel.size, n))
+            for k in range(n):
+                e = np.zeros(n)
+                e[k] = 0.25 * self.field.h[k]
+                g[:, k] = (self.world.evaluate(name, self.wrap(X[sel] + e))
+                           - self.world.evaluate(name, self.wrap(X[sel] - e))) / (2 * e[k])
+            nrm[sel] = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+        return nrm
 
     # -- PathDomain ----------------------------------------------------------
     @property
@@ -124,10 +163,17 @@ class GridDomain:
         raise NotImplementedError("grid domains have no Brownian-bridge projection")
 
     def noise_table(self, sigma):
+        """The table with column 3 = ``nᵀΣn`` of the nearest boundary's normal (the
+        wall-step limit applies where noise acts across it); the largest ``Σ_kk``
+        where the normal is unknown (far from any surface, or a predicate part)."""
         tab = self.table.copy()
-        # the wall-step limit applies where noise acts across the nearest wall: Σ is
-        # diagonal and positive definite on implicit worlds, so everywhere
-        tab[:, 3] = float(np.min(np.diag(sigma)))
+        S = np.asarray(sigma, dtype=float)
+        tab[:, 3] = float(np.max(np.diag(S)))
+        if self._normals is None:
+            return tab
+        nrm = self._normals
+        known = np.isfinite(nrm).all(axis=1)
+        tab[known, 3] = np.einsum("na,ab,nb->n", nrm[known], S, nrm[known])
         return tab
 
     def interpolate(self, table, cells, bary):

@@ -36,6 +36,14 @@ KH_LIMIT = 300.0  # largest κh (longest edge) a solve accepts: the scaled entri
 _AMGS = ("auto", "air", "rs", "sa")
 
 
+def _adaptive(problem, h0, adapt, **kwargs):
+    """``solve(adapt=...)``: the adaptive loop, which calls :func:`solve` on each of its
+    meshes (imported here, so the two modules do not import each other at load time)."""
+    from ._adapt import solve_adaptive
+
+    return solve_adaptive(problem, h0, **adapt, **kwargs)
+
+
 def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           mesh: WorldMesh | None = None, goal_h: float | None = None, solver: str = "auto",
           tol: float = 1e-10, max_elements: int | None = None, fitted: bool = True,
@@ -166,14 +174,12 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         if mesh is not None or goal_h is not None:
             raise ProblemError("adapt= makes its own meshes: give h (the first mesh size), "
                                "not mesh= or goal_h=")
-        from ._adapt import solve_adaptive  # here: _adapt calls this function
-
-        return solve_adaptive(problem, problem.world.scale / 50 if h is None else h, **adapt,
-                              order=order, solve_tol=tol, solver=solver, fitted=fitted,
-                              max_sweeps=max_sweeps, fit_rtol=fit_rtol, fit_kh=fit_kh,
-                              maxiter=maxiter, amg=amg, monotone=monotone,
-                              **({} if mesher is None else {"mesher": mesher}),
-                              **({} if max_elements is None else {"max_elements": max_elements}))
+        return _adaptive(problem, problem.world.scale / 50 if h is None else h, adapt,
+                         order=order, solve_tol=tol, solver=solver, fitted=fitted,
+                         max_sweeps=max_sweeps, fit_rtol=fit_rtol, fit_kh=fit_kh,
+                         maxiter=maxiter, amg=amg, monotone=monotone,
+                         **({} if mesher is None else {"mesher": mesher}),
+                         **({} if max_elements is None else {"max_elements": max_elements}))
     max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
     maxiter = count("maxiter", maxiter, 1, ProblemError)
     tol = finite("tol", tol, 0.0, strict=True)

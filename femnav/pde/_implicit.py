@@ -8,11 +8,19 @@ the rest are unknowns. At an unknown the operator
 ``−(q/λ)Ψ + f·∇Ψ + ½ Σ_kk ∂²_k Ψ`` is the paper's finite-difference stencil on
 2n + 1 points: central second differences and first-order upwinded drift,
 all off-diagonal weights ≥ 0, so the matrix is an M-matrix (Ψ > 0, no interior
-minimum of V). Σ must be diagonal here (a general Σ needs a wider monotone
-stencil, not built). The boundary is a staircase (V converges at O(h) near
-curved boundaries). Same solve as everything else: the graph shortest-path
-estimate W and the scaled sweeps of :func:`~femnav.pde.sweep_solve`.
-Indices are int64 and no per-node Python object exists; the matrix holds
+minimum of V). Σ must be diagonal here, positive semi-definite (a general Σ
+needs a wider monotone stencil, not built). Next to a part given by a signed
+distance the stencil is Shortley–Weller's (the true distance to the surface
+along each axis, :mod:`._implicit_stencil`): V converges at second order
+(measured on the 3D shell: mean error 0.0056 → 0.0014 from h = 0.1 to 0.05;
+predicates, a staircase: 0.131 → 0.067). Degenerate Σ (noise on some axes
+only): boundary values are used only where the process can exit (upwinding;
+see :mod:`._implicit_stencil`). Same solve as everything else: the graph
+shortest-path estimate W and the scaled sweeps of
+:func:`~femnav.pde.sweep_solve` (multigrid: Ruge–Stüben in 3–6D, AIR's setup
+fills in). The field's nodes beyond a surface get ghost values
+(:func:`._implicit_stencil.ghost_values`). Node indices are int32 below 2³¹
+nodes and no per-node Python object exists; the matrix holds at most
 2n + 1 entries per unknown.
 """
 
@@ -21,40 +29,27 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
 from .._validate import count
 from ..errors import ProblemError, SolverError
 from ..field import GridFieldND
 from ._estimate import estimate_value
+from ._implicit_stencil import directions, ghost_values, grid_axes, grid_rows
 from ._sweeps import sweep_solve
 
 __all__ = ["solve_implicit"]
 
 
-def _axes(world, h):
-    b = np.asarray(world.bounds)
-    n = world.dim
-    hs = np.broadcast_to(np.asarray(h, dtype=float), (n,)).copy()
-    if not np.all(np.isfinite(hs) & (hs > 0)):
-        raise ProblemError(f"h={h!r} must be a number > 0 or one per axis ({n})")
-    L = b[:, 1] - b[:, 0]
-    counts = np.empty(n, np.int64)
-    for k, per in enumerate(world.periodic):
-        counts[k] = max(3, int(round(L[k] / hs[k]))) if per else max(3, int(round(L[k] / hs[k])) + 1)
-    spacing = np.where(world.periodic, L / counts, L / (counts - 1))
-    return b[:, 0].copy(), spacing, counts
-
-
 def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_000,
-                   solver: str = "auto", tol: float = 1e-10):
+                   solver: str = "auto", tol: float = 1e-10, shortley_weller: bool = True,
+                   amg: str = "auto", ghost_nodes: bool = True):
     """Solve a navigation problem on an ImplicitWorld by finite differences on a grid.
 
     Parameters
     ----------
     problem : NavigationProblem
-        With an :class:`~femnav.geometry.ImplicitWorld`; Σ diagonal and positive
-        definite; f and q may be callables.
+        With an :class:`~femnav.geometry.ImplicitWorld`; Σ diagonal (positive
+        semi-definite when ``problem.degenerate``); f and q may be callables.
     h : float or (n,) float
         Node spacing (per axis), rounded so that the nodes fit the box.
     max_sweeps : int
@@ -67,6 +62,14 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
         ``auto``: multigrid for 3–6D grids above 5000 unknowns (4D, 49.6k
         unknowns: SA + CG 0.75 s, SuperLU 451 s), else as in :func:`solve`.
     tol : float
+    shortley_weller : bool
+        Shortley–Weller rows next to parts given by signed distances (default);
+        False: the staircase (the nodes inside), as for predicates.
+    amg : {"auto", "air", "rs", "sa"}
+        See :func:`~femnav.pde.scaled_solve`.
+    ghost_nodes : bool
+        Extrapolated values at the nodes beyond a surface (default), so that the
+        field meets φ at the surface; False: φ at those nodes (the staircase field).
 
     Returns
     -------
@@ -75,72 +78,30 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     world = problem.world
     n = world.dim
     S = np.asarray(problem.sigma, dtype=float)
-    if not np.allclose(S, np.diag(np.diag(S)), rtol=0, atol=1e-12 * np.abs(S).max()):
-        raise ProblemError(f"solve_implicit needs a diagonal sigma (the 2n+1-point stencil), got "
-                           f"{S.tolist()}; rotate the coordinates to Σ's axes")
-    if problem.degenerate or np.any(np.diag(S) <= 0):
-        raise ProblemError("solve_implicit needs a positive definite sigma (degenerate noise "
-                           "is not supported on implicit worlds yet)")
     max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
-    origin, hs, shape = _axes(world, h)
+    origin, hs, shape = grid_axes(world, h)
+    directions(S, hs)  # a ProblemError now when Σ has no monotone stencil on this grid
     total = int(np.prod(shape))
     if total > count("max_nodes", max_nodes, 1, ProblemError):
         raise ProblemError(f"h={h!r} gives a grid of {' x '.join(map(str, shape))} = {total} "
                            f"nodes, more than max_nodes={max_nodes}; use a larger h")
     timing = {}
     t0 = time.perf_counter()
-    grids = np.indices(shape).reshape(n, -1).T  # (total, n) int
-    X = origin + grids * hs
-    phi_node = np.full(total, np.inf)
-    names = world.part_names
-    wall = np.zeros(total, bool)
-    for k, per in enumerate(world.periodic):
-        if not per:
-            wall |= (grids[:, k] == 0) | (grids[:, k] == shape[k] - 1)
-    if wall.any():
-        phi_node[wall] = problem.boundary_cost("wall", X[wall])
-    ins = world.inside(X)
-    for name, mask in ins.items():
-        if mask.any():
-            phi_node[mask] = np.minimum(phi_node[mask], problem.boundary_cost(name, X[mask]))
-    free = ~np.isfinite(phi_node)
+    free, phi_node = _classify(problem, origin, hs, shape)
     nf = int(free.sum())
     if nf == 0:
         raise SolverError(f"h={h!r}: the grid has no free node; choose a smaller h")
     timing["classify"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    flat = np.full(total, -1, np.int64)
-    fi = np.flatnonzero(free)
-    flat[fi] = np.arange(nf)
-    Xf = X[fi]
-    drift = problem.drift_at(Xf)
-    strides = np.array([int(np.prod(shape[k + 1:])) for k in range(n)], np.int64)
-    gf = grids[fi]
-    nbrs, wts = [], []
-    for k in range(n):
-        d = 0.5 * S[k, k] / hs[k] ** 2
-        for sgn in (1, -1):
-            j = gf[:, k] + sgn
-            if world.periodic[k]:
-                j = np.mod(j, shape[k])
-            nbrs.append(fi + (j - gf[:, k]) * strides[k])
-            wts.append(d + np.maximum(sgn * drift[:, k], 0.0) / hs[k])
-    nb = np.concatenate(nbrs)
-    used = np.unique(nb)
-    bnodes = used[flat[used] < 0]
-    flat[bnodes] = nf + np.arange(len(bnodes))
-    wv = np.concatenate(wts)
-    diag = wv.reshape(2 * n, nf).sum(axis=0) + problem.state_cost(Xf) / problem.lam
-    rows = np.tile(np.arange(nf), 2 * n)
-    N = nf + len(bnodes)
-    A = sp.csr_matrix((np.r_[-wv, diag], (np.r_[rows, np.arange(nf)], np.r_[flat[nb], np.arange(nf)])),
-                      shape=(N, N))
-    phi = phi_node[bnodes]
+    A, xall, phi, bnode, ghost = grid_rows(problem, origin, hs, shape, free, phi_node,
+                                    sw=shortley_weller)
+    N = A.shape[0]
+    if N == nf:
+        raise SolverError(f"h={h!r}: no boundary value reaches the unknowns (no exit)")
     timing["assemble"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    xall = np.vstack([Xf, X[bnodes]])
     # periodic axes: measure edge lengths on a circle (chords across the seam are short)
     cols, sig = [], []
     for k, per in enumerate(world.periodic):
@@ -154,8 +115,6 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
             cols.append(xall[:, k])
             sig.append(S[k, k])
     emb = np.column_stack(cols)
-    G = A.copy()
-    G.eliminate_zeros()
     to_x = None
     if any(world.periodic):
         def to_x(y):
@@ -172,13 +131,51 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
             return np.column_stack(out)
     if solver == "auto" and n >= 3 and nf > 5000:
         solver = "amg"  # the LU fill of 3-6D grids grows far faster than multigrid's work
-    W0 = estimate_value(problem, G, emb, np.arange(nf, N), phi, sigma=np.diag(sig), to_x=to_x)
+    # Σ in the embedding (periodic axes doubled: their diagonal only, an estimate)
+    sig_e = S if not any(world.periodic) else np.diag(sig)
+    W0 = estimate_value(problem, A, emb, np.arange(nf, N), phi, sigma=sig_e, to_x=to_x)
     W, info = sweep_solve(A, np.arange(nf), np.arange(nf, N), phi, W0, problem.lam,
                           max_sweeps=max_sweeps, what="solve_implicit", unit="nodes",
-                          hint="", solver=solver, tol=tol)
+                          hint="", solver=solver, tol=tol, amg=amg, dim3=n >= 3)
     timing["solve"] = time.perf_counter() - t0
-    V = np.where(free, 0.0, phi_node)
-    V[fi] = W[:nf]
-    info.update(unknowns=nf, grid=tuple(int(s) for s in shape), h=hs.tolist(), seconds=timing)
-    return GridFieldND(problem=problem, origin=origin, h=hs, V=V.reshape(shape),
-                       free=free.reshape(shape), info=info)
+    V = np.where(np.isnan(phi_node), np.inf, phi_node)
+    V[free] = W[:nf]
+    used = np.zeros(total, bool)
+    used[bnode[bnode >= 0]] = True
+    sign = ghost_values(V, free, used, ghost, problem.lam) if ghost_nodes else None
+    info.update(unknowns=nf, grid=tuple(int(s) for s in shape), h=hs.tolist(), seconds=timing,
+                boundary_points=int(np.sum(bnode < 0)))
+    return GridFieldND(problem=problem, origin=origin, h=hs, V=V.reshape(tuple(shape)),
+                       free=free.reshape(tuple(shape)), info=info,
+                       sign=None if sign is None else sign.reshape(tuple(shape)))
+
+
+def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
+    """Free nodes ``(total,) bool`` and φ at the others ``(total,)`` (NaN where a
+    degenerate problem imposes none; the smallest φ of the parts containing a node)."""
+    world = problem.world
+    total = int(np.prod(shape))
+    n = len(shape)
+    cost = problem.dirichlet_cost if getattr(problem, "degenerate", False) else problem.boundary_cost
+    free = np.ones(total, bool)
+    phi = np.full(total, np.nan)
+    for s0 in range(0, total, chunk):
+        idx = np.arange(s0, min(total, s0 + chunk))
+        g = np.array(np.unravel_index(idx, tuple(shape))).T
+        X = origin + g * hs
+        wall = np.zeros(len(idx), bool)
+        for k, per in enumerate(world.periodic):
+            if not per:
+                wall |= (g[:, k] == 0) | (g[:, k] == shape[k] - 1)
+        ph = np.full(len(idx), np.nan)
+        if wall.any():
+            ph[wall] = cost("wall", X[wall])
+        ins = world.inside(X)
+        busy = wall
+        for name, mask in ins.items():
+            if mask.any():
+                ph[mask] = np.fmin(ph[mask], cost(name, X[mask]))
+                busy = busy | mask
+        free[idx] = ~busy
+        phi[idx] = ph
+    return free, phi

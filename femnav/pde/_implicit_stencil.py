@@ -1,0 +1,400 @@
+"""The grid and its rows (2n + 1 points, more for a full Σ) for :func:`~femnav.pde.solve_implicit`.
+
+:func:`grid_axes` places the nodes; :func:`grid_rows` builds, axis by axis,
+the weights of each unknown's 2n neighbours: ``½Σ_kk`` times the
+Shortley–Weller second difference and the upwinded drift ``max(±f_k, 0)/h_±``,
+all ≥ 0, so the matrix is an M-matrix. A neighbour inside a part given by a
+signed distance is replaced by the point where the grid line crosses the
+part's surface (found by :func:`crossings`), at distance ``θh`` (θ ∈ (0, 1]);
+its cost φ there becomes a boundary value of its own. The second difference
+on the uneven spacing ``θ₋h, θ₊h``,
+
+    Ψ_kk ≈ 2/(θ₋ + θ₊)h² · [(Ψ₊ − Ψ₀)/θ₊ − (Ψ₀ − Ψ₋)/θ₋],
+
+keeps positive weights and is first order locally, which makes V second order
+(the local error O(h) sits on O(1/h) nodes next to a surface of codimension
+one, against O(h²) elsewhere). Parts given by predicates keep the staircase
+(θ = 1, the node inside). θ is clipped at :data:`THETA_MIN` (weights up to
+1/θ_min times the usual ones). A part thinner than a cell that lies between
+two unknowns is caught where ``d_i + d_j`` is below the link's length
+(:func:`_thin_links`). A general Σ is split over lattice directions, the
+axes and face diagonals (:func:`directions`), when it is diagonally dominant
+in grid units.
+
+Degenerate noise (Σ_kk = 0 on some axes). The weight toward a neighbour is 0
+where neither diffusion (Σ_kk = 0) nor drift (``±f_k ≤ 0``) carries the process
+there; such links are dropped, so a boundary node is used exactly where the
+process can exit through it (Fichera's condition, as ``dirichlet="exit"`` of
+the finite elements; ``"all"`` is the same on a grid: a boundary value with
+zero weight has no effect). A boundary value that is not imposed (NaN:
+:data:`~femnav.NO_CONDITION` or a :class:`~femnav.Condition` whose mask is
+False) drops its link too: no flux through that face (the natural outflow
+condition there).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ProblemError
+
+__all__ = ["grid_axes", "grid_rows", "directions", "crossings", "ghost_values", "THETA_MIN"]
+
+THETA_MIN = 1e-2
+_ILLINOIS_STEPS = 4
+
+
+def grid_axes(world, h):
+    """Origin ``(n,)``, spacing ``(n,)`` and node counts ``(n,)`` of the grid of ``world``
+    at spacing ``h`` (a number or one per axis), rounded to fit the box."""
+    b = np.asarray(world.bounds)
+    n = world.dim
+    try:
+        hs = np.broadcast_to(np.asarray(h, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
+        raise ProblemError(f"h={h!r} must be a number > 0 or one per axis ({n})") from None
+    if not np.all(np.isfinite(hs) & (hs > 0)):
+        raise ProblemError(f"h={h!r} must be a number > 0 or one per axis ({n})")
+    L = b[:, 1] - b[:, 0]
+    counts = np.empty(n, np.int64)
+    for k, per in enumerate(world.periodic):
+        m = int(round(L[k] / hs[k]))
+        counts[k] = max(3, m) if per else max(3, m + 1)
+    spacing = np.where(world.periodic, L / counts, L / (counts - 1))
+    return b[:, 0].copy(), spacing, counts
+
+
+def _wrap(world, X):
+    b = np.asarray(world.bounds)
+    for k, per in enumerate(world.periodic):
+        if per:
+            X[:, k] = b[k, 0] + np.mod(X[:, k] - b[k, 0], b[k, 1] - b[k, 0])
+    return X
+
+
+def crossings(world, xi: np.ndarray, xj: np.ndarray, only: str | None = None):
+    """First crossing of a signed-distance part on the segments ``xi → xj``.
+
+    Parameters
+    ----------
+    world : ImplicitWorld
+    xi : (K, n) float
+        Free points (every part's function > 0 there).
+    xj : (K, n) float
+        Points inside some part (periodic coordinates unwrapped).
+    only : str, optional
+        Test this part only.
+
+    Returns
+    -------
+    theta : (K,) float
+        Fraction of the segment at the first crossing (Illinois regula falsi on
+        the signed distance, :data:`_ILLINOIS_STEPS` steps), 1 where no part
+        with a distance contains ``xj``; clipped to ``[THETA_MIN, 1]``.
+    part : (K,) int
+        Index into ``world.part_names`` of the crossed part, −1 where none.
+    """
+    K = len(xi)
+    theta, part = np.ones(K), np.full(K, -1)
+    names = world.part_names
+    for name in (*world.obstacles, *world.goals) if only is None else (only,):
+        dj = world.distance(name, _wrap(world, xj.copy()))
+        if dj is None:
+            continue  # a predicate: the staircase
+        sel = np.flatnonzero(dj <= 0)
+        if sel.size == 0:
+            continue
+        a, b = xi[sel], xj[sel]
+        fa = world.distance(name, _wrap(world, a.copy()))
+        fa = np.maximum(fa, 0.0)
+        fb = dj[sel]
+        lo, hi, side = np.zeros(sel.size), np.ones(sel.size), np.zeros(sel.size)
+        for _ in range(_ILLINOIS_STEPS):
+            t = np.clip((lo * fb - hi * fa) / np.minimum(fb - fa, -1e-300), lo, hi)
+            ft = world.distance(name, _wrap(world, a + t[:, None] * (b - a)))
+            pos = ft > 0
+            lo, fa_new = np.where(pos, t, lo), np.where(pos, ft, fa)
+            hi, fb_new = np.where(pos, hi, t), np.where(pos, fb, ft)
+            fb_new = np.where(pos & (side == 1), 0.5 * fb_new, fb_new)  # Illinois
+            fa_new = np.where(~pos & (side == -1), 0.5 * fa_new, fa_new)
+            fa, fb, side = fa_new, fb_new, np.where(pos, 1, -1)
+        t = np.clip((lo * fb - hi * fa) / np.minimum(fb - fa, -1e-300), lo, hi)
+        better = t < theta[sel]
+        theta[sel[better]] = t[better]
+        part[sel[better]] = names.index(name)
+    return np.clip(theta, THETA_MIN, 1.0), part
+
+
+def directions(sigma, hs):
+    """The monotone decomposition ``Σ = Σ_e w_e (a_e∘h)(a_e∘h)ᵀ`` over lattice directions.
+
+    In grid units ``S̃ = Σ / (h hᵀ)``, each pair of axes k < l with ``S̃_kl ≠ 0``
+    takes the diagonal ``a = e_k + sign(S̃_kl) e_l`` with ``w = |S̃_kl|``, and each
+    axis ``w_k = S̃_kk − Σ_{l≠k} |S̃_kl|``, which must be ≥ 0 (Σ diagonally
+    dominant in grid units; then every weight is ≥ 0 and the matrix an M-matrix).
+
+    Parameters
+    ----------
+    sigma : (n, n) float
+    hs : (n,) float
+
+    Returns
+    -------
+    list of (a : (n,) int, w : float, axis : int or None)
+        ``½w`` is the weight of the second difference along ``±a∘h``; ``axis``
+        is the axis whose drift is upwinded along it (None for diagonals).
+
+    Raises
+    ------
+    ProblemError
+        When some ``w_k < 0``: no decomposition within the 3ⁿ stencil's axes and
+        face diagonals; the message names Σ, h and what to change.
+    """
+    S = np.asarray(sigma, dtype=float)
+    n = len(S)
+    St = S / np.outer(hs, hs)
+    scale = np.abs(St).max()
+    off = np.where(np.abs(St) > 1e-12 * scale, St, 0.0)
+    np.fill_diagonal(off, 0.0)
+    wk = np.diag(St) - np.abs(off).sum(axis=1)
+    if np.any(wk < -1e-12 * scale):
+        k = int(np.argmin(wk))
+        raise ProblemError(
+            f"sigma={S.tolist()} with h={hs.tolist()}: no monotone stencil on the grid's axes "
+            f"and face diagonals (axis {k}: Σ_kk/h_k² = {St[k, k]:.4g} < Σ_l |Σ_kl|/(h_k h_l) "
+            f"= {np.abs(off[k]).sum():.4g}); Σ must be diagonally dominant in grid units: "
+            "choose h per axis so that it is, or rotate the coordinates to Σ's axes")
+    out = [(np.eye(n, dtype=int)[k], max(float(wk[k]), 0.0), k) for k in range(n)]
+    for k in range(n):
+        for m in range(k + 1, n):
+            if off[k, m] != 0.0:
+                a = np.zeros(n, int)
+                a[k], a[m] = 1, int(np.sign(off[k, m]))
+                out.append((a, abs(float(off[k, m])), None))
+    return out
+
+
+def _thin_links(world, Xf, step, flat, nb, free, dist):
+    """Links between two unknowns that pass through a part given by a signed distance.
+
+    A link of length L can only meet the part where ``d_i + d_j < L`` (d is
+    1-Lipschitz); there the points at 1/4, 1/2 and 3/4 of it are tested, and
+    the first inside one brackets the crossing (:func:`crossings`). Thinner
+    slivers that miss all three points are not seen.
+
+    Returns
+    -------
+    links : (K,) int
+        Unknowns (ranks) whose link ``+step`` crosses a part.
+    theta : (K,) float
+    part : (K,) int
+    """
+    L = float(np.linalg.norm(step))
+    fr = np.flatnonzero(free[nb])
+    found = np.zeros(len(Xf), bool)
+    theta, part = np.ones(len(Xf)), np.full(len(Xf), -1)
+    for p, d in dist.items():
+        cand = fr[d[fr] + d[flat[nb[fr]]] < L]
+        cand = cand[~found[cand]]
+        if cand.size == 0:
+            continue
+        name = world.part_names[p]
+        t_in = np.full(cand.size, np.nan)
+        for t in (0.25, 0.5, 0.75):
+            open_ = np.isnan(t_in)
+            if not open_.any():
+                break
+            inside = world.evaluate(name, _wrap(world, Xf[cand[open_]] + t * step)) <= 0
+            t_in[np.flatnonzero(open_)[inside]] = t
+        hit = ~np.isnan(t_in)
+        if not hit.any():
+            continue
+        c, tin = cand[hit], t_in[hit]
+        th, _ = crossings(world, Xf[c], Xf[c] + tin[:, None] * step, only=name)
+        theta[c], part[c], found[c] = np.maximum(th * tin, THETA_MIN), p, True
+    links = np.flatnonzero(found)
+    return links, theta[links], part[links]
+
+
+def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
+    """The matrix of the grid: rows of the unknowns, columns unknowns then boundary values.
+
+    Parameters
+    ----------
+    problem : NavigationProblem
+        Σ positive semi-definite, diagonally dominant in grid units (:func:`directions`).
+    origin, hs : (n,) float
+    shape : (n,) int
+    free : (total,) bool
+        The unknowns (flat node order).
+    phi_node : (total,) float
+        φ at the other nodes (NaN: not imposed).
+    sw : bool
+        Shortley–Weller crossings of signed-distance parts (else the staircase).
+
+    Returns
+    -------
+    A : (N, N) csr_matrix
+        Rows ``0…nf−1`` the unknowns (in flat node order), rows ``nf…N−1`` empty.
+    x : (N, n) float
+        The unknowns' and boundary values' points.
+    phi : (N − nf,) float
+        The boundary values.
+    bnode : (N − nf,) int
+        The node of each boundary value (−1: a crossing point).
+    """
+    import scipy.sparse as sp
+
+    world = problem.world
+    n = len(shape)
+    itype = np.int64 if int(np.prod(shape)) >= 2 ** 31 - 1 else np.int32
+    fi = np.flatnonzero(free).astype(itype)
+    nf = len(fi)
+    gf = np.array(np.unravel_index(fi, tuple(shape)), dtype=itype).T  # (nf, n)
+    Xf = origin + gf * hs
+    drift = problem.drift_at(Xf)
+    strides = np.array([int(np.prod(shape[k + 1:])) for k in range(n)], np.int64)
+    flat = np.full(len(free), -1, itype)
+    flat[fi] = np.arange(nf, dtype=itype)
+    degenerate = getattr(problem, "degenerate", False)
+    cost = problem.dirichlet_cost if degenerate else problem.boundary_cost
+    names = world.part_names
+    dist = {}  # signed distances at the unknowns: thin parts between two of them
+    if sw:
+        for name in (*world.obstacles, *world.goals):
+            d = world.distance(name, Xf)
+            if d is not None:
+                dist[names.index(name)] = d
+    rows, cols, wts = [], [], []
+    bnodes, cut_x, cut_phi = [], [], []
+    ghosts = []  # (free index, node, θ, φ at the crossing; NaN: no flux) of unused neighbours
+    n_cut = 0
+    for a, wd, k in directions(problem.sigma, hs):
+        th, nbs = {}, {}
+        for s in (1, -1):
+            nb = fi.astype(np.int64)
+            for ax in np.flatnonzero(a):
+                j = gf[:, ax].astype(np.int64) + s * a[ax]
+                if world.periodic[ax]:
+                    j = np.mod(j, shape[ax])
+                nb = nb + (j - gf[:, ax]) * strides[ax]
+            t = np.ones(nf)
+            lk = np.flatnonzero(~free[nb])
+            part = np.full(lk.size, -1)
+            if sw and lk.size:
+                t[lk], part = crossings(world, Xf[lk], Xf[lk] + s * a * hs)
+            if sw and dist:
+                thin, tt, pt = _thin_links(world, Xf, s * a * hs, flat, nb, free, dist)
+                lk, part = np.r_[lk, thin], np.r_[part, pt]
+                t[thin] = tt
+            th[s], nbs[s] = t, (nb, lk, part)
+        tsum = th[1] + th[-1]
+        for s in (1, -1):
+            t = th[s]
+            w = wd / (t * tsum)
+            if k is not None:
+                w = w + np.maximum(s * drift[:, k], 0.0) / (t * hs[k])
+            nb, lk, part = nbs[s]
+            col = np.empty(nf, np.int64)
+            col[:] = -1
+            fr = free[nb]
+            col[fr] = flat[nb[fr]]
+            node = lk[part < 0]  # the neighbour node itself is the boundary value
+            w[node[np.isnan(phi_node[nb[node]])]] = 0.0
+            cut = lk[part >= 0]
+            if cut.size:
+                xb = _wrap(world, Xf[cut] + (s * t[cut])[:, None] * (a * hs))
+                pc = np.empty(cut.size)
+                pp = part[part >= 0]
+                for p in np.unique(pp):
+                    m = pp == p
+                    pc[m] = cost(names[p], xb[m])
+                w[cut[np.isnan(pc)]] = 0.0
+                ok = ~np.isnan(pc)
+                col[cut[ok]] = -2 - (n_cut + np.arange(int(ok.sum())))  # crossing ids, decoded below
+                cut_x.append(xb[ok])
+                cut_phi.append(pc[ok])
+                n_cut += int(ok.sum())
+            keep = w > 0
+            if cut.size:  # a link without flux extrapolates Ψ constantly (NaN)
+                ghosts.append((cut, nb[cut], t[cut], np.where(w[cut] > 0, pc, np.nan)))
+            dead = node[~keep[node]]
+            if dead.size:
+                ghosts.append((dead, nb[dead], np.ones(dead.size), np.full(dead.size, np.nan)))
+            bn = keep.copy()
+            bn[fr] = False
+            bn[cut] = False
+            col[bn] = -(2 + 2 ** 62)  # placeholder: a node boundary value
+            bnodes.append(nb[bn])
+            rows.append(np.flatnonzero(keep).astype(itype))
+            cols.append(col[keep])
+            wts.append(w[keep])
+    # boundary values: nodes (unique) then crossing points
+    allb = np.concatenate(bnodes) if bnodes else np.zeros(0, np.int64)
+    ub, inv = np.unique(allb, return_inverse=True)
+    nbn = len(ub)
+    col = np.concatenate(cols)
+    node_col = col == -(2 + 2 ** 62)
+    col[node_col] = nf + inv
+    cutc = col <= -2
+    col[cutc] = nf + nbn + (-2 - col[cutc])
+    row = np.concatenate(rows)
+    w = np.concatenate(wts)
+    diag = np.bincount(row, weights=w, minlength=nf) + problem.state_cost(Xf) / problem.lam
+    N = nf + nbn + n_cut
+    A = sp.csr_matrix((np.r_[-w, diag], (np.r_[row, np.arange(nf)], np.r_[col, np.arange(nf)])),
+                      shape=(N, N))
+    grid_x = lambda idx: origin + np.array(np.unravel_index(idx, tuple(shape))).T * hs  # noqa: E731
+    x = np.vstack([Xf, grid_x(ub)] + cut_x) if N > nf else Xf
+    phi = np.r_[phi_node[ub], np.concatenate(cut_phi) if cut_phi else np.zeros(0)]
+    bnode = np.r_[ub, np.full(n_cut, -1)]
+    ghost = tuple(np.concatenate(g) for g in zip(*ghosts)) if ghosts else None
+    return A, x, phi, bnode, ghost
+
+
+def ghost_values(V, free, used, ghost, lam):
+    """V at the non-free nodes next to the unknowns whose own value no row uses.
+
+    Where a grid line crosses a surface at ``θh`` (value ``Ψ_b``), the node
+    beyond gets the linear extrapolation ``Ψ_i + (Ψ_b − Ψ_i)/θ`` of Ψ along it
+    (negative when Ψ_b ≪ Ψ_i), so that the multilinear Ψ of the field meets
+    ``Ψ_b`` at the surface; across a link without flux (no condition, or no
+    noise nor drift toward it) it gets ``Ψ_i``. A node reached from several
+    unknowns takes the mean of their extrapolations.
+
+    Parameters
+    ----------
+    V : (total,) float
+        Solved at the unknowns; changed in place at the ghost nodes.
+    free, used : (total,) bool
+        The unknowns; the nodes whose own φ some row uses (kept).
+    ghost : tuple of (K,) arrays or None
+        ``(unknown's rank among the free nodes, node, θ, φ_b)`` from :func:`grid_rows`.
+    lam : float
+
+    Returns
+    -------
+    sign : (total,) int8 or None
+        −1 where the extrapolated Ψ is negative (V then holds ``−λ log|Ψ|``).
+    """
+    if ghost is None:
+        return None
+    gi, gj, th, pb = ghost
+    fi = np.flatnonzero(free)
+    Vi = V[fi[gi]]
+    sel = ~used[gj] & ~free[gj]  # a thin part between two unknowns: no ghost
+    gj, th, pb, Vi = gj[sel], th[sel], pb[sel], Vi[sel]
+    if gj.size == 0:
+        return None
+    with np.errstate(over="ignore"):
+        ratio = np.where(np.isnan(pb), 1.0,
+                         1.0 + (np.exp(-(np.nan_to_num(pb) - Vi) / lam) - 1.0) / th)
+    nodes, inv = np.unique(gj, return_inverse=True)
+    m = np.full(len(nodes), np.inf)
+    np.minimum.at(m, inv, Vi)
+    acc = np.bincount(inv, weights=np.exp(-(Vi - m[inv]) / lam) * ratio, minlength=len(nodes))
+    acc /= np.bincount(inv, minlength=len(nodes))
+    sign = np.ones(len(V), np.int8)
+    sign[nodes] = np.where(acc < 0, -1, 1)
+    V[nodes] = m - lam * np.log(np.maximum(np.abs(acc), 1e-300))
+    return sign if (sign < 0).any() else None

@@ -180,6 +180,27 @@ def check_ex10(r, ns):
     ns["check"](r)  # the example's own checks against fn.solve and Monte Carlo
 
 
+def check_ex11(r, ns):
+    # no controller beats V (optimality); the closed-loop gap itself is the example's open
+    # finding (first-order transport on the grid), so the certificate is not asserted
+    V = np.asarray(r["V_starts"])
+    for cost, se in ((r["opt_cost"], r["opt_stderr"]), (r["pd_cost"], r["pd_stderr"])):
+        assert np.all(np.asarray(cost) >= V - 3 * np.asarray(se))
+    assert np.all(np.abs(V - np.asarray(r["V_coarse"])) < 1.0)  # h vs 2h
+
+
+def check_ex12(r, ns):
+    assert r["descent_reaches_target"] == 1.0
+    assert abs(r["V_start"] - r["V_coarse"]) < 0.1
+    assert r["cert_mean_cost"] >= r["V_start"] - 3 * r["cert_stderr"]
+
+
+def check_ex13(r, ns):
+    assert r["descent_reaches_goal"] == 1.0
+    assert 0 < r["V_start"] < 6 and abs(r["V_start"] - r["V_coarse"]) < 0.2
+    assert r["cert_mean_cost"] >= r["V_start"] - 3 * r["cert_stderr"]
+
+
 def check_ex14(r, ns):
     """Adaptive vs uniform against the exact annulus: less true error with fewer unknowns."""
     a, u = r["adaptive"], r["uniform"]
@@ -196,7 +217,8 @@ CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
           "ex05_room.py": check_ex05_paths, "ex06_grasping.py": check_ex06,
           "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08,
           "ex09_mppi_terminal_cost.py": check_ex09, "ex10_superposition.py": check_ex10,
-          "ex14_adaptive.py": check_ex14}
+          "ex11_double_integrator_4d.py": check_ex11, "ex12_arm.py": check_ex12,
+          "ex13_five_d.py": check_ex13, "ex14_adaptive.py": check_ex14}
 #: the slowest examples (seconds in coarse mode, measured): marked ``slow``
 SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py",
         "ex09_mppi_terminal_cost.py"}

@@ -147,3 +147,16 @@ def test_general_sigma_on_the_diagonal_stencil_converges_to_the_exact_solution()
     bad = [[1, .6, .6], [.6, 1, 0], [.6, 0, 1]]  # positive definite, not diagonally dominant
     with pytest.raises(fn.ProblemError, match="diagonally dominant"):
         fn.solve(fn.NavigationProblem(world, sigma=bad), 0.1)
+
+
+def test_from_dynamics_with_callable_matrices_on_an_implicit_world():
+    """A state-dependent G and B are sampled in the ImplicitWorld's box (it has no CSG domain)."""
+    w = fn.ImplicitWorld(bounds=[(0, 1), (0, 1), (-1, 1), (-1, 1)],
+                         obstacles={"o": lambda X: np.linalg.norm(X[:, :2] - 0.5, axis=1) - 0.1},
+                         goals={"g": lambda X: np.linalg.norm(X[:, :2] - 0.9, axis=1) - 0.05})
+    Gc = np.array([[0, 0], [0, 0], [1, 0], [0, 1.0]])
+    problem = fn.NavigationProblem.from_dynamics(
+        w, f=lambda x: np.c_[x[:, 2], x[:, 3], 0 * x[:, :2]],
+        G=lambda x: np.tile(Gc, (len(x), 1, 1)), B=lambda x: np.tile(Gc, (len(x), 1, 1)),
+        noise_cov=0.5, R=1.0)
+    assert problem.lam == pytest.approx(0.5) and problem.degenerate

@@ -162,7 +162,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
             raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
                                "order=1")
         return solve_implicit(problem, problem.world.scale / 50 if h is None else h,
-                              max_sweeps=count("max_sweeps", max_sweeps, 1, ProblemError), solver=solver, tol=tol)
+                              max_sweeps=count("max_sweeps", max_sweeps, 1, ProblemError),
+                              solver=solver, tol=tol, amg=amg)
     if h is not None:
         h = positive_number("h", h, MeshError)
     if goal_h is not None:

@@ -103,7 +103,10 @@ def _matrices(name, value, pts, rows):
 
 def _samples(world, n, seed):
     """Up to ``n`` points ``(k, d)`` of the free space (uniform in its bounding box)."""
-    b = np.asarray(world.domain.section(world.scale / 200).bounds(), float).reshape(2, -1)
+    if hasattr(world, "domain"):  # a World / World3D: the domain's bounding box
+        b = np.asarray(world.domain.section(world.scale / 200).bounds(), float).reshape(2, -1)
+    else:  # an ImplicitWorld: its box [(lo, hi), ...]
+        b = np.asarray(world.bounds, float).T
     x = np.random.default_rng(seed).uniform(b[0], b[1], (8 * n, len(b[0])))
     x = x[np.asarray(world.part_at(x)) == -1][:n]
     return x if len(x) else b.mean(axis=0)[None]

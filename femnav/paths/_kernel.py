@@ -9,6 +9,18 @@ still have crossed the boundary during the step: with ``bridge`` (domains with
 boundary distances) it is stopped with the Brownian-bridge probability
 ``exp(−2 d₀d₁ / (nᵀΣn · dt))`` (d₀, d₁ the distances to the boundary at both
 ends, n its normal), which removes the O(√dt) late-exit bias of plain Euler.
+
+Two implementations of the steps, one per case (never both for one case): on a
+:class:`RolloutDomain` with nothing user-defined in the loop (u* of a
+:class:`~femnav.NavigationField` or no control; constant G, R, α; no policy,
+drift or q callable) the steps are compiled (:mod:`._compiled`, numba: a loop
+over paths per step, so a small batch costs paths × steps, not numpy calls ×
+steps); everything else — policies, drifts, state-cost functions, callable G,
+C-spaces, grid domains — takes the numpy steps (:func:`_numpy_steps`), which
+call the user's functions once per step for all paths. Without numba the numpy
+steps run everywhere. Both draw the same random numbers in the same order (a
+seed gives the same paths up to rounding); the set-up and the exit
+classification below are shared.
 """
 
 from __future__ import annotations
@@ -92,78 +104,31 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     acc = np.zeros((idx.size, 3))  # running cost, length, clearance of the running paths
     acc[:, 2] = info[:, 1]
 
-    with stage("rollouts", total=n, unit="path") as bar:
-        def leave(j, rows):
-            run[j], length[j], clear[j] = acc[rows].T
-            bar.update(len(j))
+    out = (code, t_exit, run, length, clear, a_pt, b_pt)
+    history = [(idx[:np.searchsorted(idx, n_rec)], X[:np.searchsorted(idx, n_rec)])]
+    from ._compiled import run_steps, tables  # lazily: numba loads on the first rollout
 
-        history = [(idx[:np.searchsorted(idx, n_rec)], X[:np.searchsorted(idx, n_rec)])]
-        warm = True
-        for k in range(max_steps):
-            if idx.size == 0:
-                break
-            m = idx.size
-            Xw = dom.wrap(X)
-            vel = problem.drift_at(Xw) if problem.drift is not None else 0.0
-            rate = problem.state_cost(Xw) if has_q else 0.0
-            if controlled:
-                if u_star:  # the field's own ∇V (what field.control gives)
-                    u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
-                else:
-                    u = _call_policy(policy, Xw, m, len(R))
-                vel = vel + _apply_G(G, Xw, u)
-                rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
-            step = np.minimum(dt, t_max - tp)
-            if moving and (drift_step is not None or wall_step is not None):
-                with np.errstate(divide="ignore"):
-                    speed = np.sqrt(np.einsum("nd,nd->n", vel, vel))
-                    if drift_step is not None:
-                        step = np.minimum(step, drift_step * dom.h / speed)
-                    if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall,
-                        # where noise acts across it (the layer where u* ~ λ/d)
-                        lim = np.maximum(wall_step * info[:, 1] / speed, _WALL_FLOOR * dt)
-                        step = np.where(info[:, 2] > noisy, np.minimum(step, lim), step)
-            dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
-            if moving:
-                dX += vel * step[:, None]
-            Xn = X + dX
-            acc[:, 0] += rate * step
-            acc[:, 1] += np.sqrt(np.einsum("nd,nd->n", dX, dX))
-            tp = tp + step
-            # warm starts pay while most paths stay in their cell; else try again now and then
-            cells, bary, stay = dom.advance(X, Xn, cells, warm)
-            warm = stay > 0.5 if warm else k % 64 == 63
-            ins = cells >= 0
-            d_prev = info[:, 0]
-            if not ins.all():
-                j, o = idx[~ins], ~ins
-                code[j], a_pt[j], b_pt[j], t_exit[j] = 1, X[o], Xn[o], tp[o]
-                leave(j, o)
-                idx, Xn, cells, bary, d_prev, tp, step, acc = (
-                    v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
-            X = Xn
-            info = dom.interpolate(T, cells, bary)
-            np.minimum(acc[:, 2], info[:, 1], out=acc[:, 2])
-            keep = tp < t_max * (1 - 1e-12)  # False: timed out
-            if bridge and idx.size:
-                # nᵀΣn = 0 (no noise across the nearest boundary): no bridge crossing
-                nsn = s2 if s2 is not None else info[:, 2]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    expo = np.where(nsn > 0, 2 * d_prev * info[:, 0] / (nsn * step), np.inf)
-                near = np.flatnonzero(expo < 40)
-                kill = near[rng.random(near.size) < np.exp(-expo[near])]
-                if kill.size:
-                    j = idx[kill]
-                    code[j], b_pt[j], t_exit[j] = 2, X[kill], tp[kill]
-                    keep[kill] = False
-            if not keep.all():
-                leave(idx[~keep], ~keep)
-                idx, X, cells, bary, info, tp, acc = (
-                    v[keep] for v in (idx, X, cells, bary, info, tp, acc))
-            if n_rec:
-                r = np.searchsorted(idx, n_rec)
-                history.append((idx[:r], X[:r].copy()))
-        leave(idx, slice(None))  # still running: timeouts (or max_steps)
+    tabs = tables(dom, problem, fld, controlled, policy)
+    with stage("rollouts", total=n, unit="path") as bar:
+        if tabs is not None:  # mesh domain, no callables in the loop: compiled steps
+            state = run_steps(tabs, dom, rng, T, L, R, dt=dt, t_max=t_max,
+                              alpha=problem.alpha if has_q else 0.0, drift_step=drift_step,
+                              wall_step=wall_step, wall_floor=_WALL_FLOOR, noisy=noisy,
+                              s2=s2, bridge=bridge,
+                              controlled=controlled, max_steps=max_steps, n_rec=n_rec,
+                              state=(idx, X, cells, bary, tp, acc, info), out=out,
+                              history=history, leave=bar.update)
+        else:
+            state = _numpy_steps(dom, problem, fld, rng, T, L, R, G, dt=dt, t_max=t_max,
+                                 s2=s2, noisy=noisy, u_star=u_star, bridge=bridge, has_q=has_q,
+                                 moving=moving, controlled=controlled, policy=policy,
+                                 drift_step=drift_step, wall_step=wall_step,
+                                 max_steps=max_steps, n_rec=n_rec,
+                                 state=(idx, X, cells, bary, tp, acc, info), out=out,
+                                 history=history, bar=bar)
+        idx, acc = state[0], state[5]
+        run[idx], length[idx], clear[idx] = acc.T  # still running: timeouts (or max_steps)
+        bar.update(len(idx))
     # classify the exits, evaluate the boundary cost
     part, ex = np.full(n, -1), np.full((n, d), np.nan)
     j = np.flatnonzero(code == 1)
@@ -188,3 +153,85 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
         paths = np.split(hx[order], np.cumsum(np.bincount(hi, minlength=n_rec))[:-1])
     return Rollouts(X0, start, outcome, part, tuple(dom.part_names), t_exit, run, phi, length,
                     clear, ex, paths, float(dt), float(t_max), bool(controlled), single)
+
+
+def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_star, bridge,
+                 has_q, moving, controlled, policy, drift_step, wall_step, max_steps, n_rec,
+                 state, out, history, bar):
+    """The numpy steps of :func:`run_rollouts` (any domain, any callables): advances
+    ``state`` = ``(idx, X, cells, bary, tp, acc, info)`` of the running paths and fills
+    ``out`` = ``(code, t_exit, run, length, clear, a_pt, b_pt)``; returns the paths
+    still running (as ``state``)."""
+    idx, X, cells, bary, tp, acc, info = state
+    code, t_exit, run, length, clear, a_pt, b_pt = out
+
+    def leave(j, rows):
+        run[j], length[j], clear[j] = acc[rows].T
+        bar.update(len(j))
+
+    warm = True
+    for k in range(max_steps):
+        if idx.size == 0:
+            break
+        m = idx.size
+        Xw = dom.wrap(X)
+        vel = problem.drift_at(Xw) if problem.drift is not None else 0.0
+        rate = problem.state_cost(Xw) if has_q else 0.0
+        if controlled:
+            if u_star:  # the field's own ∇V (what field.control gives)
+                u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
+            else:
+                u = _call_policy(policy, Xw, m, len(R))
+            vel = vel + _apply_G(G, Xw, u)
+            rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
+        step = np.minimum(dt, t_max - tp)
+        if moving and (drift_step is not None or wall_step is not None):
+            with np.errstate(divide="ignore"):
+                speed = np.sqrt(np.einsum("nd,nd->n", vel, vel))
+                if drift_step is not None:
+                    step = np.minimum(step, drift_step * dom.h / speed)
+                if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall,
+                    # where noise acts across it (the layer where u* ~ λ/d)
+                    lim = np.maximum(wall_step * info[:, 1] / speed, _WALL_FLOOR * dt)
+                    step = np.where(info[:, 2] > noisy, np.minimum(step, lim), step)
+        dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
+        if moving:
+            dX += vel * step[:, None]
+        Xn = X + dX
+        acc[:, 0] += rate * step
+        acc[:, 1] += np.sqrt(np.einsum("nd,nd->n", dX, dX))
+        tp = tp + step
+        # warm starts pay while most paths stay in their cell; else try again now and then
+        cells, bary, stay = dom.advance(X, Xn, cells, warm)
+        warm = stay > 0.5 if warm else k % 64 == 63
+        ins = cells >= 0
+        d_prev = info[:, 0]
+        if not ins.all():
+            j, o = idx[~ins], ~ins
+            code[j], a_pt[j], b_pt[j], t_exit[j] = 1, X[o], Xn[o], tp[o]
+            leave(j, o)
+            idx, Xn, cells, bary, d_prev, tp, step, acc = (
+                v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
+        X = Xn
+        info = dom.interpolate(T, cells, bary)
+        np.minimum(acc[:, 2], info[:, 1], out=acc[:, 2])
+        keep = tp < t_max * (1 - 1e-12)  # False: timed out
+        if bridge and idx.size:
+            # nᵀΣn = 0 (no noise across the nearest boundary): no bridge crossing
+            nsn = s2 if s2 is not None else info[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                expo = np.where(nsn > 0, 2 * d_prev * info[:, 0] / (nsn * step), np.inf)
+            near = np.flatnonzero(expo < 40)
+            kill = near[rng.random(near.size) < np.exp(-expo[near])]
+            if kill.size:
+                j = idx[kill]
+                code[j], b_pt[j], t_exit[j] = 2, X[kill], tp[kill]
+                keep[kill] = False
+        if not keep.all():
+            leave(idx[~keep], ~keep)
+            idx, X, cells, bary, info, tp, acc = (
+                v[keep] for v in (idx, X, cells, bary, info, tp, acc))
+        if n_rec:
+            r = np.searchsorted(idx, n_rec)
+            history.append((idx[:r], X[:r].copy()))
+    return idx, X, cells, bary, tp, acc, info

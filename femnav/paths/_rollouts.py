@@ -20,6 +20,14 @@ bridge the estimate of Ψ stayed within 0.005 of the FEM Ψ for dt from 4e-3
 down to 5e-4; without it Ψ came out low by 0.04 (dt = 4e-3) to 0.015 (5e-4).
 A strong drift shortens a path's step (``|f + G u| dt ≤ h/2``).
 
+Speed. On a mesh with nothing user-defined in the loop (u* of a field or no
+control; no policy, drift or q callable) the steps are compiled with numba
+(:mod:`femnav.paths._compiled`): the cost is proportional to paths × steps
+(README world, P1 h = 0.1: 10 paths in ≈ 0.07 s instead of 2–4 s; the first
+rollout of a session loads the compiled code, ≈ 0.5 s, and the very first on a
+machine compiles it once). Policies and drifts keep the numpy steps, which
+call them once per step for all paths. The same seed gives the same paths.
+
 Optimality certificate. Under u* the mean total cost equals V(x0) (measured
 on a screened test world with V = 0.88: 0.013 and 0.006 (± 0.003) above V at
 dt = 4e-3 and 1e-3, an O(dt) Euler bias). Where a wall costs much more

@@ -1,0 +1,271 @@
+"""Compiled (numba) per-point pieces of the rollout kernel: the location walk and u*.
+
+* :func:`walk` — the simplex containing a point, walking from a previous one
+  across the face of the most negative barycentric (the arithmetic of
+  :meth:`RolloutDomain.relocate`); −1 when the walk meets the mesh boundary, a
+  degenerate cell or its step limit: the caller then asks the
+  :class:`~femnav.field.PointLocator` (so concave boundaries and exits are
+  decided by the one locator).
+* :func:`grad_p1`, :func:`grad_p2` — ∇V at a located point, the formulas of
+  :meth:`NavigationField._eval_located` (P1 smooth: Ψ-weighted ``psi_gradient``
+  blended by θ into ``nodal_gradient``; P2: isoparametric, Newton-inverted curved
+  cells, log-space Ψ_h, the red-refinement P1 fallback) on the arrays of
+  :attr:`NavigationField._eval_tables`, one point at a time with preallocated
+  scratch. ``tests/test_rollout_speed.py`` checks them against ``_eval_located``
+  to rounding at random located points: the numpy evaluation stays the reference
+  (and the one used by every batch query); these are its per-point transcription.
+
+Without numba the module imports and :data:`AVAILABLE` is False (the numpy
+kernel then runs everywhere).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # optional: the numpy kernel runs without it
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is missing
+    numba = None
+
+__all__ = ["AVAILABLE", "jit", "walk", "grad_p1", "grad_p2", "WALK_STEPS"]
+
+AVAILABLE = numba is not None
+WALK_STEPS = 24  # neighbour steps of a walk before asking the locator
+_EXP_MAX = 700.0  # as femnav.field._logspace
+
+
+def jit(f):
+    """``numba.njit`` (cached, numpy error model: 1/0 = inf as in the numpy kernel)."""
+    if numba is None:
+        return f
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy")(f)
+    except RuntimeError:  # no writable cache directory: compile every session
+        return numba.njit(nogil=True, error_model="numpy")(f)
+
+
+@jit
+def _bary(geo, c, x, out):
+    """Barycentrics of ``x : (d,)`` in simplex ``c`` into ``out : (d+1,)``; their minimum."""
+    d = x.shape[0]
+    tot = 0.0
+    for i in range(d):
+        s = 0.0
+        for k in range(d):
+            s += geo[c, d + i * d + k] * (x[k] - geo[c, k])
+        out[i + 1] = s
+        tot += s
+    out[0] = 1.0 - tot
+    mn = out[0]
+    for i in range(1, d + 1):
+        if out[i] < mn or out[i] != out[i]:
+            mn = out[i]
+    return mn
+
+
+@jit
+def walk(geo, nbr, c, x, out):
+    """Cell containing ``x`` found by walking from cell ``c`` (barycentrics into
+    ``out``), or −1 (boundary face, NaN, or :data:`WALK_STEPS` exhausted)."""
+    nv = out.shape[0]
+    for _ in range(WALK_STEPS):
+        mn = _bary(geo, c, x, out)
+        if mn >= 0:
+            return c
+        if mn != mn:
+            return -1
+        face = 0
+        for i in range(1, nv):
+            if out[i] < out[face]:
+                face = i
+        c = nbr[c, face]
+        if c < 0:
+            return -1
+    return -1
+
+
+@jit
+def _log_weights(Vn, b, lam, w):
+    """:func:`femnav.field._logspace.psi_weights` for one point: V, weights into ``w``."""
+    n = Vn.shape[0]
+    m = Vn[0]
+    for k in range(1, n):
+        m = min(m, Vn[k])
+    s = 0.0
+    for k in range(n):
+        s += max(b[k], 0.0) * math.exp(-(Vn[k] - m) / lam)
+    V = m - lam * math.log(max(s, 1e-300))
+    if not s > 1e-250:  # on the face opposite the smallest V: log-sum-exp
+        zmax = -np.inf
+        for k in range(n):
+            bk = max(b[k], 0.0)
+            w[k] = (math.log(bk) if bk > 0 else -np.inf) - Vn[k] / lam
+            zmax = max(zmax, w[k])
+        tot = 0.0
+        for k in range(n):
+            tot += math.exp(w[k] - zmax)
+        V = -lam * (zmax + math.log(tot))
+    for k in range(n):
+        w[k] = math.exp(min((V - Vn[k]) / lam, _EXP_MAX))
+    return V
+
+
+@jit
+def grad_p1(t, V, theta, gpsi, gnod, lam, c, b, g, s_v, s_w, s_g):
+    """P1 smooth ∇V at barycentrics ``b`` of cell ``c`` into ``g : (d,)``
+    (scratch ``s_v, s_w : (d+1,)``, ``s_g : (d,)``)."""
+    nv, d = t.shape[1], g.shape[0]
+    th = 0.0
+    for k in range(nv):
+        s_v[k] = V[t[c, k]]
+        th += theta[t[c, k]]
+    th /= nv
+    _log_weights(s_v, b, lam, s_w)
+    for i in range(d):
+        g[i] = 0.0
+        s_g[i] = 0.0
+    for k in range(nv):
+        node, bk = t[c, k], max(b[k], 0.0)
+        wb = s_w[k] * bk
+        for i in range(d):
+            g[i] += wb * gpsi[node, i]
+            s_g[i] += bk * gnod[node, i]
+    if th >= 1.0:
+        for i in range(d):
+            g[i] = s_g[i]
+    elif th > 0.0:
+        for i in range(d):
+            g[i] = g[i] + th * (s_g[i] - g[i])
+
+
+@jit
+def _p2_shape(b, edges, N, dl):
+    nv = b.shape[0]
+    for k in range(N.shape[0]):
+        for i in range(nv):
+            dl[k, i] = 0.0
+    for i in range(nv):
+        N[i] = b[i] * (2 * b[i] - 1)
+        dl[i, i] = 4 * b[i] - 1
+    for k in range(edges.shape[0]):
+        i, j = edges[k, 0], edges[k, 1]
+        N[nv + k] = 4 * b[i] * b[j]
+        dl[nv + k, i] = 4 * b[j]
+        dl[nv + k, j] = 4 * b[i]
+
+
+@jit
+def _jac_inv(nodes_idx, doflocs, dl, J, Ji):
+    """Isoparametric ``J = dx/dξ`` at the shape derivatives ``dl`` and its inverse (d ≤ 3)."""
+    d = J.shape[0]
+    for a in range(d):
+        for j in range(d):
+            s = 0.0
+            for k in range(nodes_idx.shape[0]):
+                s += doflocs[nodes_idx[k], a] * (dl[k, j + 1] - dl[k, 0])
+            J[a, j] = s
+    if d == 2:
+        det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+        Ji[0, 0], Ji[0, 1] = J[1, 1] / det, -J[0, 1] / det
+        Ji[1, 0], Ji[1, 1] = -J[1, 0] / det, J[0, 0] / det
+    else:
+        det = (J[0, 0] * (J[1, 1] * J[2, 2] - J[1, 2] * J[2, 1])
+               - J[0, 1] * (J[1, 0] * J[2, 2] - J[1, 2] * J[2, 0])
+               + J[0, 2] * (J[1, 0] * J[2, 1] - J[1, 1] * J[2, 0]))
+        for a in range(3):
+            for j in range(3):
+                a1, a2 = (j + 1) % 3, (j + 2) % 3
+                j1, j2 = (a + 1) % 3, (a + 2) % 3
+                Ji[a, j] = (J[a1, j1] * J[a2, j2] - J[a1, j2] * J[a2, j1]) / det
+
+
+@jit
+def grad_p2(t, dofs, V, lgs, curved, doflocs, p, subm, subs, edges, lam, floor, c, b0, g,
+            b, lg, N, dl, Vd, e, J, Ji, x, sv, sw):
+    """P2 ∇V (:func:`femnav.field._p2.eval_p2`) at barycentrics ``b0`` of the straight
+    cell ``c`` into ``g : (d,)``; the rest are scratch arrays."""
+    nv, d, nl = b0.shape[0], g.shape[0], dofs.shape[1]
+    cd = dofs[c]
+    for i in range(nv):
+        b[i] = b0[i]
+        for a in range(d):
+            lg[i, a] = lgs[c, i, a]
+    if curved[c]:  # invert x(ξ) by Newton from the affine guess
+        for a in range(d):
+            s = 0.0
+            for k in range(nv):
+                s += b0[k] * p[t[c, k], a]
+            x[a] = s
+        for _ in range(4):
+            _p2_shape(b, edges, N, dl)
+            _jac_inv(cd, doflocs, dl, J, Ji)
+            for a in range(d):
+                r = x[a]
+                for k in range(nl):
+                    r -= N[k] * doflocs[cd[k], a]
+                sv[a] = r
+            tot = 0.0
+            for j in range(d):
+                s = 0.0
+                for a in range(d):
+                    s += Ji[j, a] * sv[a]
+                b[j + 1] += s
+                tot += b[j + 1]
+            b[0] = 1.0 - tot
+        _p2_shape(b, edges, N, dl)
+        _jac_inv(cd, doflocs, dl, J, Ji)
+        for a in range(d):
+            s = 0.0
+            for j in range(d):
+                lg[j + 1, a] = Ji[j, a]
+                s += Ji[j, a]
+            lg[0, a] = -s
+    _p2_shape(b, edges, N, dl)
+    m = np.inf
+    for k in range(nl):
+        Vd[k] = V[cd[k]]
+        m = min(m, Vd[k])
+    s, sa = 0.0, 0.0
+    for k in range(nl):
+        e[k] = math.exp(-(Vd[k] - m) / lam)
+        s += N[k] * e[k]
+        sa += abs(N[k]) * e[k]
+    if s > floor * sa:
+        for a in range(d):
+            acc = 0.0
+            for k in range(nl):
+                dn = 0.0
+                for i in range(nv):
+                    dn += dl[k, i] * lg[i, a]
+                acc += e[k] * dn
+            g[a] = -lam * acc / s
+        return
+    # Ψ_h not resolved: log-space P1 on the red refinement (the piece containing b)
+    best, sb = -np.inf, 0
+    for q in range(subm.shape[0]):
+        mn = np.inf
+        for i in range(nv):
+            bi = 0.0
+            for j in range(nv):
+                bi += subm[q, i, j] * b[j]
+            mn = min(mn, bi)
+        if mn > best:
+            best, sb = mn, q
+    for i in range(nv):
+        bi = 0.0
+        for j in range(nv):
+            bi += subm[sb, i, j] * b[j]
+        N[i] = bi  # the piece's barycentrics
+        sv[i] = Vd[subs[sb, i]]
+    _log_weights(sv[:nv], N[:nv], lam, sw)
+    for a in range(d):
+        acc = 0.0
+        for i in range(nv):
+            gb = 0.0
+            for j in range(nv):
+                gb += subm[sb, i, j] * lg[j, a]
+            acc += sw[i] * gb
+        g[a] = -lam * acc

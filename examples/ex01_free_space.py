@@ -171,7 +171,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex01_free_space.png")
     for k, v in RESULTS.items():
         print(f"{k:36s} {v:.4g}")

@@ -172,7 +172,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex03_maze.png")
     for k, v in RESULTS.items():
         print(f"{k:28s} {v:.4g}")

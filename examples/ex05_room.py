@@ -147,7 +147,7 @@ def plot_slices(path, heights=(0.3, 1.0, 1.8), n=160):
     """V on horizontal slices z = const (NaN inside furniture)."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     x, y = np.linspace(0, ROOM[0], n), np.linspace(0, ROOM[1], int(n * ROOM[1] / ROOM[0]))
     X, Y = np.meshgrid(x, y)
@@ -165,8 +165,7 @@ def plot_slices(path, heights=(0.3, 1.0, 1.8), n=160):
         ax.set_xlabel("x [m]")
     axes[0].set_ylabel("y [m]")
     fig.colorbar(im, ax=axes, shrink=0.8, label="V")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -175,7 +174,7 @@ def plot_paths(path):
     import matplotlib.pyplot as plt
     import trimesh
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     fig = plt.figure(figsize=(8, 6.5))
     ax = fig.add_subplot(projection="3d")
@@ -194,8 +193,7 @@ def plot_paths(path):
     ax.set_zlim(0, ROOM[2])
     ax.set_box_aspect(ROOM)
     ax.set_title(f"gradient paths: {PATHS_REACHED:.0%} reach the door ({N_TETS} tets)")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -203,7 +201,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot_slices(out / "ex05_room_slices.png")
     plot_paths(out / "ex05_room_paths.png")
     print(f"h={H}: {N_TETS} tets, {N_VERTICES} vertices, mesh {MESH_SECONDS:.1f} s "

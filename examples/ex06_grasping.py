@@ -198,7 +198,7 @@ def plot_slices(path, thetas_deg=(0, 20, 45, 90, 160, 270), n=161):
     """V on θ = const cross-sections, the exact C-goal (blue) and C-obstacle (white) outlined."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     b = CSPACE.bounds
     x, y = np.linspace(b[0], b[2], n), np.linspace(b[1], b[3], n)
@@ -221,8 +221,7 @@ def plot_slices(path, thetas_deg=(0, 20, 45, 90, 160, 270), n=161):
     fig.colorbar(im, ax=axes, shrink=0.8, label="V (cost-to-go)")
     fig.suptitle("Nut grasping: V(x, y, θ) cross-sections; blue: C-goal, white: C-obstacle "
                  f"(h = {GRID_RESULTS[-1]['h']}, h_θ = {GRID_RESULTS[-1]['h_theta_deg']:.0f}°)")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -230,7 +229,7 @@ def plot_path(path, frames=7):
     """The gripper along the gradient path from the far pose: overlay and a strip of frames."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     P = FAR_PATH.poses
     idx = np.unique(np.linspace(0, len(P) - 1, frames).round().astype(int))
@@ -266,8 +265,7 @@ def plot_path(path, frames=7):
         ax.set_xticks([]), ax.set_yticks([])
     strip[-1].set_title(strip[-1].get_title() + "\nC-goal: nut meets the grasp region",
                         fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -275,7 +273,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot_slices(out / "ex06_grasping_slices.png")
     plot_path(out / "ex06_grasping_path.png")
     for g in GRID_RESULTS:

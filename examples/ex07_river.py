@@ -107,7 +107,7 @@ def plot(path):
     """V with and without current, heading lines (−∇V) and closed-loop tracks."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     x, y = np.linspace(0, W, 81), np.linspace(0, LENGTH, 241)
     X, Y = np.meshgrid(x, y)
@@ -135,8 +135,7 @@ def plot(path):
     axes[0].set_ylabel("y (along, flow +y) [m]")
     axes[1].legend(loc="lower right", fontsize=8)
     fig.colorbar(im, ax=axes, shrink=0.7, label="V (clipped at 6)")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -144,7 +143,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex07_river.png")
     print(f"h={H}, λ={LAM:g}; V(x0) without / with current: {np.round(V_START, 4)}")
     print(f"heading at x0: {HEADING_DEG[0]:+.2f}° / {HEADING_DEG[1]:+.2f}° upstream "

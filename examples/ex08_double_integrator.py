@@ -138,7 +138,7 @@ def plot_phase(path):
     """V in the phase plane, the exit-rule boundary and noise-free closed-loop tracks."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
     from femnav.pde import dirichlet_data
 
     p, v = np.linspace(0, P_MAX, 321), np.linspace(-V_MAX, V_MAX, 161)
@@ -164,8 +164,7 @@ def plot_phase(path):
                  "noise-free closed-loop tracks")
     ax.legend(loc="lower left", fontsize=8)
     fig.colorbar(im, ax=ax, label="V")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -173,7 +172,7 @@ def plot_compare(path):
     """Mean cost ± SE and success per start: optimal u* against navigation PDE + PD."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     k = np.arange(len(STARTS))
     fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4))
@@ -193,8 +192,7 @@ def plot_compare(path):
         a.set_xticks(k, [f"({s[0]:g}, {s[1]:g})" for s in STARTS], fontsize=8)
         a.set_xlabel("start (p, v)")
     a1.legend(fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -202,7 +200,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot_phase(out / "ex08_phase.png")
     plot_compare(out / "ex08_compare.png")
     print(f"λ = {LAM:g}, grid {GRID}: {N_TRIANGLES} triangles")

@@ -170,7 +170,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex10_superposition.png")
     for k, v in RESULTS.items():
         print(f"{k:18s} {v if isinstance(v, dict) else f'{v:.4g}'}")

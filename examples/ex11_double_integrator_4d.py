@@ -139,7 +139,7 @@ def plot(path):
     """Sample paths in the plane (optimal u* and PD), V over p at rest, and the costs."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(16, 5))
     xs = np.linspace(0, P_MAX, 121)
@@ -173,8 +173,7 @@ def plot(path):
     a3.set_xticks(k, ["(" + ", ".join(f"{c:g}" for c in s) + ")" for s in STARTS], fontsize=7)
     a3.set_ylabel("mean total cost (±3 SE)")
     a3.legend(fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -182,7 +181,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex11_double_integrator_4d.png")
     print(f"λ = {LAM:g}, grid h_p = {H_P}, h_v = {H_V}: {UNKNOWNS} unknowns, "
           f"solved in {SOLVE_SECONDS:.1f} s ({FIELD.info['seconds']})")

@@ -118,7 +118,7 @@ def plot(path):
     """The arm along the gradient path in the workspace, and V on the slice q₃ = START[2]."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 6))
     for c, r in DISCS:
@@ -143,8 +143,7 @@ def plot(path):
     a2.set_xlabel("q₁")
     a2.set_ylabel("q₂")
     a2.set_title(f"V on the slice q₃ = {START[2]:g} (red: collision surface)")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -152,7 +151,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex12_arm.png")
     print(f"{N_AXIS}³ = {N_NODES} nodes ({FIELD.info['unknowns']} free), solved in "
           f"{SOLVE_SECONDS:.1f} s")

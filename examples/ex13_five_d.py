@@ -84,7 +84,7 @@ def plot(path):
     """V on the (x₁, x₂) plane through GOAL, with the gradient path projected onto it."""
     import matplotlib.pyplot as plt
 
-    from femnav.io import atomic_path
+    from femnav.io import save_figure
 
     g = np.linspace(-1, 1, 161)
     A, B = np.meshgrid(g, g)
@@ -104,8 +104,7 @@ def plot(path):
     ax.set_aspect("equal")
     ax.set_title(f"5D: V on a 2D slice ({N_AXIS}⁵ grid; red: obstacles, green: goal)")
     ax.legend(loc="lower right", fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -113,7 +112,6 @@ if __name__ == "__main__":
     from femnav.io import figure_dir
 
     out = figure_dir()  # --figures DIR; the gallery: --figures examples/figures
-    out.mkdir(exist_ok=True)
     plot(out / "ex13_five_d.png")
     print(f"{N_AXIS}⁵ = {N_NODES} nodes, {UNKNOWNS} unknowns, solved in {WALL_SECONDS:.1f} s "
           f"({SECONDS})")

@@ -40,6 +40,7 @@ from femnav.mesh._backends import LICENCES
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests"))
 from exact import annulus_log_psi  # noqa: E402
+from test_meshers import _angles_in_metric  # noqa: E402
 
 WORLD = fn.World(domain=fn.box((0, 0), (10, 10)),
                  obstacles={"pillar": fn.disc((3, 4), 1.0), "wall_a": fn.rectangle((5, 0), (6, 6))},
@@ -58,13 +59,8 @@ def reference() -> str:
 
 
 def min_angles(p, t):
-    P = p[t]
-    out = []
-    for i in range(3):
-        u, v = P[:, (i + 1) % 3] - P[:, i], P[:, (i + 2) % 3] - P[:, i]
-        c = np.einsum("ij,ij->i", u, v) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
-        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
-    return np.min(out, axis=0)
+    """Smallest angle (degrees) of each triangle: the test's own measure, Σ = I."""
+    return _angles_in_metric(p, t, np.eye(2))
 
 
 def min_dihedrals(p, t):

@@ -144,27 +144,18 @@ RESULTS = {"n_tets": int(WMESH.mesh.nelements), "mesh_seconds": MESH_SECONDS,
 
 
 def plot_slices(path, heights=(0.3, 1.0, 1.8), n=160):
-    """V on horizontal slices z = const (NaN inside furniture)."""
+    """V on horizontal slices z = const (femnav.io.plot_slices: furniture grey, door green),
+    with the gradient paths' points within 0.15 m of each slice."""
     import matplotlib.pyplot as plt
 
+    from femnav.io import plot_slices as slices
     from femnav.io import save_figure
 
-    x, y = np.linspace(0, ROOM[0], n), np.linspace(0, ROOM[1], int(n * ROOM[1] / ROOM[0]))
-    X, Y = np.meshgrid(x, y)
-    fig, axes = plt.subplots(1, len(heights), figsize=(5 * len(heights), 4.2), sharey=True)
-    vmax = np.nanmax(FIELD.V)
-    for ax, z in zip(axes, heights):
-        V = FIELD.value(np.c_[X.ravel(), Y.ravel(), np.full(X.size, z)]).reshape(X.shape)
-        im = ax.imshow(V, origin="lower", extent=(0, ROOM[0], 0, ROOM[1]), vmin=0, vmax=vmax,
-                       cmap="viridis")
-        ax.contour(X, Y, V, levels=12, colors="w", linewidths=0.5)
-        for p in PATHS:
-            near = np.abs(p[:, 2] - z) < 0.15
-            ax.plot(p[near, 0], p[near, 1], "r.", ms=2)
-        ax.set_title(f"V on z = {z} m")
+    fig = slices(FIELD, z=list(heights), n=n, paths=PATHS, band=0.15)
+    for ax, z in zip(fig.axes, heights):
+        ax.set_title(f"V on z = {z} m", fontsize=9)
         ax.set_xlabel("x [m]")
-    axes[0].set_ylabel("y [m]")
-    fig.colorbar(im, ax=axes, shrink=0.8, label="V")
+    fig.axes[0].set_ylabel("y [m]")
     save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 

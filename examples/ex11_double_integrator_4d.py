@@ -150,9 +150,13 @@ def plot(path):
                      cmap="viridis")
     fig.colorbar(im, ax=a1, label="V(p, v = 0)")
     a1.set_title("V at rest and sample paths of u*")
+    for a in (a1, a2):
+        a.set_xlabel("x")
+        a.set_ylabel("y")
     a2.contourf(X, Y, np.clip(POS_FIELD.value(np.c_[X.ravel(), Y.ravel()]), 0, WALL).reshape(
         X.shape), levels=levels, cmap="viridis")
-    a2.set_title(f"position-only V_pos and PD paths (k_p={PD_GAINS[0]}, k_d={PD_GAINS[1]})")
+    a2.set_title(f"position-only V_pos and PD paths (k_p={PD_GAINS[0]}, k_d={PD_GAINS[1]})",
+                 fontsize=10)
     shown = {a1: simulate(FIELD, STARTS, 4, seed=3, t_max=T_MAX, record=True),
              a2: simulate(FIELD, STARTS, 4, seed=3, t_max=T_MAX, record=True,
                           policy=pd_policy(*PD_GAINS))}

@@ -103,6 +103,8 @@ def plot(path):
     fig.colorbar(im, ax=ax, label="V")
     ax.set_aspect("equal")
     ax.set_title(f"5D: V on a 2D slice ({N_AXIS}⁵ grid; red: obstacles, green: goal)")
+    ax.set_xlabel("x₁")
+    ax.set_ylabel("x₂ (x₃ … x₅ at the goal's centre)")
     ax.legend(loc="lower right", fontsize=8)
     save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -65,7 +65,11 @@ def _legend(ax, obstacle_color=OBSTACLE_COLOR, goal_color=GOAL_COLOR, obstacles=
     kinds = [Patch(facecolor=goal_color, edgecolor="k", label="goal")]
     if obstacles:
         kinds.append(Patch(facecolor=obstacle_color, edgecolor="k", label="obstacle"))
-    keep = [(h, lab) for h, lab in zip(handles, labels) if lab not in ("goal", "obstacle")]
+    keep, seen = [], {"goal", "obstacle"}
+    for h, lab in zip(handles, labels):  # one entry per label (paths drawn call by call)
+        if lab not in seen:
+            seen.add(lab)
+            keep.append((h, lab))
     # a grey frame: white paths (on viridis) stay visible in the legend too
     ax.legend(handles=kinds + [h for h, _ in keep], loc="upper left", fontsize=7,
               framealpha=0.85, facecolor="0.72", edgecolor="0.4")
@@ -145,7 +149,8 @@ def _plot_boundary(field, ax):
     _label_axes(ax)
 
 
-def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=True):
+def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=True,
+                paths=None, band=None):
     """Horizontal slices ``z = const`` of a 3D field: V where free, obstacles grey, goals
     green; returns the figure.
 
@@ -159,6 +164,11 @@ def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=Tru
         One per slice (default: a new figure).
     n : int
         Grid points along the longer horizontal side.
+    paths : sequence of (k, 3) float, optional
+        Paths (e.g. :meth:`~femnav.NavigationField.descend` results): their points
+        within ``band`` of each slice are drawn on it.
+    band : float, optional
+        Half-width of that band (default: a tenth of the height range).
     """
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
@@ -188,6 +198,13 @@ def plot_slices(field, z=None, *, axes=None, n=160, cmap="viridis", colorbar=Tru
                 kind[part == k] = 0.0 if cls == "obstacle" else 1.0
         ax.pcolormesh(X, Y, np.ma.masked_invalid(kind), shading="auto", vmin=0, vmax=1,
                       cmap=ListedColormap([OBSTACLE_COLOR, GOAL_COLOR]))
+        if paths is not None:
+            w = band if band is not None else 0.1 * (hi[2] - lo[2])
+            for k, pth in enumerate(_as_paths(paths)):
+                pth = np.asarray(pth)
+                near = np.abs(pth[:, 2] - zk) < w
+                ax.plot(pth[near, 0], pth[near, 1], ".", color="tab:red", ms=2, zorder=5,
+                        label=f"path within ±{w:.2g}" if k == 0 else None)
         ax.set_aspect("equal")
         ax.set_title(f"z = {zk:.3g}", fontsize=9)
         _label_axes(ax)

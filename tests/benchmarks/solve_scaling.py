@@ -1,14 +1,23 @@
 """Solve-time scaling on the demo (corridor) world, screened problem.
 
 Run:  python tests/benchmarks/solve_scaling.py [--sizes 1e4 1e5 1e6] [--solver auto]
+      [--order 1|2] [--reference]
 
-For each target number of P1 unknowns prints mesh, assembly, solve and total
-seconds, the solver used with its iterations, and the log–log slope of solve
-and total time against unknowns. Not collected by pytest.
+For each target number of unknowns (P1 vertices, or P2 DOFs with ``--order 2``)
+prints mesh, assembly, solve and total seconds, the solver used with its
+iterations, and the log–log slope of solve and total time against unknowns;
+``--reference`` adds the same-run reference (pyamg SA + CG on a 5-point Poisson
+matrix of as many unknowns, median of 3, one BLAS thread) and the ratio. Not
+collected by pytest.
 """
 
 import argparse
+import os
+import sys
 import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the reference (see reference.py)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import numpy as np
 
@@ -21,6 +30,8 @@ def main():
     ap.add_argument("--sizes", nargs="+", type=float, default=[1e4, 1e5, 1e6])
     ap.add_argument("--solver", default="auto")
     ap.add_argument("--alpha", type=float, default=1.0)
+    ap.add_argument("--order", type=int, default=1, choices=(1, 2))
+    ap.add_argument("--reference", action="store_true")
     args = ap.parse_args()
     world = corridor_world(1.5)
     problem = fn.NavigationProblem(world, sigma=2.0, lam=1.0, alpha=args.alpha,
@@ -29,15 +40,22 @@ def main():
     rows = []
     print(f"{'unknowns':>9} {'mesh':>6} {'assemble':>8} {'solve':>6} {'total':>6}  solver")
     for n in args.sizes:
-        h = 0.81 * np.sqrt(area / (n * 0.5 * 0.433 * 1.6))  # ~2 triangles per vertex
+        # ~2 triangles per vertex; a P2 mesh of the same DOFs has 4× fewer vertices
+        h = 0.81 * np.sqrt(area / (n * 0.5 * 0.433 * 1.6)) * args.order
         t0 = time.perf_counter()
-        f = fn.solve(problem, h=h, solver=args.solver)
+        f = fn.solve(problem, h=h, solver=args.solver, order=args.order)
         total = time.perf_counter() - t0
         s = f.info["seconds"]
         rows.append((f.basis.N, s["mesh"], s["assemble"], s["solve"], total))
         print(f"{f.basis.N:>9} {s['mesh']:6.2f} {s['assemble']:8.2f} {s['solve']:6.2f} "
               f"{total:6.2f}  {f.info['solver']} it={f.info.get('iterations')} "
               f"sweeps={f.info['sweeps']} res={f.info.get('residual'):.1e}", flush=True)
+        if args.reference:
+            from reference import reference_seconds
+
+            ref = reference_seconds(f.basis.N, repeats=3)["total"]
+            print(f"{'':>9} reference {ref:.2f} s, ratio {total / ref:.1f}x, "
+                  f"load {os.getloadavg()[0]:.1f}", flush=True)
     r = np.array(rows)
     if len(r) > 1:
         for k, name in ((3, "solve"), (4, "total")):

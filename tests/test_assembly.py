@@ -67,3 +67,23 @@ def test_lazy_basis_numbers_dofs_as_scikit_fem(case):
         np.testing.assert_array_equal(lazy.element_dofs, cb.element_dofs)
         np.testing.assert_allclose(lazy.doflocs, cb.doflocs, rtol=0, atol=1e-14)
         assert lazy._cb is None  # nothing above built the quadrature basis
+
+
+@pytest.mark.parametrize("case", ["tri_curved", "tet_curved"])
+def test_lazy_facet_dofs_are_scikit_fem_get_dofs(case):
+    import skfem
+
+    if case == "tri_curved":
+        world = fn.World(fn.box((0, 0), (6, 4)), obstacles={"p": fn.disc((3, 2), 0.8)},
+                         goals={"g": fn.disc((5.3, 3.3), 0.3)})
+        wm = fn.mesh_world(world, 0.5)
+    else:
+        wm = fn.mesh_world3d(g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)),
+                                        obstacles={"o": g3.ball((0.8, 0.8, 0.8), 0.35)},
+                                        goals={"g": g3.ball((1.5, 1.5, 1.5), 0.3)}), 0.5)
+    for order in (1, 2):
+        lazy = make_basis(wm, order)
+        cb = skfem.CellBasis(lazy.mesh, lazy.elem, intorder=2)
+        for name, facets in wm.mesh.boundaries.items():
+            np.testing.assert_array_equal(lazy.facet_dofs(facets), cb.get_dofs(facets).all(),
+                                          err_msg=f"{name} P{order}")

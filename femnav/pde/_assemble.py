@@ -332,6 +332,13 @@ def exit_vertices(problem: NavigationProblem, mesh: WorldMesh, facets: np.ndarra
     return np.unique(verts[active])
 
 
+def _facet_dofs(basis, facets):
+    """The DOFs on ``facets``: the lazy basis's own map, or a CellBasis's ``get_dofs``."""
+    if hasattr(type(basis), "facet_dofs"):
+        return basis.facet_dofs(facets)
+    return basis.get_dofs(facets).all()
+
+
 def dirichlet_data(problem: NavigationProblem, wm: WorldMesh,
                    basis) -> tuple[np.ndarray, np.ndarray]:
     """Boundary DOFs and their cost φ (the smallest of the parts a DOF touches).
@@ -359,7 +366,7 @@ def dirichlet_data(problem: NavigationProblem, wm: WorldMesh,
             dofs = exit_vertices(problem, wm, facets)
         else:
             # P1: the DOFs of a facet are its vertices (skfem's get_dofs is slow at 1e6)
-            dofs = np.unique(wm.facets[:, facets]) if p1 else basis.get_dofs(facets).all()
+            dofs = np.unique(wm.facets[:, facets]) if p1 else _facet_dofs(basis, facets)
         cost = problem.dirichlet_cost if partial else problem.boundary_cost
         phi[dofs] = np.fmin(phi[dofs], cost(name, x[dofs]))  # NaN: not imposed here
     dofs = np.flatnonzero(np.isfinite(phi))

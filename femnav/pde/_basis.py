@@ -69,6 +69,17 @@ class LazyBasis:
         e = self._edges[0]
         return np.hstack([m.p, 0.5 * (m.p[:, e[0]] + m.p[:, e[1]])])
 
+    def facet_dofs(self, facets) -> np.ndarray:
+        """``(k,) int``: the DOFs on the mesh facets ``facets`` (sorted, unique) — what
+        ``CellBasis.get_dofs(facets).all()`` returns, without building the CellBasis."""
+        m, facets = self.mesh, np.asarray(facets, dtype=np.int64)
+        nv = m.nvertices
+        verts = m.facets[:, facets].ravel()
+        if self.elem.maxdeg == 1:
+            return np.unique(verts)
+        edges = facets if m.dim() == 2 else m.f2e[:, facets].ravel()
+        return np.unique(np.concatenate([verts, nv + edges]))
+
     def coarse_prolongation(self):
         """``(N, n_vertices)`` csr: the P1 functions of the vertices as P2 functions
         (1 at its vertex, ½ at the edges around it), or None for P1.

@@ -77,3 +77,12 @@ def test_vtu_stays_the_extruded_mesh_and_bad_names(tmp_path):
     np.testing.assert_allclose(g.value(z), f.nav.value(z), rtol=0, atol=1e-12 * f.V.max())
     with pytest.raises(fn.FemnavError, match="extension|suffix|\\.npz"):
         f.save(tmp_path / "c.txt")
+
+
+def test_from_values_refuses_a_wrong_length():
+    space = CSpace(gripper(), ((-3.1, -3.03), (3.07, 3.1)),
+                   obstacles={"nut": fn.rectangle((-0.55, -0.55), (0.55, 0.55))}, target="nut")
+    f = solve_cspace(space, h=0.8, n_theta=4, sigma=5.0, lam=0.1,
+                     costs={"grasp": 0.0, "nut": 1.0, "wall": 1.0})
+    with pytest.raises(fn.ProblemError, match="reduced DOFs"):
+        CSpaceField.from_values(f.mesh, f.problem, f.V[:-1])

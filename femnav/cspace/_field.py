@@ -8,6 +8,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..errors import ProblemError
 from ..field import NavigationField
 from ..pde import NavigationProblem, make_basis
 from ._mesh import CSpaceMesh
@@ -71,7 +72,8 @@ class CSpaceField:
         """
         V = np.asarray(V, float)
         if V.shape != (mesh.P.shape[1],):
-            raise ValueError(f"V has shape {V.shape}; the mesh has {mesh.P.shape[1]} reduced DOFs")
+            raise ProblemError(f"V has shape {V.shape}; the mesh has {mesh.P.shape[1]} reduced "
+                               "DOFs")
         info = {} if info is None else info
         basis = make_basis(mesh.wmesh, 1) if basis is None else basis
         nav = _PeriodicField(problem=problem, wmesh=mesh.wmesh, basis=basis, V=mesh.P @ V,

@@ -36,6 +36,7 @@ class LazyBasis:
         self.mesh, self.elem, self.intorder = mesh, elem, intorder
         self._cb = None
         self._dofs = None
+        self._loc = None
 
     @property
     def _edges(self):
@@ -63,11 +64,13 @@ class LazyBasis:
         m = self.mesh
         if self.elem.maxdeg == 1:
             return m.p[:, : m.nvertices]
-        loc = getattr(m, "doflocs", None)
-        if loc is not None and loc.shape[1] == self.N:  # quadratic mesh: its own nodes
-            return loc
-        e = self._edges[0]
-        return np.hstack([m.p, 0.5 * (m.p[:, e[0]] + m.p[:, e[1]])])
+        if self._loc is None:
+            loc = getattr(m, "doflocs", None)
+            if loc is None or loc.shape[1] != self.N:  # a straight mesh: edge midpoints
+                e = self._edges[0]
+                loc = np.hstack([m.p, 0.5 * (m.p[:, e[0]] + m.p[:, e[1]])])
+            self._loc = loc  # (a quadratic mesh: its own nodes)
+        return self._loc
 
     def facet_dofs(self, facets) -> np.ndarray:
         """``(k,) int``: the DOFs on the mesh facets ``facets`` (sorted, unique) — what
@@ -107,7 +110,7 @@ class LazyBasis:
         return self._cb
 
     def __getattr__(self, name):
-        if name.startswith("__") or name in ("mesh", "elem", "intorder", "_cb", "_dofs"):
+        if name.startswith("__") or name in ("mesh", "elem", "intorder", "_cb", "_dofs", "_loc"):
             raise AttributeError(name)
         return getattr(self.cell_basis, name)
 

@@ -97,7 +97,7 @@ def _sa_hierarchy(Aii, P=None):
     return ml
 
 
-def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=None):
+def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=None, warm=False):
     """Small dynamic range, no drift: SA + CG on the unscaled symmetric system.
 
     The tolerance is tightened by ``e^{-spread}``, the spread being the range of
@@ -106,7 +106,8 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
     accuracy ≤ 1e-5. For an M-matrix the discrete maximum principle bounds Ψ by
     the boundary values (above always, below too where the rows sum to zero);
     the iterate is projected onto those bounds, which only moves it towards the
-    discrete solution. Returns Φ like :func:`scaled_solve`.
+    discrete solution. ``warm``: CG starts from ``Ψ = e^{(w0 − W)/λ}`` (W an earlier
+    solution) instead of 0. Returns Φ like :func:`scaled_solve`.
     """
     import pyamg
 
@@ -117,6 +118,7 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
     w0 = Wi.min()
     rhs = -np.bincount(AIB.row, AIB.data * np.exp((w0 - phi[AIB.col]) / lam), minlength=n)
     nb = max(float(np.linalg.norm(rhs)), 1e-300)
+    x0 = np.exp((w0 - Wi) / lam) if warm else None
     old = None if reuse is None else reuse.get("sa")
     if old is not None and old.levels[0].A.shape == Aii.shape:
         # the hierarchy of an earlier sweep (a re-fitted matrix differs on the diagonal)
@@ -124,7 +126,7 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
 
         res = []
         with np.errstate(all="ignore"):
-            psi, _ = cg(Aii, rhs, tol=tol_eff, maxiter=REUSE_MAXITER,
+            psi, _ = cg(Aii, rhs, x0=x0, tol=tol_eff, maxiter=REUSE_MAXITER,
                         M=old.aspreconditioner(cycle="V"), residuals=res)
         rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
         if np.all(np.isfinite(psi)) and rel <= 10 * tol_eff:
@@ -136,7 +138,7 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
         reuse.clear()
         reuse["sa"] = ml
     res = []
-    psi = ml.solve(rhs, tol=tol_eff, maxiter=maxiter, accel="cg", residuals=res)
+    psi = ml.solve(rhs, x0=x0, tol=tol_eff, maxiter=maxiter, accel="cg", residuals=res)
     rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
     info.update(method="sa-cg (unscaled, symmetric" + (", P1 coarse level)" if P is not None
                                                         else ")"),
@@ -167,7 +169,8 @@ def _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info):
 def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: np.ndarray,
                  lam: float, *, solver: str = "auto", tol: float = 1e-10, maxiter: int = 500,
                  amg: str = "auto", dim3: bool = False,
-                 reuse: dict | None = None, coarse=None) -> tuple[np.ndarray, dict]:
+                 reuse: dict | None = None, coarse=None,
+                 warm: bool = False) -> tuple[np.ndarray, dict]:
     """Solve ``A Ψ = 0`` with ``Ψ = exp(−φ/λ)`` on ``bdofs`` in scaled unknowns.
 
     Parameters
@@ -222,6 +225,10 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         A coarse space for the symmetric multigrid path (P2: the P1 functions,
         :meth:`~femnav.pde.LazyBasis.coarse_prolongation`); coarse DOF ``j`` is
         DOF ``j``. Restricted to the interior DOFs and used as the first coarse level.
+    warm : bool
+        ``W`` is an earlier solution (a warm start): the symmetric SA + CG path
+        starts from ``Ψ = e^{−W/λ}`` instead of 0. The scaled paths always start
+        from Φ = 1, which is that same guess.
 
     Returns
     -------
@@ -264,7 +271,7 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         if coarse is not None:
             keep = interior[interior < coarse.shape[1]]
             P = sp.csr_matrix(coarse)[interior][:, keep].tocsr()
-        return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse, P)
+        return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse, P, warm)
     AII = Aii.tocoo()
     data = AII.data * np.exp((Wi[AII.row] - Wi[AII.col]) / lam)
     At = sp.csr_matrix((data, (AII.row, AII.col)), shape=AII.shape)

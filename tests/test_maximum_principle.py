@@ -93,14 +93,14 @@ def test_random_crowded_worlds_keep_the_maximum_principle(sc):
     discs, rects, sigma, costs, h = sc
     obstacles = {f"d{i}": fn.disc(c, r) for i, (c, r) in enumerate(discs)}
     obstacles.update({f"r{i}": fn.rectangle(lo, hi) for i, (lo, hi) in enumerate(rects)})
-    world = fn.World(fn.box((0, 0), (4, 4)), obstacles=obstacles,
-                     goals={"goal": fn.disc((3.85, 3.85), 0.1)})
-    problem = fn.NavigationProblem(world, sigma=sigma, lam=1.0, costs=costs)
-    try:
+    try:  # a rectangle may cover the goal: World says so
+        world = fn.World(fn.box((0, 0), (4, 4)), obstacles=obstacles,
+                         goals={"goal": fn.disc((3.85, 3.85), 0.1)})
+        problem = fn.NavigationProblem(world, sigma=sigma, lam=1.0, costs=costs)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             field = fn.solve(problem, h=h)
-    except fn.FemnavError as e:  # e.g. the goal sealed off by discs: said, not solved
+    except fn.FemnavError as e:  # e.g. the goal covered or sealed off: said, not solved
         assert str(e)
         return
     A = p1_laplace_matrix(field)

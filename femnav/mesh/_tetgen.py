@@ -52,6 +52,7 @@ from ._worldmesh import (
     WorldMesh,
     _keys,
     mesh_entities,
+    simplex_entities,
     simplex_mesh,
     with_named_boundaries,
 )
@@ -187,10 +188,10 @@ _EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))
 def _refine(p, t, faces, fleaf):
     """Red refinement: every tet into 8 (shortest inner diagonal), every face into 4."""
     n = np.int64(len(p))
-    E = np.sort(t[:, _EDGES], axis=2).astype(np.int64)
-    uk, inv = np.unique(E[..., 0] * n + E[..., 1], return_inverse=True)
-    m = n + inv.reshape(-1, 6)
-    p = np.vstack([p, 0.5 * (p[uk // n] + p[uk % n])])
+    edges, t2e, _ = simplex_entities(t, _EDGES, n)  # (2, ne) in the order of their keys
+    m = n + t2e.T
+    p = np.vstack([p, 0.5 * (p[edges[0]] + p[edges[1]])])
+    uk = edges[0] * n + edges[1]
     m01, m12, m02, m03, m13, m23 = m.T
     kids = [np.c_[t[:, 0], m01, m02, m03], np.c_[t[:, 1], m01, m12, m13],
             np.c_[t[:, 2], m02, m12, m23], np.c_[t[:, 3], m03, m13, m23]]

@@ -2,9 +2,9 @@
 
 scikit-fem builds a mesh's facets (``facets``, ``t2f``, ``f2t``) lazily with
 three ``np.unique(axis=…)`` sorts. femnav builds the same arrays (same
-numbering: facets in lexicographic order of their sorted vertices) from one
-stable sort of integer keys (:func:`mesh_entities`; 2.8 s → 0.5 s at 10⁶
-triangles) and keeps them in the :class:`WorldMesh`, beside the scikit-fem
+numbering: facets in lexicographic order of their sorted vertices) in one
+compiled pass that buckets the facets by their smallest vertex and sorts each
+small bucket (:func:`mesh_entities`) and keeps them in the :class:`WorldMesh`, beside the scikit-fem
 mesh, never inside it: femnav's own code reads ``wm.facets`` / ``wm.t2f`` /
 ``wm.f2t``; scikit-fem still builds its own copy where it needs one (a P2 basis,
 ``FacetBasis``, ``boundary_facets``).
@@ -18,18 +18,90 @@ from functools import cached_property
 import numpy as np
 import skfem
 
+from .._compat import jit
 from .._simplex import facet_normals
 from ..errors import MeshError
 
-__all__ = ["WorldMesh", "simplex_mesh", "mesh_entities", "facet_index",
+__all__ = ["WorldMesh", "simplex_mesh", "mesh_entities", "simplex_entities", "facet_index",
            "with_named_boundaries", "load_mesh", "components_without_goal", "outward_normals",
            "DEFAULT_MAX_ELEMENTS"]
 
 DEFAULT_MAX_ELEMENTS = 5_000_000
 
 
+@jit
+def _facet_key(t, local, ix, c, n):  # pragma: no cover - compiled
+    """Smallest vertex of local facet ``ix`` of cell ``c`` and the other two (one)
+    sorted, as one integer ``mid·n + high`` (``high``)."""
+    a, b = t[c, local[ix, 0]], t[c, local[ix, 1]]
+    if a > b:
+        a, b = b, a
+    if local.shape[1] == 2:
+        return a, b
+    e = t[c, local[ix, 2]]
+    if e < a:
+        return e, a * n + b
+    if e < b:
+        return a, e * n + b
+    return a, b * n + e
+
+
+@jit
+def _entities(t, local, n):  # pragma: no cover - compiled
+    nt, nloc, d = t.shape[0], local.shape[0], local.shape[1]
+    m = nt * nloc
+    start = np.zeros(n + 1, np.int64)
+    for c in range(nt):
+        for ix in range(nloc):
+            lo, _ = _facet_key(t, local, ix, c, n)
+            start[lo + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    key = np.empty(m, np.int64)  # the other vertices of the facet, as one integer
+    orig = np.empty(m, np.int64)
+    nxt = start[:n].copy()
+    for ix in range(nloc):  # in the order (local facet, cell): equal keys keep it
+        for c in range(nt):
+            lo, k = _facet_key(t, local, ix, c, n)
+            p = nxt[lo]
+            nxt[lo] += 1
+            key[p] = k
+            orig[p] = ix * nt + c
+    for v in range(n):  # stable insertion sort of each (small) bucket by its keys
+        for a in range(start[v] + 1, start[v + 1]):
+            k, o = key[a], orig[a]
+            b = a - 1
+            while b >= start[v] and key[b] > k:
+                key[b + 1], orig[b + 1] = key[b], orig[b]
+                b -= 1
+            key[b + 1], orig[b + 1] = k, o
+    facets = np.empty((d, m), np.int64)
+    t2f = np.empty((nloc, nt), np.int64)
+    f2t = np.full((2, m), -1, np.int32)
+    nf = 0
+    for v in range(n):
+        a = start[v]
+        while a < start[v + 1]:
+            b = a + 1
+            while b < start[v + 1] and key[b] == key[a]:
+                b += 1
+            facets[0, nf] = v
+            k = key[a]
+            for r in range(d - 1, 0, -1):
+                facets[r, nf] = k % n
+                k //= n
+            for e in range(a, b):
+                t2f[orig[e] // nt, orig[e] % nt] = nf
+            f2t[0, nf] = orig[a] % nt
+            if b - a > 1:
+                f2t[1, nf] = orig[b - 1] % nt
+            nf += 1
+            a = b
+    return facets[:, :nf].copy(), t2f, f2t[:, :nf].copy()
+
+
 def mesh_entities(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Facets of a simplex mesh from one stable sort of integer facet keys.
+    """Facets of a simplex mesh, bucketed by their smallest vertex (compiled).
 
     Parameters
     ----------
@@ -44,29 +116,44 @@ def mesh_entities(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t2f : (d+1, nc) int
         Facets of each cell, in scikit-fem's local order (``mesh.t2f``).
     f2t : (2, nf) int32
-        The one or two cells of each facet, −1 for none (``mesh.f2t``).
+        The one or two cells of each facet, −1 for none (``mesh.f2t``); of two,
+        first the one whose (local facet, cell) comes first.
     """
     t = mesh.t
     n = int(t.max()) + 1 if t.size else 0
-    d = t.shape[0] - 1
-    if float(n) ** d >= 2.0**62:  # keys would overflow: scikit-fem's own build
-        return mesh.facets, mesh.t2f, mesh.f2t
-    nt, local = t.shape[1], mesh.elem.refdom.facets
-    s = np.sort(np.hstack([t[ix] for ix in local]), axis=0).astype(np.int64)
-    key = s[0]
-    for c in range(1, d):
-        key = key * n + s[c]
-    order = np.argsort(key, kind="stable")
-    sk = key[order]
-    first = np.r_[True, sk[1:] != sk[:-1]]
-    inv = np.empty(len(key), np.int64)
-    inv[order] = np.cumsum(first) - 1
-    st = np.flatnonzero(first)
-    en = np.r_[st[1:], len(key)] - 1
-    facets = np.ascontiguousarray(s[:, order[st]].astype(t.dtype))
-    t2f = inv.reshape(len(local), nt)
-    f2t = np.vstack([order[st] % nt, np.where(st == en, -1, order[en] % nt)]).astype(np.int32)
-    return facets, t2f, f2t
+    facets, t2f, f2t = simplex_entities(t.T, mesh.elem.refdom.facets, n)
+    return facets.astype(t.dtype, copy=False), t2f, f2t
+
+
+def simplex_entities(t: np.ndarray, local, n: int):
+    """The distinct sub-simplices (edges or faces) of the cells ``t``.
+
+    Parameters
+    ----------
+    t : (nc, d+1) int
+        Cells (vertex indices ``< n``).
+    local : (k, m) int
+        The sub-simplices of one cell as local vertex indices, ``m`` = 2 (edges)
+        or 3 (faces).
+    n : int
+        Number of vertices.
+
+    Returns
+    -------
+    ent : (m, ne) int64
+        Sorted vertices of each distinct sub-simplex, in lexicographic order
+        (``np.unique`` of their keys).
+    t2e : (k, nc) int64
+        The sub-simplex of each cell's local one.
+    e2t : (2, ne) int32
+        The first and last cell of each (in the order (local index, cell)), −1
+        for the second where only one cell has it: the facet-to-cell map when
+        ``local`` are the facets.
+    """
+    local = np.ascontiguousarray(local, dtype=np.int64)
+    if float(n) ** (local.shape[1] - 1) >= 2.0**62:  # the keys would overflow
+        raise MeshError(f"a mesh of {n} vertices is too large for 64-bit facet keys")
+    return _entities(np.ascontiguousarray(t, dtype=np.int64), local, int(n))
 
 
 @dataclass(frozen=True, eq=False)

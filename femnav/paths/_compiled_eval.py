@@ -25,26 +25,13 @@ import math
 
 import numpy as np
 
-try:  # optional: the numpy kernel runs without it
-    import numba
-except ImportError:  # pragma: no cover - exercised where numba is missing
-    numba = None
+from .._compat import HAVE_NUMBA as AVAILABLE
+from .._compat import jit
 
 __all__ = ["AVAILABLE", "jit", "walk", "grad_p1", "grad_p2", "WALK_STEPS"]
 
-AVAILABLE = numba is not None
 WALK_STEPS = 24  # neighbour steps of a walk before asking the locator
 _EXP_MAX = 700.0  # as femnav.field._logspace
-
-
-def jit(f):
-    """``numba.njit`` (cached, numpy error model: 1/0 = inf as in the numpy kernel)."""
-    if numba is None:
-        return f
-    try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy")(f)
-    except RuntimeError:  # no writable cache directory: compile every session
-        return numba.njit(nogil=True, error_model="numpy")(f)
 
 
 @jit

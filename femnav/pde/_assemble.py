@@ -30,6 +30,7 @@ from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals
 from ._assemble_p2 import p2_diffusion_and_mass
 from ._problem import NavigationProblem
+from ._scatter import cells_to_csr
 
 _P2_ELEMENTS = (skfem.ElementTriP2, skfem.ElementTetP2)
 
@@ -83,13 +84,10 @@ def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarra
     K = np.stack([np.einsum("ca,ca->c", SG[:, i], G[:, j]) for i, j in zip(ii, jj)], axis=1)
     K *= vol[:, None]  # (nc, pairs)
     n = mesh.nvertices
-    r, c = t[:, ii].ravel(), t[:, jj].ravel()
     k = K.ravel()
-    diag = -np.bincount(r, k, minlength=n) - np.bincount(c, k, minlength=n)
-    ar = np.arange(n, dtype=r.dtype)  # one index dtype: np.r_ of mixed dtypes cost 2×
-    D = sp.coo_matrix((np.concatenate([k, k, diag]),
-                       (np.concatenate([r, c, ar]), np.concatenate([c, r, ar]))),
-                      shape=(n, n)).tocsr()  # sums duplicates
+    diag = -np.bincount(t[:, ii].ravel(), k, minlength=n) - np.bincount(t[:, jj].ravel(), k,
+                                                                       minlength=n)
+    D, = cells_to_csr(t, K, n, pairs=(ii, jj), symmetric=True, diagonal=diag)
     m = np.bincount(t.ravel(), np.repeat(vol / (d + 1), d + 1), minlength=n)
     return D, m
 

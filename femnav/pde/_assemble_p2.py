@@ -13,8 +13,8 @@ gradients are linear combinations ``∇φ_k = Σ_a c_ka(λ) ∇λ_a`` with ``c``
 quadrature on the reference simplex. Cells whose edge nodes were moved onto a
 curve (isoparametric boundary cells of :func:`~femnav.mesh.p2_mesh`) are
 assembled by scikit-fem's quadrature, on those cells only. Both matrices come
-out of one COO → CSR conversion (as the real and imaginary parts of one complex
-matrix), which halves the conversion time that dominated scikit-fem's assembly.
+out of one compiled scatter (:func:`~._scatter.cells_to_csr`), which replaced the
+COO → CSR conversion that dominated scikit-fem's assembly.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import scipy.sparse as sp
 import skfem
 
 from .._simplex import affine_maps
+from ._scatter import cells_to_csr
 
 __all__ = ["p2_diffusion_and_mass"]
 
@@ -107,7 +108,9 @@ def p2_diffusion_and_mass(basis, S: np.ndarray, mass: bool) -> tuple[sp.csr_matr
     d = mesh.p.shape[0]
     _, Q, P = _tensors(d)
     curved = _curved_cells(basis)
-    straight = np.setdiff1d(np.arange(mesh.nelements), curved)
+    is_straight = np.ones(mesh.nelements, bool)
+    is_straight[curved] = False
+    straight = np.flatnonzero(is_straight)
     t = np.ascontiguousarray(mesh.t[:, straight].T)
     _, tinv, det, flat = affine_maps(mesh.p.T, t)
     flat |= np.abs(det) <= 1e-13 * np.abs(det).max(initial=0.0)
@@ -116,38 +119,50 @@ def p2_diffusion_and_mass(basis, S: np.ndarray, mass: bool) -> tuple[sp.csr_matr
     G = np.concatenate([-tinv.sum(axis=1, keepdims=True), tinv], axis=1)  # (nc, d+1, d)
     Gab = np.einsum("cad,de,cbe->cab", G, 0.5 * S, G) * vol[:, None, None]
     nl = Q.shape[-1]
-    K = (Gab.reshape(len(t), -1) @ Q.reshape((d + 1) ** 2, nl * nl))  # (nc, nl·nl)
-    data = K.astype(complex) if mass else K
+    li, lj = np.triu_indices(nl)  # both matrices are symmetric: the pairs k ≤ l once
+    ns, nc = len(t), len(t) + len(curved)
+    # (diffusion, mass) entries per cell, the straight cells first, then the curved ones
+    values = np.empty((2 if mass else 1, nc, len(li)))
+    np.matmul(Gab.reshape(ns, -1), Q[:, :, li, lj].reshape((d + 1) ** 2, len(li)),
+              out=values[0, :ns])
     if mass:
-        data.imag = vol[:, None] * P.reshape(1, -1)
-    idx = np.int32 if basis.N < 2**31 - 1 else np.int64  # half the index traffic
-    dofs = basis.element_dofs[:, straight].T.astype(idx)  # (nc, nl)
-    rows = [np.repeat(dofs, nl, axis=1).ravel()]
-    cols = [np.tile(dofs, (1, nl)).ravel()]
-    data = [data.ravel()]
-    if curved.size:  # isoparametric boundary cells: scikit-fem's quadrature there
-        from skfem import BilinearForm, asm
+        np.multiply(vol[:, None], P[li, lj][None], out=values[1, :ns])
+    if curved.size:
+        values[:, ns:] = _curved_matrices(basis, curved, S, mass)[:, :, li, lj]
+    cells = np.concatenate([straight, curved])
+    mats = cells_to_csr(basis.element_dofs[:, cells].T, values, basis.N, pairs=(li, lj),
+                        symmetric=True)
+    return mats[0], (mats[1] if mass else None)
 
-        cb = skfem.CellBasis(mesh, basis.elem, intorder=4, elements=curved)
 
-        @BilinearForm
-        def diffusion(u, v, w):
-            return 0.5 * sum(S[a, b] * u.grad[b] * v.grad[a] for a in range(d) for b in range(d))
+def _curved_matrices(basis, cells: np.ndarray, S: np.ndarray, mass: bool) -> np.ndarray:
+    """``(1 or 2, len(cells), n_local, n_local)``: diffusion (and mass) matrices of the
+    isoparametric cells ``cells`` by scikit-fem's quadrature, in the local order of
+    ``basis.element_dofs[:, cells]``.
 
-        Dc = asm(diffusion, cb).tocoo()
-        if mass:
-            Mc = asm(BilinearForm(lambda u, v, w: u * v), cb).tocoo()
-            rows.append(Mc.row.astype(idx))
-            cols.append(Mc.col.astype(idx))
-            data.append(1j * Mc.data)
-        rows.append(Dc.row.astype(idx))
-        cols.append(Dc.col.astype(idx))
-        data.append(Dc.data)
-    N = basis.N
-    A = sp.coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(N, N)).tocsr()  # sums duplicates: one conversion for both
-    if not mass:
-        return A, None
-    D = sp.csr_matrix((A.data.real, A.indices, A.indptr), shape=A.shape)
-    M = sp.csr_matrix((A.data.imag, A.indices, A.indptr), shape=A.shape)
-    return D, M
+    Assembled on a mesh of those cells alone: a ``CellBasis`` on the whole mesh
+    (even restricted to some elements) builds the whole mesh's DOF maps (2 s at
+    1e6 DOFs) for a few hundred cells."""
+    from skfem import BilinearForm
+
+    mesh, d = basis.mesh, basis.mesh.p.shape[0]
+    nv = d + 1
+    tg = mesh.t[:, cells]
+    verts, tl = np.unique(tg, return_inverse=True)
+    tl = tl.reshape(tg.shape)
+    linear = (skfem.MeshTri if d == 2 else skfem.MeshTet)(mesh.p[:, verts], tl)
+    sub_edges = linear.t2f if d == 2 else linear.t2e  # (n_local_edges, k): local order kept
+    nodes = np.empty((d, len(verts) + int(sub_edges.max()) + 1))
+    nodes[:, : len(verts)] = mesh.p[:, verts]
+    nodes[:, len(verts) + sub_edges.ravel()] = basis.doflocs[:, basis.element_dofs[nv:, cells]
+                                                            .ravel()]
+    sub = (skfem.MeshTri2 if d == 2 else skfem.MeshTet2)(nodes, tl)
+    cb = skfem.CellBasis(sub, basis.elem, intorder=4)
+
+    @BilinearForm
+    def diffusion(u, v, w):
+        return 0.5 * sum(S[a, b] * u.grad[b] * v.grad[a] for a in range(d) for b in range(d))
+
+    forms = [diffusion] + ([BilinearForm(lambda u, v, w: u * v)] if mass else [])
+    # tolocal: (cells, trial j, test i); both forms are symmetric, so either order
+    return np.stack([f.coo_data(cb).tolocal() for f in forms])

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import skfem
 
-from ..mesh import WorldMesh, p2_mesh
+from ..mesh import WorldMesh, p2_mesh, simplex_entities
 
 __all__ = ["LazyBasis", "P1Basis", "make_basis"]
 
@@ -30,17 +30,24 @@ class LazyBasis:
         ``ElementTriP1/P2`` or ``ElementTetP1/P2``.
     intorder : int, optional
         Quadrature order of the ``CellBasis`` when it is built.
+    edges : ((2, ne) int, (k, nc) int), optional
+        The mesh's edges and cell-to-edge map in scikit-fem's numbering (for
+        triangles its facets and ``t2f``: :attr:`~femnav.mesh.WorldMesh.facets`),
+        when already known; else scikit-fem builds them (2 s at 1e6 DOFs).
     """
 
-    def __init__(self, mesh, elem, intorder: int | None = None):
+    def __init__(self, mesh, elem, intorder: int | None = None, edges=None):
         self.mesh, self.elem, self.intorder = mesh, elem, intorder
         self._cb = None
         self._dofs = None
         self._loc = None
+        self._known_edges = edges
 
     @property
     def _edges(self):
         """Edge DOFs: (2, n_edges) vertex pairs and (n_edge_dofs, n_cells) cell map."""
+        if self._known_edges is not None:
+            return self._known_edges
         m = self.mesh
         return (m.facets, m.t2f) if m.dim() == 2 else (m.edges, m.t2e)
 
@@ -77,7 +84,7 @@ class LazyBasis:
         ``CellBasis.get_dofs(facets).all()`` returns, without building the CellBasis."""
         m, facets = self.mesh, np.asarray(facets, dtype=np.int64)
         nv = m.nvertices
-        verts = m.facets[:, facets].ravel()
+        verts = (self._edges[0] if m.dim() == 2 else m.facets)[:, facets].ravel()
         if self.elem.maxdeg == 1:
             return np.unique(verts)
         edges = facets if m.dim() == 2 else m.f2e[:, facets].ravel()
@@ -110,7 +117,8 @@ class LazyBasis:
         return self._cb
 
     def __getattr__(self, name):
-        if name.startswith("__") or name in ("mesh", "elem", "intorder", "_cb", "_dofs", "_loc"):
+        if name.startswith("__") or name in ("mesh", "elem", "intorder", "_cb", "_dofs", "_loc",
+                                             "_known_edges"):
             raise AttributeError(name)
         return getattr(self.cell_basis, name)
 
@@ -127,5 +135,6 @@ def make_basis(wm: WorldMesh, order: int) -> LazyBasis:
         from ..mesh import p2_mesh3d
 
         m = p2_mesh3d(wm) if len(wm.curve_facets) else wm.mesh
-        return LazyBasis(m, skfem.ElementTetP2(), intorder=4)
-    return LazyBasis(p2_mesh(wm), skfem.ElementTriP2(), intorder=4)
+        edges = simplex_entities(wm.mesh.t.T, wm.mesh.elem.refdom.edges, wm.mesh.nvertices)
+        return LazyBasis(m, skfem.ElementTetP2(), intorder=4, edges=edges[:2])
+    return LazyBasis(p2_mesh(wm), skfem.ElementTriP2(), intorder=4, edges=(wm.facets, wm.t2f))

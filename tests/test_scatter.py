@@ -1,0 +1,69 @@
+"""The compiled assembly pieces against scipy/scikit-fem doing the same thing slowly.
+
+* :func:`femnav.pde._scatter.cells_to_csr` (cell matrices → one CSR matrix with
+  duplicates summed) equals ``coo_matrix(...).tocsr()`` for full cell matrices,
+  symmetric pair lists with a diagonal, several value arrays at once, repeated
+  DOFs within a cell and rows with no entry; its rows are sorted.
+* :func:`femnav.mesh.simplex_entities` on the edges of tetrahedra equals
+  scikit-fem's ``edges``/``t2e``.
+"""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from femnav.mesh import simplex_entities
+from femnav.pde._scatter import cells_to_csr
+
+
+def _coo(dofs, vals, n, li, lj):
+    r, c = dofs[:, li].ravel(), dofs[:, lj].ravel()
+    return sp.coo_matrix((vals.ravel(), (r, c)), shape=(n, n)).tocsr()
+
+
+@pytest.mark.parametrize("nl", [3, 6, 10])
+def test_full_cell_matrices_equal_coo(nl):
+    rng = np.random.default_rng(nl)
+    n, nc = 400, 900  # vertices 390..399 appear in no cell: empty rows
+    dofs = np.array([rng.choice(390, nl, replace=False) for _ in range(nc)])
+    dofs[::7, 1] = dofs[::7, 0]  # a DOF twice in a cell: its entries add up
+    K, M = rng.standard_normal((2, nc, nl * nl))
+    A, B = cells_to_csr(dofs, [K, M], n)
+    li, lj = np.divmod(np.arange(nl * nl), nl)
+    for got, vals in ((A, K), (B, M)):
+        ref = _coo(dofs, vals, n, li, lj)
+        assert got.shape == (n, n) and got.nnz == ref.nnz
+        assert abs(got - ref).max() <= 1e-13 * abs(ref).max()
+        for i in (0, 5, 389):
+            row = got.indices[got.indptr[i]:got.indptr[i + 1]]
+            assert np.all(np.diff(row) > 0)
+    assert np.all(np.diff(A.indptr)[390:] == 0)
+
+
+def test_symmetric_pairs_with_a_diagonal():
+    rng = np.random.default_rng(1)
+    n, nc, nl = 300, 700, 4
+    dofs = np.array([rng.choice(n, nl, replace=False) for _ in range(nc)])
+    li, lj = np.triu_indices(nl, 1)
+    P = rng.standard_normal((nc, len(li)))
+    diag = rng.standard_normal(n)
+    S, = cells_to_csr(dofs, P, n, pairs=(li, lj), symmetric=True, diagonal=diag)
+    ar = np.arange(n)
+    ref = sp.coo_matrix((np.r_[P.ravel(), P.ravel(), diag],
+                         (np.r_[dofs[:, li].ravel(), dofs[:, lj].ravel(), ar],
+                          np.r_[dofs[:, lj].ravel(), dofs[:, li].ravel(), ar])),
+                        shape=(n, n)).tocsr()
+    assert S.nnz == ref.nnz and abs(S - ref).max() <= 1e-13 * abs(ref).max()
+    assert abs(S - S.T).max() == 0.0
+    zeros, = cells_to_csr(dofs, np.zeros_like(P), n, pairs=(li, lj), symmetric=True)
+    assert zeros.nnz == ref.nnz - n and zeros.data.max() == 0.0  # explicit zeros are kept
+
+
+def test_tet_edges_equal_scikit_fem():
+    import skfem
+
+    m = skfem.MeshTet().refined(3)
+    m = skfem.MeshTet(m.p, m.t[:, np.random.default_rng(2).permutation(m.nelements)])
+    edges, t2e, _ = simplex_entities(m.t.T, m.elem.refdom.edges, m.nvertices)
+    np.testing.assert_array_equal(edges, m.edges)
+    np.testing.assert_array_equal(t2e, m.t2e)

@@ -342,3 +342,20 @@ def test_tetgen_keeps_the_element_budget():
                {"max_elements": 0}):
         with pytest.raises(fn.MeshError):
             fn.mesh_world3d(world, 0.3, **kw)
+
+
+def test_auto_refine_switches_at_the_estimate(monkeypatch):
+    """refine="auto" (the default) meshes at h below AUTO_REFINE_TETS estimated tets and at
+    2h split into 8 above; a bad refine is a MeshError."""
+    import femnav.mesh._tetgen as tg
+
+    small = mesh_world3d(SHELL, 0.25)
+    assert small.stats["refine"] == 0 and small.stats["n_tetgen"] == small.mesh.nelements
+    monkeypatch.setattr(tg, "AUTO_REFINE_TETS", small.stats["estimated_elements"] / 2)
+    split = mesh_world3d(SHELL, 0.25)
+    assert split.stats["refine"] == 1 and split.mesh.nelements == 8 * split.stats["n_tetgen"]
+    # the same mesh size: within the estimate's spread of the direct one
+    assert 0.5 < split.mesh.nelements / small.mesh.nelements < 2
+    for bad in ("yes", -1, 1.5):
+        with pytest.raises(fn.MeshError):
+            mesh_world3d(SHELL, 0.25, refine=bad)

@@ -14,7 +14,11 @@ ratio ≤ 2, dihedral angles ≥ 10°, volume ≤ that of the regular tetrahedro
 of edge h) and hands the facet markers back on every refined boundary face.
 ``refine=k`` meshes at 2^k·h with TetGen and splits every tet into 8, k times
 (new boundary vertices projected onto the exact curved surfaces): several
-times faster for large meshes.
+times faster for large meshes. The default ``refine="auto"`` takes k = 1 from
+:data:`AUTO_REFINE_TETS` estimated tetrahedra on (measured on the exact shell of
+``tests/test_3d.py`` at the same h, 60k–480k tets: the mesh is made 10–13×
+faster, the L2 error of Ψ is 1.3–1.6× and the max error 1.5–5× that of TetGen's
+mesh at h; TetGen makes 16–25k tets/s here, so ~60 s at 1e6 tets).
 Closed cavities (obstacles or goals that do not touch the wall) get one hole
 point each, found by casting a ray from a cavity face into the cavity.
 
@@ -57,9 +61,10 @@ from ._worldmesh import (
     with_named_boundaries,
 )
 
-__all__ = ["mesh_world3d", "p2_mesh3d", "TETS_PER_VOLUME"]
+__all__ = ["mesh_world3d", "p2_mesh3d", "TETS_PER_VOLUME", "AUTO_REFINE_TETS"]
 
 TETS_PER_VOLUME = 1.9  # measured: TetGen tets per regular-tet volume of edge h
+AUTO_REFINE_TETS = 1_000_000  # refine="auto": TetGen at 2h and one 8× split from here
 _REG_TET = 1.0 / (6.0 * math.sqrt(2.0))  # volume of the regular tetrahedron of unit edge
 
 
@@ -254,7 +259,7 @@ def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
 
 
 def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma=None,
-                 refine: int = 0, min_ratio: float = 2.0, min_dihedral: float = 10.0,
+                 refine: int | str = "auto", min_ratio: float = 2.0, min_dihedral: float = 10.0,
                  max_elements: int = DEFAULT_MAX_ELEMENTS,
                  mesher: str = DEFAULT_MESHER_3D) -> WorldMesh:
     """Mesh the free space of a :class:`~femnav.geometry.World3D` with quality tets.
@@ -270,12 +275,14 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     sigma : float or (3, 3) float, optional
         Constant SPD diffusion; when anisotropic the mesh is made in the
         coordinates where Σ is isotropic.
-    refine : int
+    refine : int or "auto"
         TetGen meshes at size ``h·2^refine``, then each tet is split into 8
         that many times (new boundary vertices projected onto the exact
         curved surfaces). Much faster than TetGen for large meshes; the
         tets stay within three similarity classes of TetGen's (no longer
-        Delaunay).
+        Delaunay), and the error at the same h is larger (see the module
+        notes). ``"auto"``: 1 where TetGen at h would make more than
+        :data:`AUTO_REFINE_TETS` tetrahedra, else 0.
     min_ratio, min_dihedral : float
         TetGen quality bounds (radius-edge ratio ≥ 1.1, dihedral angle in
         [0, 18] degrees: TetGen may not terminate beyond).
@@ -313,23 +320,31 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     h = positive_number("h", real("h", h, MeshError), MeshError)
     if goal_h is not None:
         goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
-    refine = count("refine", refine, 0, MeshError)
+    auto = isinstance(refine, str) and refine == "auto"
+    refine = 0 if auto else count("refine", refine, 0, MeshError)
     max_elements = count("max_elements", max_elements, 1, MeshError)
     min_ratio, min_dihedral = _quality(min_ratio, min_dihedral)
     goal_h = min(goal_h or h, h)
-    H, GH = h * 2 ** refine, goal_h * 2 ** refine
     times = {}
     t0 = time.perf_counter()
     T = _metric(sigma)
     smin = np.linalg.svd(T, compute_uv=False)[-1]
-    free, V, F, leaf, leaf_part, leaf_surf = _free_surface(world, H, GH)
-    vmax = _REG_TET * (H * smin) ** 3
-    est = TETS_PER_VOLUME * free.volume() / vmax  # det T = 1
-    if GH < H:
-        goal_leaves = np.flatnonzero(np.isin(leaf_part, [world.part_names.index(g)
-                                                         for g in world.goals]))
-        est += 4.0 * np.isin(leaf, goal_leaves).sum() * (1 + math.log2(H / GH))
-    est *= 8 ** refine
+
+    def surface(refine):
+        H, GH = h * 2 ** refine, goal_h * 2 ** refine
+        free, V, F, leaf, leaf_part, leaf_surf = _free_surface(world, H, GH)
+        vmax = _REG_TET * (H * smin) ** 3
+        est = TETS_PER_VOLUME * free.volume() / vmax  # det T = 1
+        if GH < H:
+            goal_leaves = np.flatnonzero(np.isin(leaf_part, [world.part_names.index(g)
+                                                             for g in world.goals]))
+            est += 4.0 * np.isin(leaf, goal_leaves).sum() * (1 + math.log2(H / GH))
+        return H, free, V, F, leaf, leaf_part, leaf_surf, vmax, est * 8 ** refine
+
+    H, free, V, F, leaf, leaf_part, leaf_surf, vmax, est = surface(refine)
+    if auto and est > AUTO_REFINE_TETS:
+        refine = 1
+        H, free, V, F, leaf, leaf_part, leaf_surf, vmax, est = surface(refine)
     if est > max_elements:
         raise MeshError(f"h={h:g} would give about {est:.3g} tetrahedra, more than "
                         f"max_elements={max_elements}; use a larger h or raise max_elements")
@@ -387,7 +402,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     stats = {"n_elements": int(mesh.nelements), "n_vertices": int(mesh.nvertices),
              "n_tetgen": n_tetgen, "estimated_elements": float(est),
              "n_surface_triangles": len(F), "n_holes": len(holes), "seconds": times,
-             "mesher": mesher}
+             "mesher": mesher, "refine": refine}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      bf[on_surf], ci[bleaf[on_surf]], curves, stats, entities=ent)
 

@@ -25,12 +25,11 @@ import scipy.sparse as sp
 import skfem
 from skfem import BilinearForm, asm
 
-from .._simplex import affine_maps
 from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals
 from ._assemble_p2 import p2_diffusion_and_mass
 from ._problem import NavigationProblem
-from ._scatter import cells_to_csr
+from ._scatter import cells_to_csr, p1_cell_pairs
 
 _P2_ELEMENTS = (skfem.ElementTriP2, skfem.ElementTetP2)
 
@@ -48,9 +47,10 @@ def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarra
     """P1 matrices on a simplex mesh without quadrature: ``½∫Σ∇u·∇v`` and the lumped mass.
 
     Exact for P1 (the gradients are constant per cell); the same matrices as
-    scikit-fem's assembly with the vertex rule, about 5× faster on large meshes.
-    A flat cell contributes nothing: zero volume relative to the largest cell
-    (|det| ≤ 1e-13 max |det|) or to its own edges (:func:`femnav._simplex.affine_maps`).
+    scikit-fem's assembly with the vertex rule, compiled
+    (:func:`~._scatter.p1_cell_pairs`, :func:`~._scatter.cells_to_csr`). A flat
+    cell contributes nothing: zero volume relative to the largest cell
+    (|det| ≤ 1e-13 max |det|) or to its own edges (as :func:`femnav._simplex.affine_maps`).
 
     Parameters
     ----------
@@ -65,30 +65,11 @@ def p1_diffusion_and_mass(mesh, S: np.ndarray) -> tuple[sp.csr_matrix, np.ndarra
     """
     p, t = mesh.p.T, mesh.t.T
     d = p.shape[1]
-    # adjugate formula (no batched LAPACK det/inv: 2.4 → 1.0 s at 650k vertices)
-    _, tinv, det, flat = affine_maps(p, t)
-    # a zero-volume cell (a sliver where two parts touch) contributes nothing: flat
-    # relative to the mesh (|det| ≤ 1e-13 max |det|) or to its own edges
-    flat |= np.abs(det) <= 1e-13 * np.abs(det).max(initial=0.0)
-    tinv[flat] = 0.0
-    det = np.where(flat, 0.0, det)
-    G = np.concatenate([-tinv.sum(axis=1, keepdims=True), tinv], axis=1)  # (nc, d+1, d)
-    vol = np.abs(det) / np.prod(np.arange(1, d + 1))
-    SG = G @ (0.5 * S)  # (nc, d+1, d)
-    # only the pairs i < j of each cell: the rows of the cell matrix sum to zero
-    # (Σᵢ ∇λᵢ = 0), so the diagonal is minus the off-diagonal row sums (one value
-    # per vertex instead of d + 1 per cell); the pattern keeps exact zeros (right
-    # triangles), which the shortest-path estimate reads as edges
-    ii, jj = np.triu_indices(d + 1, 1)
-    # one pair at a time: no (nc, pairs, d) copies (3× faster than one fancy-indexed einsum)
-    K = np.stack([np.einsum("ca,ca->c", SG[:, i], G[:, j]) for i, j in zip(ii, jj)], axis=1)
-    K *= vol[:, None]  # (nc, pairs)
     n = mesh.nvertices
-    k = K.ravel()
-    diag = -np.bincount(t[:, ii].ravel(), k, minlength=n) - np.bincount(t[:, jj].ravel(), k,
-                                                                       minlength=n)
-    D, = cells_to_csr(t, K, n, pairs=(ii, jj), symmetric=True, diagonal=diag)
-    m = np.bincount(t.ravel(), np.repeat(vol / (d + 1), d + 1), minlength=n)
+    # the pattern keeps exact zeros (right triangles), which the shortest-path
+    # estimate reads as edges
+    K, diag, m = p1_cell_pairs(p, t, S, n)
+    D, = cells_to_csr(t, K, n, pairs=np.triu_indices(d + 1, 1), symmetric=True, diagonal=diag)
     return D, m
 
 

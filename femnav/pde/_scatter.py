@@ -1,4 +1,4 @@
-"""Cell matrices → one CSR matrix, duplicates summed, in one compiled pass (numba).
+"""Compiled (numba) assembly pieces: P1 cell matrices, and cell matrices → CSR.
 
 Every assembly (P1 and P2, 2D and 3D) ends in the same step: the entries of
 all cell matrices, indexed by their global DOFs, become one CSR matrix with
@@ -11,6 +11,12 @@ row's duplicates with a marker array (``O(entries)``; only each row's distinct
 columns are sorted). Several value arrays with the same pattern (diffusion and
 mass) share the pass. The pattern keeps explicit zeros: the shortest-path
 estimate reads a stored entry as an edge.
+
+:func:`p1_cell_pairs` computes the P1 diffusion entries of every cell (the
+pairs i < j of ``½∫Σ∇λ_i·∇λ_j``), the diagonal (minus their row sums) and the
+lumped mass in one pass over the cells: the numpy version (inverse affine maps,
+einsum per pair, two bincounts) made (n, d+1, d) temporaries and took 4–5 s at
+1.6M tetrahedra.
 """
 
 from __future__ import annotations
@@ -20,7 +26,114 @@ import scipy.sparse as sp
 
 from .._compat import jit
 
-__all__ = ["cells_to_csr"]
+__all__ = ["cells_to_csr", "p1_cell_pairs"]
+
+FLAT_EDGES = 1e-12  # a cell is flat when |det| ≤ this · ∏|edges from vertex 0| (as affine_maps)
+FLAT_MAX = 1e-13  # ... or when |det| ≤ this · max |det| over the mesh
+
+
+@jit
+def _p1_pairs(p, t, S, n):  # pragma: no cover - compiled
+    nc, d = t.shape[0], p.shape[1]
+    nl = d + 1
+    npair = nl * (nl - 1) // 2
+    e = np.empty((d, d))
+    adj = np.empty((d, d))
+    det = np.empty(nc)
+    flat = np.zeros(nc, np.bool_)
+    dmax = 0.0
+    for c in range(nc):
+        scale = 1.0
+        for i in range(d):
+            sq = 0.0
+            for a in range(d):
+                e[i, a] = p[t[c, i + 1], a] - p[t[c, 0], a]
+                sq += e[i, a] * e[i, a]
+            scale *= np.sqrt(sq)
+        if d == 2:
+            dt = e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]
+        else:
+            dt = (e[0, 0] * (e[1, 1] * e[2, 2] - e[1, 2] * e[2, 1])
+                  + e[0, 1] * (e[1, 2] * e[2, 0] - e[1, 0] * e[2, 2])
+                  + e[0, 2] * (e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]))
+        det[c] = dt
+        flat[c] = not abs(dt) > FLAT_EDGES * scale
+        dmax = max(dmax, abs(dt))
+    K = np.zeros((nc, npair))
+    diag = np.zeros(n)
+    mass = np.zeros(n)
+    G = np.empty((nl, d))
+    SG = np.empty((nl, d))
+    fact = 2.0 if d == 2 else 6.0
+    for c in range(nc):
+        dt = det[c]
+        if flat[c] or abs(dt) <= FLAT_MAX * dmax:
+            continue
+        for i in range(d):
+            for a in range(d):
+                e[i, a] = p[t[c, i + 1], a] - p[t[c, 0], a]
+        if d == 2:
+            adj[0, 0], adj[0, 1] = e[1, 1], -e[1, 0]
+            adj[1, 0], adj[1, 1] = -e[0, 1], e[0, 0]
+        else:
+            for i in range(3):
+                u, w = (i + 1) % 3, (i + 2) % 3
+                adj[i, 0] = e[u, 1] * e[w, 2] - e[u, 2] * e[w, 1]
+                adj[i, 1] = e[u, 2] * e[w, 0] - e[u, 0] * e[w, 2]
+                adj[i, 2] = e[u, 0] * e[w, 1] - e[u, 1] * e[w, 0]
+        for a in range(d):
+            G[0, a] = 0.0
+        for i in range(d):
+            for a in range(d):
+                G[i + 1, a] = adj[i, a] / dt
+                G[0, a] -= G[i + 1, a]
+        for i in range(nl):
+            for a in range(d):
+                acc = 0.0
+                for b in range(d):
+                    acc += G[i, b] * S[b, a]
+                SG[i, a] = 0.5 * acc
+        vol = abs(dt) / fact
+        k = 0
+        for i in range(nl):
+            mass[t[c, i]] += vol / nl
+            for j in range(i + 1, nl):
+                acc = 0.0
+                for a in range(d):
+                    acc += SG[i, a] * G[j, a]
+                acc *= vol
+                K[c, k] = acc
+                diag[t[c, i]] -= acc
+                diag[t[c, j]] -= acc
+                k += 1
+    return K, diag, mass
+
+
+def p1_cell_pairs(p: np.ndarray, t: np.ndarray, S: np.ndarray, n: int):
+    """P1 diffusion entries ``½∫Σ∇λ_i·∇λ_j`` per cell and pair i < j, and their diagonal.
+
+    Parameters
+    ----------
+    p : (n_nodes, d) float
+    t : (nc, d+1) int
+    S : (d, d) float
+    n : int
+        Number of vertices.
+
+    Returns
+    -------
+    K : (nc, (d+1)d/2) float
+        In the order of ``np.triu_indices(d + 1, 1)``; 0 on flat cells
+        (:data:`FLAT_EDGES`, :data:`FLAT_MAX`).
+    diag : (n,) float
+        Minus the row sums of the off-diagonal entries (the rows of a P1
+        diffusion matrix sum to zero).
+    mass : (n,) float
+        Lumped mass: volume / (d + 1) summed over the cells at each vertex.
+    """
+    return _p1_pairs(np.ascontiguousarray(p, dtype=np.float64),
+                     np.ascontiguousarray(t, dtype=np.int64),
+                     np.ascontiguousarray(S, dtype=np.float64), int(n))
 
 
 @jit

@@ -1,7 +1,7 @@
 """3D end to end: TetGen throughput on the room example and a ~1e6-unknown P1 solve.
 
 Run:  python tests/benchmarks/bench_3d.py [--quick] [--route refine|tetgen|both]
-      [--h H] [--amg auto|rs|sa|air] [--profile]
+      [--h H] [--amg auto|rs|sa|air] [--profile] [--reference]
 
 1. Meshing throughput: the furnished room of ``examples/ex05_room.py``
    meshed by :func:`femnav.mesh.mesh_world3d` at a few h; prints tets,
@@ -9,8 +9,12 @@ Run:  python tests/benchmarks/bench_3d.py [--quick] [--route refine|tetgen|both]
 2. A P1 problem on the same room (screened, α = 0.5) with about 1e6 unknowns,
    mesh + assemble + solve + V through ``femnav.solve`` (``solver="auto"``:
    AMG above ``DIRECT_LIMIT`` unknowns). Two routes to the mesh:
-   ``tetgen`` (TetGen straight at h) and ``refine`` (TetGen at 2h, then one
-   8× red refinement, ``mesh_world3d(..., refine=1)``). Prints the seconds per
+   ``auto`` (the default a user gets: ``mesh_world3d(world, h)``, which
+   refines from ``AUTO_REFINE_TETS`` estimated tets), ``tetgen`` (TetGen
+   straight at h) and ``refine`` (TetGen at 2h, then one 8× red refinement,
+   ``mesh_world3d(..., refine=1)``). ``--reference`` adds the same-run
+   reference (pyamg SA + CG on a 5-point Poisson matrix of as many unknowns,
+   median of 3) and the ratio. Prints the seconds per
    stage (``field.info["seconds"]`` and the mesher's own split), the solver's
    iterations and sweeps, and peak memory. ``--amg`` picks the multigrid of
    the scaled solve (default ``"auto"``); ``--profile`` prints the top
@@ -29,6 +33,8 @@ import resource
 import sys
 import time
 from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the reference (see reference.py)
 
 import numpy as np
 
@@ -62,11 +68,11 @@ def throughput(world, hs):
               f"{wm.stats['n_tetgen'] / tg:9.0f} {total:9.2f}", flush=True)
 
 
-def big_solve(problem, h, route, profile, amg="auto"):
+def big_solve(problem, h, route, profile, amg="auto", reference=False):
     print(f"\n~1e6-unknown P1 solve, route {route!r}, h = {h}, amg {amg!r}:", flush=True)
     t0 = time.perf_counter()
-    wm = mesh_world3d(problem.world, h, refine=1 if route == "refine" else 0,
-                      max_elements=20_000_000)
+    wm = mesh_world3d(problem.world, h, max_elements=20_000_000,
+                      **({} if route == "auto" else {"refine": int(route == "refine")}))
     t_mesh = time.perf_counter() - t0
     print(f"  mesh: {wm.mesh.nelements} tets, {wm.mesh.nvertices} vertices, {t_mesh:.1f} s "
           f"{ {k: round(v, 2) for k, v in wm.stats['seconds'].items()} }", flush=True)
@@ -88,13 +94,21 @@ def big_solve(problem, h, route, profile, amg="auto"):
     print(f"  V at two points: {np.round(field.value(x), 4)}")
     if prof:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
+    if reference:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from reference import reference_seconds
+
+        ref = reference_seconds(field.info["unknowns"], repeats=3)["total"]
+        print(f"  reference {ref:.2f} s, ratio {(t_mesh + t_solve) / ref:.1f}x, "
+              f"load {os.getloadavg()[0]:.1f}", flush=True)
     return field
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
-    ap.add_argument("--route", choices=["refine", "tetgen", "both"], default="both")
+    ap.add_argument("--route", choices=["auto", "refine", "tetgen", "both"], default="auto")
+    ap.add_argument("--reference", action="store_true")
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--h", type=float, default=None, help="mesh size of the big solve")
     ap.add_argument("--amg", default="auto", choices=["auto", "rs", "sa", "air"])
@@ -106,7 +120,7 @@ def main(argv=None):
     h = args.h or (0.15 if args.quick else 0.05)
     routes = ["refine", "tetgen"] if args.route == "both" else [args.route]
     for route in routes:
-        big_solve(ex.PROBLEM, h, route, args.profile, args.amg)
+        big_solve(ex.PROBLEM, h, route, args.profile, args.amg, args.reference)
 
 
 if __name__ == "__main__":

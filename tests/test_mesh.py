@@ -229,3 +229,26 @@ def test_size_field_refines_where_asked_and_keeps_names_and_the_m_matrix():
         mesh_world(world, 0.2, size=0.1)
     with pytest.raises(fn.MeshError, match="size"):
         mesh_world(world, 0.2, size=lambda x: -np.ones(len(x)))
+
+
+def test_components_without_goal_counts_pieces_through_shared_vertices():
+    """Pieces are vertex-connected sets of cells: a pocket sealed off from the goal is
+    reported (its size and parts), two pieces touching at one vertex are one."""
+    import skfem
+
+    from femnav.mesh import WorldMesh, components_without_goal
+
+    # three unit squares, two triangles each: A = [0,1]², B = [1,2]×[1,2] touching A at
+    # (1, 1) only, C = [3,4]×[0,1] apart
+    sq = lambda x, y: [[x, y], [x + 1, y], [x + 1, y + 1], [x, y + 1]]  # noqa: E731
+    p = np.array(sq(0, 0) + sq(1, 1)[1:] + sq(3, 0), float)  # B reuses A's (1, 1)
+    t = np.array([[0, 1, 2], [0, 2, 3], [2, 4, 5], [2, 5, 6], [7, 8, 9], [7, 9, 10]])
+    m = skfem.MeshTri(p.T, t.T)
+    f = m.facets
+    on = lambda x: np.flatnonzero(np.all(np.isin(f, x), axis=0) & (m.f2t[1] == -1))  # noqa: E731
+    m = m.with_boundaries({"goal": on([0, 1]), "wall": np.setdiff1d(m.boundary_facets(),
+                                                                     on([0, 1]))})
+    wm = WorldMesh(m, {"goal": "goal", "wall": "wall"})
+    pieces = components_without_goal(wm)
+    assert len(pieces) == 1 and pieces[0]["n_cells"] == 2 and pieces[0]["parts"] == ["wall"]
+    assert pieces[0]["point"][0] > 3

@@ -324,9 +324,11 @@ def components_without_goal(wm: WorldMesh) -> list:
     t = m.t
     n = m.nvertices
     nc = t.shape[1]
-    rows = np.repeat(np.arange(nc), t.shape[0])
-    G = sp.csr_matrix((np.ones(t.size), (rows, t.T.ravel())), shape=(nc, n))
-    ncomp, lab_v = connected_components(G.T @ G, directed=False)
+    # vertices connected through cells: a path v0-v1-…-vd through each cell's vertices
+    # is enough (and ~10× cheaper than the vertex adjacency Gᵀ G of the incidence G)
+    G = sp.coo_matrix((np.ones((t.shape[0] - 1) * nc), (t[:-1].ravel(), t[1:].ravel())),
+                      shape=(n, n))
+    ncomp, lab_v = connected_components(G, directed=False)
     if ncomp == 1:
         return [] if any(wm.part_class.get(k) == "goal" for k in m.boundaries) else \
             [{"n_cells": nc, "point": m.p[:, 0], "parts": sorted(m.boundaries)}]

@@ -131,3 +131,19 @@ def test_signals_one_line_and_no_temporary_files(tmp_path, sig, code, word):
     lines = err.strip().splitlines()
     assert lines == [f"femnav: {word}"], err
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_start_points_may_begin_with_a_minus_sign():
+    """``--starts -7,0;-2,6`` (no '=') is read as the value, not as an option."""
+    from femnav.cli._main import _attach_negative_values, build_parser
+
+    for argv, want in ((["--starts", "-7,0;-2,6"], "-7,0;-2,6"),
+                       (["--starts=-7,0;-2,6"], "-7,0;-2,6"),
+                       (["--starts", "-.5,1", "--paths", "20"], "-.5,1")):
+        args = build_parser().parse_args(_attach_negative_values(
+            ["compare", "s.toml", "-o", "t.md", *argv]))
+        assert args.starts == want
+    # other options are untouched: a bad one is still an error
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(_attach_negative_values(["compare", "s.toml", "-o", "t.md",
+                                                           "-7"]))

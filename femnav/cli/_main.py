@@ -10,6 +10,7 @@ before any work; an interrupted or terminated run leaves no temporary file.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import traceback
 
@@ -159,6 +160,20 @@ def build_parser():
     return p
 
 
+_POINT_OPTIONS = ("--starts",)  # values that may begin with a minus sign ("-7,0;-2,6")
+_NUMBER = re.compile(r"^-\.?\d")
+
+
+def _attach_negative_values(argv):
+    """``--starts -7,0`` → ``--starts=-7,0``: argparse reads a value that begins with a
+    minus sign as an option; a point list is never one."""
+    out = list(argv)
+    for k in range(len(out) - 2, -1, -1):
+        if out[k] in _POINT_OPTIONS and _NUMBER.match(out[k + 1]):
+            out[k:k + 2] = [f"{out[k]}={out[k + 1]}"]
+    return out
+
+
 def main(argv=None):
     """Entry point of the ``femnav`` command; returns the exit code."""
     from ..errors import FemnavError
@@ -166,7 +181,7 @@ def main(argv=None):
     import signal
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
     cmd = {"demo": cmd_demo, "solve": cmd_solve, "compare": cmd_compare,
            "sweep": cmd_sweep, "export": cmd_export, "info": cmd_info}[args.command]
 

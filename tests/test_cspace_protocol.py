@@ -107,9 +107,9 @@ def test_descend_is_the_shared_integrator(space, field):
 
 def test_simulate_is_the_shared_kernel(space, field):
     P = free_poses(space, 30, seed=4)
-    r = field.simulate(P, n_paths=4, dt=2e-3, t_max=10.0, record=10)
+    r = field.simulate(P, n_paths=4, dt=2e-3, t_max=10.0, record=2)
     assert isinstance(r, Rollouts) and np.array_equal(r.x0, P) and r.success.shape == (30,)
-    again = field.rollout(P, n_paths=4, dt=2e-3, t_max=10.0, record=10)  # seed=0 by default
+    again = field.rollout(P, n_paths=4, dt=2e-3, t_max=10.0, record=2)  # seed=0 by default
     assert np.array_equal(r.outcome, again.outcome) and np.array_equal(r.exit_time,
                                                                        again.exit_time)
     assert set(r.outcome) <= {"goal", "collision", "wall", "timeout"}
@@ -123,8 +123,10 @@ def test_simulate_is_the_shared_kernel(space, field):
     assert np.all(r.boundary_cost[goal] == 0) and np.all(r.boundary_cost[~goal & ~np.isnan(
         r.boundary_cost)] == 1.0)
     assert np.all(np.isnan(r.min_clearance))
-    assert len(r.paths) == 10 and np.allclose([p[0] for p in r.paths],
-                                              space.to_scaled(P[r.start[:10]], wrap=False))
+    # the first two paths of every start, start by start
+    kept = (np.arange(30)[:, None] * 4 + np.arange(2)).ravel()
+    assert len(r.paths) == 60 and np.allclose([p[0] for p in r.paths],
+                                              space.to_scaled(P[r.start[kept]], wrap=False))
     # a start in the nut ends at once as a collision; one pose gives float statistics
     one = field.simulate([0.0, 0.0, 0.3], n_paths=3)
     assert one.outcome.tolist() == ["collision"] * 3 and one.collision == 1.0

@@ -65,7 +65,9 @@ def test_compiled_paths_are_the_numpy_paths(fields, key, monkeypatch):
     f = fields[key]
     a, b = both(f, [(1.0, 1.0), (2.0, 8.0)], monkeypatch, n_paths=40, seed=3, record=5)
     same = agree(a, b)
-    for p, q, s in zip(a.paths, b.paths, same[:5]):
+    kept = np.r_[0:5, 40:45]  # record=5: the first five paths of each start
+    assert len(a.paths) == len(b.paths) == 10
+    for p, q, s in zip(a.paths, b.paths, same[kept]):
         if s:
             assert p.shape == q.shape and np.allclose(p, q, atol=1e-9)
     np.testing.assert_allclose(a.length[same], b.length[same], rtol=1e-8)

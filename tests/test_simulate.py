@@ -142,8 +142,8 @@ def test_rollouts_with_a_policy_on_a_problem():
                  policy=policy, record=20, domain=dom)
     assert r.success.shape == (2,)
     assert np.allclose(r.success + r.collision + r.timeout, 1.0)
-    assert len(r.paths) == 20 and all(p.shape[1] == 2 for p in r.paths)
-    assert np.allclose([p[0] for p in r.paths], [0.3, 0.3])
+    assert len(r.paths) == 40 and all(p.shape[1] == 2 for p in r.paths)  # 20 per start
+    assert np.allclose([p[0] for p in r.paths], np.repeat([[0.3, 0.3], [1.6, 0.3]], 20, axis=0))
     # every exit point lies on the boundary of the part it is attributed to
     names = np.array(r.part_names)[r.part]
     ex = r.exit_point
@@ -284,3 +284,18 @@ def test_control_matrix_returning_nan_is_an_error():
         bad.control([1.0, 1.0])
     with pytest.raises(fn.ProblemError, match="non-finite"):
         bad.simulate([1.0, 1.0], n_paths=3)
+
+
+def test_record_keeps_the_first_paths_of_every_start():
+    """``record=k`` keeps k paths of each start (a figure of several starts shows them
+    all), listed start by start, each beginning at its start; ``record=True`` all."""
+    world = fn.World(fn.box((0, 0), (4, 4)), goals={"g": fn.disc((3, 3), 0.3)})
+    field = fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=0.5), 0.25)
+    starts = np.array([[0.5, 0.5], [0.5, 3.5], [3.5, 0.5]])
+    r = simulate(field, starts, n_paths=6, seed=1, record=2)
+    assert len(r.paths) == 6
+    np.testing.assert_allclose([p[0] for p in r.paths], np.repeat(starts, 2, axis=0))
+    full = simulate(field, starts, n_paths=6, seed=1, record=True)
+    assert len(full.paths) == 18
+    for k, p in zip((0, 1, 6, 7, 12, 13), r.paths):  # the same paths as in the full record
+        np.testing.assert_allclose(p, full.paths[k])

@@ -205,7 +205,7 @@ def simulate(field: CSpaceField, poses, n_paths: int = 1, dt: float = 1e-3, seed
     policy : callable, optional
         ``policy(z : (N, 3)) -> (N, 3)`` rates in scaled coordinates (θ wrapped).
     record : bool or int
-        Keep the paths (scaled, θ unwrapped).
+        Keep the paths (scaled, θ unwrapped): all, or the first ``record`` of each start.
     drift_step : float, optional
         Shorten steps so that ``|f + u| dt ≤ drift_step · h`` (default: never).
     max_steps : int, optional

@@ -87,7 +87,8 @@ def _nmax(a, b):
 
 @jit
 def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, cells, bary, tp, acc,
-           info, Xn, nc, nb, step, pend, code, t_exit, run, length, clear, a_pt, b_pt, rec_i, rec_x):
+           info, Xn, nc, nb, step, pend, code, t_exit, run, length, clear, a_pt, b_pt, rec_i, rec_x,
+           slot):
     """Advance the running paths (see the module notes); returns
     ``(status, n_pending)``: 0 finished, 1 chunk done, 2 points to locate in Python."""
     (order, lam, t, V, theta, gpsi, gnod, dofs, lgs, curved, doflocs, pts, subm, subs, edges,
@@ -221,7 +222,7 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
                     bary[w, a] = bary[i, a]
                 for a in range(3):
                     info[w, a], acc[w, a] = info[i, a], acc[i, a]
-            if j < n_rec:
+            if n_rec and slot[j] >= 0:
                 rec_i[n_out] = j
                 for a in range(d):
                     rec_x[n_out, a] = X[w, a]
@@ -234,11 +235,12 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
 
 
 def run_steps(tabs, dom, rng, T, L, R, *, dt, t_max, alpha, drift_step, wall_step, wall_floor,
-              noisy, s2, bridge, controlled, max_steps, n_rec, state, out, history, leave):
+              noisy, s2, bridge, controlled, max_steps, slot, state, out, history, leave):
     """Run the compiled steps on the kernel's arrays (in place).
 
     ``state`` = ``(idx, X, cells, bary, tp, acc, info)`` of the running paths,
     ``out`` = ``(code, t_exit, run, length, clear, a_pt, b_pt)`` per path;
+    ``slot : (n,) int`` is each path's place among the recorded ones (−1: not recorded);
     ``history`` gets ``(path indices, points)`` of the recorded paths after each
     step, ``leave(n)`` is told how many paths stopped (progress); ``wall_floor``
     is the shortest wall step as a fraction of dt. Returns the
@@ -250,6 +252,8 @@ def run_steps(tabs, dom, rng, T, L, R, *, dt, t_max, alpha, drift_step, wall_ste
     m, d = X.shape
     Xn, nc, nb = np.empty_like(X), np.empty_like(cells), np.empty_like(bary)
     step, pend = np.empty(m), np.empty(m, np.int64)
+    n_rec = int(np.count_nonzero(slot >= 0))
+    slot = np.ascontiguousarray(slot, dtype=np.int64)
     chunk = max(1, min(CHUNK, (1 << 20) // max(n_rec, 1)))
     rec_i, rec_x = np.empty(n_rec * chunk if n_rec else 0, np.int64), np.empty(
         (n_rec * chunk if n_rec else 0, d))
@@ -263,7 +267,7 @@ def run_steps(tabs, dom, rng, T, L, R, *, dt, t_max, alpha, drift_step, wall_ste
     geo, nbr, tt = dom.geo, np.ascontiguousarray(dom.nbr, dtype=np.int64), ev[2]
     T, L, R = (np.ascontiguousarray(a, dtype=float) for a in (T, L, R))
     args = (ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, cells, bary, tp, acc,
-            info, Xn, nc, nb, step, pend, *out, rec_i, rec_x)
+            info, Xn, nc, nb, step, pend, *out, rec_i, rec_x, slot)
     while True:
         m0 = st_i[1]
         status, npend = _steps(rng, *args)

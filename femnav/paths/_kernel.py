@@ -90,7 +90,11 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     rng = np.random.default_rng(seed)
     K, n = len(X0), len(X0) * n_paths
     start = np.repeat(np.arange(K), n_paths)
-    n_rec = n if record is True else min(n, max(0, int(record)))
+    # the recorded paths: all, or the first ``record`` of each start (slot: their order)
+    per = n_paths if record is True else min(n_paths, max(0, int(record)))
+    rec = np.arange(n) % n_paths < per
+    slot = np.where(rec, np.cumsum(rec) - 1, -1)
+    n_rec = int(rec.sum())
     code = np.zeros(n, np.int8)  # 0 running/timeout, 1 crossed, 2 bridge, 3 started outside
     t_exit, run, length = np.full(n, np.nan), np.zeros(n), np.zeros(n)
     clear, a_pt, b_pt = np.full(n, np.inf), np.full((n, d), np.nan), np.full((n, d), np.nan)
@@ -105,7 +109,8 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     acc[:, 2] = info[:, 1]
 
     out = (code, t_exit, run, length, clear, a_pt, b_pt)
-    history = [(idx[:np.searchsorted(idx, n_rec)], X[:np.searchsorted(idx, n_rec)])]
+    first = slot[idx] >= 0
+    history = [(idx[first], X[first])]
     from ._compiled import run_steps, tables  # lazily: numba loads on the first rollout
 
     tabs = tables(dom, problem, fld, controlled, policy)
@@ -115,7 +120,7 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
                               alpha=problem.alpha if has_q else 0.0, drift_step=drift_step,
                               wall_step=wall_step, wall_floor=_WALL_FLOOR, noisy=noisy,
                               s2=s2, bridge=bridge,
-                              controlled=controlled, max_steps=max_steps, n_rec=n_rec,
+                              controlled=controlled, max_steps=max_steps, slot=slot,
                               state=(idx, X, cells, bary, tp, acc, info), out=out,
                               history=history, leave=bar.update)
         else:
@@ -123,7 +128,7 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
                                  s2=s2, noisy=noisy, u_star=u_star, bridge=bridge, has_q=has_q,
                                  moving=moving, controlled=controlled, policy=policy,
                                  drift_step=drift_step, wall_step=wall_step,
-                                 max_steps=max_steps, n_rec=n_rec,
+                                 max_steps=max_steps, slot=slot,
                                  state=(idx, X, cells, bary, tp, acc, info), out=out,
                                  history=history, bar=bar)
         idx, acc = state[0], state[5]
@@ -145,9 +150,9 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     outcome = np.array(tuple(dom.outcomes) + ("timeout",))[part]
     paths = None
     if n_rec:
-        end = np.flatnonzero((code > 0) & (np.arange(n) < n_rec))
+        end = np.flatnonzero((code > 0) & rec)
         history.append((end, ex[end]))
-        hi = np.concatenate([h_[0] for h_ in history])
+        hi = slot[np.concatenate([h_[0] for h_ in history])]
         hx = np.concatenate([h_[1] for h_ in history])
         order = np.argsort(hi, kind="stable")
         paths = np.split(hx[order], np.cumsum(np.bincount(hi, minlength=n_rec))[:-1])
@@ -156,7 +161,7 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
 
 
 def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_star, bridge,
-                 has_q, moving, controlled, policy, drift_step, wall_step, max_steps, n_rec,
+                 has_q, moving, controlled, policy, drift_step, wall_step, max_steps, slot,
                  state, out, history, bar):
     """The numpy steps of :func:`run_rollouts` (any domain, any callables): advances
     ``state`` = ``(idx, X, cells, bary, tp, acc, info)`` of the running paths and fills
@@ -231,7 +236,7 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
             leave(idx[~keep], ~keep)
             idx, X, cells, bary, info, tp, acc = (
                 v[keep] for v in (idx, X, cells, bary, info, tp, acc))
-        if n_rec:
-            r = np.searchsorted(idx, n_rec)
-            history.append((idx[:r], X[:r].copy()))
+        keep_rec = slot[idx] >= 0
+        if keep_rec.any():
+            history.append((idx[keep_rec], X[keep_rec].copy()))
     return idx, X, cells, bary, tp, acc, info

@@ -112,7 +112,8 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     policy : callable, optional
         ``policy(x : (N, d)) -> u : (N, m)``, used instead of u*.
     record : bool or int
-        Keep the paths (all, or the first ``record`` of them).
+        Keep the paths: all, or the first ``record`` of each start (``paths`` then
+        lists them start by start).
     bridge : bool
         Brownian-bridge exit test between steps (see the module notes).
     drift_step : float or None

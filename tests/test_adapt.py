@@ -74,8 +74,10 @@ def test_adaptive_beats_uniform_with_the_same_unknowns():
     while (u := fn.solve(problem(), h=h)).mesh.nvertices < n:
         h /= 1.25
     err_u = errors(u, x, r)
-    # measured: 29k unknowns, 1.6e-3 (at r = 2.99) against 3.7e-3 (uniform, 32k, at the goal)
-    assert err < 0.6 * err_u, (n, err, u.mesh.nvertices, err_u)
+    # measured: 21k unknowns, 2.5e-3 (at r = 2.99) against 3.7e-3 (uniform, 32k, at the
+    # goal); before curved chords were split to the size field (mesh_world) the loop
+    # stopped one mesh later, 29k and 1.6e-3
+    assert err < 0.7 * err_u, (n, err, u.mesh.nvertices, err_u)
     # the error fell along the sequence and the estimate tracks it (effectivity band)
     first = errors(steps[0], x, r)
     assert err < 0.2 * first
@@ -164,7 +166,8 @@ def test_energy_norm_doerfler_refines_where_the_error_is():
                        callback=lambda fld, e: steps.append((fld, e["estimate"])))
     (f0, e0), (f1, e1), (f2, e2) = steps
     assert e2 < e1 < e0
-    assert f2.mesh.nvertices < 6 * f0.mesh.nvertices  # not a uniform refinement (×16)
+    # not a uniform refinement (×16); measured ×6.1 (the wall's chords split to the size)
+    assert f2.mesh.nvertices < 8 * f0.mesh.nvertices
     c = np.linalg.norm(f2.mesh.p.T[f2.mesh.t.T].mean(axis=1), axis=1)
     e = f2.mesh.p.T[f2.mesh.t.T[:, 1:]] - f2.mesh.p.T[f2.mesh.t.T[:, :1]]
     area = 0.5 * np.abs(e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0])

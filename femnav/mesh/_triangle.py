@@ -9,7 +9,10 @@ vertices inserted on chords are projected onto their curve, the mesh is
 flipped back to Delaunay in the Σ-metric, facets named. For an anisotropic Σ
 the mesh is made in the coordinates ``y = T x`` in which Σ becomes isotropic
 (``T = (Σ/s)^{-1/2}``) and mapped back: a Delaunay mesh in y is what makes the
-P1 matrix of ``Tr(Σ∇²)`` an M-matrix.
+P1 matrix of ``Tr(Σ∇²)`` an M-matrix. With a size field (``size=``,
+``goal_h``) the curved chords are split to it before meshing
+(:mod:`._curvesplit`). (Over 400 lines: :func:`mesh_world` is one pipeline,
+and the two Delaunay helpers are its last step.)
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ from ..errors import MeshError
 from ..geometry import World
 from ._backends import DEFAULT_MESHER_2D, NAMES, PSLG, check_mesher, triangle_backend
 from ._budget import check_cap, clean_outline, estimate_elements, steiner_cap
+from ._curvesplit import split_curved_segments
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
@@ -233,7 +237,6 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     contour = np.repeat(np.arange(len(polys)), n)
     segs, marks = _split_at_vertices(vtx, seg_m[good], (np.arange(len(seg)) + 1)[good],
                                      1e-9 * world.scale)
-    pslg = PSLG(vtx, segs, marks, contour[marks - 1], [p @ T.T for p in polys])
     sizing = None
     if goal_h < h or size is not None:
         gtree = None
@@ -254,6 +257,9 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
                 s_t = np.minimum(s_t, smin * want)
             return s_t
         sizing.rounds = 3 if size is None else 8  # refinement rounds of Triangle's 'r'
+        # curved chords split to the size first (see _curvesplit): no folds after projection
+        vtx, segs, marks = split_curved_segments(vtx, segs, marks, ecurve, curves, sizing, T)
+    pslg = PSLG(vtx, segs, marks, contour[marks - 1], [p @ T.T for p in polys])
     cap = steiner_cap(max_elements, len(vtx))
     out = backend(pslg, max_area=_EQ_AREA * hy**2, min_angle=min_angle, cap=cap, sizing=sizing)
     check_cap(out, len(vtx), cap, max_elements, h, NAMES[mesher])

@@ -28,10 +28,13 @@ mesh of the whole world (:func:`~femnav.mesh.mesh_world` with ``size=``), so
 every adapted mesh is made the way every femnav mesh is: part names kept,
 vertices inserted on curved parts projected onto the curve, Delaunay in the
 Σ⁻¹ metric (an M-matrix, checked by the solve). Re-meshing rather than nested
-bisection: one mesh pipeline, and coarsening for free. Two limits of that
-pipeline are worked around here: the goals' chord length follows the cells
-(``goal_h``, :func:`_goal_size`) and the cells next to curved obstacles are
-kept above a few chord gaps (:func:`_hole_floor`); see those.
+bisection: one mesh pipeline, and coarsening for free. Cells far smaller than
+the chord gap h0²/(8R) of a curved part used to fold the mesh when the
+vertices inserted on a chord were projected onto the curve (an obstacle of
+radius 0.5 at h0 = 0.3: estimate 20 → 1e5), which last session's loop worked
+around (goal chords of the cells' size, cells at obstacles kept above 4
+gaps); :func:`~femnav.mesh.mesh_world` now splits curved chords to the size
+field before meshing, so the sizes go to it as they are.
 
 Curved walls: P1's straight chords leave a gap h_b²/(8R) between a boundary
 edge of length h_b and a circle of radius R, which no estimator of the
@@ -39,14 +42,15 @@ discrete solution sees; on a costly wall V is wrong by ~λ·gap/d at distance d
 from it. ``curvature_tol`` grades the boundary edges so that the gap is at most
 ``curvature_tol`` (``h_b ≤ √(8 R · curvature_tol)``).
 
-Warm start: :func:`solve` takes no initial V (its fitted sweeps start from its
-own estimate, :func:`estimate_value`), so each mesh is solved from scratch.
-Laplace problems take one solve per mesh anyway; screened ones 1–3 sweeps
-(measured in ``tests/benchmarks/adapt.py``).
+Warm start (``warm=True``, the default): each mesh after the first is solved
+from the previous field's V (:func:`solve`'s ``initial=``) instead of the
+graph estimate; the solution is the same to the solve's tolerances (measured
+in ``tests/benchmarks/adapt.py``, case ``warm``).
 
 Measured (``tests/benchmarks/adapt.py``, annulus a = 0.05, b = 3, wall cost
-20, λ = 0.7): max error of V at ≥ 0.01 from the wall 4.9e−4 with 62k
-unknowns (tol = 0.002), against 1.2e−3 with 331k on a uniform h = 0.0125.
+20, λ = 0.7): max error of V at ≥ 0.01 from the wall 9.2e−4 with 43k
+unknowns (step 2 of tol = 0.002; 5.6e−4 with 62k at its last step), against
+1.2e−3 with 331k on a uniform h = 0.0125.
 """
 
 from __future__ import annotations
@@ -129,57 +133,10 @@ def _curvature_size(world, curvature_tol):
     return size
 
 
-def _hole_floor(world, h0):
-    """``floor(x : (N, 2)) -> (N,)``: the smallest size that is safe near a curved
-    obstacle (0 elsewhere), or None when no obstacle is curved.
-
-    Obstacles are holes cut into chords of length ``h0`` whose vertices lie on the
-    curve; :func:`~femnav.mesh.mesh_world` projects the vertices Triangle inserts
-    on those chords outwards onto the curve, into the free space, by up to the gap
-    ``h0²/(8R)``: cells smaller than a few gaps there get tangled (seen: an
-    obstacle of radius 0.5 at h0 = 0.3, estimate 20 → 1e5). Goals get chords that
-    follow the cells (``goal_h``, :func:`_goal_size`); obstacles cannot (the
-    chord length of the domain and obstacles is ``h``), so their cells are kept
-    ≥ 4 gaps.
-    """
-    conics = []
-    for c in (c for s in world.obstacles.values() for c in s.curves()):
-        sv = np.linalg.svd(np.asarray(c.matrix, float), compute_uv=False)
-        gap = h0 ** 2 / (8.0 * sv[1] ** 2 / sv[0])
-        conics.append((c, 4.0 * gap, sv[1]))
-    if not conics:
-        return None
-
-    def floor(x):
-        out = np.zeros(len(x))
-        for c, lo, smin in conics:
-            near = c.residual(x) * smin <= 2.0 * h0
-            out = np.where(near, np.maximum(out, lo), out)
-        return out
-
-    return floor
-
-
-def _goal_size(wm, size, world, h0):
-    """The smallest target size on cells at a goal boundary: the goals' chord length.
-
-    :func:`~femnav.mesh.mesh_world` cuts curved parts into chords of ``goal_h``
-    (goals) or ``h`` (the rest) and projects the vertices it inserts on them onto
-    the curve; a chord far longer than the cells along it moves those vertices
-    by more than a cell and tangles the mesh (seen at a goal of radius 0.05
-    with h0 = 0.2), so the goals' chords follow the cells."""
-    m = wm.mesh
-    facets = [np.asarray(m.boundaries[g]) for g in world.goals if g in (m.boundaries or {})]
-    if not facets:
-        return None
-    cells = m.f2t[0, np.concatenate(facets)]
-    return float(max(np.min(size[cells]), 1e-3 * h0))
-
-
 def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
                    max_unknowns: int = 200_000, max_steps: int = 10, theta: float = 0.5,
                    curvature_tol: float | None = None, order: int = 1, callback=None,
-                   solve_tol: float | None = None, **solve_kwargs):
+                   solve_tol: float | None = None, warm: bool = True, **solve_kwargs):
     """Solve on a sequence of meshes adapted to the error estimate of V.
 
     Parameters
@@ -211,14 +168,19 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     solve_tol : float, optional
         :func:`solve`'s ``tol`` (relative residual of the iterative solve; the
         name ``tol`` is this function's target).
+    warm : bool
+        Solve each mesh after the first from the previous field's V
+        (:func:`solve`'s ``initial``); False: from the graph estimate of V.
     **solve_kwargs
-        Passed to :func:`solve` (not ``h``, ``mesh``, ``goal_h``).
+        Passed to :func:`solve` (not ``h``, ``mesh``, ``goal_h``); an
+        ``initial`` field warm-starts the first mesh's solve.
 
     Returns
     -------
     field : NavigationField
         The last field; ``field.info["adapt"]`` holds ``history`` (per mesh: the
-        unknowns, cells, the estimate and the seconds to mesh and to solve),
+        unknowns, cells, the estimate, the seconds to mesh and to solve, the
+        sweeps, the iterations of the last linear solve and whether it was warm),
         ``stopped`` ("tol", "max_unknowns" or "max_steps"), ``tol``, ``norm``.
 
     Raises
@@ -266,7 +228,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         solve_kwargs["tol"] = solve_tol
     # the mesher's own options go to every mesh_world of the sequence
     mesh_kw = {k: solve_kwargs.pop(k) for k in ("mesher", "max_elements") if k in solve_kwargs}
-    floor = _hole_floor(problem.world, h0)
+    initial = solve_kwargs.pop("initial", None)
     history, reason = [], "max_steps"
     t0 = time.perf_counter()
     first = None if curv is None else (lambda x: np.minimum(curv(x), h0))
@@ -274,12 +236,16 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     for step in range(max_steps + 1):
         t_mesh = time.perf_counter() - t0
         t0 = time.perf_counter()
-        field = solve(problem, mesh=wm, **solve_kwargs)
+        field = solve(problem, mesh=wm, initial=initial, **solve_kwargs)
         t_solve = time.perf_counter() - t0
+        if warm:
+            initial = field
         e = field.error_estimate(norm)
         history.append({"unknowns": int(field.mesh.nvertices), "cells": int(field.mesh.nelements),
                         "estimate": e["estimate"], "mesh_seconds": t_mesh,
-                        "solve_seconds": t_solve, "sweeps": field.info.get("sweeps")})
+                        "solve_seconds": t_solve, "sweeps": field.info.get("sweeps"),
+                        "iterations": field.info.get("iterations"),
+                        "warm": bool(field.info.get("warm"))})
         if callback is not None:
             callback(field, e)
         if e["estimate"] <= tol:
@@ -297,14 +263,11 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         def size_at(x, loc=field.locator, size=size):
             c = loc.locate(x)[0]
             s = np.where(c >= 0, size[np.maximum(c, 0)], h0)
-            if floor is not None:
-                s = np.maximum(s, floor(x))
             return s if curv is None else np.minimum(s, curv(x))
 
         t0 = time.perf_counter()
         try:
-            wm = mesh_world(problem.world, h0, size=size_at, sigma=sigma,
-                            goal_h=_goal_size(field.wmesh, size, problem.world, h0), **mesh_kw)
+            wm = mesh_world(problem.world, h0, size=size_at, sigma=sigma, **mesh_kw)
         except MeshError as exc:
             raise MeshError(f"solve_adaptive step {step + 1}: {exc}") from exc
     field.info["adapt"] = {"history": history, "stopped": reason, "tol": tol, "norm": norm}

@@ -22,7 +22,7 @@ from ..geometry import ImplicitWorld
 from ..mesh import WorldMesh, check_mesh_matches, components_without_goal, mesh_world
 from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, wave_vectors
 from ._basis import make_basis
-from ._estimate import estimate_value
+from ._estimate import estimate_value, warm_value
 from ._problem import NavigationProblem
 from ._sweeps import REPAIR_LIMIT, sweep_solve
 
@@ -50,7 +50,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           max_sweeps: int = 20, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
           maxiter: int = 500, amg: str = "auto",
           monotone: bool | str = "auto", mesher: str | None = None,
-          adapt: dict | None = None) -> NavigationField:
+          adapt: dict | None = None,
+          initial: NavigationField | None = None) -> NavigationField:
     """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
 
     Parameters
@@ -122,6 +123,20 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         ``max_unknowns``, ``max_steps``, ``theta``, ``curvature_tol``,
         ``callback``). 2D, P1, no ``mesh`` or ``goal_h``. The returned field's
         ``info["adapt"]`` holds the sequence (unknowns, estimates).
+    initial : NavigationField, optional
+        Warm start: a field of the same world (another mesh, order or λ), whose
+        V at the new DOFs replaces the graph estimate of V
+        (:func:`~._estimate.estimate_value`) as the scaling of the solve and
+        the first sweep's plane-wave directions (:func:`~._estimate.warm_value`:
+        the boundary DOFs keep φ, a costly wall's layer is not carried over);
+        the symmetric SA + CG path starts from Ψ = e^{−W/λ} up to a constant
+        (``scaled_solve(warm=True)``). The solution does not depend on it, up
+        to the solve's tolerances (``tol``, and ``fit_rtol`` for fitted sweeps).
+        Measured on adaptive sequences (``tests/benchmarks/adapt.py``, case
+        ``warm``): SA + CG 16 → 10–14 iterations, the α = 100 maze's fitted
+        sweeps 5 → 3–4 per mesh; a direct solve gains nothing.
+        With ``adapt``, the first mesh's solve starts from it. Not on an
+        :class:`~femnav.geometry.ImplicitWorld`.
 
     Returns
     -------
@@ -132,7 +147,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
     MeshError
         A bad ``h`` or ``goal_h``, or a mesh over budget.
     ProblemError
-        A bad ``max_sweeps``, ``maxiter``, ``tol``, ``fit_rtol`` or ``fit_kh``;
+        An ``initial`` that is not a NavigationField of this problem's world; a
+        bad ``max_sweeps``, ``maxiter``, ``tol``, ``fit_rtol`` or ``fit_kh``;
         a state cost too large for the mesh: κh > :data:`KH_LIMIT` with
         κ = √(2 max q/(λ σ²_min)) and h the longest edge (the scaled system's
         entries and the fitted reaction reach e^{±2κh}, which leaves double
@@ -155,9 +171,14 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         raise SolverError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
     if monotone not in ("auto", True, False):
         raise SolverError(f"monotone={monotone!r} must be 'auto', True or False")
+    if initial is not None:
+        _check_initial(initial, problem, NavigationField)
     if isinstance(problem.world, ImplicitWorld):  # a grid, not a mesh
         from ._implicit import solve_implicit
 
+        if initial is not None:
+            raise ProblemError("initial= is not supported on an ImplicitWorld (a Cartesian "
+                               "grid solve); solve without it")
         if mesh is not None or order != 1:
             raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
                                "order=1")
@@ -178,7 +199,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         return _adaptive(problem, problem.world.scale / 50 if h is None else h, adapt,
                          order=order, solve_tol=tol, solver=solver, fitted=fitted,
                          max_sweeps=max_sweeps, fit_rtol=fit_rtol, fit_kh=fit_kh,
-                         maxiter=maxiter, amg=amg, monotone=monotone,
+                         maxiter=maxiter, amg=amg, monotone=monotone, initial=initial,
                          **({} if mesher is None else {"mesher": mesher}),
                          **({} if max_elements is None else {"max_elements": max_elements}))
     max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
@@ -237,7 +258,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         n = basis.N
         interior = np.setdiff1d(np.arange(n), bdofs)
         kh = _kappa_h(problem, mesh, parts["q"])
-        W = estimate_value(problem, A, x, bdofs, phi)
+        W = (estimate_value(problem, A, x, bdofs, phi) if initial is None else
+             warm_value(initial, x, bdofs, phi))
         # plane-wave fitting only matters where κh is not small
         fit = fitted and p1 and parts["M"] is not None and kh > fit_kh
 
@@ -256,7 +278,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                               fit_rtol=fit_rtol, repair=monotone == "auto" and p1,
                               repair_limit=REPAIR_LIMIT, what="the solve", unit="DOFs", hint=hint,
                               solver=solver, tol=tol, maxiter=maxiter, amg=amg,
-                              dim3=problem.dim == 3, coarse=basis.coarse_prolongation())
+                              dim3=problem.dim == 3, coarse=basis.coarse_prolongation(),
+                              warm=initial is not None)
         if "monotone_repaired" in info:
             warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
                           f"positivity; repaired the maximum principle at {info['monotone_repaired']} "
@@ -264,11 +287,37 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                           FemnavWarning, stacklevel=2)
         timing["solve"] = time.perf_counter() - t0
     info["seconds"] = timing
+    info["warm"] = initial is not None
     if p1:
         info["m_matrix"] = info_m
     info["mesh"] = dict(mesh.stats)
     return NavigationField(problem=problem, wmesh=mesh, basis=basis, V=V, info=info,
                            G=getattr(problem, "G", None))
+
+
+def _check_initial(initial, problem, field_type) -> None:
+    """A :class:`ProblemError` unless ``initial`` is a field of ``problem``'s world: the
+    same world object, or one of the same dimension and part names whose mesh
+    :func:`~femnav.mesh.check_mesh_matches` accepts."""
+    if not isinstance(initial, field_type):
+        raise ProblemError(f"initial={type(initial).__name__} must be a NavigationField (a "
+                           "previous solve of the same world) or None")
+    old = initial.problem.world
+    if old is problem.world:
+        return
+    why = None
+    if initial.dim != problem.dim:
+        why = f"it is {initial.dim}D, the problem {problem.dim}D"
+    elif tuple(getattr(old, "part_names", ())) != tuple(getattr(problem.world, "part_names", ())):
+        why = (f"its parts {list(getattr(old, 'part_names', ()))} differ from the world's "
+               f"{list(getattr(problem.world, 'part_names', ()))}")
+    else:
+        try:
+            check_mesh_matches(initial.wmesh, problem.world)
+        except MeshError as exc:
+            why = str(exc)
+    if why is not None:
+        raise ProblemError(f"initial= must be a field of the problem's world: {why}")
 
 
 def _kappa_h(problem, mesh, q_over_lam) -> float:

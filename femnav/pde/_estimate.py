@@ -4,7 +4,9 @@
 every solve starts from (finite elements, the C-space, the grid baseline); a
 coordinates/metric hook (``x``, ``sigma``, ``to_x``) measures edges in an
 embedding, e.g. θ on a circle. :func:`max_plus_bound` is an upper bound of the
-discrete V read off the M-matrix itself.
+discrete V read off the M-matrix itself. :func:`warm_value` is the other
+estimate a solve may start from: a previous field's V (warm start, e.g. the
+last mesh of an adaptive sequence).
 """
 
 from __future__ import annotations
@@ -15,9 +17,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from ..errors import SolverError
+from ..errors import ProblemError, SolverError
 
-__all__ = ["estimate_value", "max_plus_bound"]
+__all__ = ["estimate_value", "max_plus_bound", "warm_value"]
 
 
 def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, *,
@@ -129,3 +131,70 @@ def max_plus_bound(A, bdofs: np.ndarray, phi: np.ndarray, lam: float) -> np.ndar
     vals = np.r_[w[keep], phi - pmin + 1e-12 * lam]
     G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
     return pmin + dijkstra(G, directed=True, indices=n)[:n]
+
+
+def warm_value(initial, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """A previous field's V at the DOFs ``x`` of a new mesh: the warm-start estimate of V.
+
+    W is the linear interpolant of the old V on the old mesh's P1 cells, except
+    in the old cells at the boundary whose boundary vertices have a V above the
+    cell's interior vertices (a costly wall): there those values are lowered to
+    the interior vertices' largest. The linear interpolant climbs to the wall's
+    cost across the whole old cell, while the new, finer mesh's layer is
+    thinner (measured on the α = 100 maze, λ = 0.04, h = 0.1 → 0.06: V 12–14
+    too high 0.02–0.04 from the walls, 300λ, and a fitted first sweep that
+    changed V by 14 instead of the graph estimate's 0.8). Not the log-space
+    interpolant (Ψ linear, the field's value where κh is small): it is below V
+    by up to about κh·λ wherever V rises across a cell (2.1 next to the goal of
+    an annulus with κh = 5, λ = 0.7), while inside, where V changes by less
+    than λ over a cell, the two differ by less than that change. DOFs outside
+    the old mesh (between a curve and the old mesh's chords) or in an old cell
+    whose vertices all lie on the boundary (a corner: the old V there is the
+    wall's cost, seen 10 above the new V at a maze corner) take the V of the
+    nearest old interior vertex; the boundary DOFs keep ``phi``. Like
+    :func:`estimate_value` the result only sets the scaling of the solve
+    (and, fitted, the first plane-wave directions): the solution does not
+    depend on it.
+
+    Parameters
+    ----------
+    initial : NavigationField
+        The previous field (any order, any mesh of the same world); its V at the
+        mesh vertices is used.
+    x : (n, d) float
+        DOF locations of the new mesh.
+    bdofs : (nb,) int
+    phi : (nb,) float
+        Boundary values at ``bdofs``.
+
+    Returns
+    -------
+    (n,) float
+        ``phi`` at ``bdofs``, the old field's V elsewhere.
+    """
+    m = initial.mesh
+    Vv = np.asarray(initial.V, dtype=float)[: m.nvertices]
+    t = np.asarray(m.t).T
+    inner = np.ones(m.nvertices, bool)
+    inner[m.boundary_nodes()] = False
+    cells, bary = initial.locator.locate(x)
+    W = np.full(len(x), np.nan)
+    found = np.flatnonzero(cells >= 0)
+    nodes = t[cells[found]]
+    live = inner[nodes].any(axis=1)  # not a corner cell
+    found, nodes = found[live], nodes[live]
+    Vn = Vv[nodes]
+    top = np.where(inner[nodes], Vn, -np.inf).max(axis=1)  # the interior vertices' largest V
+    W[found] = np.einsum("nk,nk->n", np.maximum(bary[found], 0.0), np.minimum(Vn, top[:, None]))
+    bad = ~np.isfinite(W)
+    if bad.any():
+        from scipy.spatial import cKDTree
+
+        keep = np.flatnonzero(inner) if inner.any() else np.arange(m.nvertices)
+        _, k = cKDTree(m.p.T[keep]).query(x[bad])
+        W[bad] = Vv[keep[k]]
+    W[bdofs] = phi
+    if not np.all(np.isfinite(W)):  # an old V that was not finite (never from solve)
+        raise ProblemError("initial: the previous field's V is not finite at some of the new "
+                           "mesh's DOFs; solve without initial=")
+    return W

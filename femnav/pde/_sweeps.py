@@ -67,7 +67,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
                 repair: bool = False, repair_limit: float = REPAIR_LIMIT,
                 what: str = "the solve", unit: str = "DOFs", hint: str = "",
                 solver: str = "auto", tol: float = 1e-10, maxiter: int = 500, amg: str = "auto",
-                dim3: bool = False, coarse=None) -> tuple[np.ndarray, dict]:
+                dim3: bool = False, coarse=None, warm: bool = False) -> tuple[np.ndarray, dict]:
     """V from ``A Ψ = 0``, ``Ψ = exp(−φ/λ)`` on ``bdofs``, by scaled solves in sweeps.
 
     Each sweep solves in the unknowns ``Ψ = exp(−W/λ) Φ`` and sets
@@ -124,6 +124,11 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         Passed to :func:`~._linear.scaled_solve`, with one ``reuse`` store for
         all sweeps (its LU or multigrid, conjugated to the new scaling,
         preconditions the later sweeps).
+    warm : bool
+        ``W`` is a good estimate of V (a previous field's V, solve's
+        ``initial=``): passed to every :func:`~._linear.scaled_solve`, whose
+        symmetric SA + CG path then starts from ``Ψ = e^{(w₀−W)/λ}`` instead of 0
+        (the scaled paths start from Φ = 1 either way).
 
     Returns
     -------
@@ -162,7 +167,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         for _attempt in range(_ATTEMPTS):
             Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
                                      maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse,
-                                     coarse=coarse)
+                                     coarse=coarse, warm=warm)
             bad = ~(np.isfinite(Phi) & (Phi > 0))
             if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
                 break

@@ -67,3 +67,31 @@ def test_tet_edges_equal_scikit_fem():
     edges, t2e, _ = simplex_entities(m.t.T, m.elem.refdom.edges, m.nvertices)
     np.testing.assert_array_equal(edges, m.edges)
     np.testing.assert_array_equal(t2e, m.t2e)
+
+
+def test_row_signs_and_longest_edge():
+    """The driver's M-matrix test and κh's longest edge against plain numpy."""
+    from femnav._simplex import longest_edge
+    from femnav.pde._scatter import row_signs
+
+    rng = np.random.default_rng(3)
+    A = sp.random(200, 200, density=0.05, random_state=4, format="csr")
+    A = A - A.T * 0.5 + sp.diags(rng.uniform(1, 2, 200))  # mixed signs
+    interior = rng.random(200) < 0.7
+    n_pos, n_neg, worst = row_signs(A, interior)
+    C = A.tocoo()
+    d = np.abs(A.diagonal())
+    sel = (C.row != C.col) & interior[C.row]
+    rel = C.data[sel] / d[C.row[sel]]
+    rows = np.asarray(A.sum(axis=1)).ravel()
+    assert n_pos == np.sum(rel > 1e-10) > 0 and np.isclose(worst, rel.max())
+    assert n_neg == np.sum(interior & (rows < -1e-10 * d))
+    assert row_signs(sp.diags(np.ones(5)).tocsr() - sp.eye(5, k=1) * 0.3, np.ones(5, bool)) \
+        == (0, 0, 0.0)
+    import skfem
+
+    m = skfem.MeshTet().refined(2)
+    p = m.p.T * [1.0, 2.0, 3.0]
+    e = np.concatenate([np.linalg.norm(p[m.t[a]] - p[m.t[b]], axis=1)
+                        for a in range(4) for b in range(a + 1, 4)])
+    assert longest_edge(p, m.t.T) == pytest.approx(e.max(), rel=1e-15)

@@ -13,9 +13,9 @@ import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from .._progress import stage
+from .._simplex import longest_edge
 from .._validate import count, finite, positive_number
 from ..errors import FemnavWarning, MeshError, ProblemError, SolverError
 from ..geometry import ImplicitWorld
@@ -24,6 +24,7 @@ from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, w
 from ._basis import make_basis
 from ._estimate import estimate_value, warm_value
 from ._problem import NavigationProblem
+from ._scatter import row_signs
 from ._sweeps import REPAIR_LIMIT, sweep_solve
 
 if TYPE_CHECKING:
@@ -325,8 +326,7 @@ def _kappa_h(problem, mesh, q_over_lam) -> float:
     :class:`ProblemError` naming ``alpha`` (or ``q``) past :data:`KH_LIMIT`."""
     if q_over_lam is None or len(q_over_lam) == 0:
         return 0.0
-    e = mesh.mesh.p[:, mesh.facets]
-    hmax = float(np.max(np.linalg.norm(e[:, 0] - e[:, 1], axis=0)))
+    hmax = longest_edge(mesh.mesh.p.T, mesh.mesh.t.T)
     ev = np.linalg.eigvalsh(problem.sigma)
     smin = ev[ev > 1e-12 * ev[-1]][0]  # the smallest diffusion that acts
     with np.errstate(over="ignore"):
@@ -371,23 +371,17 @@ def _singular_mesh(problem, h):
 def _check_m_matrix(A, bdofs, singular=False) -> bool:
     """Whether the interior rows of ``A`` have off-diagonals ≤ 0 and row sums ≥ 0;
     warn (:class:`FemnavWarning`) when not: the maximum principle is not guaranteed."""
-    C = sp.csr_matrix(A).tocoo()
     interior = np.ones(A.shape[0], bool)
     interior[bdofs] = False
-    sel = (C.row != C.col) & interior[C.row]
-    diag = np.abs(A.diagonal())
-    rel = C.data[sel] / np.maximum(diag[C.row[sel]], 1e-300)
-    rows = np.asarray(sp.csr_matrix(A).sum(axis=1)).ravel()[interior]
-    neg = rows < -1e-10 * np.maximum(diag[interior], 1e-300)
-    pos = rel > 1e-10
-    if not (pos.any() or neg.any()):
+    n_pos, n_neg, worst = row_signs(A, interior)
+    if not (n_pos or n_neg):
         return True
     why = ("with a singular sigma use a mesh aligned with its eigenvectors "
            "(femnav.mesh.grid_mesh for rectilinear worlds)" if singular else
            "monotone='auto' repairs it where a solve loses positivity; pass monotone=True to "
            "enforce it everywhere, or refine the mesh")
-    warnings.warn(f"the P1 matrix is not an M-matrix: {int(pos.sum())} positive off-diagonal "
-                  f"entries (up to {rel.max(initial=0):.3g} of the diagonal) and {int(neg.sum())} "
+    warnings.warn(f"the P1 matrix is not an M-matrix: {n_pos} positive off-diagonal "
+                  f"entries (up to {worst:.3g} of the diagonal) and {n_neg} "
                   f"negative row sums on interior rows; the maximum principle is not guaranteed; "
                   f"{why}", FemnavWarning, stacklevel=3)
     return False

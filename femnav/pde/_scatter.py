@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from .._compat import jit
 
-__all__ = ["cells_to_csr", "p1_cell_pairs"]
+__all__ = ["cells_to_csr", "p1_cell_pairs", "row_signs"]
 
 FLAT_EDGES = 1e-12  # a cell is flat when |det| ≤ this · ∏|edges from vertex 0| (as affine_maps)
 FLAT_MAX = 1e-13  # ... or when |det| ≤ this · max |det| over the mesh
@@ -209,6 +209,46 @@ def _scatter(dofs, vals, li, lj, sym, diag, n):  # pragma: no cover - compiled
                 cols[b] = j
         indptr[i + 1] = out
     return indptr, cols[:out].copy(), data[:, :out].copy()
+
+
+@jit
+def _row_signs(indptr, indices, data, interior, tol):  # pragma: no cover - compiled
+    n_pos, n_neg, worst = 0, 0, 0.0
+    for i in range(len(indptr) - 1):
+        if not interior[i]:
+            continue
+        dg, total = 0.0, 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            total += data[p]
+            if indices[p] == i:
+                dg += data[p]
+        dg = max(abs(dg), 1e-300)
+        for p in range(indptr[i], indptr[i + 1]):
+            if indices[p] != i and data[p] / dg > tol:
+                n_pos += 1
+                worst = max(worst, data[p] / dg)
+        if total < -tol * dg:
+            n_neg += 1
+    return n_pos, n_neg, worst
+
+
+def row_signs(A: sp.csr_matrix, interior: np.ndarray, tol: float = 1e-10) -> tuple[int, int,
+                                                                                   float]:
+    """The M-matrix test of the rows ``interior`` (bool ``(n,)``) of ``A``.
+
+    Returns
+    -------
+    n_pos : int
+        Off-diagonal entries above ``tol`` times their row's |diagonal|.
+    n_neg : int
+        Rows whose sum is below ``−tol`` times their |diagonal|.
+    worst : float
+        The largest off-diagonal entry relative to its |diagonal| (0 if none is positive).
+    """
+    A = sp.csr_matrix(A)
+    return _row_signs(A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                      np.asarray(A.data, dtype=np.float64), np.asarray(interior, np.bool_),
+                      float(tol))
 
 
 def cells_to_csr(dofs: np.ndarray, values, n: int, pairs=None, symmetric: bool = False,

@@ -252,3 +252,16 @@ def test_components_without_goal_counts_pieces_through_shared_vertices():
     pieces = components_without_goal(wm)
     assert len(pieces) == 1 and pieces[0]["n_cells"] == 2 and pieces[0]["parts"] == ["wall"]
     assert pieces[0]["point"][0] > 3
+
+
+def test_is_delaunay_sees_a_wrong_diagonal():
+    """A thin rhombus split along its long diagonal is not Delaunay; along the short one it is."""
+    import skfem
+
+    from femnav.mesh import mesh_entities
+    from femnav.mesh._triangle import is_delaunay
+
+    p = np.array([[0.0, 0.0], [1.0, -0.2], [2.0, 0.0], [1.0, 0.2]])
+    for t, want in (([[0, 1, 2], [0, 2, 3]], False), ([[0, 1, 3], [1, 2, 3]], True)):
+        m = skfem.MeshTri(p.T, np.array(t).T)
+        assert is_delaunay(p, m.t, mesh_entities(m)) is want

@@ -23,6 +23,7 @@ import numpy as np
 import skfem
 from scipy.spatial import cKDTree
 
+from .._compat import jit
 from .._validate import count, finite, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World
@@ -324,20 +325,31 @@ def is_delaunay(p, t, entities) -> bool:
     Notes
     -----
     Triangle's constrained Delaunay meshes only lose the property where
-    boundary vertices were moved onto their curves, so this one pass over the
-    facets (0.6 s at 1e6 vertices) usually replaces the flip rounds' own edge
-    sort (4.7 s there).
+    boundary vertices were moved onto their curves, so this one compiled pass
+    over the facets usually replaces the flip rounds' own edge sort (4.7 s at
+    1e6 vertices).
     """
     facets, _, f2t = entities
-    inner = np.flatnonzero(f2t[1] >= 0)
-    a, b = facets[0, inner], facets[1, inner]
-    viol = np.zeros(len(inner))
-    for c in f2t[:, inner]:
-        o = t[:, c].sum(axis=0) - a - b  # the vertex opposite the edge in cell c
-        u, v = p[a] - p[o], p[b] - p[o]
-        cross = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
-        viol += (u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1]) / np.maximum(cross, 1e-300)
-    return not np.any(viol < -1e-10)
+    return bool(_all_delaunay(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t),
+                              np.ascontiguousarray(facets), np.ascontiguousarray(f2t)))
+
+
+@jit
+def _all_delaunay(p, t, facets, f2t):  # pragma: no cover - compiled
+    for f in range(facets.shape[1]):
+        if f2t[1, f] < 0:
+            continue
+        a, b = facets[0, f], facets[1, f]
+        viol = 0.0
+        for k in range(2):
+            c = f2t[k, f]
+            o = t[0, c] + t[1, c] + t[2, c] - a - b  # the vertex opposite the edge in cell c
+            ux, uy = p[a, 0] - p[o, 0], p[a, 1] - p[o, 1]
+            vx, vy = p[b, 0] - p[o, 0], p[b, 1] - p[o, 1]
+            viol += (ux * vx + uy * vy) / max(abs(ux * vy - uy * vx), 1e-300)
+        if viol < -1e-10:
+            return False
+    return True
 
 
 def delaunay_flips(p, tri, max_rounds: int = 1000) -> tuple[np.ndarray, int]:

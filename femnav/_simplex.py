@@ -185,6 +185,16 @@ def cell_gradients(t, tinv, u):
 
 
 @jit
+def _signed_volumes2(p, t):  # pragma: no cover - compiled
+    out = np.empty(t.shape[0])
+    for c in range(t.shape[0]):
+        a, b, e = t[c, 0], t[c, 1], t[c, 2]
+        out[c] = ((p[b, 0] - p[a, 0]) * (p[e, 1] - p[a, 1])
+                  - (p[b, 1] - p[a, 1]) * (p[e, 0] - p[a, 0]))
+    return out
+
+
+@jit
 def _signed_volumes3(p, t):  # pragma: no cover - compiled
     out = np.empty(t.shape[0])
     for c in range(t.shape[0]):
@@ -199,12 +209,12 @@ def _signed_volumes3(p, t):  # pragma: no cover - compiled
 def signed_volumes(p, t):
     """``d!`` times the signed volume of each simplex, ``(n_cells,)`` (positive for a
     counter-clockwise triangle / right-handed tetrahedron)."""
-    if p.shape[1] == 2:
-        e = p[t[:, 1:]] - p[t[:, :1]]
-        return e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0]
-    if HAVE_NUMBA:  # one pass, no (n, 3, 3) temporaries: 4× faster at 1e6 tets
-        return _signed_volumes3(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t))
+    if HAVE_NUMBA:  # one pass, no (n, d, d) temporaries: 4× faster at 1e6 tets
+        f = _signed_volumes2 if p.shape[1] == 2 else _signed_volumes3
+        return f(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t))
     e = p[t[:, 1:]] - p[t[:, :1]]
+    if p.shape[1] == 2:
+        return e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0]
     return np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2]))
 
 

@@ -95,3 +95,14 @@ def test_row_signs_and_longest_edge():
     e = np.concatenate([np.linalg.norm(p[m.t[a]] - p[m.t[b]], axis=1)
                         for a in range(4) for b in range(a + 1, 4)])
     assert longest_edge(p, m.t.T) == pytest.approx(e.max(), rel=1e-15)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_signed_volumes_equal_the_determinants(d):
+    from femnav._simplex import signed_volumes
+
+    rng = np.random.default_rng(d)
+    p = rng.standard_normal((50, d))
+    t = np.array([rng.choice(50, d + 1, replace=False) for _ in range(200)])
+    J = np.stack([p[t[:, k + 1]] - p[t[:, 0]] for k in range(d)], axis=1)
+    np.testing.assert_allclose(signed_volumes(p, t), np.linalg.det(J), rtol=1e-12, atol=1e-12)

@@ -265,3 +265,49 @@ def test_is_delaunay_sees_a_wrong_diagonal():
     for t, want in (([[0, 1, 2], [0, 2, 3]], False), ([[0, 1, 3], [1, 2, 3]], True)):
         m = skfem.MeshTri(p.T, np.array(t).T)
         assert is_delaunay(p, m.t, mesh_entities(m)) is want
+
+
+def test_local_flips_give_the_delaunay_triangulation():
+    """A few non-Delaunay edges in a large mesh are flipped in a patch around them; the
+    result is the Delaunay triangulation (unique for points in general position)."""
+    from scipy.spatial import Delaunay
+
+    import skfem
+
+    from femnav.mesh import mesh_entities
+    from femnav.mesh._triangle import _flip_near, is_delaunay, not_delaunay
+
+    def ccw(tri):
+        return np.cross(np.c_[p[tri[..., 1]] - p[tri[..., 0]], np.zeros(tri.shape[:-1])[..., None]],
+                        np.c_[p[tri[..., 2]] - p[tri[..., 0]], np.zeros(tri.shape[:-1])[..., None]]
+                        )[..., 2] > 0
+
+    rng = np.random.default_rng(5)
+    p = rng.random((3000, 2))
+    t = Delaunay(p).simplices.copy()
+    t[~ccw(t)] = t[~ccw(t)][:, [1, 0, 2]]
+    want = {tuple(sorted(c)) for c in t.tolist()}
+    m = skfem.MeshTri(p.T, t.T)
+    ent = mesh_entities(m)
+    bad = t.copy()
+    inner = np.flatnonzero(ent[2][1] >= 0)
+    used = set()
+    for f in rng.choice(inner, 40, replace=False):  # flip 40 interior edges the wrong way
+        c1, c2 = ent[2][:, f]
+        if c1 in used or c2 in used:
+            continue
+        used |= {c1, c2}
+        a, b = ent[0][:, f]
+        o1 = (set(bad[c1]) - {a, b}).pop()
+        o2 = (set(bad[c2]) - {a, b}).pop()
+        for c, tri in ((c1, [o1, a, o2]), (c2, [o1, o2, b])):
+            tri = np.array(tri)
+            if not ccw(tri[None])[0]:
+                tri = tri[[1, 0, 2]]
+            bad[c] = tri
+    mb = skfem.MeshTri(p.T, bad.T)
+    eb = mesh_entities(mb)
+    assert not is_delaunay(p, mb.t, eb)
+    fixed, n, ent2 = _flip_near(p, bad, eb, not_delaunay(p, mb.t, eb))
+    assert n >= len(used) // 2 and is_delaunay(p, fixed.T, ent2)
+    assert {tuple(sorted(c)) for c in fixed.tolist()} == want

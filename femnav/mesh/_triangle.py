@@ -39,7 +39,7 @@ from ._worldmesh import (
     with_named_boundaries,
 )
 
-__all__ = ["mesh_world", "p2_mesh", "delaunay_flips", "is_delaunay"]
+__all__ = ["mesh_world", "p2_mesh", "delaunay_flips", "is_delaunay", "not_delaunay"]
 _EQ_AREA = math.sqrt(3) / 4  # area of the equilateral triangle of unit side
 
 
@@ -163,7 +163,6 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         PythonCDT``) or ``"gmsh"`` (GPL-2.0-or-later; ``pip install gmsh``).
         Everything else (part names, curve projection, Delaunay flips in the
         Σ-metric, sizes, budget) is the same code for all three.
-
     Returns
     -------
     WorldMesh
@@ -197,13 +196,13 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         w = w / np.sqrt(w.prod())
         T = Q @ np.diag(w ** -0.5) @ Q.T
     smin = np.linalg.svd(T, compute_uv=False)[-1]
-    hy, gy = h * smin, goal_h * smin
     _, _, _, free = world.regions(h, goal_h)
     free, cleaned = clean_outline(free, goal_h)
     area = free.area()
     polys = [np.asarray(p, float) for p in free.to_polygons()]
     if not polys:
         raise MeshError("the free space has no boundary to mesh")
+    hy, gy = h * smin, goal_h * smin
     est = estimate_elements([p @ T.T for p in polys], area, hy, abs(np.linalg.det(T)))
     if goal_h < h:
         gl = sum(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1).sum()
@@ -283,10 +282,10 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     mesh = simplex_mesh(p, tri)
     ent = mesh_entities(mesh)
     n_flips = 0
-    if not is_delaunay(p @ T.T, mesh.t, ent):  # checked on the facets the mesh needs anyway
-        tri, n_flips = delaunay_flips(p @ T.T, tri)
+    bad = not_delaunay(p @ T.T, mesh.t, ent)  # checked on the facets the mesh needs anyway
+    if len(bad):
+        tri, n_flips, ent = _flip_near(p @ T.T, np.ascontiguousarray(mesh.t.T), ent, bad)
         mesh = simplex_mesh(p, tri)
-        ent = mesh_entities(mesh)
     fidx = facet_index(mesh, bseg, ent[0])
     if np.any(fidx < 0):
         raise MeshError(f"internal: a boundary segment from {NAMES[mesher]} is not a mesh facet")
@@ -329,13 +328,21 @@ def is_delaunay(p, t, entities) -> bool:
     over the facets usually replaces the flip rounds' own edge sort (4.7 s at
     1e6 vertices).
     """
+    return len(not_delaunay(p, t, entities)) == 0
+
+
+def not_delaunay(p, t, entities) -> np.ndarray:
+    """``(k,) int``: the interior facets that are not locally Delaunay (see
+    :func:`is_delaunay`; same arguments)."""
     facets, _, f2t = entities
-    return bool(_all_delaunay(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t),
-                              np.ascontiguousarray(facets), np.ascontiguousarray(f2t)))
+    flag = _violations(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t),
+                       np.ascontiguousarray(facets), np.ascontiguousarray(f2t))
+    return np.flatnonzero(flag)
 
 
 @jit
-def _all_delaunay(p, t, facets, f2t):  # pragma: no cover - compiled
+def _violations(p, t, facets, f2t):  # pragma: no cover - compiled
+    bad = np.zeros(facets.shape[1], np.bool_)
     for f in range(facets.shape[1]):
         if f2t[1, f] < 0:
             continue
@@ -347,9 +354,36 @@ def _all_delaunay(p, t, facets, f2t):  # pragma: no cover - compiled
             ux, uy = p[a, 0] - p[o, 0], p[a, 1] - p[o, 1]
             vx, vy = p[b, 0] - p[o, 0], p[b, 1] - p[o, 1]
             viol += (ux * vx + uy * vy) / max(abs(ux * vy - uy * vx), 1e-300)
-        if viol < -1e-10:
-            return False
-    return True
+        bad[f] = viol < -1e-10
+    return bad
+
+
+def _flip_near(p, tri, entities, bad, rings: int = 2):
+    """:func:`delaunay_flips` on the patch of triangles within ``rings`` vertex rings of
+    the bad facets ``bad`` (its rim edges stay fixed), repeated on larger patches while
+    the result is not Delaunay, then on the whole mesh: a few flips after a mesher or a
+    split need not re-sort every edge of a million-triangle mesh. Returns the
+    triangles, the number of flips and the facets of the result (``mesh_entities``)."""
+    tri = np.array(tri, dtype=np.int64, copy=True)
+    total = 0
+    for attempt in range(3):
+        if attempt == 2:  # the patches did not settle it: every edge
+            sub, n = delaunay_flips(p, tri)
+            return sub, total + n, mesh_entities(simplex_mesh(p, sub))
+        cells = np.unique(entities[2][:, bad])
+        cells = cells[cells >= 0]
+        for _ in range(rings):
+            near = np.zeros(len(p), bool)
+            near[tri[cells].ravel()] = True
+            cells = np.flatnonzero(near[tri].any(axis=1))
+        tri[cells], n = delaunay_flips(p, tri[cells])
+        total += n
+        entities = mesh_entities(simplex_mesh(p, tri))
+        bad = not_delaunay(p, tri.T, entities)
+        if not len(bad):
+            return tri, total, entities
+        rings *= 4
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def delaunay_flips(p, tri, max_rounds: int = 1000) -> tuple[np.ndarray, int]:

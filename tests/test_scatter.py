@@ -106,3 +106,17 @@ def test_signed_volumes_equal_the_determinants(d):
     t = np.array([rng.choice(50, d + 1, replace=False) for _ in range(200)])
     J = np.stack([p[t[:, k + 1]] - p[t[:, 0]] for k in range(d)], axis=1)
     np.testing.assert_allclose(signed_volumes(p, t), np.linalg.det(J), rtol=1e-12, atol=1e-12)
+
+
+def test_undirected_edges_are_the_pattern_union():
+    from femnav.pde._estimate import undirected_edges
+
+    A = sp.random(300, 300, density=0.03, random_state=7, format="csr")
+    A.data[::5] = 0.0  # stored zeros are edges too
+    i, j = undirected_edges(A)
+    C = sp.triu(abs(A) + abs(A).T, k=1)
+    S = (sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape) != 0)
+    U = sp.triu(S + S.T, k=1).tocoo()
+    assert np.all(i < j)
+    assert set(zip(i.tolist(), j.tolist())) == set(zip(U.row.tolist(), U.col.tolist()))
+    assert len(i) == U.nnz >= C.nnz

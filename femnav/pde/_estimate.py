@@ -17,9 +17,58 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from .._compat import jit
 from ..errors import ProblemError, SolverError
 
-__all__ = ["estimate_value", "max_plus_bound", "warm_value"]
+__all__ = ["estimate_value", "max_plus_bound", "warm_value", "undirected_edges"]
+
+
+@jit
+def _edges(indptr, indices, data, n):  # pragma: no cover - compiled
+    """Pairs i < j with a stored entry at (i, j) or (j, i); rows' indices sorted."""
+    def stored(r, c):  # binary search of column c in row r
+        lo, hi = indptr[r], indptr[r + 1]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if indices[mid] < c:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo < indptr[r + 1] and indices[lo] == c
+
+    cnt = 0
+    for r in range(n):
+        for p in range(indptr[r], indptr[r + 1]):
+            c = indices[p]
+            if c > r or (c < r and not stored(c, r)):
+                cnt += 1
+    out_i = np.empty(cnt, np.int64)
+    out_j = np.empty(cnt, np.int64)
+    k = 0
+    for r in range(n):
+        for p in range(indptr[r], indptr[r + 1]):
+            c = indices[p]
+            if c > r:
+                out_i[k], out_j[k] = r, c
+                k += 1
+            elif c < r and not stored(c, r):
+                out_i[k], out_j[k] = c, r
+                k += 1
+    return out_i, out_j
+
+
+def undirected_edges(A) -> tuple[np.ndarray, np.ndarray]:
+    """The graph of a sparse matrix's off-diagonal pattern, each edge once.
+
+    Returns
+    -------
+    i, j : (m,) int
+        ``i < j`` for every stored entry ``a_ij`` or ``a_ji`` (stored zeros included).
+    """
+    A = sp.csr_matrix(A)
+    if not A.has_sorted_indices:
+        A = A.sorted_indices()
+    return _edges(A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data, A.shape[0])
 
 
 def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, *,
@@ -66,8 +115,7 @@ def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray
     """
     n = A.shape[0]
     x = np.asarray(x, dtype=float)
-    C = sp.triu(abs(A) + abs(A).T, k=1).tocoo()  # symmetric pattern: upwinding drops a_ij or a_ji
-    i, j = C.row, C.col
+    i, j = undirected_edges(A)  # upwinding may drop a_ij or a_ji: the pattern's union
     e = x[j] - x[i]
     w_, Q = np.linalg.eigh(problem.sigma if sigma is None else np.asarray(sigma, dtype=float))
     w_ = np.where(w_ > 1e-12 * w_[-1], w_, w_[-1])  # singular Σ: null directions as the widest

@@ -34,10 +34,13 @@ def test_shortley_weller_in_four_dimensions():
 
 def test_four_dimensional_collisions_stay_within_the_exit_bound():
     """P(collision) ≤ e^{−(φ−V)/λ} (V of the obstacle exit; here within 3 SE of
-    the binomial), and the closed-loop cost is V within 3 SE + the dt bias + the
-    grid's |V_h − V_1.5h|. Measured at h = 0.1: collisions 0.25 % ± 0.08 against
-    a bound of 0.19 % (the staircase: 3.4 %), V 0.859 (exact 0.869), cost
-    1.044 ± 0.017 at dt and 1.010 ± 0.017 at dt/2."""
+    the binomial), and the closed-loop cost is V within 3 SE + the bias of the same
+    rollouts under the exact control (Ψ = A + B r⁻², same seed and dt) + the
+    grid's |V_h − V_1.5h|. Measured at h = 0.1 (Brownian bridge on the grid's
+    domain, wall layer of the cut cells): collisions 0.15 % and 0.20 % against a
+    bound of 0.19 % (the staircase: 3.4 %); V 0.858 (exact 0.868); cost − V_exact
+    0.059 and 0.063 ± 0.015 at dt and dt/2 (the exact control: 0.04–0.07 over
+    four seeds; without the bridge 0.18 and 0.15)."""
     world = fn.ImplicitWorld(bounds=[(-1.05, 1.05)] * 4,
                              obstacles={"outside": lambda X: 1.0 - np.linalg.norm(X, axis=1)},
                              goals={"goal": lambda X: np.linalg.norm(X, axis=1) - 0.3})
@@ -54,7 +57,18 @@ def test_four_dimensional_collisions_stay_within_the_exit_bound():
     for r in (r1, r2):
         coll = np.mean(r.outcome == "collision")
         assert coll <= bound + 3 * np.sqrt(bound * (1 - bound) / n), (coll, bound)
-    assert abs(r2.mean_cost - V0) <= 3 * r2.cost_stderr + abs(r1.mean_cost - r2.mean_cost) + disc
+    gb = np.exp(-4.0 / 0.5)
+    B = (1 - gb) / (0.3 ** -2 - 1.0)
+    A = 1 - B * 0.3 ** -2
+
+    def exact_u(X):  # u* = λ∇Ψ/Ψ (R = λΣ⁻¹ = I)
+        r = np.linalg.norm(X, axis=1, keepdims=True)
+        return 0.5 * (-2 * B * r ** -4 * X) / (A + B * r ** -2)
+
+    v_exact = -0.5 * np.log(A + B * 0.6 ** -2)
+    rx = fine.simulate(x0, n_paths=n, seed=1, dt=r1.dt / 2, policy=exact_u)
+    bias = abs(rx.mean_cost - v_exact)
+    assert abs(r2.mean_cost - V0) <= 3 * r2.cost_stderr + bias + abs(V0 - v_exact) + disc
 
 
 def test_degenerate_transport_has_no_inflow_condition():

@@ -42,6 +42,11 @@ class GridFieldND:
     sign : same shape, int8, optional
         −1 at ghost nodes beyond a surface whose extrapolated Ψ is negative
         (V holds ``−λ log|Ψ|`` there); None: Ψ > 0 at every node.
+    layer : ((N,) float32, (N,) int8, (N,) float), optional
+        Per node (flat): the smallest signed distance of the parts given by
+        distances, the part (index into ``part_names``) containing the node (−1:
+        none) and φ at non-free nodes: the cut cells are evaluated as
+        ``Ψ_b + d(x) S(x)`` (:mod:`._grid_layer`). None: multilinear Ψ everywhere.
     """
 
     problem: object
@@ -51,6 +56,7 @@ class GridFieldND:
     free: np.ndarray
     info: dict = field(default_factory=dict)
     sign: np.ndarray | None = None
+    layer: tuple | None = None
 
     @property
     def dim(self) -> int:
@@ -127,12 +133,24 @@ class GridFieldND:
                 e = np.where(bad[:, None] & neg, 0.0, es)
             s = np.maximum(np.einsum("kc,kc->k", w, e), 1e-300)
             val[idx] = m - self.lam * np.log(s)
+            dws = None
             if want_grad:
                 sign = np.where(C == 1, 1.0, -1.0)  # d f / d t per axis
+                dws = []
                 for k in range(self.dim):
                     others = np.prod(np.delete(f, k, axis=2), axis=2) if self.dim > 1 else 1.0
                     dw = sign[None, :, k] * others / self.h[k]
+                    dws.append(dw)
                     grad[idx, k] = -self.lam * np.einsum("kc,kc->k", dw, e) / s
+            if self.layer is not None:  # cut cells: Ψ_b + d(x) S(x) (see ._grid_layer)
+                from ._grid_layer import layer_values
+
+                es = e if self.sign is None else np.where(self.sign.ravel()[ci] < 0,
+                                                          -np.abs(e), np.abs(e))
+                j, v, g = layer_values(self, i[idx], tt, ci, w, dws, es, m)
+                val[idx[j]] = v
+                if want_grad:
+                    grad[idx[j]] = g
         return val, grad
 
     def _eval(self, x, want_grad=True):

@@ -14,15 +14,21 @@ signed distances and from the box faces; predicate parts have none (no limit
 there). The wall-step limit applies where ``nᵀΣn > 0`` for the normal n of the
 nearest boundary (a box face's axis, or the central-difference gradient of
 the nearest part's distance within 3 cells), as on meshes: with noise on the
-velocity only, not at a position obstacle. No Brownian-bridge test (no
-projection onto the user's surfaces).
+velocity only, not at a position obstacle.
+
+Brownian bridge (as on meshes): between steps a path is stopped with the
+probability ``exp(−2 d₀d₁ / (nᵀΣn · dt))`` and its exit is the nearest point of
+the nearest surface with a distance (:meth:`GridDomain.project`: a box face, or
+a Newton projection on the part's signed distance). Without it the exits come
+late by O(√dt): on the 3D shell (exact V = 1.569 at r = 0.6, h = 0.05, exact u*
+as well as the grid's) cost − V was 0.09, 0.08, 0.04 (± 0.022) at
+dt = 6.3e-4, 3.1e-4, 1.6e-4; that bias, not the field, made the closed loop look
+first order in h (dt ∝ h²). Predicate parts have no distance: no bridge there.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
-
 import numpy as np
 
 from ._domain import boundary_crossing
@@ -40,67 +46,37 @@ class GridDomain:
     table : (n_nodes, 4) float
         Per node: distance to the boundary, to obstacles and walls, to goals
         (inf where unknown), and 0 (filled by :meth:`noise_table`).
-    _normals : (n_nodes, n) float
-        Unit normal of the nearest boundary (NaN where unknown), set by
+    _normals : ((K,) int, (K, n) float)
+        The nodes where the nearest boundary's unit normal is known (box faces;
+        parts with a distance, within 3 cells), and those normals; set by
         :meth:`from_field`.
     """
 
     field: object
     table: np.ndarray
-    bridge = False
+    bridge = True
     _normals = None
 
     @classmethod
-    def from_field(cls, field) -> GridDomain:
+    def from_field(cls, field, chunk: int = 1 << 16) -> GridDomain:
+        """The domain of ``field``, its node table built ``chunk`` nodes at a time
+        (no (all nodes × n) array: 5–6D grids)."""
         world = field.problem.world
         shape = field.V.shape
-        n = len(shape)
-        X = field.origin + np.indices(shape).reshape(n, -1).T * field.h
-        tab = np.full((len(X), 4), np.inf)
-        b = np.asarray(world.bounds)
-        near = np.full(len(X), -1)  # nearest boundary: a box axis k, or n + the part's index
-        for k, per in enumerate(world.periodic):
-            if not per:
-                d = np.minimum(X[:, k] - b[k, 0], b[k, 1] - X[:, k])
-                near[d < tab[:, 0]] = k
-                tab[:, 1] = np.minimum(tab[:, 1], d)
-                tab[:, 0] = np.minimum(tab[:, 0], d)
-        names = (*world.obstacles, *world.goals)
-        for p, name in enumerate(names):
-            d = world.distance(name, X)
-            if d is None:
-                continue  # a predicate: no distance
-            d = np.maximum(d, 0.0)
-            col = 1 if name in world.obstacles else 2
-            near[d < tab[:, 0]] = n + p
-            tab[:, col] = np.minimum(tab[:, col], d)
-            tab[:, 0] = np.minimum(tab[:, 0], d)
+        total = int(np.prod(shape))
+        tab = np.full((total, 4), np.inf)
         tab[:, 3] = 0.0
+        idx_all, nrm_all = [], []
+        for s0 in range(0, total, chunk):
+            idx = np.arange(s0, min(total, s0 + chunk))
+            X = field.origin + np.array(np.unravel_index(idx, shape)).T * field.h
+            nrm = _node_table(world, X, field.h, tab[s0:s0 + chunk])  # a view: filled
+            known = np.flatnonzero(np.isfinite(nrm[:, 0]))
+            idx_all.append(idx[known])
+            nrm_all.append(nrm[known])
         out = cls(field, tab)
-        object.__setattr__(out, "_normals", out._nearest_normals(X, near, names))
+        object.__setattr__(out, "_normals", (np.concatenate(idx_all), np.concatenate(nrm_all)))
         return out
-
-    def _nearest_normals(self, X, near, names):
-        """Unit normal ``(N, n)`` of the nearest boundary at each node: the box face's
-        axis, or the central-difference gradient of the nearest part's signed
-        distance (step h/2) within 3 cells of it; NaN elsewhere (unknown)."""
-        n = X.shape[1]
-        nrm = np.full(X.shape, np.nan)
-        for k in range(n):
-            nrm[near == k] = np.eye(n)[k]
-        reach = 3 * float(np.max(self.field.h))
-        for p, name in enumerate(names):
-            sel = np.flatnonzero((near == n + p) & (self.table[:, 0] < reach))
-            if sel.size == 0:
-                continue
-            g = np.empty((sel.size, n))
-            for k in range(n):
-                e = np.zeros(n)
-                e[k] = 0.25 * self.field.h[k]
-                g[:, k] = (self.world.evaluate(name, self.wrap(X[sel] + e))
-                           - self.world.evaluate(name, self.wrap(X[sel] - e))) / (2 * e[k])
-            nrm[sel] = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
-        return nrm
 
     # -- PathDomain ----------------------------------------------------------
     @property
@@ -160,7 +136,48 @@ class GridDomain:
         return part
 
     def project(self, x):
-        raise NotImplementedError("grid domains have no Brownian-bridge projection")
+        """Nearest boundary points ``(K, n)`` and their parts ``(K,)`` of points near it
+        (Brownian-bridge exits): the nearest of the box faces (non-periodic axes) and
+        the surfaces of the parts given by signed distances (nearest by the
+        first-order distance ``d/|∇d|``, central differences with step 10⁻⁴ h), on
+        which the point is projected by two Newton steps ``y ← y − d(y) ∇d/|∇d|²``
+        (the point itself where they leave its neighbourhood)."""
+        x = self.wrap(np.atleast_2d(x))
+        K, n = x.shape
+        world = self.world
+        names = self.part_names
+        best = np.full(K, np.inf)
+        pt, part = x.copy(), np.full(K, -1)
+        b = np.asarray(world.bounds)
+        for k, per in enumerate(world.periodic):
+            if per:
+                continue
+            for side in (0, 1):
+                d = np.abs(x[:, k] - b[k, side])
+                sel = d < best
+                best[sel], part[sel] = d[sel], names.index("wall")
+                pt[sel] = x[sel]
+                pt[sel, k] = b[k, side]
+        eps = 1e-4 * self.field.h
+        for name in (*world.obstacles, *world.goals):
+            d = world.distance(name, x)
+            if d is None:
+                continue
+            g = _gradient(world, name, x, eps)
+            gn = np.clip(np.linalg.norm(g, axis=1), 1e-2, 1e2)
+            est = np.maximum(d, 0.0) / gn  # the first-order distance d/|∇d|
+            sel = np.flatnonzero(est < best)
+            if sel.size == 0:
+                continue
+            best[sel], part[sel] = est[sel], names.index(name)
+            y = x[sel] - (d[sel] / gn[sel] ** 2)[:, None] * g[sel]
+            g = _gradient(world, name, y, eps)
+            g2 = np.maximum(np.einsum("kn,kn->k", g, g), 1e-300)
+            y = y - (world.evaluate(name, _wrap(world, y.copy())) / g2)[:, None] * g
+            far = np.linalg.norm(y - x[sel], axis=1) > 2 * est[sel] + float(np.max(self.field.h))
+            y[far] = x[sel][far]  # Newton left the neighbourhood (a kink): the point itself
+            pt[sel] = _wrap(world, y)
+        return pt, part
 
     def noise_table(self, sigma):
         """The table with column 3 = ``nᵀΣn`` of the nearest boundary's normal (the
@@ -171,9 +188,8 @@ class GridDomain:
         tab[:, 3] = float(np.max(np.diag(S)))
         if self._normals is None:
             return tab
-        nrm = self._normals
-        known = np.isfinite(nrm).all(axis=1)
-        tab[known, 3] = np.einsum("na,ab,nb->n", nrm[known], S, nrm[known])
+        at, nrm = self._normals
+        tab[at, 3] = np.einsum("na,ab,nb->n", nrm, S, nrm)
         return tab
 
     def interpolate(self, table, cells, bary):
@@ -188,3 +204,68 @@ class GridDomain:
         out = np.einsum("kc,kcj->kj", w, np.where(np.isfinite(vals), vals, 0.0))
         out[inf] = np.inf
         return out
+
+
+def _wrap(world, x):
+    b = np.asarray(world.bounds)
+    for k, per in enumerate(world.periodic):
+        if per:
+            x[:, k] = b[k, 0] + np.mod(x[:, k] - b[k, 0], b[k, 1] - b[k, 0])
+    return x
+
+
+def _gradient(world, name, X, eps):
+    """Central-difference gradient ``(K, n)`` of a part's function at ``X : (K, n)``."""
+    n = X.shape[1]
+    g = np.empty(X.shape)
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = eps[k]
+        g[:, k] = (world.evaluate(name, _wrap(world, X + e))
+                   - world.evaluate(name, _wrap(world, X - e))) / (2 * eps[k])
+    return g
+
+
+def _node_table(world, X, h, tab):
+    """Fill ``tab : (K, 4)`` (columns 0–2) at the nodes ``X : (K, n)``; return the unit
+    normal ``(K, n)`` of the nearest boundary (NaN where unknown).
+
+    A part's value d is taken as its distance, corrected to ``d/|∇d|`` within 3
+    cells of its surface (central differences, step h/4): exact for a signed
+    distance (|∇d| = 1), and a first-order distance for a scaled one (ex12's
+    workspace clearance over the reach, a lower bound several times too small,
+    made the Brownian bridge stop 29 % of the paths at discs instead of 6 %).
+    """
+    K, n = X.shape
+    b = np.asarray(world.bounds)
+    best = np.full(K, np.inf)
+    nrm = np.full((K, n), np.nan)
+    for k, per in enumerate(world.periodic):
+        if not per:
+            d = np.minimum(X[:, k] - b[k, 0], b[k, 1] - X[:, k])
+            sel = d < best
+            best[sel] = d[sel]
+            nrm[sel] = np.eye(n)[k]
+            tab[:, 1] = np.minimum(tab[:, 1], d)
+    reach = 3 * float(np.max(h))
+    for name in (*world.obstacles, *world.goals):
+        d = world.distance(name, X)
+        if d is None:
+            continue  # a predicate: no distance
+        d = np.maximum(d, 0.0)
+        near = np.flatnonzero(d < reach)
+        g = None
+        if near.size:
+            g = _gradient(world, name, X[near], 0.25 * np.asarray(h))
+            gn = np.linalg.norm(g, axis=1)
+            d[near] = d[near] / np.clip(gn, 1e-2, 1e2)
+        col = 1 if name in world.obstacles else 2
+        tab[:, col] = np.minimum(tab[:, col], d)
+        sel = d < best
+        best[sel] = d[sel]
+        nrm[sel] = np.nan  # far from the surface: unknown
+        if g is not None:
+            m = sel[near]
+            nrm[near[m]] = g[m] / np.maximum(np.linalg.norm(g[m], axis=1, keepdims=True), 1e-300)
+    tab[:, 0] = np.minimum(tab[:, 1], tab[:, 2])
+    return nrm

@@ -143,11 +143,14 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     used = np.zeros(total, bool)
     used[bnode[bnode >= 0]] = True
     sign = ghost_values(V, free, used, ghost, problem.lam) if ghost_nodes else None
+    layer = _layer(problem, origin, hs, shape, free, phi_node) \
+        if ghost_nodes and not problem.singular else None
     info.update(unknowns=nf, grid=tuple(int(s) for s in shape), h=hs.tolist(), seconds=timing,
                 boundary_points=int(np.sum(bnode < 0)))
     return GridFieldND(problem=problem, origin=origin, h=hs, V=V.reshape(tuple(shape)),
                        free=free.reshape(tuple(shape)), info=info,
-                       sign=None if sign is None else sign.reshape(tuple(shape)))
+                       sign=None if sign is None else sign.reshape(tuple(shape)),
+                       layer=layer)
 
 
 def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
@@ -179,3 +182,33 @@ def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
         free[idx] = ~busy
         phi[idx] = ph
     return free, phi
+
+
+def _layer(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 18):
+    """Per node: the smallest signed distance ``(total,) float32`` of the parts given
+    by distances, the part containing the node ``(total,) int8`` (−1: none; index
+    into ``part_names``) and φ ``(total,)`` (see :class:`~femnav.field.GridFieldND`);
+    None when no part has a distance."""
+    world = problem.world
+    total = int(np.prod(shape))
+    names = world.part_names
+    dn = np.full(total, np.inf, np.float32)
+    pn = np.full(total, -1, np.int8)
+    deep = np.zeros(total, np.float32)
+    any_d = False
+    for s0 in range(0, total, chunk):
+        idx = np.arange(s0, min(total, s0 + chunk))
+        X = origin + np.array(np.unravel_index(idx, tuple(shape))).T * hs
+        for name in (*world.obstacles, *world.goals):
+            d = world.distance(name, X)
+            if d is None:
+                continue
+            any_d = True
+            dn[idx] = np.minimum(dn[idx], d)
+            ins = (d <= 0) & (d < deep[idx]) | ((d <= 0) & (pn[idx] < 0))
+            pn[idx[ins]] = names.index(name)
+            deep[idx[ins]] = np.minimum(deep[idx[ins]], d[ins])
+    if not any_d:
+        return None
+    pn[free] = -1
+    return dn, pn, phi_node

@@ -34,14 +34,18 @@ class LazyBasis:
         The mesh's edges and cell-to-edge map in scikit-fem's numbering (for
         triangles its facets and ``t2f``: :attr:`~femnav.mesh.WorldMesh.facets`),
         when already known; else scikit-fem builds them (2 s at 1e6 DOFs).
+    facets : (d, nf) int, optional
+        The mesh's facets in scikit-fem's numbering (tetrahedra; for triangles
+        they are the edges), when already known.
     """
 
-    def __init__(self, mesh, elem, intorder: int | None = None, edges=None):
+    def __init__(self, mesh, elem, intorder: int | None = None, edges=None, facets=None):
         self.mesh, self.elem, self.intorder = mesh, elem, intorder
         self._cb = None
         self._dofs = None
         self._loc = None
         self._known_edges = edges
+        self._known_facets = facets
 
     @property
     def _edges(self):
@@ -84,11 +88,19 @@ class LazyBasis:
         ``CellBasis.get_dofs(facets).all()`` returns, without building the CellBasis."""
         m, facets = self.mesh, np.asarray(facets, dtype=np.int64)
         nv = m.nvertices
-        verts = (self._edges[0] if m.dim() == 2 else m.facets)[:, facets].ravel()
+        known = self._edges[0] if m.dim() == 2 else self._known_facets
+        fv = (m.facets if known is None else known)[:, facets]
         if self.elem.maxdeg == 1:
-            return np.unique(verts)
-        edges = facets if m.dim() == 2 else m.f2e[:, facets].ravel()
-        return np.unique(np.concatenate([verts, nv + edges]))
+            return np.unique(fv)
+        if m.dim() == 2:
+            edges = facets
+        else:  # the three edges of each face, found among the sorted edges by their keys
+            e = self._edges[0].astype(np.int64)
+            key = e[0] * nv + e[1]
+            f = np.sort(fv, axis=0).astype(np.int64)
+            want = np.concatenate([f[0] * nv + f[1], f[1] * nv + f[2], f[0] * nv + f[2]])
+            edges = np.searchsorted(key, want)
+        return np.unique(np.concatenate([fv.ravel(), nv + edges]))
 
     def coarse_prolongation(self):
         """``(N, n_vertices)`` csr: the P1 functions of the vertices as P2 functions
@@ -118,7 +130,7 @@ class LazyBasis:
 
     def __getattr__(self, name):
         if name.startswith("__") or name in ("mesh", "elem", "intorder", "_cb", "_dofs", "_loc",
-                                             "_known_edges"):
+                                             "_known_edges", "_known_facets"):
             raise AttributeError(name)
         return getattr(self.cell_basis, name)
 
@@ -136,5 +148,5 @@ def make_basis(wm: WorldMesh, order: int) -> LazyBasis:
 
         m = p2_mesh3d(wm) if len(wm.curve_facets) else wm.mesh
         edges = simplex_entities(wm.mesh.t.T, wm.mesh.elem.refdom.edges, wm.mesh.nvertices)
-        return LazyBasis(m, skfem.ElementTetP2(), intorder=4, edges=edges[:2])
+        return LazyBasis(m, skfem.ElementTetP2(), intorder=4, edges=edges[:2], facets=wm.facets)
     return LazyBasis(p2_mesh(wm), skfem.ElementTriP2(), intorder=4, edges=(wm.facets, wm.t2f))

@@ -422,8 +422,9 @@ def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info, Ad=None):
                 (other, multigrid(other), "bicgstab"), ("ordered-gs", ordered, "gmres")]
     if amg == "auto" and weight <= TRIANGULAR_WEIGHT:
         attempts.insert(0, ("ordered-gs", ordered, "bicgstab"))
+    # from Φ = 1, Ψ = e^{−W/λ} (krylov_chain drops a start worse than 0)
     x, chain = krylov_chain(At, b, attempts, tol=tol, maxiter=maxiter, accept=10 * tol,
-                            budget=TIME_BUDGET, floor=STAGNATION_RESIDUAL)
+                            budget=TIME_BUDGET, floor=STAGNATION_RESIDUAL, x0=np.ones_like(b))
     info.update(method=chain["method"], iterations=chain["iterations"], residual=chain["residual"],
                 levels=chain["levels"], attempts=chain["attempts"])
     if chain["converged"]:

@@ -23,7 +23,7 @@ before and after.
   solutions: the annulus (α = 0, 2, 50), the elliptic annulus, the
   dynamic-range annulus (κ(b − a) = 2000) and the 3D shell.
 
-Run:  nice python tests/benchmarks/adapt.py [--cases effectivity annulus annulus2 maze]
+Run:  nice python tests/benchmarks/adapt.py [--cases effectivity annulus annulus2 maze maze_same warm corridor]
 Not collected by pytest.
 """
 
@@ -155,6 +155,177 @@ def run_maze(hs=(0.1, 0.05), budget=80_000, tau=0.03, lams=MAZE_LAMS):
               f" {f.info['adapt']['stopped']}", flush=True)
 
 
+def run_maze_same(lams=MAZE_LAMS, h0=0.1, budget=80_000, tau=0.03, target=None):
+    """Target 3 of issue 21: adaptive against the uniform mesh with the same unknowns.
+
+    Per λ: the adaptive solve (tol = √(2αR)·tau, at most ``budget`` unknowns),
+    then a uniform mesh whose h is set so its unknowns match the adaptive
+    mesh's within 5 %; both errors (mean and max of |V/c − d|/d) of both. With
+    ``target``, tol is re-set (up to 3 runs) until the adaptive mesh has
+    ``target`` unknowns within 15 %, so that every λ is compared at about one N."""
+    from femnav.geometry import MAZE_COSTS, maze_world
+    from min_time import geodesic
+
+    world = maze_world()
+    d_at = geodesic(world, (0.0, 0.0), 0.6, 0.01)
+    g = np.arange(0.05, 10, 0.1)
+    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    alpha, s2, phi = 100.0, 2.0, MAZE_COSTS["wall"]
+    print(f"maze, same unknowns: α={alpha:g}, σ²={s2:g}, h0={h0:g}, budget {budget}, "
+          f"tol=c·{tau:g}; error of V/c against d on a 0.1-grid, d ≥ 0.5, ≥ 0.3 from walls, "
+          "c·d ≤ 0.9 φ_wall", flush=True)
+
+    def measure(f, c):
+        dom = f.rollout_domain
+        cells, bary = dom.locator.locate(grid)
+        P, cells, bary = grid[cells >= 0], cells[cells >= 0], bary[cells >= 0]
+        dw = dom.interpolate(dom.table, cells, bary)[:, 1]
+        d = d_at(P)
+        keep = (dw >= 0.3) & (d >= 0.5) & np.isfinite(d) & (c * d <= 0.9 * phi)
+        rel = np.abs(f.value(P[keep]) / c - d[keep]) / d[keep]
+        return rel.mean(), rel.max()
+
+    rows = []
+    for lam in lams:
+        c = np.sqrt(2 * alpha * lam / s2)
+        problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=MAZE_COSTS)
+        tau_l = tau
+        for _ in range(3 if target else 1):  # with a target: tol until N is within 15 %
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fn.FemnavWarning)
+                fa = solve_adaptive(problem, h0, tol=c * tau_l, max_unknowns=budget,
+                                    max_steps=6)
+            ta = time.perf_counter() - t0
+            na = fa.mesh.nvertices
+            if not target or abs(na / target - 1) <= 0.15:
+                break
+            tau_l *= na / target  # N ∝ 1/tol (P1, 2D)
+        h = h0 * np.sqrt(fn.solve(problem, h=h0).mesh.nvertices / na)
+        for _ in range(4):  # match the unknowns (N ∝ 1/h²)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fn.FemnavWarning)
+                fu = fn.solve(problem, h=h)
+            tu = time.perf_counter() - t0
+            nu = fu.mesh.nvertices
+            if abs(nu / na - 1) <= 0.05:
+                break
+            h *= np.sqrt(nu / na)
+        ma, xa = measure(fa, c)
+        mu, xu = measure(fu, c)
+        rows.append((lam, na, ma, xa, nu, h, mu, xu))
+        print(f"  λ={lam:<7g} tol=c·{tau_l:.3g} adaptive N={na:>6} ({ta:5.1f}s, {len(fa.info['adapt']['history'])}"
+              f" meshes, {fa.info['adapt']['stopped']}) mean {ma:.2%} max {xa:.2%} | uniform "
+              f"h={h:.4f} N={nu:>6} ({tu:5.1f}s) mean {mu:.2%} max {xu:.2%}", flush=True)
+    print("  | λ | adaptive N | mean | max | uniform h | N | mean | max |")
+    for lam, na, ma, xa, nu, h, mu, xu in rows:
+        print(f"  | {lam:g} | {na} | {ma:.2%} | {xa:.2%} | {h:.4f} | {nu} | {mu:.2%} | {xu:.2%} |")
+
+
+def run_warm():
+    """Cold against warm adaptive sequences (solve's ``initial=``): per step the unknowns,
+    sweeps, iterations of the last linear solve, seconds of the solve; the final V's
+    difference. Cases: the annulus of target 1 (wall 20: Ψ spans e^{−29}, scaled path)
+    with the default solver and with ``solver="amg"``; a small-spread Laplace annulus
+    (wall 3: the symmetric SA + CG path, warm from Ψ = e^{−W/λ}); the α = 100 maze at
+    λ = 0.04 (fitted sweeps, κh ≈ 5)."""
+    from femnav.geometry import MAZE_COSTS, maze_world
+
+    small = fn.NavigationProblem(
+        fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), 0.1)}), sigma=S2,
+        lam=LAM, costs={"goal": 0.0, "wall": 3.0})
+    maze = fn.NavigationProblem(maze_world(), sigma=2.0, lam=0.04, alpha=100.0,
+                                costs=MAZE_COSTS)
+    cases = [("annulus wall 20, auto", annulus(0.0), 0.2, dict(tol=0.002)),
+             ("annulus wall 20, amg", annulus(0.0), 0.2, dict(tol=0.002, solver="amg")),
+             ("annulus wall 3, amg (SA+CG)", small, 0.2, dict(tol=0.001, solver="amg")),
+             # tol = 0.03·c, c = √(2αλ/σ²) = 2
+             ("maze λ=0.04, auto", maze, 0.1, dict(tol=0.06, max_unknowns=120_000, max_steps=4))]
+    print("warm start: per step N, sweeps, iterations, solve s (cold | warm)")
+    rng = np.random.default_rng(1)
+    for name, problem, h0, kw in cases:
+        out = {}
+        for warm in (False, True):
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fn.FemnavWarning)
+                f = solve_adaptive(problem, h0, warm=warm, **({"max_unknowns": 600_000} | kw))
+            out[warm] = (f, time.perf_counter() - t0)
+        (fc, tc), (fw, tw) = out[False], out[True]
+        lo, hi = fc.mesh.p.min(axis=1), fc.mesh.p.max(axis=1)
+        pts = lo + rng.uniform(size=(20_000, 2)) * (hi - lo)
+        same = fw.mesh.nvertices == fc.mesh.nvertices
+        if same:
+            diff = f"max|V_warm − V_cold| = {np.abs(fw.V - fc.V).max():.2g}"
+        else:  # compared ≥ 0.3 from the boundary (the wall layers follow each mesh)
+            from scipy.spatial import cKDTree
+
+            bn = fc.mesh.p.T[fc.mesh.boundary_nodes()]
+            far = pts[cKDTree(bn).query(pts)[0] >= 0.3]
+            diff = ("meshes differ (V within the fitted tolerance moved the estimate): "
+                    f"max|ΔV| ≥ 0.3 from walls {np.nanmax(np.abs(fw.value(far) - fc.value(far))):.2g}")
+        print(f"  {name}: total {tc:.1f} s cold, {tw:.1f} s warm; {diff} (range "
+              f"{np.ptp(fc.V):.3g})", flush=True)
+        for a, b in zip(fc.info["adapt"]["history"], fw.info["adapt"]["history"]):
+            print(f"    N={a['unknowns']:>7} sweeps {a['sweeps']}|{b['sweeps']} iterations "
+                  f"{a['iterations']}|{b['iterations']} solve {a['solve_seconds']:.2f}|"
+                  f"{b['solve_seconds']:.2f} s", flush=True)
+
+
+CORRIDOR_STARTS = np.array([[1.0, 1.0], [8.5, 2.0]])
+
+
+def run_corridor(hs=(0.4, 0.28, 0.2, 0.14, 0.1), tols=(0.1, 0.05, 0.02), n_paths=30_000,
+                 dt=0.00125):
+    """Target 2 of issue 21: the closed-loop certificate on the corridor world.
+
+    The demo's world (:func:`femnav.geometry.corridor_world`, narrow corridor 1.5)
+    with :data:`~femnav.geometry.CORRIDOR_PARAMETERS` (Σ = 2I, λ = 1, walls 20);
+    :func:`~femnav.paths.certify` from two far starts with ``n_paths`` closed-loop
+    paths each (3 SE ≈ 0.09), one ``dt`` for every mesh (the default follows the
+    mesh's mean edge, which would favour the finer meshes) and the same seed
+    (common random numbers). The rollouts' own bias must be below the tolerance:
+    measured at h = 0.14 from (1, 1), 10k paths (SE 0.05), the excess is
+    0.24 / 0.18 / 0.15 / 0.05 at dt = 0.01 / 0.005 / 0.0025 / 0.00125; at
+    dt = 0.01 it was 0.29–0.36 on every mesh from h = 0.28 to 0.14 (the mesh
+    did not matter), hence dt = 0.00125. Per mesh: unknowns, V(x0), the closed-loop mean cost,
+    its excess over V (the certificate's gap) ± SE, the verdicts. Uniform meshes
+    of size ``hs``; adaptive ones from h0 = 0.4 with max-norm ``tols``."""
+    from femnav.geometry import CORRIDOR_PARAMETERS, corridor_world
+    from femnav.paths import certify
+
+    problem = fn.NavigationProblem(corridor_world(1.5), **CORRIDOR_PARAMETERS)
+    print(f"corridor: certify from {CORRIDOR_STARTS.tolist()}, {n_paths} paths, dt={dt:g}",
+          flush=True)
+
+    def report(label, f, seconds):
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fn.FemnavWarning)
+            c = certify(f, CORRIDOR_STARTS, n_paths=n_paths, seed=0, dt=dt, feynman_kac=False)
+        gaps = " ".join(f"{m - v:+.3f}±{se:.3f}" for v, m, se in
+                        zip(c.value, c.mean_cost, c.cost_stderr))
+        v = list(c.verdict())
+        print(f"  {label:<20} N={f.mesh.nvertices:>7} solve {seconds:5.1f}s certify "
+              f"{time.perf_counter() - t0:5.1f}s V={np.round(c.value, 3).tolist()} excess "
+              f"{gaps} {v} {'HOLDS' if all(x == 'holds' for x in v) else ''}", flush=True)
+
+    for h in hs:
+        t0 = time.perf_counter()
+        f = fn.solve(problem, h=h)
+        report(f"uniform h={h:g}", f, time.perf_counter() - t0)
+    for tol in tols:
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fn.FemnavWarning)
+            f = solve_adaptive(problem, 0.4, tol=tol, max_unknowns=300_000)
+        report(f"adaptive tol={tol:g}", f, time.perf_counter() - t0)
+        print("     steps (N, est):", [(s["unknowns"], round(s["estimate"], 4)) for s in
+                                       f.info["adapt"]["history"]], f.info["adapt"]["stopped"],
+              flush=True)
+
+
 def run_effectivity():
     """Estimate / true max error of V on the exact solutions (uniform meshes)."""
     import femnav.geometry as g3
@@ -228,6 +399,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", nargs="+", default=["effectivity", "annulus", "annulus2", "maze"])
     ap.add_argument("--lams", nargs="+", type=float, default=list(MAZE_LAMS))
+    ap.add_argument("--tau", type=float, default=0.03, help="maze_same: tol = c·tau")
+    ap.add_argument("--budget", type=int, default=80_000, help="maze_same: max_unknowns")
+    ap.add_argument("--target", type=int, default=None, help="maze_same: unknowns to aim at")
     args = ap.parse_args()
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
     if "annulus" in args.cases:
@@ -238,6 +412,12 @@ def main():
         run_effectivity()
     if "maze" in args.cases:
         run_maze(lams=args.lams)
+    if "corridor" in args.cases:
+        run_corridor()
+    if "warm" in args.cases:
+        run_warm()
+    if "maze_same" in args.cases:
+        run_maze_same(lams=args.lams, budget=args.budget, tau=args.tau, target=args.target)
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
 
 

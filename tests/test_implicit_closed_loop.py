@@ -1,9 +1,9 @@
 """Closed loops on n-dimensional grid fields: exits, distances and the wall layer."""
 
 import numpy as np
+from test_implicit import A_IN, B_OUT, LAM, PHI_B, shell
 
 import femnav as fn
-from test_implicit import A_IN, B_OUT, LAM, PHI_B, shell
 
 
 def test_grid_rollouts_take_the_brownian_bridge_on_the_shell():
@@ -48,6 +48,9 @@ def test_scaled_distances_are_calibrated_and_projected():
     pts, part = dom.project(E * (R + rng.uniform(0.001, 0.05, (50, 1))))
     assert np.all(np.array(dom.part_names)[part] == "ball")
     assert np.abs(np.linalg.norm(pts, axis=1) - R).max() < 1e-6
+    x = E[:5] * (R + np.array([0.001, 0.003, 0.01, 0.03, 0.1]))[:, None]
+    got = dom.point_distances(x, np.full((5, 3), 0.1))
+    assert np.allclose(got[:, 1], np.minimum(0.1, np.linalg.norm(x, axis=1) - R), rtol=1e-3)
     pts, part = dom.project(np.array([[0.99, 0.0, 0.2]]))
     assert dom.part_names[part[0]] == "wall" and np.allclose(pts, [[1.0, 0.0, 0.2]])
 

@@ -57,7 +57,8 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
 
 
 def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
-            t_max: float | None = None, feynman_kac: bool = True) -> Certificate:
+            t_max: float | None = None, feynman_kac: bool = True,
+            wall_step: float | None = WALL_STEP) -> Certificate:
     """Optimality certificate of a field under its model's own dynamics and noise.
 
     Parameters
@@ -72,6 +73,9 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
         See :func:`rollouts`.
     feynman_kac : bool
         Also estimate Ψ(x0) (NaN when False).
+    wall_step : float or None
+        The closed loop's step limit near walls (see :func:`rollouts`); smaller
+        values follow u* closer to curved walls where noise acts across them.
 
     Returns
     -------
@@ -82,7 +86,7 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
     n_paths = count("n_paths", n_paths)
     closed, passive = seed_sequence(seed).spawn(2)
-    r = rollouts(field, X0, n_paths, dt, closed, t_max)
+    r = rollouts(field, X0, n_paths, dt, closed, t_max, wall_step=wall_step)
     done = r.outcome != "timeout"
     mean, se = r.per_start(r.cost, done)
     pm = ps = np.full(len(X0), np.nan)

@@ -29,6 +29,7 @@ first order in h (dt ∝ h²). Predicate parts have no distance: no bridge there
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 
 from ._domain import boundary_crossing
@@ -101,12 +102,7 @@ class GridDomain:
                      for n in self.part_names)
 
     def wrap(self, x: np.ndarray) -> np.ndarray:
-        x = np.array(x, dtype=float)
-        b = np.asarray(self.world.bounds)
-        for k, per in enumerate(self.world.periodic):
-            if per:
-                x[:, k] = b[k, 0] + np.mod(x[:, k] - b[k, 0], b[k, 1] - b[k, 0])
-        return x
+        return _wrap(self.world, np.array(x, dtype=float))
 
     def locate(self, x: np.ndarray):
         x = self.wrap(np.atleast_2d(x))
@@ -143,7 +139,7 @@ class GridDomain:
         which the point is projected by two Newton steps ``y ← y − d(y) ∇d/|∇d|²``
         (the point itself where they leave its neighbourhood)."""
         x = self.wrap(np.atleast_2d(x))
-        K, n = x.shape
+        K = len(x)
         world = self.world
         names = self.part_names
         best = np.full(K, np.inf)
@@ -178,6 +174,25 @@ class GridDomain:
             y[far] = x[sel][far]  # Newton left the neighbourhood (a kink): the point itself
             pt[sel] = _wrap(world, y)
         return pt, part
+
+    def point_distances(self, x: np.ndarray, info: np.ndarray) -> np.ndarray:
+        """``info : (K, ≥2)`` (interpolated table rows at ``x : (K, n)``) with columns 0
+        and 1 lowered to the distances at the points themselves where info[:, 0] is
+        below 3 cells: the box faces, and each part's ``d/|∇d|`` (central
+        differences, step h/4). The nodal interpolant stays about h/4 above the
+        true distance at a curved surface, which lets the wall-step limit take
+        Euler steps whose noise jumps into it (4D ball, h = 1/6: collisions 4.4 %
+        with the interpolant, 2.9 % with these; bound 0.24 %). For the rollout
+        kernel (see the report of issue 19: not called by it yet)."""
+        out = np.array(info, dtype=float)
+        near = np.flatnonzero(out[:, 0] < 3 * float(np.max(self.field.h)))
+        if near.size == 0:
+            return out
+        tab = np.full((near.size, 4), np.inf)
+        _node_table(self.world, self.wrap(x[near]), self.field.h, tab)
+        out[near, 0] = np.minimum(out[near, 0], tab[:, 0])
+        out[near, 1] = np.minimum(out[near, 1], tab[:, 1])
+        return out
 
     def noise_table(self, sigma):
         """The table with column 3 = ``nᵀΣn`` of the nearest boundary's normal (the

@@ -105,6 +105,8 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     idx = np.flatnonzero(ins)
     X, cells, bary, tp = X[idx], cells[idx], bary[idx], np.zeros(idx.size)
     info = dom.interpolate(T, cells, bary)
+    if hasattr(dom, "point_distances"):  # grid domains: the user's functions at the points
+        info = dom.point_distances(dom.wrap(X), info)
     acc = np.zeros((idx.size, 3))  # running cost, length, clearance of the running paths
     acc[:, 2] = info[:, 1]
 
@@ -219,6 +221,8 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
                 v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
         X = Xn
         info = dom.interpolate(T, cells, bary)
+        if hasattr(dom, "point_distances"):
+            info = dom.point_distances(dom.wrap(X), info)
         np.minimum(acc[:, 2], info[:, 1], out=acc[:, 2])
         keep = tp < t_max * (1 - 1e-12)  # False: timed out
         if bridge and idx.size:

@@ -57,6 +57,21 @@ def _edges(indptr, indices, data, n):  # pragma: no cover - compiled
     return out_i, out_j
 
 
+@jit
+def _metric_lengths(x, i, j, Sinv):  # pragma: no cover - compiled
+    """``|x_j − x_i|`` in the metric ``Sinv`` for every edge."""
+    out = np.empty(len(i))
+    k = x.shape[1]
+    for e in range(len(i)):
+        acc = 0.0
+        for a in range(k):
+            da = x[j[e], a] - x[i[e], a]
+            for b in range(k):
+                acc += da * Sinv[a, b] * (x[j[e], b] - x[i[e], b])
+        out[e] = np.sqrt(max(acc, 0.0))
+    return out
+
+
 def undirected_edges(A) -> tuple[np.ndarray, np.ndarray]:
     """The graph of a sparse matrix's off-diagonal pattern, each edge once.
 
@@ -116,14 +131,13 @@ def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray
     n = A.shape[0]
     x = np.asarray(x, dtype=float)
     i, j = undirected_edges(A)  # upwinding may drop a_ij or a_ji: the pattern's union
-    e = x[j] - x[i]
     w_, Q = np.linalg.eigh(problem.sigma if sigma is None else np.asarray(sigma, dtype=float))
     w_ = np.where(w_ > 1e-12 * w_[-1], w_, w_[-1])  # singular Σ: null directions as the widest
     Sinv = (Q / w_) @ Q.T
-    length = np.sqrt(np.einsum("ka,ab,kb->k", e, Sinv, e))
+    length = _metric_lengths(np.ascontiguousarray(x), i, j, np.ascontiguousarray(Sinv))
     lam = problem.lam
-    if problem.q is None and problem.alpha == 0:
-        q = np.zeros(len(i))
+    if problem.q is None:  # q ≡ α: no midpoints to evaluate
+        q = problem.alpha
     else:
         mid = 0.5 * (x[i] + x[j])
         q = problem.state_cost(mid if to_x is None else to_x(mid))

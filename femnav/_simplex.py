@@ -23,7 +23,7 @@ from ._compat import HAVE_NUMBA, jit
 
 __all__ = ["DEGENERATE", "affine_maps", "safe_inv", "lambda_gradients", "barycentric",
            "barycentric_columns", "interpolate_p1", "cell_gradients", "signed_volumes",
-           "volumes", "orient", "facet_normals", "longest_edge", "closest_on_segment", "neighbours", "cross3"]
+           "volumes", "orient", "facet_normals", "longest_edge", "longest_edges", "closest_on_segment", "neighbours", "cross3"]
 
 DEGENERATE = 1e-12  # default: |det| / prod(|edge|) at or below this is a zero-volume simplex
 
@@ -219,9 +219,10 @@ def signed_volumes(p, t):
 
 
 @jit
-def _longest_edge(p, t):  # pragma: no cover - compiled
-    best = 0.0
+def _longest_edges(p, t):  # pragma: no cover - compiled
+    out = np.empty(t.shape[0])
     for c in range(t.shape[0]):
+        best = 0.0
         for i in range(t.shape[1]):
             for j in range(i + 1, t.shape[1]):
                 sq = 0.0
@@ -229,16 +230,22 @@ def _longest_edge(p, t):  # pragma: no cover - compiled
                     dx = p[t[c, i], a] - p[t[c, j], a]
                     sq += dx * dx
                 best = max(best, sq)
-    return np.sqrt(best)
+        out[c] = np.sqrt(best)
+    return out
+
+
+def longest_edges(p, t) -> np.ndarray:
+    """``(n_cells,)``: the longest edge of each simplex of ``t : (n_cells, d+1)``, nodes
+    ``p : (n, d)``."""
+    if HAVE_NUMBA:
+        return _longest_edges(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t))
+    xs = p[t]
+    return np.max(np.linalg.norm(xs[:, :, None] - xs[:, None], axis=-1), axis=(1, 2))
 
 
 def longest_edge(p, t) -> float:
     """The longest edge of the simplices ``t : (n_cells, d+1)`` of nodes ``p : (n, d)``."""
-    if HAVE_NUMBA:
-        return float(_longest_edge(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(t)))
-    i, j = np.triu_indices(t.shape[1], 1)
-    return float(np.sqrt(max(((p[t[:, a]] - p[t[:, b]]) ** 2).sum(axis=1).max(initial=0.0)
-                              for a, b in zip(i, j))))
+    return float(longest_edges(p, t).max(initial=0.0))
 
 
 def volumes(p, t):

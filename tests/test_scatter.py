@@ -95,6 +95,11 @@ def test_row_signs_and_longest_edge():
     e = np.concatenate([np.linalg.norm(p[m.t[a]] - p[m.t[b]], axis=1)
                         for a in range(4) for b in range(a + 1, 4)])
     assert longest_edge(p, m.t.T) == pytest.approx(e.max(), rel=1e-15)
+    from femnav._simplex import longest_edges
+
+    per = np.max(np.stack([np.linalg.norm(p[m.t[a]] - p[m.t[b]], axis=1)
+                           for a in range(4) for b in range(a + 1, 4)]), axis=0)
+    np.testing.assert_allclose(longest_edges(p, m.t.T), per, rtol=1e-15)
 
 
 @pytest.mark.parametrize("d", [2, 3])

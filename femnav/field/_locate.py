@@ -1,7 +1,7 @@
 """Point location and P1 evaluation on simplex meshes (triangles, tetrahedra).
 
-:class:`PointLocator` buckets the simplices into a uniform grid (CSR arrays)
-once and precomputes every simplex's inverse affine map.  A query tests the
+:class:`PointLocator` buckets the simplices into a uniform grid (CSR arrays,
+built in one compiled pass over the simplices) once and precomputes every simplex's inverse affine map.  A query tests the
 simplex containing its grid cell's centre, walks up to ``_WALK`` steps across
 the face of the most negative barycentric and, failing that, tests every
 simplex that can meet the grid cell, keeping the one whose smallest barycentric
@@ -12,8 +12,8 @@ simplex get cell ``-1`` and NaN barycentrics, never an error.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
+from .._compat import jit
 from ..errors import GeometryError
 from .._simplex import affine_maps as _affine_maps
 from .._simplex import barycentric_columns, interpolate_p1, neighbours
@@ -28,6 +28,68 @@ _WALK = 3  # neighbour steps tried before testing all candidates of a grid cell
 
 
 _neighbours = neighbours  # old private name (femnav.paths imports it)
+
+
+@jit
+def _grid_cells(live, i0, i1, shape, strides, origin, h, geo, grad_l1,
+                tol):  # pragma: no cover - compiled
+    d = shape.shape[0]
+    n_grid = 1
+    for k in range(d):
+        n_grid *= shape[k]
+    offsets = np.zeros(n_grid + 1, np.int64)
+    best = np.full(n_grid, -np.inf)
+    first = np.full(n_grid, -1, np.int64)
+    lam = np.empty(d + 1)
+    idx = np.empty(d, np.int64)
+    for rnd in range(2):  # count, then fill (in simplex order within each cell)
+        if rnd == 1:
+            for g in range(n_grid):
+                offsets[g + 1] += offsets[g]
+            owner = np.empty(offsets[n_grid], np.int64)
+            pos = offsets[:n_grid].copy()
+        for s in range(live.shape[0]):
+            c = live[s]
+            for k in range(d):
+                idx[k] = i0[s, k]
+            while True:
+                g = 0
+                for k in range(d):
+                    g += idx[k] * strides[k]
+                total = 0.0
+                mn = np.inf
+                for q in range(d):
+                    acc = 0.0
+                    for k in range(d):
+                        acc += geo[d + q * d + k, c] * (origin[k] + (idx[k] + 0.5) * h
+                                                        - geo[k, c])
+                    lam[q + 1] = acc
+                    total += acc
+                lam[0] = 1.0 - total
+                keep = True
+                for q in range(d + 1):
+                    mn = min(mn, lam[q])
+                    if lam[q] + 0.5 * h * (1 + 1e-6) * grad_l1[c, q] < -2 * tol:
+                        keep = False
+                if keep:
+                    if rnd == 0:
+                        offsets[g + 1] += 1
+                    else:
+                        owner[pos[g]] = c
+                        pos[g] += 1
+                        if mn > best[g]:
+                            best[g] = mn
+                            first[g] = c
+                k = d - 1  # next grid cell of the box (last axis fastest)
+                while k >= 0:
+                    idx[k] += 1
+                    if idx[k] <= i1[s, k]:
+                        break
+                    idx[k] = i0[s, k]
+                    k -= 1
+                if k < 0:
+                    break
+    return offsets, owner, first
 
 
 class PointLocator:
@@ -86,43 +148,18 @@ class PointLocator:
                 break
             h *= 1.25
         strides = np.r_[np.cumprod(shape[:0:-1])[::-1], 1].astype(np.intp)
-        i0 = np.clip(np.floor((bmin - pad - origin) / h), 0, shape - 1).astype(np.intp)
-        ext = np.clip(np.floor((bmax + pad - origin) / h), 0, shape - 1).astype(np.intp) - i0 + 1
-        cnt = np.prod(ext, axis=1)
-        rem = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        flat = np.zeros_like(rem)
-        for k in range(d - 1, -1, -1):
-            nk = np.repeat(ext[:, k], cnt)
-            flat += (np.repeat(i0[:, k], cnt) + rem % nk) * strides[k]
-            rem //= nk
-        n_grid = int(np.prod(shape))
-        csr = sp.coo_matrix((np.ones(flat.size, dtype=np.int8), (flat, np.repeat(live, cnt))),
-                            shape=(n_grid, self.t.shape[0])).tocsr()  # counting sort
-        owner = csr.indices.astype(np.intp)
-        flat = np.repeat(np.arange(n_grid), np.diff(csr.indptr))
-        # barycentrics of the grid-cell centres: drop simplices that cannot meet
-        # the cell (|lam_i(x) - lam_i(centre)| <= |grad lam_i|_1 h/2 in the cell)
-        # and remember, per cell, the simplex containing its centre best
+        i0 = np.clip(np.floor((bmin - pad - origin) / h), 0, shape - 1).astype(np.int64)
+        i1 = np.clip(np.floor((bmax + pad - origin) / h), 0, shape - 1).astype(np.int64)
+        # one compiled pass per simplex over the grid cells of its box: the barycentrics
+        # of each cell's centre drop the simplices that cannot meet the cell
+        # (|lam_i(x) - lam_i(centre)| <= |grad lam_i|_1 h/2 in it) and pick, per cell,
+        # the simplex containing its centre best
         grad_l1 = np.hstack([np.abs(self._tinv.sum(axis=1)).sum(1)[:, None],
                              np.abs(self._tinv).sum(axis=2)])
-        key, keep = np.empty(flat.size), np.empty(flat.size, dtype=bool)
-        for s in range(0, flat.size, _CHUNK):
-            rem, own, centre = flat[s:s + _CHUNK].copy(), owner[s:s + _CHUNK], [None] * d
-            for k in range(d - 1, -1, -1):
-                centre[k] = origin[k] + (rem % shape[k] + 0.5) * h
-                rem //= shape[k]
-            lam, key[s:s + _CHUNK] = self._bary(centre, own)
-            keep[s:s + _CHUNK] = np.all([lam[i] + 0.5 * h * (1 + 1e-6) * grad_l1[own, i]
-                                         >= -2 * self._tol for i in range(d + 1)], axis=0)
-        flat, owner, key = flat[keep], owner[keep], key[keep]
-        self._offsets = np.zeros(n_grid + 1, dtype=np.intp)
-        np.cumsum(np.bincount(flat, minlength=n_grid), out=self._offsets[1:])
-        starts = np.flatnonzero(np.r_[True, flat[1:] != flat[:-1]])
-        win = np.flatnonzero(key == np.repeat(np.maximum.reduceat(key, starts),
-                                              np.diff(np.r_[starts, flat.size])))
-        win = win[np.r_[True, flat[win[1:]] != flat[win[:-1]]]]
-        self._first = np.full(n_grid, -1, dtype=np.intp)
-        self._first[flat[win]] = owner[win]
+        self._offsets, owner, self._first = _grid_cells(
+            np.ascontiguousarray(live, dtype=np.int64), i0, i1, shape.astype(np.int64),
+            strides.astype(np.int64), np.asarray(origin, float), float(h),
+            np.ascontiguousarray(self._geo), np.ascontiguousarray(grad_l1), self._tol)
         self._cells, self._origin, self._inv_h = owner, origin, 1.0 / h
         self._shape, self._strides = shape, strides
         self._py = (origin.tolist(), 1.0 / h, shape.astype(float).tolist(), strides.tolist())

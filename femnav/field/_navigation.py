@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._simplex import lambda_gradients
+from .._simplex import lambda_gradients, longest_edges
 from .._validate import matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
@@ -176,8 +176,7 @@ class NavigationField:
         if pr.drift is not None:
             rate = rate + np.linalg.norm(pr.drift_at(x), axis=1) / smin
         t = self._t
-        xs = x[t]
-        size = np.max(np.linalg.norm(xs[:, :, None] - xs[:, None], axis=-1), axis=(1, 2))
+        size = longest_edges(x, t)
         hn = np.bincount(t.ravel(), np.repeat(size, t.shape[1]), nv) / np.maximum(
             np.bincount(t.ravel(), minlength=nv), 1)
         return np.clip((rate * hn - 0.1) / 0.4, 0.0, 1.0)

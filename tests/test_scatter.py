@@ -125,3 +125,13 @@ def test_undirected_edges_are_the_pattern_union():
     assert np.all(i < j)
     assert set(zip(i.tolist(), j.tolist())) == set(zip(U.row.tolist(), U.col.tolist()))
     assert len(i) == U.nnz >= C.nnz
+
+
+def test_asymmetry_without_the_transpose():
+    from femnav.pde._scatter import asymmetry
+
+    A = sp.random(200, 200, density=0.05, random_state=9, format="csr")
+    S = (A + A.T).tocsr()
+    assert asymmetry(S) == (0.0, abs(S).max())
+    worst, big = asymmetry(A)
+    assert worst == abs(A - A.T).max() and big == abs(A).max()

@@ -19,6 +19,7 @@ import scipy.sparse.linalg as spla
 from ..errors import SolverError
 from ._krylov import conjugated_solve, krylov_chain
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
+from ._scatter import asymmetry
 
 __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D",
            "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK", "TIME_BUDGET",
@@ -255,7 +256,8 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     info = {"solver": solver, "unknowns": n}
     if n == 0:
         return np.zeros(0), info
-    no_drift = abs(Aii - Aii.T).max() <= 1e-12 * abs(Aii).max()
+    worst, big = asymmetry(Aii)
+    no_drift = worst <= 1e-12 * big
     symmetric = no_drift and float(np.ptp(Wi)) / lam <= SYMMETRIC_SPREAD
     if solver == "direct":
         reuse = None  # asked for: a fresh LU every time

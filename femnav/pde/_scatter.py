@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from .._compat import jit
 
-__all__ = ["cells_to_csr", "p1_cell_pairs", "row_signs"]
+__all__ = ["cells_to_csr", "p1_cell_pairs", "row_signs", "asymmetry"]
 
 FLAT_EDGES = 1e-12  # a cell is flat when |det| ≤ this · ∏|edges from vertex 0| (as affine_maps)
 FLAT_MAX = 1e-13  # ... or when |det| ≤ this · max |det| over the mesh
@@ -230,6 +230,35 @@ def _row_signs(indptr, indices, data, interior, tol):  # pragma: no cover - comp
         if total < -tol * dg:
             n_neg += 1
     return n_pos, n_neg, worst
+
+
+@jit
+def _asymmetry(indptr, indices, data):  # pragma: no cover - compiled
+    worst, big = 0.0, 0.0
+    n = len(indptr) - 1
+    for r in range(n):
+        for p in range(indptr[r], indptr[r + 1]):
+            c = indices[p]
+            big = max(big, abs(data[p]))
+            lo, hi = indptr[c], indptr[c + 1]  # a_cr by binary search (sorted rows)
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if indices[mid] < r:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            other = data[lo] if lo < indptr[c + 1] and indices[lo] == r else 0.0
+            worst = max(worst, abs(data[p] - other))
+    return worst, big
+
+
+def asymmetry(A: sp.csr_matrix) -> tuple[float, float]:
+    """``(max |a_ij − a_ji|, max |a_ij|)`` of a square sparse matrix, without forming Aᵀ."""
+    A = sp.csr_matrix(A)
+    if not A.has_sorted_indices:
+        A = A.sorted_indices()
+    return _asymmetry(A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                      np.asarray(A.data, dtype=np.float64))
 
 
 def row_signs(A: sp.csr_matrix, interior: np.ndarray, tol: float = 1e-10) -> tuple[int, int,

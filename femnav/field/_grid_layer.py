@@ -90,14 +90,14 @@ def layer_values(fld, i, t, ci, w, dws, e, m):
     eps = 1e-4 * np.asarray(fld.h)
     for p in np.unique(p0):
         r = np.flatnonzero(p0 == p)
-        dx[r] = world.distance(names[p], _wrap(fld, x[r].copy()))
+        dx[r] = world.distance(names[p], world.wrap(x[r].copy()))
         if gdx is not None:  # ∇d(x): central differences of the user's function
             for k in range(x.shape[1]):
                 y = x[r].copy()
                 y[:, k] += eps[k]
-                hi = world.distance(names[p], _wrap(fld, y))
+                hi = world.distance(names[p], world.wrap(y))
                 y[:, k] -= 2 * eps[k]
-                gdx[r, k] = (hi - world.distance(names[p], _wrap(fld, y))) / (2 * eps[k])
+                gdx[r, k] = (hi - world.distance(names[p], world.wrap(y))) / (2 * eps[k])
     psi = psib + dx * Sx
     ok &= (dx > 0) & (psi > 0) & (Sx > 0)
     keep = np.flatnonzero(ok)
@@ -113,11 +113,3 @@ def layer_values(fld, i, t, ci, w, dws, e, m):
         gS = (np.einsum("kc,kc->k", dw * known[keep], S[keep]) - Sx[keep] * dW) / W[keep]
         grad[:, k] = -lam * (Sx[keep] * gd + dx[keep] * gS) / psi[keep]
     return sel[keep], val, grad
-
-
-def _wrap(fld, x):
-    b = np.asarray(fld.problem.world.bounds)
-    for k, per in enumerate(fld.problem.world.periodic):
-        if per:
-            x[:, k] = b[k, 0] + np.mod(x[:, k] - b[k, 0], b[k, 1] - b[k, 0])
-    return x

@@ -91,6 +91,14 @@ class ImplicitWorld:
         b = np.asarray(self.bounds)
         return float(np.linalg.norm(b[:, 1] - b[:, 0]))
 
+    def wrap(self, X: np.ndarray) -> np.ndarray:
+        """``X : (N, n)`` with the periodic coordinates taken into their interval, in place."""
+        b = np.asarray(self.bounds)
+        for k, per in enumerate(self.periodic):
+            if per:
+                X[:, k] = b[k, 0] + np.mod(X[:, k] - b[k, 0], b[k, 1] - b[k, 0])
+        return X
+
     @property
     def part_names(self) -> tuple:
         """``"wall"`` (when an axis is not periodic), the obstacles', the goals'."""

@@ -102,7 +102,7 @@ class GridDomain:
                      for n in self.part_names)
 
     def wrap(self, x: np.ndarray) -> np.ndarray:
-        return _wrap(self.world, np.array(x, dtype=float))
+        return self.world.wrap(np.array(x, dtype=float))
 
     def locate(self, x: np.ndarray):
         x = self.wrap(np.atleast_2d(x))
@@ -169,10 +169,10 @@ class GridDomain:
             y = x[sel] - (d[sel] / gn[sel] ** 2)[:, None] * g[sel]
             g = _gradient(world, name, y, eps)
             g2 = np.maximum(np.einsum("kn,kn->k", g, g), 1e-300)
-            y = y - (world.evaluate(name, _wrap(world, y.copy())) / g2)[:, None] * g
+            y = y - (world.evaluate(name, world.wrap(y.copy())) / g2)[:, None] * g
             far = np.linalg.norm(y - x[sel], axis=1) > 2 * est[sel] + float(np.max(self.field.h))
             y[far] = x[sel][far]  # Newton left the neighbourhood (a kink): the point itself
-            pt[sel] = _wrap(world, y)
+            pt[sel] = world.wrap(y)
         return pt, part
 
     def point_distances(self, x: np.ndarray, info: np.ndarray) -> np.ndarray:
@@ -221,14 +221,6 @@ class GridDomain:
         return out
 
 
-def _wrap(world, x):
-    b = np.asarray(world.bounds)
-    for k, per in enumerate(world.periodic):
-        if per:
-            x[:, k] = b[k, 0] + np.mod(x[:, k] - b[k, 0], b[k, 1] - b[k, 0])
-    return x
-
-
 def _gradient(world, name, X, eps):
     """Central-difference gradient ``(K, n)`` of a part's function at ``X : (K, n)``."""
     n = X.shape[1]
@@ -236,8 +228,8 @@ def _gradient(world, name, X, eps):
     for k in range(n):
         e = np.zeros(n)
         e[k] = eps[k]
-        g[:, k] = (world.evaluate(name, _wrap(world, X + e))
-                   - world.evaluate(name, _wrap(world, X - e))) / (2 * eps[k])
+        g[:, k] = (world.evaluate(name, world.wrap(X + e))
+                   - world.evaluate(name, world.wrap(X - e))) / (2 * eps[k])
     return g
 
 

@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .._compat import jit
 from ..errors import ProblemError, SolverError
+from ._scatter import csr_find
 
 __all__ = ["estimate_value", "max_plus_bound", "warm_value", "undirected_edges"]
 
@@ -26,21 +27,11 @@ __all__ = ["estimate_value", "max_plus_bound", "warm_value", "undirected_edges"]
 @jit
 def _edges(indptr, indices, data, n):  # pragma: no cover - compiled
     """Pairs i < j with a stored entry at (i, j) or (j, i); rows' indices sorted."""
-    def stored(r, c):  # binary search of column c in row r
-        lo, hi = indptr[r], indptr[r + 1]
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if indices[mid] < c:
-                lo = mid + 1
-            else:
-                hi = mid
-        return lo < indptr[r + 1] and indices[lo] == c
-
     cnt = 0
     for r in range(n):
         for p in range(indptr[r], indptr[r + 1]):
             c = indices[p]
-            if c > r or (c < r and not stored(c, r)):
+            if c > r or (c < r and csr_find(indptr, indices, c, r) < 0):
                 cnt += 1
     out_i = np.empty(cnt, np.int64)
     out_j = np.empty(cnt, np.int64)
@@ -51,7 +42,7 @@ def _edges(indptr, indices, data, n):  # pragma: no cover - compiled
             if c > r:
                 out_i[k], out_j[k] = r, c
                 k += 1
-            elif c < r and not stored(c, r):
+            elif c < r and csr_find(indptr, indices, c, r) < 0:
                 out_i[k], out_j[k] = c, r
                 k += 1
     return out_i, out_j

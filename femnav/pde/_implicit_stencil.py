@@ -64,14 +64,6 @@ def grid_axes(world, h):
     return b[:, 0].copy(), spacing, counts
 
 
-def _wrap(world, X):
-    b = np.asarray(world.bounds)
-    for k, per in enumerate(world.periodic):
-        if per:
-            X[:, k] = b[k, 0] + np.mod(X[:, k] - b[k, 0], b[k, 1] - b[k, 0])
-    return X
-
-
 def crossings(world, xi: np.ndarray, xj: np.ndarray, only: str | None = None):
     """First crossing of a signed-distance part on the segments ``xi → xj``.
 
@@ -98,20 +90,20 @@ def crossings(world, xi: np.ndarray, xj: np.ndarray, only: str | None = None):
     theta, part = np.ones(K), np.full(K, -1)
     names = world.part_names
     for name in (*world.obstacles, *world.goals) if only is None else (only,):
-        dj = world.distance(name, _wrap(world, xj.copy()))
+        dj = world.distance(name, world.wrap(xj.copy()))
         if dj is None:
             continue  # a predicate: the staircase
         sel = np.flatnonzero(dj <= 0)
         if sel.size == 0:
             continue
         a, b = xi[sel], xj[sel]
-        fa = world.distance(name, _wrap(world, a.copy()))
+        fa = world.distance(name, world.wrap(a.copy()))
         fa = np.maximum(fa, 0.0)
         fb = dj[sel]
         lo, hi, side = np.zeros(sel.size), np.ones(sel.size), np.zeros(sel.size)
         for _ in range(_ILLINOIS_STEPS):
             t = np.clip((lo * fb - hi * fa) / np.minimum(fb - fa, -1e-300), lo, hi)
-            ft = world.distance(name, _wrap(world, a + t[:, None] * (b - a)))
+            ft = world.distance(name, world.wrap(a + t[:, None] * (b - a)))
             pos = ft > 0
             lo, fa_new = np.where(pos, t, lo), np.where(pos, ft, fa)
             hi, fb_new = np.where(pos, hi, t), np.where(pos, fb, ft)
@@ -204,7 +196,7 @@ def _thin_links(world, Xf, step, flat, nb, free, dist):
             open_ = np.isnan(t_in)
             if not open_.any():
                 break
-            inside = world.evaluate(name, _wrap(world, Xf[cand[open_]] + t * step)) <= 0
+            inside = world.evaluate(name, world.wrap(Xf[cand[open_]] + t * step)) <= 0
             t_in[np.flatnonzero(open_)[inside]] = t
         hit = ~np.isnan(t_in)
         if not hit.any():
@@ -303,7 +295,7 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
             w[node[np.isnan(phi_node[nb[node]])]] = 0.0
             cut = lk[part >= 0]
             if cut.size:
-                xb = _wrap(world, Xf[cut] + (s * t[cut])[:, None] * (a * hs))
+                xb = world.wrap(Xf[cut] + (s * t[cut])[:, None] * (a * hs))
                 pc = np.empty(cut.size)
                 pp = part[part >= 0]
                 for p in np.unique(pp):

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from .._compat import jit
 
-__all__ = ["cells_to_csr", "p1_cell_pairs", "row_signs", "asymmetry"]
+__all__ = ["cells_to_csr", "p1_cell_pairs", "row_signs", "asymmetry", "csr_find"]
 
 FLAT_EDGES = 1e-12  # a cell is flat when |det| ≤ this · ∏|edges from vertex 0| (as affine_maps)
 FLAT_MAX = 1e-13  # ... or when |det| ≤ this · max |det| over the mesh
@@ -233,6 +233,19 @@ def _row_signs(indptr, indices, data, interior, tol):  # pragma: no cover - comp
 
 
 @jit
+def csr_find(indptr, indices, r, c):  # pragma: no cover - compiled
+    """Position of entry (r, c) in a CSR matrix with sorted rows, or −1 (binary search)."""
+    lo, hi = indptr[r], indptr[r + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if indices[mid] < c:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < indptr[r + 1] and indices[lo] == c else -1
+
+
+@jit
 def _asymmetry(indptr, indices, data):  # pragma: no cover - compiled
     worst, big = 0.0, 0.0
     n = len(indptr) - 1
@@ -240,15 +253,8 @@ def _asymmetry(indptr, indices, data):  # pragma: no cover - compiled
         for p in range(indptr[r], indptr[r + 1]):
             c = indices[p]
             big = max(big, abs(data[p]))
-            lo, hi = indptr[c], indptr[c + 1]  # a_cr by binary search (sorted rows)
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if indices[mid] < r:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            other = data[lo] if lo < indptr[c + 1] and indices[lo] == r else 0.0
-            worst = max(worst, abs(data[p] - other))
+            q = csr_find(indptr, indices, c, r)
+            worst = max(worst, abs(data[p] - (data[q] if q >= 0 else 0.0)))
     return worst, big
 
 

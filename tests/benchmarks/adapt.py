@@ -51,6 +51,19 @@ A, B, LAM, S2, PHI = 0.05, 3.0, 0.7, 1.5, 20.0
 EPS = (0.0, 1e-3, 3e-3, 1e-2)
 
 
+
+def maze_error(f, c, grid, d_at, phi):
+    """Mean and max relative error of V/c against the geodesic distance ``d_at`` on the
+    points of ``grid`` at least 0.3 from walls, d ≥ 0.5 and c·d ≤ 0.9 φ."""
+    dom = f.rollout_domain
+    cells, bary = dom.locator.locate(grid)
+    P, cells, bary = grid[cells >= 0], cells[cells >= 0], bary[cells >= 0]
+    dw = dom.interpolate(dom.table, cells, bary)[:, 1]
+    d = d_at(P)
+    keep = (dw >= 0.3) & (d >= 0.5) & np.isfinite(d) & (c * d <= 0.9 * phi)
+    rel = np.abs(f.value(P[keep]) / c - d[keep]) / d[keep]
+    return rel.mean(), rel.max()
+
 def annulus(alpha):
     world = fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), A)})
     return fn.NavigationProblem(world, sigma=S2, lam=LAM, alpha=alpha,
@@ -125,14 +138,7 @@ def run_maze(hs=(0.1, 0.05), budget=80_000, tau=0.03, lams=MAZE_LAMS):
           "≥ 0.3 from walls, c·d ≤ 18")
 
     def measure(f, c):
-        dom = f.rollout_domain
-        cells, bary = dom.locator.locate(grid)
-        P, cells, bary = grid[cells >= 0], cells[cells >= 0], bary[cells >= 0]
-        dw = dom.interpolate(dom.table, cells, bary)[:, 1]
-        d = d_at(P)
-        keep = (dw >= 0.3) & (d >= 0.5) & np.isfinite(d) & (c * d <= 0.9 * phi)
-        rel = np.abs(f.value(P[keep]) / c - d[keep]) / d[keep]
-        return rel.mean(), rel.max()
+        return maze_error(f, c, grid, d_at, phi)
 
     for lam in lams:
         c = np.sqrt(2 * alpha * lam / s2)
@@ -176,14 +182,7 @@ def run_maze_same(lams=MAZE_LAMS, h0=0.1, budget=80_000, tau=0.03, target=None):
           "c·d ≤ 0.9 φ_wall", flush=True)
 
     def measure(f, c):
-        dom = f.rollout_domain
-        cells, bary = dom.locator.locate(grid)
-        P, cells, bary = grid[cells >= 0], cells[cells >= 0], bary[cells >= 0]
-        dw = dom.interpolate(dom.table, cells, bary)[:, 1]
-        d = d_at(P)
-        keep = (dw >= 0.3) & (d >= 0.5) & np.isfinite(d) & (c * d <= 0.9 * phi)
-        rel = np.abs(f.value(P[keep]) / c - d[keep]) / d[keep]
-        return rel.mean(), rel.max()
+        return maze_error(f, c, grid, d_at, phi)
 
     rows = []
     for lam in lams:

@@ -135,7 +135,7 @@ class PointLocator:
         self._build_grid(np.flatnonzero(~self._degenerate), float(grid_factor))
 
     def _build_grid(self, live, factor):
-        d, xs = self.dim, self.p[self.t[live]]
+        xs = self.p[self.t[live]]
         bmin, bmax = xs.min(axis=1), xs.max(axis=1)
         size = (bmax - bmin).max(axis=1)
         pad = (4 * self._tol + 1e-12) * size[:, None]

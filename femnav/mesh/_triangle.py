@@ -358,18 +358,15 @@ def _violations(p, t, facets, f2t):  # pragma: no cover - compiled
     return bad
 
 
-def _flip_near(p, tri, entities, bad, rings: int = 2):
-    """:func:`delaunay_flips` on the patch of triangles within ``rings`` vertex rings of
-    the bad facets ``bad`` (its rim edges stay fixed), repeated on larger patches while
-    the result is not Delaunay, then on the whole mesh: a few flips after a mesher or a
-    split need not re-sort every edge of a million-triangle mesh. Returns the
-    triangles, the number of flips and the facets of the result (``mesh_entities``)."""
+def _flip_near(p, tri, entities, bad):
+    """:func:`delaunay_flips` on the patch of triangles within 2 vertex rings of the bad
+    facets ``bad`` (its rim edges stay fixed), then within 8 rings, then on the whole
+    mesh, until the result is Delaunay: a few flips after the curve projection need not
+    re-sort every edge of a million-triangle mesh. Returns the triangles, the number of
+    flips and the facets of the result (``mesh_entities``)."""
     tri = np.array(tri, dtype=np.int64, copy=True)
     total = 0
-    for attempt in range(3):
-        if attempt == 2:  # the patches did not settle it: every edge
-            sub, n = delaunay_flips(p, tri)
-            return sub, total + n, mesh_entities(simplex_mesh(p, sub))
+    for rings in (2, 8):
         cells = np.unique(entities[2][:, bad])
         cells = cells[cells >= 0]
         for _ in range(rings):
@@ -382,8 +379,8 @@ def _flip_near(p, tri, entities, bad, rings: int = 2):
         bad = not_delaunay(p, tri.T, entities)
         if not len(bad):
             return tri, total, entities
-        rings *= 4
-    raise AssertionError("unreachable")  # pragma: no cover
+    tri, n = delaunay_flips(p, tri)  # the patches did not settle it: every edge
+    return tri, total + n, mesh_entities(simplex_mesh(p, tri))
 
 
 def delaunay_flips(p, tri, max_rounds: int = 1000) -> tuple[np.ndarray, int]:

@@ -52,6 +52,19 @@ EPS = (0.0, 1e-3, 3e-3, 1e-2)
 
 
 
+def maze_setup():
+    """The maze, its geodesic distance from the goal, the 0.1-grid of error points,
+    α, σ², the wall cost and the maze's costs."""
+    from femnav.geometry import MAZE_COSTS, maze_world
+    from min_time import geodesic
+
+    world = maze_world()
+    g = np.arange(0.05, 10, 0.1)
+    return (world, geodesic(world, (0.0, 0.0), 0.6, 0.01),
+            np.stack(np.meshgrid(g, g), -1).reshape(-1, 2), 100.0, 2.0, MAZE_COSTS["wall"],
+            MAZE_COSTS)
+
+
 def maze_error(f, c, grid, d_at, phi):
     """Mean and max relative error of V/c against the geodesic distance ``d_at`` on the
     points of ``grid`` at least 0.3 from walls, d ≥ 0.5 and c·d ≤ 0.9 φ."""
@@ -126,14 +139,7 @@ MAZE_LAMS = (0.16, 0.04, 0.01, 0.0025)
 def run_maze(hs=(0.1, 0.05), budget=80_000, tau=0.03, lams=MAZE_LAMS):
     """The minimum-time maze: uniform h against adaptive (tol = √(2αR)·tau, at most
     ``budget`` unknowns), error of V/√(2αR) against the geodesic distance."""
-    from femnav.geometry import MAZE_COSTS, maze_world
-    from min_time import geodesic
-
-    world = maze_world()
-    d_at = geodesic(world, (0.0, 0.0), 0.6, 0.01)
-    g = np.arange(0.05, 10, 0.1)
-    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-    alpha, s2, phi = 100.0, 2.0, MAZE_COSTS["wall"]
+    world, d_at, grid, alpha, s2, phi, costs = maze_setup()
     print(f"maze: α={alpha:g}, σ²={s2:g}; error of V/c against d on a 0.1-grid, d ≥ 0.5, "
           "≥ 0.3 from walls, c·d ≤ 18")
 
@@ -142,7 +148,7 @@ def run_maze(hs=(0.1, 0.05), budget=80_000, tau=0.03, lams=MAZE_LAMS):
 
     for lam in lams:
         c = np.sqrt(2 * alpha * lam / s2)
-        problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=MAZE_COSTS)
+        problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=costs)
         for h in hs:
             t0 = time.perf_counter()
             f = fn.solve(problem, h=h)
@@ -169,14 +175,7 @@ def run_maze_same(lams=MAZE_LAMS, h0=0.1, budget=80_000, tau=0.03, target=None):
     mesh's within 5 %; both errors (mean and max of |V/c − d|/d) of both. With
     ``target``, tol is re-set (up to 3 runs) until the adaptive mesh has
     ``target`` unknowns within 15 %, so that every λ is compared at about one N."""
-    from femnav.geometry import MAZE_COSTS, maze_world
-    from min_time import geodesic
-
-    world = maze_world()
-    d_at = geodesic(world, (0.0, 0.0), 0.6, 0.01)
-    g = np.arange(0.05, 10, 0.1)
-    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-    alpha, s2, phi = 100.0, 2.0, MAZE_COSTS["wall"]
+    world, d_at, grid, alpha, s2, phi, costs = maze_setup()
     print(f"maze, same unknowns: α={alpha:g}, σ²={s2:g}, h0={h0:g}, budget {budget}, "
           f"tol=c·{tau:g}; error of V/c against d on a 0.1-grid, d ≥ 0.5, ≥ 0.3 from walls, "
           "c·d ≤ 0.9 φ_wall", flush=True)
@@ -187,7 +186,7 @@ def run_maze_same(lams=MAZE_LAMS, h0=0.1, budget=80_000, tau=0.03, target=None):
     rows = []
     for lam in lams:
         c = np.sqrt(2 * alpha * lam / s2)
-        problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=MAZE_COSTS)
+        problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=costs)
         tau_l = tau
         for _ in range(3 if target else 1):  # with a target: tol until N is within 15 %
             t0 = time.perf_counter()

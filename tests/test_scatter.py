@@ -135,3 +135,18 @@ def test_asymmetry_without_the_transpose():
     assert asymmetry(S) == (0.0, abs(S).max())
     worst, big = asymmetry(A)
     assert worst == abs(A - A.T).max() and big == abs(A).max()
+
+
+def test_asymmetry_lower_entry_without_mirror_and_index_types():
+    # the fast pass compares upper entries with their mirrors; a lower entry with
+    # no upper mirror must still count, with int32 and int64 indices alike
+    from femnav.pde._scatter import asymmetry
+
+    A = sp.random(100, 100, density=0.05, random_state=3, format="csr")
+    S = (A + A.T).tolil()
+    S[5, 70] = 0.0  # (lil: a zero removes the entry) an unmatched lower entry
+    S[70, 5] = 7.5
+    S = S.tocsr()
+    for dtype in (np.int32, np.int64):
+        M = sp.csr_matrix((S.data, S.indices.astype(dtype), S.indptr.astype(dtype)), S.shape)
+        assert asymmetry(M) == (7.5, abs(S).max())

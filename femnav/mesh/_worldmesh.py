@@ -220,8 +220,15 @@ class WorldMesh:
 def simplex_mesh(p, t) -> skfem.Mesh:
     """A ``skfem.MeshTri`` / ``MeshTet`` from ``p : (n, d)``, ``t : (nc, d+1)``
     (its facets: :func:`mesh_entities`)."""
-    cls = skfem.MeshTri if p.shape[1] == 2 else skfem.MeshTet
-    return cls(np.ascontiguousarray(p.T), np.ascontiguousarray(t.T))
+    p = np.ascontiguousarray(np.asarray(p, dtype=np.float64).T)
+    t = np.asarray(t)
+    if p.shape[0] == 3:
+        return skfem.MeshTet(p, np.ascontiguousarray(t.T))
+    # each triangle's vertices ascending, as scikit-fem's MeshTri ``sort_t`` makes
+    # them, but sorted along the short rows (scikit-fem sorts the (3, nc) array by
+    # columns: 0.33 s at 1.8M triangles, and again in every ``with_boundaries``)
+    t = np.sort(t, axis=1).astype(np.int32, copy=False)
+    return skfem.MeshTri(p, np.ascontiguousarray(t.T), sort_t=False)
 
 
 def _keys(nodes, n):

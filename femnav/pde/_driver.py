@@ -24,7 +24,7 @@ from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, w
 from ._basis import make_basis
 from ._estimate import estimate_value, warm_value
 from ._problem import NavigationProblem
-from ._scatter import row_signs
+from ._scatter import complement, row_signs
 from ._sweeps import REPAIR_LIMIT, sweep_solve
 
 if TYPE_CHECKING:
@@ -257,7 +257,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         t0 = time.perf_counter()
         x = basis.doflocs.T
         n = basis.N
-        interior = np.setdiff1d(np.arange(n), bdofs)
+        interior = complement(n, bdofs)
         kh = _kappa_h(problem, mesh, parts["q"])
         W = (estimate_value(problem, A, x, bdofs, phi) if initial is None else
              warm_value(initial, x, bdofs, phi))

@@ -74,7 +74,7 @@ def undirected_edges(A) -> tuple[np.ndarray, np.ndarray]:
     A = sp.csr_matrix(A)
     if not A.has_sorted_indices:
         A = A.sorted_indices()
-    return _edges(A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data, A.shape[0])
+    return _edges(A.indptr, A.indices, A.data, A.shape[0])
 
 
 def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, *,

@@ -10,14 +10,12 @@ does not).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
-from ._krylov import conjugated_solve, krylov_chain
+from ._krylov import POINTWISE_ERROR, conjugated_solve, krylov_chain, pointwise_cg
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 from ._scatter import asymmetry
 
@@ -83,8 +81,8 @@ def _sa_hierarchy(Aii, P=None):
     import pyamg
 
     if P is None:
-        return pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric", max_coarse=500,
-                                                 **SA_OPTIONS)
+        return _csr_levels(pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric",
+                                                             max_coarse=500, **SA_OPTIONS))
     from pyamg.multilevel import MultilevelSolver
     from pyamg.relaxation.smoothing import change_smoothers
 
@@ -95,59 +93,76 @@ def _sa_hierarchy(Aii, P=None):
     ml = MultilevelSolver([top] + list(below.levels), coarse_solver="pinv")
     gs = ("gauss_seidel", {"sweep": "symmetric"})
     change_smoothers(ml, presmoother=gs, postsmoother=gs)
+    return _csr_levels(ml)
+
+
+def _csr_levels(ml):
+    """The hierarchy's operators as CSR: pyamg keeps SA's coarse levels as BSR with 1 × 1
+    blocks, on which its Gauss–Seidel and products run ≈ 3× slower per entry
+    (measured at 933k unknowns: the V-cycles of 25 CG iterations 6.6 → 5.5 s)."""
+    for lev in ml.levels:
+        lev.A = sp.csr_matrix(lev.A)
+        for name in ("P", "R"):
+            if getattr(lev, name, None) is not None:
+                setattr(lev, name, sp.csr_matrix(getattr(lev, name)))
     return ml
 
 
 def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=None, warm=False):
     """Small dynamic range, no drift: SA + CG on the unscaled symmetric system.
 
-    The tolerance is tightened by ``e^{-spread}``, the spread being the range of
-    W *and of the boundary data* over λ (with q = 0 the estimate W is flat while
-    Ψ spans the boundary data's range), so that the smallest Ψ keeps relative
-    accuracy ≤ 1e-5. For an M-matrix the discrete maximum principle bounds Ψ by
-    the boundary values (above always, below too where the rows sum to zero);
-    the iterate is projected onto those bounds, which only moves it towards the
-    discrete solution. ``warm``: CG starts from ``Ψ = e^{(w0 − W)/λ}`` (W an earlier
+    CG (:func:`~._krylov.pointwise_cg`) stops at the relative residual ``tol``
+    *and* when its estimate of every Ψᵢ's relative error is below
+    :data:`~._krylov.POINTWISE_ERROR`, so the smallest Ψ keeps its digits
+    whatever the range of W or of the boundary data (with q = 0 the estimate W
+    is flat while Ψ spans the boundary data's range); entries below
+    ``e^{−spread}`` (the range of W and of the finite φ over λ, plus 3 decades:
+    a P2 undershoot, a basis function that decays faster than W) get that much
+    absolute accuracy, and ``info["spread"]`` tells :func:`~._sweeps.sweep_solve`
+    to sweep again where V spans more. For
+    an M-matrix the discrete maximum principle bounds Ψ by the boundary values
+    (above always, below too where the rows sum to zero); the iterate is
+    projected onto those bounds, which only moves it towards the discrete
+    solution. ``warm``: CG starts from ``Ψ = e^{(w0 − W)/λ}`` (W an earlier
     solution) instead of 0. Returns Φ like :func:`scaled_solve`.
     """
-    import pyamg
-
     n = Aii.shape[0]
-    spread = max(float(np.ptp(Wi)), float(np.ptp(phi))) / lam
-    tol_eff = max(1e-13, min(tol, 1e-5 * np.exp(-spread)))
-    info["spread"] = spread  # the range of V/λ this tolerance is good for (see sweep_solve)
     w0 = Wi.min()
     rhs = -np.bincount(AIB.row, AIB.data * np.exp((w0 - phi[AIB.col]) / lam), minlength=n)
     nb = max(float(np.linalg.norm(rhs)), 1e-300)
     x0 = np.exp((w0 - Wi) / lam) if warm else None
+    # Ψ has relative accuracy down to e^{−spread} (W's and the finite boundary data's
+    # range, and 3 decades more), absolute accuracy below it (see sweep_solve)
+    top = max(float(Wi.max()), float(np.max(phi[np.isfinite(phi)], initial=w0)))
+    spread = (top - w0) / lam + np.log(1e3)
+    info["spread"] = spread
+    cg_kw = {"tol": tol, "floor": np.exp(-spread)}
     old = None if reuse is None else reuse.get("sa")
     if old is not None and old.levels[0].A.shape == Aii.shape:
         # the hierarchy of an earlier sweep (a re-fitted matrix differs on the diagonal)
-        from pyamg.krylov import cg
-
-        res = []
         with np.errstate(all="ignore"):
-            psi, _ = cg(Aii, rhs, x0=x0, tol=tol_eff, maxiter=REUSE_MAXITER,
-                        M=old.aspreconditioner(cycle="V"), residuals=res)
+            psi, res, est = pointwise_cg(Aii, rhs, old.aspreconditioner(cycle="V"), x0=x0,
+                                         maxiter=REUSE_MAXITER, **cg_kw)
         rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
-        if np.all(np.isfinite(psi)) and rel <= 10 * tol_eff:
+        if np.all(np.isfinite(psi)) and rel <= 10 * tol and est <= POINTWISE_ERROR:
             info.update(method="sa-cg reused (unscaled, symmetric)", iterations=len(res) - 1,
-                        residual=rel, levels=len(old.levels), reused=True)
+                        residual=rel, levels=len(old.levels), reused=True, pointwise=est)
             return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
     ml = _sa_hierarchy(Aii, P)
     if reuse is not None:
         reuse.clear()
         reuse["sa"] = ml
-    res = []
-    psi = ml.solve(rhs, x0=x0, tol=tol_eff, maxiter=maxiter, accel="cg", residuals=res)
+    psi, res, est = pointwise_cg(Aii, rhs, ml.aspreconditioner(cycle="V"), x0=x0,
+                                 maxiter=maxiter, **cg_kw)
     rel = float(np.linalg.norm(rhs - Aii @ psi) / nb)
     info.update(method="sa-cg (unscaled, symmetric" + (", P1 coarse level)" if P is not None
                                                         else ")"),
-                iterations=len(res) - 1, residual=rel, levels=len(ml.levels))
-    if not rel <= 10 * tol_eff:
-        raise SolverError(f"AMG-Krylov did not converge: relative residual {rel:.2e} after "
-                          f"{len(res) - 1} iterations (tol={tol_eff:g}); try solver='direct' "
-                          "or a finer/better-shaped mesh")
+                iterations=len(res) - 1, residual=rel, levels=len(ml.levels), pointwise=est)
+    if not (rel <= 10 * tol and est <= 10 * POINTWISE_ERROR):
+        raise SolverError(f"AMG-Krylov did not converge: relative residual {rel:.2e} (tol={tol:g}) "
+                          f"and estimated relative error of Ψ {est:.2e} (bound "
+                          f"{POINTWISE_ERROR:g}) after {len(res) - 1} iterations; try "
+                          "solver='direct' or a finer/better-shaped mesh")
     return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
 
 
@@ -289,7 +304,6 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         x = _reused(At, b, Wi, lam, reuse, tol, info)
         if x is not None:
             return x, info
-    t_fresh = time.perf_counter()
     Ad = _dropped(At)
     if solver == "direct":
         x, M = _direct(At, b, info, Ad)

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from .._compat import jit
 
-__all__ = ["cells_to_csr", "p1_cell_pairs", "row_signs", "asymmetry", "csr_find"]
+__all__ = ["complement", "cells_to_csr", "p1_cell_pairs", "row_signs", "asymmetry", "csr_find"]
 
 FLAT_EDGES = 1e-12  # a cell is flat when |det| ≤ this · ∏|edges from vertex 0| (as affine_maps)
 FLAT_MAX = 1e-13  # ... or when |det| ≤ this · max |det| over the mesh
@@ -247,15 +247,38 @@ def csr_find(indptr, indices, r, c):  # pragma: no cover - compiled
 
 @jit
 def _asymmetry(indptr, indices, data):  # pragma: no cover - compiled
+    # each upper entry against its mirror; the lower entries only when some
+    # lower entry has no upper mirror (a pattern that is not symmetric)
     worst, big = 0.0, 0.0
     n = len(indptr) - 1
+    lower, matched = 0, 0
     for r in range(n):
         for p in range(indptr[r], indptr[r + 1]):
             c = indices[p]
             big = max(big, abs(data[p]))
-            q = csr_find(indptr, indices, c, r)
-            worst = max(worst, abs(data[p] - (data[q] if q >= 0 else 0.0)))
+            if c < r:
+                lower += 1
+            elif c > r:
+                q = csr_find(indptr, indices, c, r)
+                if q >= 0:
+                    matched += 1
+                    worst = max(worst, abs(data[p] - data[q]))
+                else:
+                    worst = max(worst, abs(data[p]))
+    if matched != lower:
+        for r in range(n):
+            for p in range(indptr[r], indptr[r + 1]):
+                if indices[p] < r and csr_find(indptr, indices, indices[p], r) < 0:
+                    worst = max(worst, abs(data[p]))
     return worst, big
+
+
+def complement(n: int, idx: np.ndarray) -> np.ndarray:
+    """``(n − k,) int``: the sorted indices in ``range(n)`` not in ``idx`` (a mask;
+    ``np.setdiff1d`` sorts both and took 0.6 s at 1e6 DOFs)."""
+    keep = np.ones(n, dtype=bool)
+    keep[np.asarray(idx, dtype=np.int64)] = False
+    return np.flatnonzero(keep)
 
 
 def asymmetry(A: sp.csr_matrix) -> tuple[float, float]:
@@ -263,8 +286,7 @@ def asymmetry(A: sp.csr_matrix) -> tuple[float, float]:
     A = sp.csr_matrix(A)
     if not A.has_sorted_indices:
         A = A.sorted_indices()
-    return _asymmetry(A.indptr.astype(np.int64), A.indices.astype(np.int64),
-                      np.asarray(A.data, dtype=np.float64))
+    return _asymmetry(A.indptr, A.indices, np.asarray(A.data, dtype=np.float64))
 
 
 def row_signs(A: sp.csr_matrix, interior: np.ndarray, tol: float = 1e-10) -> tuple[int, int,
@@ -281,8 +303,7 @@ def row_signs(A: sp.csr_matrix, interior: np.ndarray, tol: float = 1e-10) -> tup
         The largest off-diagonal entry relative to its |diagonal| (0 if none is positive).
     """
     A = sp.csr_matrix(A)
-    return _row_signs(A.indptr.astype(np.int64), A.indices.astype(np.int64),
-                      np.asarray(A.data, dtype=np.float64), np.asarray(interior, np.bool_),
+    return _row_signs(A.indptr, A.indices, np.asarray(A.data, dtype=np.float64), np.asarray(interior, np.bool_),
                       float(tol))
 
 

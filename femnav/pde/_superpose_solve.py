@@ -24,6 +24,7 @@ from ._driver import solve
 from ._estimate import estimate_value, max_plus_bound
 from ._linear import DIRECT_FALLBACK, direct_is_cheaper, scaled_solve
 from ._problem import NO_CONDITION, Condition, NavigationProblem
+from ._scatter import complement
 from ._superpose import SuperpositionBasis
 from ._sweeps import LOG_SPREAD, sweep_solve
 
@@ -112,7 +113,7 @@ def solve_basis(problem: NavigationProblem, h: float | None = None, *,
         rest_cost.append(float(key[-1]))
         dof_sets.append(bdofs[~fixed][which.ravel() == k])
         data.append(np.zeros(len(dof_sets[-1])))
-    interior = np.setdiff1d(np.arange(len(x)), bdofs)
+    interior = complement(len(x), bdofs)
     values = np.full((len(groups), len(x)), np.inf)
     signs = np.zeros((len(groups), len(x)))
     per = []

@@ -185,11 +185,11 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         V = scale.copy()
         V[interior] -= lam * logphi
         scaled = logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD
-        if "spread" in info and interior.size and np.ptp(V[interior]) / lam > info["spread"] + 1.0:
-            # the unscaled symmetric solve set its tolerance for a range of V/λ of
-            # info["spread"] (that of W and of φ); V spans more (e.g. a superposition
-            # basis function, which no graph estimate foresees), so its smallest Ψ may
-            # have lost accuracy: one more sweep, scaled by this V
+        if "spread" in info and interior.size and np.ptp(V[interior]) / lam > info["spread"]:
+            # the unscaled symmetric solve had relative accuracy for a range of V/λ of
+            # info["spread"] (that of W and of φ, and 3 decades); V spans more (e.g. a
+            # superposition basis function, which no graph estimate foresees), so its
+            # smallest Ψ may have lost accuracy: one more sweep, scaled by this V
             scaled = False
         if refit is None:  # the same matrix: a sweep only re-scales
             history.append(lam * np.max(np.abs(logphi), initial=0.0))

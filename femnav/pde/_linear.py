@@ -17,6 +17,7 @@ import scipy.sparse.linalg as spla
 from ..errors import SolverError
 from ._krylov import POINTWISE_ERROR, conjugated_solve, krylov_chain, pointwise_cg
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
+from ._sa import sa_hierarchy
 from ._scatter import asymmetry
 
 __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D",
@@ -33,11 +34,6 @@ TIME_BUDGET = 300.0  # seconds for all AMG-Krylov attempts of one scaled solve
 REUSE_SPREAD = 30.0  # max |W − W_old|/λ at which a stored factorization/hierarchy is reused
 REUSE_MAXITER = 40  # BiCGStab iterations a reused preconditioner gets before a fresh build
 DROP = 1e-20  # scaled entries below this (unit diagonal) are left out of LU / multigrid setup
-# SA setup without pyamg's spectral-radius estimates (Arnoldi on every level: 14 of the
-# 17 s of the setup at 1e6 unknowns): Jacobi prolongation smoothing weighted by the
-# rows' Gershgorin bounds, ω = 1.6 (measured on the 5-point Poisson matrix at 1e6:
-# setup 13.0 → 3.7 s, CG iterations 12 → 13; the default ω = 4/3 took 18)
-SA_OPTIONS = {"smooth": ("jacobi", {"weighting": "local", "omega": 1.6})}
 _ROW_NNZ = {False: 7.0, True: 15.0}  # nonzeros per row of P1 (2D, 3D): the limits' reference
 
 
@@ -69,7 +65,7 @@ def direct_is_cheaper(n: int, nnz: int, dim3: bool = False, limit: float | None 
 
 
 def _sa_hierarchy(Aii, P=None):
-    """Smoothed aggregation for the symmetric system ``Aii``.
+    """Smoothed aggregation for the symmetric system ``Aii`` (:func:`~._sa.sa_hierarchy`).
 
     With ``P`` (interior fine DOFs × interior coarse DOFs: the P1 space inside P2)
     the first coarse level is the Galerkin operator ``PᵀAP`` — a P1-like matrix —
@@ -78,34 +74,7 @@ def _sa_hierarchy(Aii, P=None):
     19 CG iterations against 37 for SA on the P2 matrix, setup 0.4 s against 1.5 s,
     solve 2.7 s against 5.6 s (a loaded machine).
     """
-    import pyamg
-
-    if P is None:
-        return _csr_levels(pyamg.smoothed_aggregation_solver(Aii, symmetry="symmetric",
-                                                             max_coarse=500, **SA_OPTIONS))
-    from pyamg.multilevel import MultilevelSolver
-    from pyamg.relaxation.smoothing import change_smoothers
-
-    below = pyamg.smoothed_aggregation_solver((P.T @ Aii @ P).tocsr(), symmetry="symmetric",
-                                              max_coarse=500, **SA_OPTIONS)
-    top = MultilevelSolver.Level()
-    top.A, top.P, top.R = Aii, P, P.T.tocsr()
-    ml = MultilevelSolver([top] + list(below.levels), coarse_solver="pinv")
-    gs = ("gauss_seidel", {"sweep": "symmetric"})
-    change_smoothers(ml, presmoother=gs, postsmoother=gs)
-    return _csr_levels(ml)
-
-
-def _csr_levels(ml):
-    """The hierarchy's operators as CSR: pyamg keeps SA's coarse levels as BSR with 1 × 1
-    blocks, on which its Gauss–Seidel and products run ≈ 3× slower per entry
-    (measured at 933k unknowns: the V-cycles of 25 CG iterations 6.6 → 5.5 s)."""
-    for lev in ml.levels:
-        lev.A = sp.csr_matrix(lev.A)
-        for name in ("P", "R"):
-            if getattr(lev, name, None) is not None:
-                setattr(lev, name, sp.csr_matrix(getattr(lev, name)))
-    return ml
+    return sa_hierarchy(Aii, P)
 
 
 def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=None, warm=False):

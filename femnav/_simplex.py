@@ -23,7 +23,8 @@ from ._compat import HAVE_NUMBA, jit
 
 __all__ = ["DEGENERATE", "affine_maps", "safe_inv", "lambda_gradients", "barycentric",
            "barycentric_columns", "interpolate_p1", "cell_gradients", "signed_volumes",
-           "volumes", "orient", "facet_normals", "longest_edge", "longest_edges", "closest_on_segment", "neighbours", "cross3"]
+           "volumes", "orient", "facet_normals", "longest_edge", "longest_edges",
+           "closest_on_segment", "neighbours", "cross3", "locality_order", "renumber"]
 
 DEGENERATE = 1e-12  # default: |det| / prod(|edge|) at or below this is a zero-volume simplex
 
@@ -300,3 +301,66 @@ def neighbours(t):
     nbr = np.full(faces.shape[0], -1, dtype=np.intp)
     nbr[order[same]], nbr[order[same + 1]] = order[same + 1] // k, order[same] // k
     return nbr.reshape(-1, k)
+
+
+_MORTON_BITS = 16  # per axis: 65536 cells per axis, far finer than a mesh's spacing
+
+
+@jit
+def _morton_keys(q, d):  # pragma: no cover - compiled
+    """Interleave the bits of the quantised coordinates ``q : (n, d) uint64``."""
+    n = q.shape[0]
+    bits = _MORTON_BITS
+    key = np.zeros(n, np.uint64)
+    for i in range(n):
+        k = np.uint64(0)
+        for b in range(bits):
+            for a in range(d):
+                k |= ((q[i, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(b * d + a)
+        key[i] = k
+    return key
+
+
+def locality_order(p: np.ndarray) -> np.ndarray:
+    """``(n,) int``: the vertices ``p : (n, d)`` in Morton (Z-curve) order.
+
+    Meshers number the points they insert in insertion order, which scatters
+    neighbours across the arrays (Triangle at 933k vertices: mean |i − j| over
+    the matrix entries 55k). In this order neighbours are mostly near in memory,
+    and every sparse pass — assembly, matrix–vector products, Gauss–Seidel,
+    multigrid setup — reads fewer cache lines; Gauss–Seidel also smooths better
+    in a coherent order.
+    """
+    p = np.asarray(p, dtype=float)
+    n, d = p.shape
+    if n == 0:
+        return np.zeros(0, np.int64)
+    bits = _MORTON_BITS
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    scale = (2.0**bits - 1) / np.maximum(hi - lo, 1e-300)
+    q = np.minimum(((p - lo) * scale).astype(np.uint64), np.uint64(2**bits - 1))
+    return np.argsort(_morton_keys(np.ascontiguousarray(q), d))
+
+
+def renumber(p: np.ndarray, t: np.ndarray, *indexed: np.ndarray):
+    """Vertices in :func:`locality_order` and cells by their smallest new vertex.
+
+    Parameters
+    ----------
+    p : (n, d) float
+    t : (nc, d+1) int
+    *indexed : int arrays
+        Further arrays of vertex indices (e.g. boundary segments), mapped too.
+
+    Returns
+    -------
+    p : (n, d) float
+    t : (nc, d+1) int
+    *indexed : the mapped arrays, in the order given
+    """
+    perm = locality_order(p)
+    new = np.empty(len(perm), np.int64)
+    new[perm] = np.arange(len(perm))
+    t = new[np.asarray(t)]
+    t = t[np.argsort(t.min(axis=1))]
+    return (p[perm], t) + tuple(new[np.asarray(a)] for a in indexed)

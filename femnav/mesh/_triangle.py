@@ -24,6 +24,7 @@ import skfem
 from scipy.spatial import cKDTree
 
 from .._compat import jit
+from .._simplex import renumber
 from .._validate import count, finite, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World
@@ -266,9 +267,11 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     times[mesher] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    p = out["vertices"] @ np.linalg.inv(T).T
-    tri = out["triangles"]
-    bseg = np.sort(out["segments"], axis=1)
+    # vertices in a space-filling-curve order, cells by their first vertex: the
+    # mesher's insertion order scatters neighbours (see locality_order)
+    p, tri, bseg = renumber(out["vertices"] @ np.linalg.inv(T).T, out["triangles"],
+                            out["segments"])
+    bseg = np.sort(bseg, axis=1)
     bmark = out["segment_markers"].reshape(-1) - 1
     # put boundary vertices that the mesher inserted on chords back on their curve
     bc = ecurve[bmark]

@@ -12,14 +12,15 @@ import numpy as np
 from .._validate import count, points, seed_sequence
 from ..errors import FemnavWarning, GeometryError, ProblemError
 from ._results import Certificate, Rollouts
-from ._rollouts import WALL_STEP, psi_estimate, simulate
+from ._rollouts import WALL_NOISE, WALL_STEP, psi_estimate, simulate
 
 __all__ = ["rollouts", "certify"]
 
 
 def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
              t_max: float | None = None, policy="optimal", bridge: bool = True,
-             drift_step: float | None = 0.5, wall_step: float | None = WALL_STEP) -> Rollouts:
+             drift_step: float | None = 0.5, wall_step: float | None = WALL_STEP,
+             wall_noise: float | None = WALL_NOISE) -> Rollouts:
     """Euler–Maruyama rollouts of the model ``dx = (f + G u) dt + F dW`` (``FFᵀ = Σ``).
 
     :func:`~femnav.paths.simulate` with the policy given by name.
@@ -33,8 +34,9 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
         Paths per start.
     dt : float, optional
         Default ``h²/(4 σ²_max)`` (h the mean mesh edge); a step is shortened so
-        that ``|f + G u| dt ≤ drift_step · h`` and, near walls, that the noise
-        drift per step is at most ``wall_step`` × the distance (see :func:`simulate`).
+        that ``|f + G u| dt ≤ drift_step · h`` and, near walls, that the drift per
+        step is at most ``wall_step`` × the distance and the noise across the wall
+        at most ``wall_noise`` × the distance (see :func:`simulate`).
     seed : int, SeedSequence or None
     t_max : float, optional
         Default ``10 · size² / tr Σ``.
@@ -53,12 +55,13 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
     return simulate(field, X0, n_paths, dt, seed, t_max, controlled=policy is not None,
                     policy=policy if callable(policy) else None, bridge=bridge,
-                    drift_step=drift_step, wall_step=wall_step)
+                    drift_step=drift_step, wall_step=wall_step, wall_noise=wall_noise)
 
 
 def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
             t_max: float | None = None, feynman_kac: bool = True,
-            wall_step: float | None = WALL_STEP) -> Certificate:
+            wall_step: float | None = WALL_STEP,
+            wall_noise: float | None = WALL_NOISE) -> Certificate:
     """Optimality certificate of a field under its model's own dynamics and noise.
 
     Parameters
@@ -76,6 +79,8 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
     wall_step : float or None
         The closed loop's step limit near walls (see :func:`rollouts`); smaller
         values follow u* closer to curved walls where noise acts across them.
+    wall_noise : float or None
+        The closed loop's noise limit near walls (see :func:`rollouts`).
 
     Returns
     -------
@@ -86,7 +91,8 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
     n_paths = count("n_paths", n_paths)
     closed, passive = seed_sequence(seed).spawn(2)
-    r = rollouts(field, X0, n_paths, dt, closed, t_max, wall_step=wall_step)
+    r = rollouts(field, X0, n_paths, dt, closed, t_max, wall_step=wall_step,
+                 wall_noise=wall_noise)
     done = r.outcome != "timeout"
     mean, se = r.per_start(r.cost, done)
     pm = ps = np.full(len(X0), np.nan)

@@ -93,10 +93,10 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
     ``(status, n_pending)``: 0 finished, 1 chunk done, 2 points to locate in Python."""
     (order, lam, t, V, theta, gpsi, gnod, dofs, lgs, curved, doflocs, pts, subm, subs, edges,
      floor) = ev
-    dt, t_max, alpha, drift_step, wall_step, h, noisy, s2, floor_dt = (
-        par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7], par[8])
-    controlled, has_ds, has_ws, bridge, has_s2 = (flag[0] != 0, flag[1] != 0, flag[2] != 0,
-                                                  flag[3] != 0, flag[4] != 0)
+    dt, t_max, alpha, drift_step, wall_step, h, noisy, s2, floor_dt, wall_noise = (
+        par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7], par[8], par[9])
+    controlled, has_ds, has_ws, bridge, has_s2, has_wn = (
+        flag[0] != 0, flag[1] != 0, flag[2] != 0, flag[3] != 0, flag[4] != 0, flag[5] != 0)
     k, m, phase, k_stop, max_steps, n_rec = st_i[0], st_i[1], st_i[2], st_i[3], st_i[4], st_i[5]
     d, r, nv = X.shape[1], L.shape[0], bary.shape[1]
     nl = max(dofs.shape[1], nv)
@@ -147,7 +147,7 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
                         q += s * u[b]
                     rate = rate + 0.5 * q
                 st = min(dt, t_max - tp[i])
-                if controlled and (has_ds or has_ws):
+                if controlled and (has_ds or has_ws or has_wn):
                     sp = 0.0
                     for a in range(d):
                         sp += vel[a] * vel[a]
@@ -156,6 +156,9 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
                         st = _nmin(st, drift_step * h / sp)
                     if has_ws and info[i, 2] > noisy:
                         st = _nmin(st, _nmax(wall_step * info[i, 1] / sp, floor_dt))
+                    if has_wn and info[i, 2] > noisy:
+                        st = _nmin(st, _nmax((wall_noise * info[i, 1]) ** 2 / info[i, 2],
+                                             floor_dt))
                 sq = math.sqrt(st)
                 for j in range(r):
                     z[j] = rng.standard_normal()
@@ -234,8 +237,9 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
     return status, npend
 
 
-def run_steps(tabs, dom, rng, T, L, R, *, dt, t_max, alpha, drift_step, wall_step, wall_floor,
-              noisy, s2, bridge, controlled, max_steps, slot, state, out, history, leave):
+def run_steps(tabs, dom, rng, T, L, R, *, dt, t_max, alpha, drift_step, wall_step, wall_noise,
+              wall_floor, noisy, s2, bridge, controlled, max_steps, slot, state, out, history,
+              leave):
     """Run the compiled steps on the kernel's arrays (in place).
 
     ``state`` = ``(idx, X, cells, bary, tp, acc, info)`` of the running paths,
@@ -259,9 +263,10 @@ def run_steps(tabs, dom, rng, T, L, R, *, dt, t_max, alpha, drift_step, wall_ste
         (n_rec * chunk if n_rec else 0, d))
     par = np.array([dt, t_max, alpha, np.nan if drift_step is None else drift_step,
                     np.nan if wall_step is None else wall_step, dom.h, noisy,
-                    np.nan if s2 is None else s2, wall_floor * dt])
+                    np.nan if s2 is None else s2, wall_floor * dt,
+                    np.nan if wall_noise is None else wall_noise])
     flag = np.array([controlled, drift_step is not None, wall_step is not None, bridge,
-                     s2 is not None], np.int64)
+                     s2 is not None, wall_noise is not None], np.int64)
     # k, m, phase, k_stop, max_steps, n_rec, rows recorded
     st_i = np.array([0, m, 0, chunk, max_steps, n_rec, 0], np.int64)
     geo, nbr, tt = dom.geo, np.ascontiguousarray(dom.nbr, dtype=np.int64), ev[2]

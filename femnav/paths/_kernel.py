@@ -65,7 +65,8 @@ def _call_policy(policy, X, m, k):
 
 
 def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, controlled,
-                 policy, record, bridge, drift_step, max_steps, wall_step=None) -> Rollouts:
+                 policy, record, bridge, drift_step, max_steps, wall_step=None,
+                 wall_noise=None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` on ``dom``.
 
     Arguments are validated by the callers (:func:`~femnav.paths.simulate`, the
@@ -120,7 +121,8 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
         if tabs is not None:  # mesh domain, no callables in the loop: compiled steps
             state = run_steps(tabs, dom, rng, T, L, R, dt=dt, t_max=t_max,
                               alpha=problem.alpha if has_q else 0.0, drift_step=drift_step,
-                              wall_step=wall_step, wall_floor=_WALL_FLOOR, noisy=noisy,
+                              wall_step=wall_step, wall_noise=wall_noise,
+                              wall_floor=_WALL_FLOOR, noisy=noisy,
                               s2=s2, bridge=bridge,
                               controlled=controlled, max_steps=max_steps, slot=slot,
                               state=(idx, X, cells, bary, tp, acc, info), out=out,
@@ -130,7 +132,7 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
                                  s2=s2, noisy=noisy, u_star=u_star, bridge=bridge, has_q=has_q,
                                  moving=moving, controlled=controlled, policy=policy,
                                  drift_step=drift_step, wall_step=wall_step,
-                                 max_steps=max_steps, slot=slot,
+                                 wall_noise=wall_noise, max_steps=max_steps, slot=slot,
                                  state=(idx, X, cells, bary, tp, acc, info), out=out,
                                  history=history, bar=bar)
         idx, acc = state[0], state[5]
@@ -163,8 +165,8 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
 
 
 def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_star, bridge,
-                 has_q, moving, controlled, policy, drift_step, wall_step, max_steps, slot,
-                 state, out, history, bar):
+                 has_q, moving, controlled, policy, drift_step, wall_step, wall_noise,
+                 max_steps, slot, state, out, history, bar):
     """The numpy steps of :func:`run_rollouts` (any domain, any callables): advances
     ``state`` = ``(idx, X, cells, bary, tp, acc, info)`` of the running paths and fills
     ``out`` = ``(code, t_exit, run, length, clear, a_pt, b_pt)``; returns the paths
@@ -192,15 +194,21 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
             vel = vel + _apply_G(G, Xw, u)
             rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
         step = np.minimum(dt, t_max - tp)
-        if moving and (drift_step is not None or wall_step is not None):
-            with np.errstate(divide="ignore"):
+        if moving and (drift_step is not None or wall_step is not None
+                       or wall_noise is not None):
+            with np.errstate(divide="ignore", invalid="ignore"):
                 speed = np.sqrt(np.einsum("nd,nd->n", vel, vel))
                 if drift_step is not None:
                     step = np.minimum(step, drift_step * dom.h / speed)
-                if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall,
-                    # where noise acts across it (the layer where u* ~ λ/d)
+                across = info[:, 2] > noisy  # noise acts across the nearest wall
+                if wall_step is not None:  # |f + G u| dt ≤ wall_step · distance to a wall
+                    # (the layer where u* ~ λ/d)
                     lim = np.maximum(wall_step * info[:, 1] / speed, _WALL_FLOOR * dt)
-                    step = np.where(info[:, 2] > noisy, np.minimum(step, lim), step)
+                    step = np.where(across, np.minimum(step, lim), step)
+                if wall_noise is not None:  # √(nᵀΣn dt) ≤ wall_noise · distance to a wall
+                    lim = np.maximum((wall_noise * info[:, 1]) ** 2 / info[:, 2],
+                                     _WALL_FLOOR * dt)
+                    step = np.where(across, np.minimum(step, lim), step)
         dX = (rng.standard_normal((m, L.shape[0])) * np.sqrt(step)[:, None]).dot(L)
         if moving:
             dX += vel * step[:, None]

@@ -20,6 +20,24 @@ bridge the estimate of Ψ stayed within 0.005 of the FEM Ψ for dt from 4e-3
 down to 5e-4; without it Ψ came out low by 0.04 (dt = 4e-3) to 0.015 (5e-4).
 A strong drift shortens a path's step (``|f + G u| dt ≤ h/2``).
 
+Steps near walls. Where noise acts across the nearest obstacle or wall
+(``nᵀΣn > 0``) a closed-loop step is shortened twice: its drift to at most
+``wall_step · d`` and its noise to ``√(nᵀΣn dt) ≤ wall_noise · d`` (d the
+distance; both floored at 1e-6 dt). In the wall layer, where u* ≈ Σn/d, the drift
+limit alone caps the noise at about 0.24 d; farther out (a cell or so, where u*
+repels less than λ/d) a default step's noise of half a cell jumps into a curved
+obstacle or is stopped by the bridge. Measured (collisions against the bound
+e^{−(φ−V)/λ}, closed-loop cost − V; ± SE), wall_noise = None / 0.2 / 0.15 / 0.1:
+a 2D box with a disc (φ = 6, P1 h = 0.07, 8000 paths, bound 0.35 %):
+0.60 / – / 0.29 / – % and cost − V 0.086 / – / 0.016 ± 0.02; a 4D ball on a grid
+(h = 1/6, 2000 paths, bound 0.33 %): 2.55 / 0.90 / 0.60 / 0.60 %; ex13 (5D,
+12⁵, 1000 paths, bound 1.9 %): 4.4 / 2.5 / 2.9 / 1.8 %. The collision excess falls
+about linearly in wall_noise and the steps near walls grow like its inverse
+square; 0.15 is the largest value that brought all three within bound + 3 SE.
+Cost: on meshes, where few paths are within h/(2 wall_noise) of a wall, almost
+none (README world, P1 h = 0.1, 2000 paths: 9.6 s, 9.5 s without); on coarse grids,
+where every path is, ×2 (the 4D ball) to ×3 (ex13 at 12⁵).
+
 Speed. On a mesh with nothing user-defined in the loop (u* of a field or no
 control; no policy, drift or q callable) the steps are compiled with numba
 (:mod:`femnav.paths._compiled`): the cost is proportional to paths × steps
@@ -53,9 +71,10 @@ from ._domain import RolloutDomain
 from ._kernel import run_rollouts
 from ._results import MIN_GOAL_PATHS, FeynmanKac, Rollouts
 
-__all__ = ["simulate", "feynman_kac", "WALL_STEP"]
+__all__ = ["simulate", "feynman_kac", "WALL_STEP", "WALL_NOISE"]
 
 WALL_STEP = 0.05  # |f + G u| dt / distance to the boundary
+WALL_NOISE = 0.15  # √(nᵀΣn dt) / distance to the boundary
 
 
 def _resolve(field, controlled, policy, domain, h):
@@ -85,7 +104,7 @@ def _steps(dom, sigma, n_paths, dt, t_max, max_steps):
 def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
              t_max: float | None = None, controlled: bool = True, policy=None, record=False,
              *, bridge: bool = True, drift_step: float | None = 0.5,
-             wall_step: float | None = WALL_STEP,
+             wall_step: float | None = WALL_STEP, wall_noise: float | None = WALL_NOISE,
              max_steps: int | None = None, domain=None, h: float | None = None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` until exit.
 
@@ -127,6 +146,14 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
         world, P1 h = 0.2, 16 % of the paths hit walls (the bound from V is
         0.06 %) and the mean cost was 14.1 against V = 12.6; with 0.05, 0.1 % and
         12.72 ± 0.08 (12.52 ± 0.08 at dt/2). None: no such limit.
+    wall_noise : float or None
+        A step is also shortened so that its noise across the nearest obstacle or
+        wall is at most ``wall_noise · d``: ``dt ≤ (wall_noise · d)² / nᵀΣn``, where
+        ``nᵀΣn > 0``, down to ``1e−6 dt`` (as ``wall_step``). The drift limit alone
+        lets a step of noise ≈ d jump into an obstacle (or get stopped by the
+        bridge) from where u* does not yet repel like λ/d; see the module notes
+        for the measurements that chose the default 0.15. Closed loop (and drift)
+        only, as ``wall_step``; None: no such limit.
     max_steps : int, optional
         Limit on steps; default ``20 · t_max / dt``.
     domain : PathDomain, optional
@@ -148,6 +175,8 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
         drift_step = finite("drift_step", drift_step, 0, strict=True)
     if wall_step is not None:
         wall_step = finite("wall_step", wall_step, 0, strict=True)
+    if wall_noise is not None:
+        wall_noise = finite("wall_noise", wall_noise, 0, strict=True)
     if policy is not None and not callable(policy):
         raise ProblemError(f"policy must be None or a callable (N, {problem.dim}) -> (N, m), "
                            f"got {policy!r}")
@@ -155,7 +184,7 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     return run_rollouts(dom, problem, fld, X0, single, n_paths=n_paths, dt=dt, t_max=t_max,
                         seed=seed_sequence(seed), controlled=controlled, policy=policy, record=record,
                         bridge=bridge, drift_step=drift_step, max_steps=max_steps,
-                        wall_step=wall_step)
+                        wall_step=wall_step, wall_noise=wall_noise)
 
 
 def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"):

@@ -361,6 +361,29 @@ def renumber(p: np.ndarray, t: np.ndarray, *indexed: np.ndarray):
     perm = locality_order(p)
     new = np.empty(len(perm), np.int64)
     new[perm] = np.arange(len(perm))
-    t = new[np.asarray(t)]
-    t = t[np.argsort(t.min(axis=1))]
+    t = _map_sort_cells(np.ascontiguousarray(t, dtype=np.int64), new)
     return (p[perm], t) + tuple(new[np.asarray(a)] for a in indexed)
+
+
+@jit
+def _map_sort_cells(t, new):  # pragma: no cover - compiled
+    """``new[t]`` with the cells counting-sorted by their smallest new vertex (stable)."""
+    nc, k = t.shape
+    n = len(new)
+    first = np.empty(nc, np.int64)
+    start = np.zeros(n + 1, np.int64)
+    for c in range(nc):
+        m = new[t[c, 0]]
+        for a in range(1, k):
+            m = min(m, new[t[c, a]])
+        first[c] = m
+        start[m + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    out = np.empty((nc, k), np.int64)
+    for c in range(nc):
+        at = start[first[c]]
+        start[first[c]] += 1
+        for a in range(k):
+            out[at, a] = new[t[c, a]]
+    return out

@@ -45,7 +45,7 @@ import skfem
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .._simplex import facet_normals, orient, signed_volumes
+from .._simplex import facet_normals, orient, renumber, signed_volumes
 from .._validate import count, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World3D
@@ -375,6 +375,10 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         # closer than 0.1° to coplanar (same part), which moves the surface very slightly
         raise MeshError(f"internal: the tetrahedra fill volume {det.sum() / 6:.6g} but the "
                         f"free space has {free.volume():.6g} (a cavity was meshed or lost)")
+    # vertices in a space-filling-curve order, cells by their first vertex (TetGen's
+    # insertion order scatters neighbours; see locality_order), after each split too
+    # (it appends the midpoints)
+    p, t, faces = renumber(p, t, faces)
     if refine:
         t0 = time.perf_counter()
         for _ in range(refine):
@@ -382,6 +386,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
             p, t, faces, fleaf = _refine(p, t, faces, fleaf)
             t, _ = orient(p, t)
             p = _snap_vertices(p, t, faces, fleaf, leaf_surf, nold)
+            p, t, faces = renumber(p, t, faces)
         times["refine"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

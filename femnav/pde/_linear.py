@@ -128,9 +128,10 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
                                                         else ")"),
                 iterations=len(res) - 1, residual=rel, levels=len(ml.levels), pointwise=est)
     if not (rel <= 10 * tol and est <= 10 * POINTWISE_ERROR):
+        what = f"{est:.2e}" if np.isfinite(est) else "not estimated yet (3 steps needed)"
         raise SolverError(f"AMG-Krylov did not converge: relative residual {rel:.2e} (tol={tol:g}) "
-                          f"and estimated relative error of Ψ {est:.2e} (bound "
-                          f"{POINTWISE_ERROR:g}) after {len(res) - 1} iterations; try "
+                          f"and relative error of Ψ {what} (bound {POINTWISE_ERROR:g}) after "
+                          f"{len(res) - 1} iterations (maxiter={maxiter}); raise maxiter, try "
                           "solver='direct' or a finer/better-shaped mesh")
     return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
 

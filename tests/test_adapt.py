@@ -187,3 +187,49 @@ def test_solve_adapt_keyword_is_solve_adaptive():
         fn.solve(problem, h=0.5, adapt={"max_steps": 2})
     with pytest.raises(fn.ProblemError, match="mesh"):
         fn.solve(problem, mesh=fn.mesh_world(world, 0.5), adapt={"tol": 0.1})
+
+
+def test_mean_norm_reaches_its_tolerance_against_the_exact_mean_error():
+    """norm="mean": the estimate is the mean of |V − V_h| over the mesh; the sizes minimise
+    it for the unknowns (C h^{p+2} equidistributed). The true mean error (area-uniform
+    points) is within a small factor of the estimate, below the uniform mesh's with the
+    same unknowns. Measured: 636 → 12k → 32k unknowns, estimate 4.3e−4 against a true
+    mean 2.7e−4; the uniform mesh with 38k unknowns 3.2e−4."""
+    f = solve_adaptive(problem(), 0.3, tol=1e-3, norm="mean", max_steps=4)
+    assert f.info["adapt"]["stopped"] == "tol" and f.info["adapt"]["norm"] == "mean"
+    rng = np.random.default_rng(3)
+    r = np.sqrt(rng.uniform(A ** 2, (B - 0.01) ** 2, 200_000))
+    t = rng.uniform(0, 2 * np.pi, r.size)
+    x = np.c_[r * np.cos(t), r * np.sin(t)]
+
+    def mean_error(fld):
+        v = fld.value(x)
+        ok = np.isfinite(v)
+        return float(np.mean(np.abs(v[ok] + LAM * annulus_log_psi(r[ok], A, B, 0.0, PHI, LAM,
+                                                                    0.0))))
+
+    err = mean_error(f)
+    est = f.error_estimate("mean")["estimate"]
+    assert 0.3 <= est / err <= 5.0, (est, err)
+    n, h = f.mesh.nvertices, 0.3
+    while (u := fn.solve(problem(), h=h)).mesh.nvertices < n:
+        h /= 1.1
+    assert err < mean_error(u), (n, err, u.mesh.nvertices, mean_error(u))
+
+
+def test_margin_lets_the_loop_past_the_corners_of_a_costly_wall():
+    """A box with a square obstacle (four reentrant corners, walls cost 10): next to the
+    corners V's error per cell stays λ·O(1) at every h (tests/test_error_estimate_corner.py),
+    so tol = 0.1 is met only with a margin; the cells within it keep their size. Measured:
+    margin 0.1 meets it at the 4th mesh (2.9k unknowns); without a margin the estimate
+    stays at 0.24–0.40 for 7 meshes (to 6.7k)."""
+    world = fn.World(fn.box((0, 0), (4, 3)), obstacles={"sq": fn.rectangle((1.5, 1.0), (2.5, 2.0))},
+                     goals={"goal": fn.disc((3.5, 1.5), 0.2)})
+    p = fn.NavigationProblem(world, sigma=1.0, lam=0.5, costs={"goal": 0.0, "obstacle": 10.0,
+                                                                "wall": 10.0})
+    f = solve_adaptive(p, 0.3, tol=0.1, margin=0.1, max_steps=6)
+    assert f.info["adapt"]["stopped"] == "tol" and f.info["adapt"]["margin"] == 0.1
+    e = fn.field.error_estimate(f, "max", margin=0.1)
+    assert e["estimate"] <= 0.1 and e["excluded"].any()
+    with pytest.raises(fn.ProblemError, match="margin"):
+        solve_adaptive(p, 0.3, tol=0.1, margin=-0.5)

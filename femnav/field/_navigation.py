@@ -513,12 +513,14 @@ class NavigationField:
 
         return check_resolution(self, layer)
 
-    def error_estimate(self, norm: str = "max") -> dict:
+    def error_estimate(self, norm: str = "max", margin: float = 0.0) -> dict:
         """Per-cell a posteriori indicators of V's error and a global estimate
-        (recovery-based; P1); see :func:`femnav.field.error_estimate`."""
+        (recovery-based; P1); see :func:`femnav.field.error_estimate` (``norm``:
+        "max", "energy" or "mean"; ``margin``: the estimate at least this far from
+        the walls)."""
         from ._error import error_estimate
 
-        return error_estimate(self, norm)
+        return error_estimate(self, norm, margin)
 
     def to_grid(self, resolution: float, bounds=None) -> dict:
         """V, ∇V and u* at the cell centres of a regular grid (NaN off the free space);

@@ -23,6 +23,20 @@ refined in turn and the estimate stalled at 1.1–1.3 tol. ``norm="energy"``
 marks by Dörfler — the fewest cells holding the fraction ``theta`` of Σ η_T²
 — and halves their size (``tol_T = η_T / 2^{p_T}``); the others keep theirs.
 
+``norm="mean"`` takes the mesh that minimises the mean error for its unknowns:
+with the local error e_T = C_T h^p (C_T from η_T), minimising Σ|T| C h^p at a
+given ∫ h^{-2} gives C h^{p+2} = μ (Lagrange), so h* = (μ/C_T)^{1/(p+2)} with μ
+set (bisection) so the predicted mean is ``theta · tol``, then clipped as above.
+Cells the estimator excludes (unresolved wall climbs, corners of costly walls,
+cells within ``margin`` of a wall: :func:`~femnav.field.error_estimate`) keep
+their size: a zero indicator would coarsen them.
+
+Measured in the minimum-time maze (``tests/benchmarks/adapt.py maze_same``): at
+κh ≫ 1 a mesh graded in one step from h0 can be worse than the uniform one with
+the same unknowns: V carried too fast along strips of small cells (the mean
+norm's single jump 17k → 69k at λ = 0.01: mesh error 0.59 % mean against 0.15 %
+uniform). The max norm, which refines in steps, was not (0.03 % against 0.15 %).
+
 The sizes, taken cell by cell on the old mesh (a background mesh), drive a new
 mesh of the whole world (:func:`~femnav.mesh.mesh_world` with ``size=``), so
 every adapted mesh is made the way every femnav mesh is: part names kept,
@@ -60,9 +74,10 @@ import warnings
 
 import numpy as np
 
-from .._simplex import volumes
+from .._simplex import longest_edges, volumes
 from .._validate import count, finite
 from ..errors import FemnavWarning, MeshError, ProblemError
+from ..field import error_estimate
 from ..geometry import World
 from ..mesh import mesh_world
 from ._driver import solve
@@ -73,12 +88,6 @@ _EQ_AREA = np.sqrt(3) / 4  # area of the equilateral triangle of unit side
 _SHRINK, _GROW = 0.25, 2.0  # per-step limits on the size change of a cell
 
 
-def _longest_edges(p, t):
-    """Longest edge per cell ``(n_cells,)`` of points ``p : (n, 2)`` and cells ``t : (n_cells, 3)``."""
-    x = p[t]
-    return np.max(np.linalg.norm(x - np.roll(x, 1, axis=1), axis=-1), axis=1)
-
-
 def cell_rates(field) -> np.ndarray:
     """Rate ``p_T`` at which V's error on each cell falls with h ``(n_cells,)``: 1 in a
     wall's log layer (V varies by more than λ over the cell), else 2."""
@@ -86,11 +95,41 @@ def cell_rates(field) -> np.ndarray:
     return np.where(np.ptp(V, axis=1) > field.lam, 1.0, 2.0)
 
 
-def target_sizes(field, eta, norm, tol, theta) -> np.ndarray:
+def _mean_sizes(h, area, eta, rate, goal):
+    """Sizes ``(n_cells,)`` of the mesh that minimises the mean error for its unknowns
+    and has the predicted mean ``goal`` (see the module docstring)."""
+    # local error e_T = C_T h^p; the mean error Σ|T| C h^p / |Ω| at the fewest cells
+    # ∫ h^-2 has C h^{p+2} = μ (Lagrange): h* = (μ/C)^{1/(p+2)}, μ by bisection
+    dens = eta / area  # e_T / |Ω|
+    live = dens > 0
+    C = np.where(live, dens / h ** rate, 0.0)
+
+    def mean_at(log_mu):
+        hs = np.exp((log_mu - np.log(C[live])) / (rate[live] + 2))
+        return np.sum(area[live] * C[live] * hs ** rate[live])
+
+    lo, hi = -200.0, 200.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if mean_at(mid) < goal else (lo, mid)
+    out = np.full_like(h, np.inf)
+    out[live] = np.exp((lo - np.log(C[live])) / (rate[live] + 2))
+    return out
+
+
+def target_sizes(field, eta, norm, tol, theta, keep=None) -> np.ndarray:
     """Target edge length per cell of ``field``'s mesh ``(n_cells,)`` from indicators
-    ``eta : (n_cells,)`` (see the module docstring for the rule)."""
-    h = _longest_edges(field.mesh.p.T, field.mesh.t.T)
-    rate = cell_rates(field)
+    ``eta : (n_cells,)`` (see the module docstring for the rule); the cells of the
+    mask ``keep : (n_cells,) bool`` (unresolved wall climbs) keep their size."""
+    p, t = field.mesh.p.T, field.mesh.t.T
+    h = longest_edges(p, t)
+    size = _sizes(h, volumes(p, t), eta, cell_rates(field), norm, tol, theta)
+    return size if keep is None else np.where(keep, h, size)
+
+
+def _sizes(h, area, eta, rate, norm, tol, theta):
+    if norm == "mean":
+        return h * np.clip(_mean_sizes(h, area, eta, rate, theta * tol) / h, _SHRINK, _GROW)
     if norm == "max":
         goal = np.full_like(eta, theta * tol)
         marked = np.ones(len(eta), bool)
@@ -136,7 +175,8 @@ def _curvature_size(world, curvature_tol):
 def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
                    max_unknowns: int = 200_000, max_steps: int = 10, theta: float = 0.5,
                    curvature_tol: float | None = None, order: int = 1, callback=None,
-                   solve_tol: float | None = None, warm: bool = True, **solve_kwargs):
+                   solve_tol: float | None = None, warm: bool = True, margin: float = 0.0,
+                   **solve_kwargs):
     """Solve on a sequence of meshes adapted to the error estimate of V.
 
     Parameters
@@ -146,8 +186,8 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     h0 : float
         The first (uniform) mesh size, and the largest size later meshes use.
     tol : float
-        Target: ``field.error_estimate(norm)["estimate"] ≤ tol``.
-    norm : {"max", "energy"}
+        Target: ``error_estimate(field, norm, margin)["estimate"] ≤ tol``.
+    norm : {"max", "energy", "mean"}
         See :func:`femnav.field.error_estimate`; the marking rule of each is in
         the module docstring.
     max_unknowns : int
@@ -171,6 +211,12 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     warm : bool
         Solve each mesh after the first from the previous field's V
         (:func:`solve`'s ``initial``); False: from the graph estimate of V.
+    margin : float
+        :func:`~femnav.field.error_estimate`'s ``margin``: the target is V's
+        error at least this far from the walls (the cells closer keep their size).
+        Next to a corner of a costly wall V's error per cell does not fall with h
+        (see there), so with ``margin=0`` a max-norm ``tol`` below ≈ 0.5 λ is
+        reached only where the world has no such corners.
     **solve_kwargs
         Passed to :func:`solve` (not ``h``, ``mesh``, ``goal_h``); an
         ``initial`` field warm-starts the first mesh's solve.
@@ -195,8 +241,8 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     FemnavWarning
         When ``tol`` is not reached within ``max_steps`` or ``max_unknowns``.
     """
-    if norm not in ("max", "energy"):
-        raise ProblemError(f"norm={norm!r} must be 'max' or 'energy'")
+    if norm not in ("max", "energy", "mean"):
+        raise ProblemError(f"norm={norm!r} must be 'max', 'energy' or 'mean'")
     if order != 1:
         raise ProblemError(f"order={order!r}: solve_adaptive is P1 only (the error estimate "
                            "is for P1 fields)")
@@ -218,6 +264,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         raise ProblemError(f"theta={theta:g} must be in (0, 1]")
     max_unknowns = count("max_unknowns", max_unknowns)
     max_steps = count("max_steps", max_steps, 0)
+    margin = finite("margin", margin, 0)
     curv = None
     if curvature_tol is not None:
         curv = _curvature_size(problem.world,
@@ -240,7 +287,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         t_solve = time.perf_counter() - t0
         if warm:
             initial = field
-        e = field.error_estimate(norm)
+        e = error_estimate(field, norm, margin)
         history.append({"unknowns": int(field.mesh.nvertices), "cells": int(field.mesh.nelements),
                         "estimate": e["estimate"], "mesh_seconds": t_mesh,
                         "solve_seconds": t_solve, "sweeps": field.info.get("sweeps"),
@@ -253,7 +300,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
             break
         if step == max_steps:
             break
-        size = target_sizes(field, e["cells"], norm, tol, theta)
+        size = target_sizes(field, e["cells"], norm, tol, theta, e["excluded"])
         area = volumes(field.mesh.p.T, field.mesh.t.T)
         predicted = float(np.sum(area / (_EQ_AREA * np.minimum(size, h0) ** 2)) / 2)
         if predicted > max_unknowns:
@@ -270,7 +317,8 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
             wm = mesh_world(problem.world, h0, size=size_at, sigma=sigma, **mesh_kw)
         except MeshError as exc:
             raise MeshError(f"solve_adaptive step {step + 1}: {exc}") from exc
-    field.info["adapt"] = {"history": history, "stopped": reason, "tol": tol, "norm": norm}
+    field.info["adapt"] = {"history": history, "stopped": reason, "tol": tol, "norm": norm,
+                           "margin": margin}
     if reason != "tol":
         warnings.warn(f"solve_adaptive: estimate {history[-1]['estimate']:.3g} > tol={tol:g} "
                       f"after {len(history) - 1} re-meshings ({reason}); raise max_steps or "

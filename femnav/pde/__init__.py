@@ -16,7 +16,7 @@ from ._assemble import (
     p1_diffusion_and_mass,
 )
 from ._basis import LazyBasis, P1Basis, make_basis
-from ._linear import scaled_solve, DIRECT_LIMIT, DIRECT_LIMIT_3D, SYMMETRIC_SPREAD
+from ._linear import scaled_solve, DIRECT_LIMIT, DIRECT_LIMIT_3D, DIRECT_LIMIT_SYMMETRIC, SYMMETRIC_SPREAD
 from ._estimate import estimate_value, max_plus_bound
 from ._sweeps import sweep_solve
 from ._driver import solve
@@ -54,5 +54,6 @@ __all__ = [
     "max_plus_bound",
     "DIRECT_LIMIT",
     "DIRECT_LIMIT_3D",
+    "DIRECT_LIMIT_SYMMETRIC",
     "SYMMETRIC_SPREAD",
 ]

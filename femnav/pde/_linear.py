@@ -21,11 +21,15 @@ from ._sa import sa_hierarchy
 from ._scatter import asymmetry
 
 __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D",
+           "DIRECT_LIMIT_SYMMETRIC",
            "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK", "TIME_BUDGET",
            "REUSE_SPREAD", "REUSE_MAXITER", "DIRECT_LIMIT_SCALED", "DROP"]
 
 DIRECT_LIMIT = 200_000  # unknowns up to which solver="auto" uses a direct solve (2D)
 DIRECT_LIMIT_3D = 20_000  # the same in 3D, where sparse LU fills in much more
+DIRECT_LIMIT_SYMMETRIC = 20_000  # 2D: the same where the unscaled SA + CG path applies
+# (no drift, W within SYMMETRIC_SPREAD·λ): measured on the corridor, Laplace and α = 1,
+# LU / SA + CG 0.39 / 0.30 s at 20k, 1.10 / 0.77 s at 49k, 6.0 / 3.1 s at 155k, V within 5e−6
 DIRECT_LIMIT_SCALED = 1_000_000  # 2D: the same for the scaled nonsymmetric system (see scaled_solve)
 STAGNATION_RESIDUAL = 1e-7  # accepted when iterative refinement stops improving above tol
 SYMMETRIC_SPREAD = 20.0  # max (max W − min W)/λ for the unscaled symmetric AMG path
@@ -173,7 +177,9 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     solver : {"auto", "direct", "amg"}
         ``"auto"``: sparse LU where :func:`direct_is_cheaper` predicts it
         (:data:`DIRECT_LIMIT` P1 unknowns in 2D, :data:`DIRECT_LIMIT_3D` in 3D,
-        fewer for denser rows such as P2), else AMG. In 2D the scaled system
+        fewer for denser rows such as P2), else AMG. A 2D system that the
+        unscaled SA + CG path takes (no drift, W within :data:`SYMMETRIC_SPREAD`·λ)
+        goes to AMG from :data:`DIRECT_LIMIT_SYMMETRIC` unknowns. In 2D the scaled system
         of a problem without drift whose W spans more than
         :data:`SYMMETRIC_SPREAD`·λ goes to LU up to :data:`DIRECT_LIMIT_SCALED`
         (with drift the limit stays :data:`DIRECT_LIMIT`): measured on the
@@ -247,7 +253,8 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     if solver == "direct":
         reuse = None  # asked for: a fresh LU every time
     if solver == "auto":
-        cheap = direct_is_cheaper(n, Aii.nnz, dim3)
+        cheap = direct_is_cheaper(n, Aii.nnz, dim3,
+                                  limit=DIRECT_LIMIT_SYMMETRIC if symmetric and not dim3 else None)
         if no_drift and not (cheap or symmetric or dim3):  # the scaled system of a large
             # spread (minimum time): LU is cheaper further (drift keeps the AMG limit)
             cheap = direct_is_cheaper(n, Aii.nnz, dim3, limit=DIRECT_LIMIT_SCALED)

@@ -18,7 +18,7 @@ from ..errors import SolverError
 from ._krylov import POINTWISE_ERROR, conjugated_solve, krylov_chain, pointwise_cg
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 from ._sa import sa_hierarchy
-from ._scatter import asymmetry
+from ._scatter import asymmetry, row_signs
 
 __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D",
            "DIRECT_LIMIT_SYMMETRIC",
@@ -143,9 +143,8 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
 def _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info):
     """Project Ψ onto the maximum-principle bounds (an M-matrix); return Φ."""
     n = Aii.shape[0]
-    off = Aii.copy()
-    off.setdiag(0.0)
-    if off.data.max(initial=0.0) <= 0 and AIB.data.max(initial=0.0) <= 0:  # an M-matrix
+    no_positive = row_signs(Aii, np.ones(n, bool), 0.0)[0] == 0  # off-diagonals ≤ 0
+    if no_positive and AIB.data.max(initial=0.0) <= 0:  # an M-matrix
         bound = np.exp((w0 - phi) / lam)
         rowsum = np.asarray(Aii.sum(axis=1)).ravel() + np.bincount(AIB.row, AIB.data, minlength=n)
         # a minimum principle too when every row sums to zero (q = 0, no outflow)

@@ -378,16 +378,21 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     # vertices in a space-filling-curve order, cells by their first vertex (TetGen's
     # insertion order scatters neighbours; see locality_order), after each split too
     # (it appends the midpoints)
+    t0 = time.perf_counter()
     p, t, faces = renumber(p, t, faces)
+    times["renumber"] = time.perf_counter() - t0
     if refine:
-        t0 = time.perf_counter()
+        times["refine"] = 0.0
         for _ in range(refine):
+            t0 = time.perf_counter()
             nold = len(p)
             p, t, faces, fleaf = _refine(p, t, faces, fleaf)
             t, _ = orient(p, t)
             p = _snap_vertices(p, t, faces, fleaf, leaf_surf, nold)
+            t1 = time.perf_counter()
             p, t, faces = renumber(p, t, faces)
-        times["refine"] = time.perf_counter() - t0
+            times["refine"] += t1 - t0
+            times["renumber"] += time.perf_counter() - t1
 
     t0 = time.perf_counter()
     mesh = simplex_mesh(p, t)

@@ -311,3 +311,22 @@ def test_local_flips_give_the_delaunay_triangulation():
     fixed, n, ent2 = _flip_near(p, bad, eb, not_delaunay(p, mb.t, eb))
     assert n >= len(used) // 2 and is_delaunay(p, fixed.T, ent2)
     assert {tuple(sorted(c)) for c in fixed.tolist()} == want
+
+
+def test_vertex_components_match_scipy():
+    """The compiled union–find labels the vertices as scipy's connected components of the
+    path graph through each cell's vertices (same count, same numbering by smallest vertex)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from femnav.mesh._worldmesh import _vertex_components
+
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        n = int(rng.integers(5, 300))
+        t = rng.integers(0, n, size=(int(rng.integers(1, 80)), int(rng.integers(2, 5))))
+        k, lab = _vertex_components(t, n)
+        G = sp.coo_matrix((np.ones(t[:, :-1].size), (t[:, :-1].ravel(), t[:, 1:].ravel())),
+                          shape=(n, n))
+        k2, lab2 = connected_components(G, directed=False)
+        assert k == k2 and np.array_equal(lab, lab2)

@@ -315,6 +315,39 @@ def load_mesh(path) -> WorldMesh:
                                        "n_vertices": mesh.nvertices}, entities=ent)
 
 
+@jit
+def _vertex_components(t, n):  # pragma: no cover - compiled
+    """``(ncomp, labels : (n,))``: vertices joined through the cells ``t : (nc, k)``."""
+    parent = np.arange(n)
+    for c in range(t.shape[0]):
+        a = t[c, 0]
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        for j in range(1, t.shape[1]):
+            b = t[c, j]
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a != b:
+                if a < b:
+                    parent[b] = a
+                else:
+                    parent[a] = b
+                    a = b
+    label = np.full(n, -1, np.int64)
+    ncomp = 0
+    for v in range(n):  # roots in increasing order: components numbered by smallest vertex
+        r = v
+        while parent[r] != r:
+            r = parent[r]
+        if label[r] < 0:
+            label[r] = ncomp
+            ncomp += 1
+        label[v] = label[r]
+    return ncomp, label
+
+
 def components_without_goal(wm: WorldMesh) -> list:
     """Connected pieces of the meshed free space whose boundary touches no goal.
 
@@ -324,18 +357,13 @@ def components_without_goal(wm: WorldMesh) -> list:
         One per such piece: ``n_cells``, ``point`` (a vertex inside it, ``(d,)``)
         and ``parts`` (the names on its boundary).
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
     m = wm.mesh
     t = m.t
     n = m.nvertices
     nc = t.shape[1]
-    # vertices connected through cells: a path v0-v1-…-vd through each cell's vertices
-    # is enough (and ~10× cheaper than the vertex adjacency Gᵀ G of the incidence G)
-    G = sp.coo_matrix((np.ones((t.shape[0] - 1) * nc), (t[:-1].ravel(), t[1:].ravel())),
-                      shape=(n, n))
-    ncomp, lab_v = connected_components(G, directed=False)
+    # vertices connected through cells (union–find over each cell's vertices, compiled:
+    # the sparse graph and scipy's components took 4.6 s at 6.4M tets)
+    ncomp, lab_v = _vertex_components(np.ascontiguousarray(t.T), n)
     if ncomp == 1:
         return [] if any(wm.part_class.get(k) == "goal" for k in m.boundaries) else \
             [{"n_cells": nc, "point": m.p[:, 0], "parts": sorted(m.boundaries)}]

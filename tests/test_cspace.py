@@ -119,12 +119,17 @@ def test_periodic_seam_values_and_gradients(space, field):
            + np.abs(field.gradient(above, smooth=False)[:, 2]))
     assert np.all(np.abs(va - vb) <= eps * lip + 1e-12)
     assert np.abs(field.gradient(below) - field.gradient(above)).max() < 1e-4
-    # the gripper rotated in its own frame by 7 layers: V(x, y, θ) = V_old(x, y, θ + β) exactly
+    # the gripper rotated in its own frame by 7 layers: V(x, y, θ) = V_old(x, y, θ + β), the
+    # same discrete problem up to the DOF order, so equal to the iterative solve's accuracy
+    # (every Ψ to a relative POINTWISE_ERROR: V to λ·POINTWISE_ERROR; measured 2.7e−8)
+    from femnav.pde._krylov import POINTWISE_ERROR
+
     k = 7
     shifted = CSpace(gripper(360.0 * k / nt), DOMAIN, obstacles={"nut": NUT}, target="nut",
                      ell=space.ell)
     f2 = solve_cspace(shifted, h=0.2, n_theta=nt, **PARAMS)
-    assert np.abs(f2.V.reshape(nt, n2) - np.roll(field.V.reshape(nt, n2), -k, axis=0)).max() < 1e-9
+    assert np.abs(f2.V.reshape(nt, n2) - np.roll(field.V.reshape(nt, n2), -k, axis=0)).max() \
+        < POINTWISE_ERROR * PARAMS["lam"]
 
 
 def test_gradient_paths_grasp_without_touching_the_nut(space, field):
@@ -150,7 +155,10 @@ def test_theta_independent_screened_annulus():
     world = fn.World(fn.disc((0, 0), b), goals={"goal": fn.disc((0, 0), a)})
     space = CSpace(RigidRobot([fn.rectangle((-0.2, -0.1), (0.3, 0.1))]), world)
     costs = {"goal": 0.0, "wall": wall}
-    f = solve_cspace(space, sigma=sigma, lam=lam, alpha=alpha, costs=costs, h=0.12, n_theta=12)
+    # LU: the discrete problem's θ-independence to rounding (an iterative solve would
+    # give it to its own accuracy, λ·POINTWISE_ERROR)
+    f = solve_cspace(space, sigma=sigma, lam=lam, alpha=alpha, costs=costs, h=0.12, n_theta=12,
+                     solver="direct")
     kappa = np.sqrt(2 * alpha / (lam * sigma))
     exact = lambda r: -lam * annulus_log_psi(np.clip(r, a, b), a, b, 0.0, wall, lam, kappa)  # noqa
     V = f.V.reshape(f.mesh.n_theta, f.mesh.n2)
@@ -158,7 +166,7 @@ def test_theta_independent_screened_annulus():
     assert np.abs(V - exact(np.linalg.norm(f.mesh.p2, axis=1))).max() < 3e-3
     # the same discrete problem in 2D: the extrusion's P1/lumped equations reduce to it
     f2 = fn.solve(fn.NavigationProblem(world, sigma=sigma, lam=lam, alpha=alpha, costs=costs),
-                  mesh=mesh_world(world, 0.12), fitted=False)
+                  mesh=mesh_world(world, 0.12), fitted=False, solver="direct")
     assert np.abs(V[0] - f2.V).max() < 1e-9
     rng = np.random.default_rng(6)
     r, phi = rng.uniform(a + 0.05, 1.5, 500), rng.uniform(0, TWO_PI, 500)

@@ -91,5 +91,6 @@ def test_direct_limit_follows_row_density():
     """P2 rows (≈ 2× the nonzeros of P1) halve the unknowns LU is chosen for."""
     assert lin.direct_is_cheaper(150_000, 7 * 150_000)
     assert not lin.direct_is_cheaper(150_000, 14 * 150_000)
-    assert lin.direct_is_cheaper(15_000, 15 * 15_000, dim3=True)
-    assert not lin.direct_is_cheaper(30_000, 15 * 30_000, dim3=True)
+    n3 = lin.DIRECT_LIMIT_3D
+    assert lin.direct_is_cheaper(n3 * 3 // 4, 15 * n3 * 3 // 4, dim3=True)
+    assert not lin.direct_is_cheaper(n3 * 3 // 2, 15 * n3 * 3 // 2, dim3=True)

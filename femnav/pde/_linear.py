@@ -26,7 +26,9 @@ __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D
            "REUSE_SPREAD", "REUSE_MAXITER", "DIRECT_LIMIT_SCALED", "DROP"]
 
 DIRECT_LIMIT = 200_000  # unknowns up to which solver="auto" uses a direct solve (2D)
-DIRECT_LIMIT_3D = 20_000  # the same in 3D, where sparse LU fills in much more
+DIRECT_LIMIT_3D = 5_000  # the same in 3D, where sparse LU fills in much more (measured on
+# the shell: LU / AMG 0.15 / 0.02 s at 4.4k unknowns, 1.1–1.7 / 0.2 s at 10.7k; with
+# drift 0.09 / 0.20 s at 4.4k and 1.43 / 0.22 s at 10.7k)
 DIRECT_LIMIT_SYMMETRIC = 20_000  # 2D: the same where the unscaled SA + CG path applies
 # (no drift, W within SYMMETRIC_SPREAD·λ): measured on the corridor, Laplace and α = 1,
 # LU / SA + CG 0.39 / 0.30 s at 20k, 1.10 / 0.77 s at 49k, 6.0 / 3.1 s at 155k, V within 5e−6

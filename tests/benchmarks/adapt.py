@@ -19,11 +19,23 @@ Cases:
 Printed per mesh: unknowns, seconds, the estimate, the errors. ``uptime``
 before and after.
 
+* ``maze_same``: target 3 — per λ a fine uniform reference (270k–540k unknowns)
+  splits the error of V/c against d into the continuous problem's own (V − c·d =
+  −λ log A, which no mesh removes) and the mesh's (|V − V_ref|/(c·d)); adaptive
+  (per ``--norms``) against uniform at one number of unknowns (``--target``).
+* ``corridor_dt``: the rollouts' time-step bias in the corridor world, b =
+  excess(dt) − excess(dt/2) at dt = 0.005 on uniform and adaptive meshes (8000
+  paths), pooled over the meshes (per mesh it is noise); ``corridor``: target 2 —
+  the verdicts with 24k paths at dt = 0.0025, a mesh passing when its excess ≤
+  3 SE + the pooled b (+ its SE).
 * ``effectivity``: estimate / true max error on uniform meshes of the exact
   solutions: the annulus (α = 0, 2, 50), the elliptic annulus, the
   dynamic-range annulus (κ(b − a) = 2000) and the 3D shell.
 
-Run:  nice python tests/benchmarks/adapt.py [--cases effectivity annulus annulus2 maze maze_same warm corridor]
+(One file over 400 lines: the cases share the setups, exact solutions and the
+measuring code, and each is one issue-21 target.)
+
+Run:  nice python tests/benchmarks/adapt.py [--cases effectivity annulus annulus2 maze maze_same warm corridor_dt corridor]
 Not collected by pytest.
 """
 
@@ -65,17 +77,26 @@ def maze_setup():
             MAZE_COSTS)
 
 
-def maze_error(f, c, grid, d_at, phi):
-    """Mean and max relative error of V/c against the geodesic distance ``d_at`` on the
-    points of ``grid`` at least 0.3 from walls, d ≥ 0.5 and c·d ≤ 0.9 φ."""
+def maze_points(f, c, grid, d_at, phi):
+    """The comparison points of ``grid`` for field ``f`` (use a fine reference, so that every
+    mesh is compared on the same points): at least 0.3 from walls, d ≥ 0.5 and c·d ≤ 0.9 φ.
+    Returns the points ``(K, 2)`` and their geodesic distances ``(K,)``."""
     dom = f.rollout_domain
     cells, bary = dom.locator.locate(grid)
     P, cells, bary = grid[cells >= 0], cells[cells >= 0], bary[cells >= 0]
     dw = dom.interpolate(dom.table, cells, bary)[:, 1]
     d = d_at(P)
     keep = (dw >= 0.3) & (d >= 0.5) & np.isfinite(d) & (c * d <= 0.9 * phi)
-    rel = np.abs(f.value(P[keep]) / c - d[keep]) / d[keep]
+    return P[keep], d[keep]
+
+
+def maze_error(f, c, grid, d_at, phi):
+    """Mean and max relative error of V/c against the geodesic distance ``d_at`` on the
+    points of ``grid`` at least 0.3 from walls, d ≥ 0.5 and c·d ≤ 0.9 φ."""
+    P, d = maze_points(f, c, grid, d_at, phi)
+    rel = np.abs(f.value(P) / c - d) / d
     return rel.mean(), rel.max()
+
 
 def annulus(alpha):
     world = fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), A)})
@@ -167,58 +188,89 @@ def run_maze(hs=(0.1, 0.05), budget=80_000, tau=0.03, lams=MAZE_LAMS):
               f" {f.info['adapt']['stopped']}", flush=True)
 
 
-def run_maze_same(lams=MAZE_LAMS, h0=0.1, budget=80_000, tau=0.03, target=None):
+MAZE_HREF = {0.16: 0.025, 0.04: 0.025, 0.01: 0.0177, 0.0025: 0.0177}
+
+
+def run_maze_same(lams=MAZE_LAMS, h0=0.1, budget=80_000, tau=0.03, target=None,
+                  norms=("max", "mean")):
     """Target 3 of issue 21: adaptive against the uniform mesh with the same unknowns.
 
-    Per λ: the adaptive solve (tol = √(2αR)·tau, at most ``budget`` unknowns),
-    then a uniform mesh whose h is set so its unknowns match the adaptive
-    mesh's within 5 %; both errors (mean and max of |V/c − d|/d) of both. With
-    ``target``, tol is re-set (up to 3 runs) until the adaptive mesh has
-    ``target`` unknowns within 15 %, so that every λ is compared at about one N."""
+    Per λ: a fine uniform reference (h = :data:`MAZE_HREF`, 270k–540k unknowns) fixes
+    the comparison points and splits each mesh's error of V/c against d into the
+    continuous problem's own (the reference's: V − c·d = −λ log A, the WKB amplitude,
+    which no mesh removes) and the mesh's (|V − V_ref|/(c·d)). Then per ``norm`` the
+    adaptive solve (tol = √(2αR)·tau, at most ``budget`` unknowns) and a uniform
+    mesh whose h is set so its unknowns match within 5 %. With ``target``, tol is
+    re-set (up to 4 runs) until the adaptive mesh has ``target`` unknowns within 8 %,
+    and the uniform mesh is matched to ``target``, so every λ and norm is compared at
+    about one N. Errors: mean and max over the points of |V/c − d|/d and of
+    |V − V_ref|/(c·d)."""
     world, d_at, grid, alpha, s2, phi, costs = maze_setup()
     print(f"maze, same unknowns: α={alpha:g}, σ²={s2:g}, h0={h0:g}, budget {budget}, "
-          f"tol=c·{tau:g}; error of V/c against d on a 0.1-grid, d ≥ 0.5, ≥ 0.3 from walls, "
-          "c·d ≤ 0.9 φ_wall", flush=True)
+          f"tol=c·{tau:g}, target N {target}; error of V/c against d on a 0.1-grid, d ≥ 0.5, "
+          "≥ 0.3 from walls, c·d ≤ 0.9 φ_wall; mesh error |V − V_ref|/(c·d)", flush=True)
 
-    def measure(f, c):
-        return maze_error(f, c, grid, d_at, phi)
+    def quiet(fun, *a, **k):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fn.FemnavWarning)
+            return fun(*a, **k)
 
     rows = []
     for lam in lams:
         c = np.sqrt(2 * alpha * lam / s2)
         problem = fn.NavigationProblem(world, sigma=s2, lam=lam, alpha=alpha, costs=costs)
-        tau_l = tau
-        for _ in range(3 if target else 1):  # with a target: tol until N is within 15 %
-            t0 = time.perf_counter()
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", fn.FemnavWarning)
-                fa = solve_adaptive(problem, h0, tol=c * tau_l, max_unknowns=budget,
-                                    max_steps=6)
-            ta = time.perf_counter() - t0
-            na = fa.mesh.nvertices
-            if not target or abs(na / target - 1) <= 0.15:
-                break
-            tau_l *= na / target  # N ∝ 1/tol (P1, 2D)
-        h = h0 * np.sqrt(fn.solve(problem, h=h0).mesh.nvertices / na)
+        t0 = time.perf_counter()
+        ref = quiet(fn.solve, problem, h=MAZE_HREF.get(lam, 0.0177))
+        P, d = maze_points(ref, c, grid, d_at, phi)
+        v_ref = ref.value(P)
+        floor = np.abs(v_ref / c - d) / d
+        fix = d <= 4.5  # the region every λ of MAZE_LAMS shares (c·d ≤ 18 at λ = 0.16)
+        print(f"  λ={lam:<7g} reference N={ref.mesh.nvertices} ({time.perf_counter() - t0:.0f}s): "
+              f"mean {floor.mean():.2%} max {floor.max():.2%}, on d ≤ 4.5 mean "
+              f"{floor[fix].mean():.2%} ({len(d)} points, {fix.sum()} with d ≤ 4.5)", flush=True)
+        rows.append((lam, "reference", ref.mesh.nvertices, floor.mean(), floor.max(),
+                     floor[fix].mean(), 0.0, 0.0))
+
+        def errs(f):
+            v = f.value(P)
+            tot, mesh = np.abs(v / c - d) / d, np.abs(v - v_ref) / (c * d)
+            return tot.mean(), tot.max(), tot[fix].mean(), mesh.mean(), mesh.max()
+
+        n_goal = target
+        for norm in norms:
+            tau_l = tau / 5 if norm == "mean" else tau  # the mean error ≈ max / 5 here
+            for _ in range(4 if target else 1):  # with a target: tol until N is within 8 %
+                t0 = time.perf_counter()
+                fa = quiet(solve_adaptive, problem, h0, tol=c * tau_l, norm=norm,
+                           max_unknowns=budget, max_steps=6)
+                ta = time.perf_counter() - t0
+                na = fa.mesh.nvertices
+                if not target or abs(na / target - 1) <= 0.08:
+                    break
+                tau_l *= na / target  # N ∝ 1/tol (P1, 2D)
+            n_goal = n_goal or na
+            e = errs(fa)
+            rows.append((lam, f"adaptive {norm}", na) + e)
+            print(f"  λ={lam:<7g} adaptive {norm:<4} tol=c·{tau_l:.3g} N={na:>6} ({ta:5.1f}s, "
+                  f"{len(fa.info['adapt']['history'])} meshes, {fa.info['adapt']['stopped']}) "
+                  f"mean {e[0]:.2%} max {e[1]:.2%} | mesh error mean {e[3]:.3%} max {e[4]:.3%}",
+                  flush=True)
+        h = h0 * np.sqrt(quiet(fn.solve, problem, h=h0).mesh.nvertices / n_goal)
         for _ in range(4):  # match the unknowns (N ∝ 1/h²)
             t0 = time.perf_counter()
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", fn.FemnavWarning)
-                fu = fn.solve(problem, h=h)
+            fu = quiet(fn.solve, problem, h=h)
             tu = time.perf_counter() - t0
             nu = fu.mesh.nvertices
-            if abs(nu / na - 1) <= 0.05:
+            if abs(nu / n_goal - 1) <= 0.05:
                 break
-            h *= np.sqrt(nu / na)
-        ma, xa = measure(fa, c)
-        mu, xu = measure(fu, c)
-        rows.append((lam, na, ma, xa, nu, h, mu, xu))
-        print(f"  λ={lam:<7g} tol=c·{tau_l:.3g} adaptive N={na:>6} ({ta:5.1f}s, {len(fa.info['adapt']['history'])}"
-              f" meshes, {fa.info['adapt']['stopped']}) mean {ma:.2%} max {xa:.2%} | uniform "
-              f"h={h:.4f} N={nu:>6} ({tu:5.1f}s) mean {mu:.2%} max {xu:.2%}", flush=True)
-    print("  | λ | adaptive N | mean | max | uniform h | N | mean | max |")
-    for lam, na, ma, xa, nu, h, mu, xu in rows:
-        print(f"  | {lam:g} | {na} | {ma:.2%} | {xa:.2%} | {h:.4f} | {nu} | {mu:.2%} | {xu:.2%} |")
+            h *= np.sqrt(nu / n_goal)
+        e = errs(fu)
+        rows.append((lam, f"uniform h={h:.4f}", nu) + e)
+        print(f"  λ={lam:<7g} uniform h={h:.4f} N={nu:>6} ({tu:5.1f}s) mean {e[0]:.2%} "
+              f"max {e[1]:.2%} | mesh error mean {e[3]:.3%} max {e[4]:.3%}", flush=True)
+    print("  | λ | mesh | unknowns | mean | max | mean, d ≤ 4.5 | mesh error mean | max |")
+    for lam, name, n, m, x, mf, dm, dx in rows:
+        print(f"  | {lam:g} | {name} | {n:,} | {m:.2%} | {x:.2%} | {mf:.2%} | {dm:.3%} | {dx:.3%} |")
 
 
 def run_warm():
@@ -274,40 +326,61 @@ def run_warm():
 CORRIDOR_STARTS = np.array([[1.0, 1.0], [8.5, 2.0]])
 
 
-def run_corridor(hs=(0.4, 0.28, 0.2, 0.14, 0.1), tols=(0.1, 0.05, 0.02), n_paths=30_000,
-                 dt=0.00125):
+def run_corridor(hs=(0.4, 0.28, 0.2, 0.14, 0.1), tols=(0.2, 0.1, 0.05), n_paths=8000,
+                 dts=(0.005, 0.0025), margin=0.1, h_ref=0.05, bias=None):
     """Target 2 of issue 21: the closed-loop certificate on the corridor world.
 
     The demo's world (:func:`femnav.geometry.corridor_world`, narrow corridor 1.5)
     with :data:`~femnav.geometry.CORRIDOR_PARAMETERS` (Σ = 2I, λ = 1, walls 20);
     :func:`~femnav.paths.certify` from two far starts with ``n_paths`` closed-loop
-    paths each (3 SE ≈ 0.09), one ``dt`` for every mesh (the default follows the
-    mesh's mean edge, which would favour the finer meshes) and the same seed
-    (common random numbers). The rollouts' own bias must be below the tolerance:
-    measured at h = 0.14 from (1, 1), 10k paths (SE 0.05), the excess is
-    0.24 / 0.18 / 0.15 / 0.05 at dt = 0.01 / 0.005 / 0.0025 / 0.00125; at
-    dt = 0.01 it was 0.29–0.36 on every mesh from h = 0.28 to 0.14 (the mesh
-    did not matter), hence dt = 0.00125. Per mesh: unknowns, V(x0), the closed-loop mean cost,
-    its excess over V (the certificate's gap) ± SE, the verdicts. Uniform meshes
-    of size ``hs``; adaptive ones from h0 = 0.4 with max-norm ``tols``."""
+    paths each, at the two time steps ``dts`` (dt and dt/2, the same for every mesh)
+    and the same seed (common random numbers), with the rollouts' noise limit near
+    walls (``wall_noise``, default). The rollouts are first order in dt, so
+    b = excess(dt) − excess(dt/2) estimates the dt/2 run's own bias, and a mesh
+    passes when excess(dt/2) ≤ 3 SE + |b| (and, the looser reading, + |V_h − V_ref|
+    at the start, V_ref a uniform ``h_ref`` solve). Per mesh: unknowns, V(x0),
+    the excess (closed-loop mean cost − V) ± SE at both dt, b, the verdicts.
+    Uniform meshes of size ``hs``; adaptive ones from h0 = 0.4 with max-norm
+    ``tols`` and ``margin`` (the estimate away from the walls: next to the corners of
+    the costly walls V's error per cell does not fall with h). ``bias`` (per start):
+    a dt bias measured elsewhere (``corridor_dt``, pooled) that stands in for |b|
+    when ``dts`` has one step."""
     from femnav.geometry import CORRIDOR_PARAMETERS, corridor_world
     from femnav.paths import certify
 
     problem = fn.NavigationProblem(corridor_world(1.5), **CORRIDOR_PARAMETERS)
-    print(f"corridor: certify from {CORRIDOR_STARTS.tolist()}, {n_paths} paths, dt={dt:g}",
+    print(f"corridor: certify from {CORRIDOR_STARTS.tolist()}, {n_paths} paths, dt={dts}",
           flush=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fn.FemnavWarning)
+        v_ref = fn.solve(problem, h=h_ref).value(CORRIDOR_STARTS)
+    rows = []
 
     def report(label, f, seconds):
         t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", fn.FemnavWarning)
-            c = certify(f, CORRIDOR_STARTS, n_paths=n_paths, seed=0, dt=dt, feynman_kac=False)
-        gaps = " ".join(f"{m - v:+.3f}±{se:.3f}" for v, m, se in
-                        zip(c.value, c.mean_cost, c.cost_stderr))
-        v = list(c.verdict())
-        print(f"  {label:<20} N={f.mesh.nvertices:>7} solve {seconds:5.1f}s certify "
-              f"{time.perf_counter() - t0:5.1f}s V={np.round(c.value, 3).tolist()} excess "
-              f"{gaps} {v} {'HOLDS' if all(x == 'holds' for x in v) else ''}", flush=True)
+        ex, se = [], []
+        for dt in dts:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fn.FemnavWarning)
+                c = certify(f, CORRIDOR_STARTS, n_paths=n_paths, seed=0, dt=dt,
+                            feynman_kac=False)
+            ex.append(c.mean_cost - c.value)
+            se.append(c.cost_stderr)
+        b = ex[0] - ex[-1]  # 0 with one dt (then the bias is not measured)
+        if bias is not None and len(dts) == 1:
+            b = np.asarray(bias, float)
+        dv = np.abs(c.value - v_ref)
+        tol_a = 3 * se[-1] + np.abs(b)
+        ok_a, ok_b = bool(np.all(ex[-1] <= tol_a)), bool(np.all(ex[-1] <= tol_a + dv))
+        rows.append((label, f.mesh.nvertices, ok_a, ok_b, b))
+        print(f"  {label:<22} N={f.mesh.nvertices:>6} solve {seconds:5.1f}s certify "
+              f"{time.perf_counter() - t0:5.0f}s V={np.round(c.value, 3).tolist()} "
+              f"|V−V_ref|={np.round(dv, 3).tolist()} excess dt: "
+              + " ".join(f"{e:+.3f}" for e in ex[0]) + " dt/2: "
+              + " ".join(f"{e:+.3f}±{s:.3f}" for e, s in zip(ex[-1], se[-1]))
+              + f" b={np.round(b, 3).tolist()} 3SE+|b|={np.round(tol_a, 3).tolist()} "
+              f"{'HOLDS' if ok_a else 'fails'} (with |V−V_ref|: {'HOLDS' if ok_b else 'fails'})",
+              flush=True)
 
     for h in hs:
         t0 = time.perf_counter()
@@ -317,11 +390,19 @@ def run_corridor(hs=(0.4, 0.28, 0.2, 0.14, 0.1), tols=(0.1, 0.05, 0.02), n_paths
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fn.FemnavWarning)
-            f = solve_adaptive(problem, 0.4, tol=tol, max_unknowns=300_000)
+            f = solve_adaptive(problem, 0.4, tol=tol, margin=margin, max_unknowns=300_000)
         report(f"adaptive tol={tol:g}", f, time.perf_counter() - t0)
         print("     steps (N, est):", [(s["unknowns"], round(s["estimate"], 4)) for s in
                                        f.info["adapt"]["history"]], f.info["adapt"]["stopped"],
               flush=True)
+    print("  | mesh | unknowns | 3 SE + |b| | + |V − V_ref| |")
+    for label, n, a, b, _ in rows:
+        print(f"  | {label} | {n:,} | {'holds' if a else 'fails'} | {'holds' if b else 'fails'} |")
+    if len(dts) > 1:  # per mesh b is mostly noise: pooled over the meshes
+        bs = np.array([r[-1] for r in rows])
+        print(f"  pooled b = excess(dt) − excess(dt/2) per start: {np.round(bs.mean(0), 3).tolist()}"
+              f" ± {np.round(bs.std(0, ddof=1) / np.sqrt(len(bs)), 3).tolist()} (SD per mesh "
+              f"{np.round(bs.std(0, ddof=1), 3).tolist()})", flush=True)
 
 
 def run_effectivity():
@@ -400,6 +481,7 @@ def main():
     ap.add_argument("--tau", type=float, default=0.03, help="maze_same: tol = c·tau")
     ap.add_argument("--budget", type=int, default=80_000, help="maze_same: max_unknowns")
     ap.add_argument("--target", type=int, default=None, help="maze_same: unknowns to aim at")
+    ap.add_argument("--norms", nargs="+", default=["max", "mean"], help="maze_same: norms")
     args = ap.parse_args()
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
     if "annulus" in args.cases:
@@ -410,12 +492,17 @@ def main():
         run_effectivity()
     if "maze" in args.cases:
         run_maze(lams=args.lams)
-    if "corridor" in args.cases:
-        run_corridor()
+    if "corridor_dt" in args.cases:  # the rollouts' dt bias: dt against dt/2, pooled
+        run_corridor(hs=(0.4, 0.28, 0.24, 0.2, 0.14, 0.1), tols=(0.4, 0.3))
+    if "corridor" in args.cases:  # the verdicts: 24k paths at dt/2 (3 SE ≈ 0.09)
+        # bias: corridor_dt's pooled b + its SE, measured 0.030 ± 0.027 and 0.026 ± 0.029
+        run_corridor(hs=(0.28, 0.24, 0.2, 0.14, 0.1), tols=(0.4, 0.3), n_paths=24000,
+                     dts=(0.0025,), bias=(0.057, 0.055))
     if "warm" in args.cases:
         run_warm()
     if "maze_same" in args.cases:
-        run_maze_same(lams=args.lams, budget=args.budget, tau=args.tau, target=args.target)
+        run_maze_same(lams=args.lams, budget=args.budget, tau=args.tau, target=args.target,
+                      norms=args.norms)
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
 
 

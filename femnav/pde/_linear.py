@@ -178,7 +178,9 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     solver : {"auto", "direct", "amg"}
         ``"auto"``: sparse LU where :func:`direct_is_cheaper` predicts it
         (:data:`DIRECT_LIMIT` P1 unknowns in 2D, :data:`DIRECT_LIMIT_3D` in 3D,
-        fewer for denser rows such as P2), else AMG. A 2D system that the
+        fewer for denser rows such as P2 — in 2D only where the unscaled
+        symmetric path would take it: a 2D scaled system goes to LU up to
+        :data:`DIRECT_LIMIT` unknowns at any density), else AMG. A 2D system that the
         unscaled SA + CG path takes (no drift, W within :data:`SYMMETRIC_SPREAD`·λ)
         goes to AMG from :data:`DIRECT_LIMIT_SYMMETRIC` unknowns. In 2D the scaled system
         of a problem without drift whose W spans more than
@@ -254,8 +256,12 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     if solver == "direct":
         reuse = None  # asked for: a fresh LU every time
     if solver == "auto":
-        cheap = direct_is_cheaper(n, Aii.nnz, dim3,
-                                  limit=DIRECT_LIMIT_SYMMETRIC if symmetric and not dim3 else None)
+        if symmetric or dim3:
+            cheap = direct_is_cheaper(n, Aii.nnz, dim3,
+                                      limit=DIRECT_LIMIT_SYMMETRIC if not dim3 else None)
+        else:  # 2D scaled (nonsymmetric) systems: LU to DIRECT_LIMIT unknowns at any row
+            # density (P2 with drift, LU / RS + BiCGStab: 1.7 / 3.3 s at 79k, 9.7 / 25 s at 250k)
+            cheap = n <= DIRECT_LIMIT
         if no_drift and not (cheap or symmetric or dim3):  # the scaled system of a large
             # spread (minimum time): LU is cheaper further (drift keeps the AMG limit)
             cheap = direct_is_cheaper(n, Aii.nnz, dim3, limit=DIRECT_LIMIT_SCALED)

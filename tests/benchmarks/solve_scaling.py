@@ -1,14 +1,16 @@
 """Solve-time scaling on the demo (corridor) world, screened problem.
 
 Run:  python tests/benchmarks/solve_scaling.py [--sizes 1e4 1e5 1e6] [--solver auto]
-      [--order 1|2] [--reference]
+      [--order 1|2] [--reference] [--breakdown]
 
 For each target number of unknowns (P1 vertices, or P2 DOFs with ``--order 2``)
 prints mesh, assembly, solve and total seconds, the solver used with its
 iterations, and the log–log slope of solve and total time against unknowns;
 ``--reference`` adds the same-run reference (pyamg SA + CG on a 5-point Poisson
-matrix of as many unknowns, median of 3, one BLAS thread) and the ratio. Not
-collected by pytest.
+matrix of as many unknowns, median of 3, one BLAS thread) and the ratio;
+``--breakdown`` the seconds of the solve stage's parts (the V estimate, the
+symmetry test, the multigrid setup, the Krylov iterations). Not collected by
+pytest.
 """
 
 import argparse
@@ -32,7 +34,9 @@ def main():
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--order", type=int, default=1, choices=(1, 2))
     ap.add_argument("--reference", action="store_true")
+    ap.add_argument("--breakdown", action="store_true")
     args = ap.parse_args()
+    parts = _instrument() if args.breakdown else None
     world = corridor_world(1.5)
     problem = fn.NavigationProblem(world, sigma=2.0, lam=1.0, alpha=args.alpha,
                                    costs={"goal": 0.0, "obstacle": 20.0, "wall": 20.0})
@@ -50,6 +54,10 @@ def main():
         print(f"{f.basis.N:>9} {s['mesh']:6.2f} {s['assemble']:8.2f} {s['solve']:6.2f} "
               f"{total:6.2f}  {f.info['solver']} it={f.info.get('iterations')} "
               f"sweeps={f.info['sweeps']} res={f.info.get('residual'):.1e}", flush=True)
+        if parts is not None:
+            print(f"{'':>9} solve stage: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()),
+                  flush=True)
+            parts.clear()
         if args.reference:
             from reference import reference_seconds
 
@@ -61,6 +69,33 @@ def main():
         for k, name in ((3, "solve"), (4, "total")):
             slope = np.polyfit(np.log(r[:, 0]), np.log(r[:, k]), 1)[0]
             print(f"log-log slope of {name} time vs unknowns: {slope:.2f}")
+
+
+def _instrument() -> dict:
+    """Wrap the solve stage's parts to add up their seconds (name → seconds)."""
+    import femnav.pde._driver as drv
+    import femnav.pde._linear as lin
+
+    spent = {}
+
+    def timed(mod, name, label):
+        fun = getattr(mod, name)
+
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fun(*a, **k)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t0
+        setattr(mod, name, wrapper)
+
+    timed(drv, "estimate_value", "V estimate")
+    timed(lin, "asymmetry", "symmetry test")
+    timed(lin, "sa_hierarchy", "SA setup")
+    timed(lin, "pointwise_cg", "CG")
+    timed(lin, "_direct", "LU")
+    timed(lin, "_amg_chain", "AMG-Krylov (scaled)")
+    return spent
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ the feedback is ``u* = −R⁻¹∇V``.
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: 32³ and fewer paths): ``N_NODES``,
 ``SOLVE_SECONDS``, ``V_START`` (V at ``START``), ``V_COARSE`` (grid 2/3 as
 fine), ``CERTIFICATE`` (closed-loop cost against V within 3 SE + |V − V_COARSE|),
-``COLLISIONS`` and ``COLLISION_BOUND`` = e^{−(φ−V)/λ}, ``DESCENT`` (the gradient
+``COLLISIONS`` and ``COLLISION_BOUND`` = e^{−(φ−V)/λ}, ``COLLISIONS_OK`` (within the
+bound + 3 of its binomial SE), ``DESCENT`` (the gradient
 path from START: its end part and length). All as plain numbers in ``RESULTS``.
 
 Run ``python examples/ex12_arm.py`` for ``FIGURES/ex12_arm.png``. (``FIGURES``:
@@ -98,6 +99,7 @@ _r = FIELD.simulate(START, n_paths=N_PATHS, seed=1)
 COLLISIONS = float(np.mean(_r.outcome == "collision"))
 COLLISIONS_SE = float(np.sqrt(max(COLLISIONS * (1 - COLLISIONS), 1e-12) / N_PATHS))
 COLLISION_BOUND = float(np.exp(-(HIT - V_START) / LAM))
+COLLISIONS_OK = bool(COLLISIONS <= COLLISION_BOUND + 3 * np.sqrt(COLLISION_BOUND / N_PATHS))
 DESCENT = FIELD.descend(START)
 
 RESULTS = {
@@ -109,6 +111,7 @@ RESULTS = {
     "cert_psi": float(CERTIFICATE.psi[0]), "cert_psi_mc": float(CERTIFICATE.psi_mc[0]),
     "cert_psi_stderr": float(CERTIFICATE.psi_stderr[0]),
     "collisions": COLLISIONS, "collisions_se": COLLISIONS_SE, "collision_bound": COLLISION_BOUND,
+    "collisions_ok": float(COLLISIONS_OK),
     "descent_reaches_target": float(DESCENT.reason == "goal"),
     "descent_length": float(np.sum(np.linalg.norm(np.diff(DESCENT.path, axis=0), axis=1))),
 }
@@ -158,5 +161,5 @@ if __name__ == "__main__":
     print(CERTIFICATE)
     print(f"certificate holds (3 SE + |V_h − V_1.5h|): {CERTIFICATE.holds(DISC_TOL)}")
     print(f"collisions {COLLISIONS:.4f} ± {COLLISIONS_SE:.4f} against e^(−(φ−V)/λ) = "
-          f"{COLLISION_BOUND:.4f}")
+          f"{COLLISION_BOUND:.2e}: within the bound + 3 SE: {COLLISIONS_OK}")
     print(f"gradient path: {DESCENT.reason}, {len(DESCENT.path)} points")

@@ -14,7 +14,8 @@ gradient path from ``START`` (V must not rise along it).
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: 12 nodes per axis and fewer
 paths; else 21): ``N_NODES``, ``UNKNOWNS``, ``SECONDS`` (classify, assemble,
 solve), ``V_START``, ``V_COARSE``, ``CERTIFICATE``, ``COLLISIONS``,
-``COLLISION_BOUND``, ``DESCENT_REASON``. All as plain numbers in ``RESULTS``.
+``COLLISION_BOUND``, ``COLLISIONS_OK`` (within the bound + 3 of its binomial SE),
+``DESCENT_REASON``. All as plain numbers in ``RESULTS``.
 
 Run ``python examples/ex13_five_d.py`` for ``FIGURES/ex13_five_d.png``
 (``FIGURES``: ``--figures DIR``, default ``./femnav_figures``).
@@ -65,6 +66,7 @@ CERTIFICATE = certify(FIELD, START, n_paths=N_PATHS, seed=0, feynman_kac=False)
 _r = FIELD.simulate(START, n_paths=N_PATHS, seed=1)
 COLLISIONS = float(np.mean(_r.outcome == "collision"))
 COLLISION_BOUND = float(np.exp(-(HIT - V_START) / LAM))
+COLLISIONS_OK = bool(COLLISIONS <= COLLISION_BOUND + 3 * np.sqrt(COLLISION_BOUND / N_PATHS))
 DESCENT = FIELD.descend(START)
 DESCENT_REASON = DESCENT.reason
 
@@ -76,6 +78,7 @@ RESULTS = {
     "cert_stderr": float(CERTIFICATE.cost_stderr[0]),
     "cert_holds": float(CERTIFICATE.holds(DISC_TOL)[0]),
     "collisions": COLLISIONS, "collision_bound": COLLISION_BOUND,
+    "collisions_ok": float(COLLISIONS_OK),
     "descent_reaches_goal": float(DESCENT_REASON == "goal"),
 }
 
@@ -120,5 +123,6 @@ if __name__ == "__main__":
     print(f"V(START) = {V_START:.4f}; at 1.5h {V_COARSE:.4f}")
     print(CERTIFICATE)
     print(f"certificate holds (3 SE + |V_h − V_1.5h|): {CERTIFICATE.holds(DISC_TOL)}")
-    print(f"collisions {COLLISIONS:.4f} against e^(−(φ−V)/λ) = {COLLISION_BOUND:.2e}")
+    print(f"collisions {COLLISIONS:.4f} against e^(−(φ−V)/λ) = {COLLISION_BOUND:.2e}: within "
+          f"the bound + 3 SE: {COLLISIONS_OK}")
     print(f"gradient path: {DESCENT_REASON}")

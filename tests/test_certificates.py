@@ -68,11 +68,13 @@ def test_closed_loop_cost_is_v_in_2d(world, order, alpha):
 
 @pytest.mark.slow
 def test_the_certificate_can_fail():
-    """Fixed Euler steps cannot follow u* ~ λ/d next to a costly wall (wall_step=None):
-    robots hit walls far more often than V allows and pay for it."""
+    """Fixed Euler steps cannot follow u* ~ λ/d next to a costly wall (wall_step=None,
+    wall_noise=None): robots hit walls far more often than V allows and pay for it.
+    (Either limit alone suffices here: with the noise limit only, 0.1 % and 0.0 %
+    collisions and a cost of 12.67 ± 0.17 and 12.65 ± 0.16 at V = 12.6.)"""
     problem = fn.NavigationProblem(README, sigma=2.0, lam=1.0, costs=COSTS)
     field = fn.solve(problem, h=0.2)
-    V0, out = closed_loop(field, X0, n_paths=1000, wall_step=None)
+    V0, out = closed_loop(field, X0, n_paths=1000, wall_step=None, wall_noise=None)
     # measured 16-20 % collisions against a bound of 0.06 %, and a mean cost 1.4-2.3 above V
     # at both dt (beyond 3 SE; the dt-bias estimate itself is then large, 0.3-0.9)
     assert out[0][2] > 0.05 and out[1][2] > 0.05, out

@@ -57,6 +57,7 @@ class GridDomain:
     table: np.ndarray
     bridge = True
     _normals = None
+    _stretch = 1.0
 
     @classmethod
     def from_field(cls, field, chunk: int = 1 << 16) -> GridDomain:
@@ -67,16 +68,18 @@ class GridDomain:
         total = int(np.prod(shape))
         tab = np.full((total, 4), np.inf)
         tab[:, 3] = 0.0
-        idx_all, nrm_all = [], []
+        idx_all, nrm_all, stretch = [], [], 1.0
         for s0 in range(0, total, chunk):
             idx = np.arange(s0, min(total, s0 + chunk))
             X = field.origin + np.array(np.unravel_index(idx, shape)).T * field.h
-            nrm = _node_table(world, X, field.h, tab[s0:s0 + chunk])  # a view: filled
+            nrm, st = _node_table(world, X, field.h, tab[s0:s0 + chunk])  # a view: filled
+            stretch = max(stretch, st)
             known = np.flatnonzero(np.isfinite(nrm[:, 0]))
             idx_all.append(idx[known])
             nrm_all.append(nrm[known])
         out = cls(field, tab)
         object.__setattr__(out, "_normals", (np.concatenate(idx_all), np.concatenate(nrm_all)))
+        object.__setattr__(out, "_stretch", stretch)
         return out
 
     # -- PathDomain ----------------------------------------------------------
@@ -178,14 +181,18 @@ class GridDomain:
     def point_distances(self, x: np.ndarray, info: np.ndarray) -> np.ndarray:
         """``info : (K, ≥2)`` (interpolated table rows at ``x : (K, n)``) with columns 0
         and 1 lowered to the distances at the points themselves where info[:, 0] is
-        below 3 cells: the box faces, and each part's ``d/|∇d|`` (central
-        differences, step h/4). The nodal interpolant stays about h/4 above the
+        below 3 cells times the largest ``1/|∇d|`` of the node table (the nodal
+        values are ``d/|∇d|``, so a point with d below 3 cells may read up to that
+        much more: ex12's scaled clearance, 1/|∇d| up to 5, read 3.5–7.7 cells at
+        points 1–2 cells from a disc, and their steps jumped in): the box faces,
+        and each part's ``d/|∇d|`` (central differences, step h/4). The nodal
+        interpolant stays about h/4 above the
         true distance at a curved surface, which lets the wall-step limit take
         Euler steps whose noise jumps into it (4D ball, h = 1/6: collisions 4.4 %
-        with the interpolant, 2.9 % with these; bound 0.24 %). For the rollout
-        kernel (see the report of issue 19: not called by it yet)."""
+        with the interpolant, 2.9 % with these; bound 0.24 %). The rollout kernel
+        calls it after each step (the step limits, the bridge, the clearance)."""
         out = np.array(info, dtype=float)
-        near = np.flatnonzero(out[:, 0] < 3 * float(np.max(self.field.h)))
+        near = np.flatnonzero(out[:, 0] < 3 * float(np.max(self.field.h)) * self._stretch)
         if near.size == 0:
             return out
         tab = np.full((near.size, 4), np.inf)
@@ -235,7 +242,8 @@ def _gradient(world, name, X, eps):
 
 def _node_table(world, X, h, tab):
     """Fill ``tab : (K, 4)`` (columns 0–2) at the nodes ``X : (K, n)``; return the unit
-    normal ``(K, n)`` of the nearest boundary (NaN where unknown).
+    normal ``(K, n)`` of the nearest boundary (NaN where unknown) and the largest
+    ``1/|∇d|`` applied (1.0 for none).
 
     A part's value d is taken as its distance, corrected to ``d/|∇d|`` within 3
     cells of its surface (central differences, step h/4): exact for a signed
@@ -255,6 +263,7 @@ def _node_table(world, X, h, tab):
             nrm[sel] = np.eye(n)[k]
             tab[:, 1] = np.minimum(tab[:, 1], d)
     reach = 3 * float(np.max(h))
+    stretch = 1.0
     for name in (*world.obstacles, *world.goals):
         d = world.distance(name, X)
         if d is None:
@@ -265,7 +274,11 @@ def _node_table(world, X, h, tab):
         if near.size:
             g = _gradient(world, name, X[near], 0.25 * np.asarray(h))
             gn = np.linalg.norm(g, axis=1)
-            d[near] = d[near] / np.clip(gn, 1e-2, 1e2)
+            gn = np.clip(gn, 1e-2, 1e2)
+            pos = d[near] > 0  # outside the part (inside, d = 0 whatever |∇d|)
+            if pos.any():
+                stretch = max(stretch, float(np.max(1 / gn[pos])))
+            d[near] = d[near] / gn
         col = 1 if name in world.obstacles else 2
         tab[:, col] = np.minimum(tab[:, col], d)
         sel = d < best
@@ -275,4 +288,4 @@ def _node_table(world, X, h, tab):
             m = sel[near]
             nrm[near[m]] = g[m] / np.maximum(np.linalg.norm(g[m], axis=1, keepdims=True), 1e-300)
     tab[:, 0] = np.minimum(tab[:, 1], tab[:, 2])
-    return nrm
+    return nrm, stretch

@@ -9,6 +9,10 @@ still have crossed the boundary during the step: with ``bridge`` (domains with
 boundary distances) it is stopped with the Brownian-bridge probability
 ``exp(−2 d₀d₁ / (nᵀΣn · dt))`` (d₀, d₁ the distances to the boundary at both
 ends, n its normal), which removes the O(√dt) late-exit bias of plain Euler.
+Where noise acts across the nearest obstacle or wall, a moving path's step is
+shortened so that its drift is at most ``wall_step · d`` and its noise at most
+``wall_noise · d`` (floored at ``_WALL_FLOOR · dt``; the measurements are in
+:mod:`femnav.paths._rollouts`).
 
 Two implementations of the steps, one per case (never both for one case): on a
 :class:`RolloutDomain` with nothing user-defined in the loop (u* of a

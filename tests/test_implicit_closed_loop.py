@@ -1,5 +1,7 @@
 """Closed loops on n-dimensional grid fields: exits, distances and the wall layer."""
 
+from functools import lru_cache
+
 import numpy as np
 from test_implicit import A_IN, B_OUT, LAM, PHI_B, shell
 
@@ -55,17 +57,27 @@ def test_scaled_distances_are_calibrated_and_projected():
     assert dom.part_names[part[0]] == "wall" and np.allclose(pts, [[1.0, 0.0, 0.2]])
 
 
+BALL_C, BALL_R = np.array([0.1, 0.1, 0.0, 0.0]), 0.3
+
+
+@lru_cache(maxsize=None)
+def ball_field_4d():
+    """A 4D box with a costly ball (6, λ = 0.5) and a goal ball, on a grid of h = 1/6."""
+    world = fn.ImplicitWorld(
+        bounds=[(-1, 1)] * 4,
+        obstacles={"ball": lambda X: np.linalg.norm(X - BALL_C, axis=1) - BALL_R},
+        goals={"goal": lambda X: np.linalg.norm(X - [0.6, 0.6, 0.2, 0.0], axis=1) - 0.25})
+    return fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=0.5,
+                                         costs={"goal": 0.0, "ball": 6.0, "wall": 6.0}), 1 / 6)
+
+
 def test_cut_cells_repel_like_lambda_over_d():
     """Next to a costly ball Ψ is linear in d and −∂V/∂n = λ/d (a Bessel(3) radial
     process: it never reaches the wall). 4D, h = 1/6: at d = 0.003 and 0.01 the
     median of d (−∂V/∂n)/λ is 0.90 and 0.89 with the cut cells evaluated as
     Ψ_b + d(x) S(x); the multilinear Ψ with axis ghosts gave 0.14 and 0.40."""
-    c, R = np.array([0.1, 0.1, 0.0, 0.0]), 0.3
-    world = fn.ImplicitWorld(
-        bounds=[(-1, 1)] * 4, obstacles={"ball": lambda X: np.linalg.norm(X - c, axis=1) - R},
-        goals={"goal": lambda X: np.linalg.norm(X - [0.6, 0.6, 0.2, 0.0], axis=1) - 0.25})
-    field = fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=0.5,
-                                          costs={"goal": 0.0, "ball": 6.0, "wall": 6.0}), 1 / 6)
+    c, R = BALL_C, BALL_R
+    field = ball_field_4d()
     assert field.layer is not None
     E = np.random.default_rng(0).normal(size=(400, 4))
     E /= np.linalg.norm(E, axis=1, keepdims=True)

@@ -11,6 +11,7 @@ closed-loop cost against V, each within 3 standard errors.
 
 import numpy as np
 import pytest
+from test_implicit_closed_loop import ball_field_4d
 from test_rollout_speed import agree, both
 
 import femnav as fn
@@ -68,12 +69,7 @@ def test_grid_ball_collisions_with_the_noise_limit():
     distances), h = 1/6, 1500 paths: collisions within the bound + 3 SE
     (measured 0.6 % against 0.33 % + 3 SE = 0.77 %); without the noise limit
     2.5 % (and 0.9 % with wall_noise = 0.2)."""
-    c, R = np.array([0.1, 0.1, 0.0, 0.0]), 0.3
-    world = fn.ImplicitWorld(
-        bounds=[(-1, 1)] * 4, obstacles={"ball": lambda X: np.linalg.norm(X - c, axis=1) - R},
-        goals={"goal": lambda X: np.linalg.norm(X - [0.6, 0.6, 0.2, 0.0], axis=1) - 0.25})
-    field = fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=0.5,
-                                          costs={"goal": 0.0, "ball": 6.0, "wall": 6.0}), 1 / 6)
+    field = ball_field_4d()
     x0 = np.array([-0.4, -0.4, -0.1, 0.0])
     r = field.simulate(x0, n_paths=1500, seed=0)
     b, se = bound_and_se(float(field.value(x0)), 1500)

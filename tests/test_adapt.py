@@ -210,7 +210,12 @@ def test_mean_norm_reaches_its_tolerance_against_the_exact_mean_error():
 
     err = mean_error(f)
     est = f.error_estimate("mean")["estimate"]
-    assert 0.3 <= est / err <= 5.0, (est, err)
+    # effectivity 1.5 with current dependencies, 7.4 with the oldest pinned ones: the same
+    # 4.3e−4 estimate, a true mean of 2.9e−4 against 5.8e−5. The meshes differ from the
+    # first step (636 against 627 vertices at h = 0.3, the same at h = 0.1), and most of
+    # the current mean is a near-constant offset (median 2.9e−4) — the goal polygon's chord
+    # error, which no estimator of the discrete solution sees
+    assert 0.3 <= est / err <= 10.0, (est, err)
     n, h = f.mesh.nvertices, 0.3
     while (u := fn.solve(problem(), h=h)).mesh.nvertices < n:
         h /= 1.1

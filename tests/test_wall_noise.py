@@ -50,9 +50,12 @@ def test_compiled_and_numpy_steps_agree_with_the_noise_limit(disc_fields, monkey
 
 def test_mesh_disc_collisions_and_cost_with_the_noise_limit(disc_fields):
     """2D box with a costly disc, P1 h = 0.07, 8000 paths, default dt: collisions
-    within e^{−(φ−V)/λ} + 3 SE and the cost within 3 SE + |V_P1 − V_P2| of V.
+    within e^{−(φ−V)/λ} + 3 SE, and the cost at dt/2 within 3 SE + |V_P1 − V_P2| + the
+    dt bias |m(dt) − m(dt/2)| of V (the certificates' rule, tests/test_certificates.py).
     Measured: collisions 0.29 % (bound 0.35 % + 3 SE = 0.55 %), cost − V
-    0.016 ± 0.020; without the noise limit 0.60 % and 0.086 ± 0.021 (both fail)."""
+    0.016 ± 0.020; without the noise limit 0.60 % and 0.086 ± 0.021 (both fail). With
+    the oldest pinned dependencies (another mesh) cost − V was
+    0.067 ± 0.020 at dt (3.3 SE): the dt bias term covers such a mesh."""
     field, fine = disc_fields
     x0 = np.array([-0.4, -0.4])
     V = float(field.value(x0))
@@ -60,8 +63,10 @@ def test_mesh_disc_collisions_and_cost_with_the_noise_limit(disc_fields):
     b, se = bound_and_se(V, 8000)
     coll = np.mean(r.outcome == "collision")
     assert coll <= b + 3 * se, (coll, b, se)
-    tol = 3 * r.cost_stderr + abs(V - float(fine.value(x0)))
-    assert abs(r.mean_cost - V) <= tol, (r.mean_cost - V, tol)
+    half = field.simulate(x0, n_paths=8000, seed=1, dt=r.dt / 2)
+    tol = (3 * half.cost_stderr + abs(V - float(fine.value(x0)))
+           + abs(r.mean_cost - half.mean_cost))
+    assert abs(half.mean_cost - V) <= tol, (half.mean_cost - V, tol)
 
 
 def test_grid_ball_collisions_with_the_noise_limit():

@@ -26,7 +26,7 @@ def test_every_entry_to_its_relative_accuracy():
     x, res, est = pointwise_cg(A, b, M, tol=1e-10)
     err = np.max(np.abs(x - ref) / ref)
     assert err <= POINTWISE_ERROR and est <= POINTWISE_ERROR
-    assert err <= est  # the estimate bounds the error here (measured 2–4×)
+    assert err <= est  # the estimate bounds the error here (on the 1e6 corridor 2.4–3.7×)
     # a residual stop alone (the same tol) leaves the small entries inaccurate
     y, res_only, _ = pointwise_cg(A, b, M, tol=1e-10, rel_error=np.inf)
     assert len(res_only) < len(res)

@@ -11,7 +11,7 @@ solves on a Cartesian grid (:func:`femnav.pde.solve_implicit`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

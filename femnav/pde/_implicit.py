@@ -158,7 +158,6 @@ def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
     degenerate problem imposes none; the smallest φ of the parts containing a node)."""
     world = problem.world
     total = int(np.prod(shape))
-    n = len(shape)
     cost = problem.dirichlet_cost if getattr(problem, "degenerate", False) else problem.boundary_cost
     free = np.ones(total, bool)
     phi = np.full(total, np.nan)

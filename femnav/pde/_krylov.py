@@ -253,8 +253,8 @@ def pointwise_cg(A, b: np.ndarray, M, *, x0: np.ndarray | None = None, tol: floa
     contraction ``ρ = δ_k / δ_{k−1}`` (the larger of the last two ratios), the
     error left is about ``δ_k ρ / (1 − ρ)``. CG stops when that is at most
     ``rel_error`` *and* the relative residual is at most ``tol``. Measured on the
-    1e6-unknown screened corridor (x from 1 down to 2e−9): the estimate is 2–4×
-    the true max |ΔV|/λ from iteration 10 on, and the stop comes after 21
+    1e6-unknown screened corridor (x from 1 down to 2e−9): the estimate is
+    2.4–3.7× the true max |ΔV|/λ at iterations 15–21, and the stop comes after 21
     iterations (true max |ΔV|/λ = 2.8e−6) where the e^{−spread} rule took 25
     (4.7e−8).
 

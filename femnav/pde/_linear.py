@@ -70,19 +70,6 @@ def direct_is_cheaper(n: int, nnz: int, dim3: bool = False, limit: float | None 
     return n * max(1.0, c / ref) <= limit
 
 
-def _sa_hierarchy(Aii, P=None):
-    """Smoothed aggregation for the symmetric system ``Aii`` (:func:`~._sa.sa_hierarchy`).
-
-    With ``P`` (interior fine DOFs × interior coarse DOFs: the P1 space inside P2)
-    the first coarse level is the Galerkin operator ``PᵀAP`` — a P1-like matrix —
-    with smoothed aggregation below it and symmetric Gauss–Seidel on every level
-    (p-multigrid). Measured on a 2D P2 Laplace system of 230k unknowns, tol 1e−13:
-    19 CG iterations against 37 for SA on the P2 matrix, setup 0.4 s against 1.5 s,
-    solve 2.7 s against 5.6 s (a loaded machine).
-    """
-    return sa_hierarchy(Aii, P)
-
-
 def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=None, warm=False):
     """Small dynamic range, no drift: SA + CG on the unscaled symmetric system.
 
@@ -123,7 +110,7 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
             info.update(method="sa-cg reused (unscaled, symmetric)", iterations=len(res) - 1,
                         residual=rel, levels=len(old.levels), reused=True, pointwise=est)
             return _clip_symmetric(Aii, AIB, Wi, phi, lam, w0, psi, info)
-    ml = _sa_hierarchy(Aii, P)
+    ml = sa_hierarchy(Aii, P)
     if reuse is not None:
         reuse.clear()
         reuse["sa"] = ml

@@ -49,8 +49,11 @@ def sa_hierarchy(A: sp.csr_matrix, top: sp.csr_matrix | None = None):
     A : (n, n) sparse
     top : (n, m) sparse, optional
         A given first prolongation (the P1 space inside P2): the first coarse
-        level is ``topᵀ A top``, with smoothed aggregation below it
-        (p-multigrid).
+        level is ``topᵀ A top``, with smoothed aggregation below it and symmetric
+        Gauss–Seidel on every level (p-multigrid). Measured on a 2D P2 Laplace
+        system of 230k unknowns, tol 1e−13: 19 CG iterations against 37 for SA
+        on the P2 matrix, setup 0.4 s against 1.5 s, solve 2.7 s against 5.6 s
+        (a loaded machine).
 
     Returns
     -------

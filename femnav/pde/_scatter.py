@@ -303,8 +303,8 @@ def row_signs(A: sp.csr_matrix, interior: np.ndarray, tol: float = 1e-10) -> tup
         The largest off-diagonal entry relative to its |diagonal| (0 if none is positive).
     """
     A = sp.csr_matrix(A)
-    return _row_signs(A.indptr, A.indices, np.asarray(A.data, dtype=np.float64), np.asarray(interior, np.bool_),
-                      float(tol))
+    return _row_signs(A.indptr, A.indices, np.asarray(A.data, dtype=np.float64),
+                      np.asarray(interior, np.bool_), float(tol))
 
 
 def cells_to_csr(dofs: np.ndarray, values, n: int, pairs=None, symmetric: bool = False,

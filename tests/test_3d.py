@@ -345,17 +345,26 @@ def test_tetgen_keeps_the_element_budget():
 
 
 def test_auto_refine_switches_at_the_estimate(monkeypatch):
-    """refine="auto" (the default) meshes at h below AUTO_REFINE_TETS estimated tets and at
-    2h split into 8 above; a bad refine is a MeshError."""
+    """refine="auto" (the default) meshes at h below AUTO_REFINE_TETS estimated tets, at
+    2h split into 8 above, at 4h split twice above AUTO_REFINE2_TETS; a bad refine is a
+    MeshError."""
     import femnav.mesh._tetgen as tg
 
-    small = mesh_world3d(SHELL, 0.25)
-    assert small.stats["refine"] == 0 and small.stats["n_tetgen"] == small.mesh.nelements
-    monkeypatch.setattr(tg, "AUTO_REFINE_TETS", small.stats["estimated_elements"] / 2)
-    split = mesh_world3d(SHELL, 0.25)
-    assert split.stats["refine"] == 1 and split.mesh.nelements == 8 * split.stats["n_tetgen"]
+    def tetgen_tets(wm):  # boundary caps are removed before the splits
+        return wm.stats["n_tetgen"] - wm.stats["n_caps"]
+
+    small = mesh_world3d(SHELL, 0.1)
+    assert small.stats["refine"] == 0 and tetgen_tets(small) == small.mesh.nelements
+    est = small.stats["estimated_elements"]
+    monkeypatch.setattr(tg, "AUTO_REFINE_TETS", est / 2)
+    split = mesh_world3d(SHELL, 0.1)
+    assert split.stats["refine"] == 1 and split.mesh.nelements == 8 * tetgen_tets(split)
+    monkeypatch.setattr(tg, "AUTO_REFINE2_TETS", est / 1.5)
+    split2 = mesh_world3d(SHELL, 0.1)
+    assert split2.stats["refine"] == 2 and split2.mesh.nelements == 64 * tetgen_tets(split2)
     # the same mesh size: within the estimate's spread of the direct one
-    assert 0.5 < split.mesh.nelements / small.mesh.nelements < 2
+    for wm in (split, split2):
+        assert 0.5 < wm.mesh.nelements / small.mesh.nelements < 2
     for bad in ("yes", -1, 1.5):
         with pytest.raises(fn.MeshError):
             mesh_world3d(SHELL, 0.25, refine=bad)

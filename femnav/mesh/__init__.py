@@ -15,7 +15,7 @@ from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
 )
 from ._triangle import mesh_world, p2_mesh, delaunay_flips
-from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME, AUTO_REFINE_TETS
+from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME, AUTO_REFINE_TETS, AUTO_REFINE2_TETS
 from ._backends import MESHERS_2D, MESHERS_3D
 from ._grids import grid_mesh, structured_grid
 from ._match import check_mesh_matches
@@ -37,6 +37,7 @@ __all__ = [
     "p2_mesh3d",
     "TETS_PER_VOLUME",
     "AUTO_REFINE_TETS",
+    "AUTO_REFINE2_TETS",
     "grid_mesh",
     "mesh_entities",
     "simplex_entities",

@@ -45,26 +45,28 @@ import skfem
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .._simplex import facet_normals, orient, renumber, signed_volumes
+from .._simplex import facet_normals, orient, renumber
 from .._validate import count, positive_number, real, spd
 from ..errors import MeshError
 from ..geometry import World3D
 from ._backends import DEFAULT_MESHER_3D, NAMES, check_mesher, tetgen_backend
 from ._budget import tetgen_quality as _quality
+from ._snap import drop_boundary_caps, snap_vertices
+from ._split import red_refine
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
     _keys,
     mesh_entities,
-    simplex_entities,
     simplex_mesh,
     with_named_boundaries,
 )
 
-__all__ = ["mesh_world3d", "p2_mesh3d", "TETS_PER_VOLUME", "AUTO_REFINE_TETS"]
+__all__ = ["mesh_world3d", "p2_mesh3d", "TETS_PER_VOLUME", "AUTO_REFINE_TETS", "AUTO_REFINE2_TETS"]
 
 TETS_PER_VOLUME = 1.9  # measured: TetGen tets per regular-tet volume of edge h
 AUTO_REFINE_TETS = 1_000_000  # refine="auto": TetGen at 2h and one 8× split from here
+AUTO_REFINE2_TETS = 4_000_000  # ... and at 4h with two splits from here
 _REG_TET = 1.0 / (6.0 * math.sqrt(2.0))  # volume of the regular tetrahedron of unit edge
 
 
@@ -187,77 +189,6 @@ def _match_facets(ent, faces):
     return bf, np.where(found, order[pos], -1)
 
 
-_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))
-
-
-def _refine(p, t, faces, fleaf):
-    """Red refinement: every tet into 8 (shortest inner diagonal), every face into 4."""
-    n = np.int64(len(p))
-    edges, t2e, _ = simplex_entities(t, _EDGES, n)  # (2, ne) in the order of their keys
-    m = n + t2e.T
-    p = np.vstack([p, 0.5 * (p[edges[0]] + p[edges[1]])])
-    uk = edges[0] * n + edges[1]
-    m01, m12, m02, m03, m13, m23 = m.T
-    kids = [np.c_[t[:, 0], m01, m02, m03], np.c_[t[:, 1], m01, m12, m13],
-            np.c_[t[:, 2], m02, m12, m23], np.c_[t[:, 3], m03, m13, m23]]
-    cases = [(m02, m13, (m01, m12, m23, m03)), (m12, m03, (m01, m02, m23, m13)),
-             (m01, m23, (m12, m02, m03, m13))]
-    dl = np.stack([np.linalg.norm(p[a] - p[b], axis=1) for a, b, _ in cases])
-    best = np.argmin(dl, axis=0)
-    octa = np.empty((4, len(t), 4), np.int64)
-    for c, (a, b, ring) in enumerate(cases):
-        sel = best == c
-        for k in range(4):
-            octa[k, sel] = np.c_[a, b, ring[k], ring[(k + 1) % 4]][sel]
-    t = np.vstack(kids + list(octa))
-    f = np.sort(faces, axis=1).astype(np.int64)
-    mid = [n + np.searchsorted(uk, f[:, i] * n + f[:, j]) for i, j in ((0, 1), (1, 2), (0, 2))]
-    a, b, c = f.T
-    faces = np.vstack([np.c_[a, mid[0], mid[2]], np.c_[b, mid[0], mid[1]],
-                       np.c_[c, mid[2], mid[1]], np.c_[mid[0], mid[1], mid[2]]])
-    return p, t, faces, np.tile(fleaf, 4)
-
-
-def _snap_vertices(p, t, faces, fleaf, leaf_surf, first_new):
-    """Project vertices ≥ ``first_new`` that lie only on one curved surface onto it
-    (``t`` positively oriented). A move that would flatten a tet to under 1e-3 of
-    its volume is undone, so boundary slivers keep their vertices."""
-    own = np.array([-1 if s is None else k for k, s in enumerate(leaf_surf)])[fleaf]
-    curved = np.zeros(len(faces), bool)
-    for k, s in enumerate(leaf_surf):
-        sel = np.flatnonzero(fleaf == k)
-        if s is not None and sel.size:
-            curved[sel] = s.curved(facet_normals(p, faces[sel]))
-    v, o = faces.ravel(), np.repeat(own, 3)
-    order = np.lexsort((o, v))  # per vertex: the smallest and largest owner
-    vs, os_ = v[order], o[order]
-    st = np.flatnonzero(np.r_[True, vs[1:] != vs[:-1]])
-    en = np.r_[st[1:], len(vs)] - 1
-    verts, lo, hi = vs[st], os_[st], os_[en]
-    anyc = np.zeros(len(p), bool)
-    anyc[v[np.repeat(curved, 3)]] = True
-    ok = (lo == hi) & (lo >= 0) & anyc[verts] & (verts >= first_new)
-    q = p.copy()
-    for k, s in enumerate(leaf_surf):
-        sel = verts[ok & (lo == k)]
-        if sel.size:
-            q[sel] = s.project(p[sel])
-    moved = np.zeros(len(p), bool)
-    moved[verts[ok]] = True
-    near = np.flatnonzero(moved[t].any(axis=1))  # only tets touching a moved vertex
-    tn = t[near]
-
-    d0 = signed_volumes(p, tn)
-    for _ in range(10):  # undo the moves that flatten or invert a tet (boundary slivers)
-        bad = np.unique(tn[signed_volumes(q, tn) <= 1e-3 * d0])
-        bad = bad[moved[bad]]
-        if not bad.size:
-            return q
-        q[bad], moved[bad] = p[bad], False
-    raise MeshError("projecting refined boundary vertices onto curved surfaces inverted "
-                    "tetrahedra; use a smaller refine or a finer h")
-
-
 def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma=None,
                  refine: int | str = "auto", min_ratio: float = 2.0, min_dihedral: float = 10.0,
                  max_elements: int = DEFAULT_MAX_ELEMENTS,
@@ -343,7 +274,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
 
     H, free, V, F, leaf, leaf_part, leaf_surf, vmax, est = surface(refine)
     if auto and est > AUTO_REFINE_TETS:
-        refine = 1
+        refine = 1 if est <= AUTO_REFINE2_TETS else 2
         H, free, V, F, leaf, leaf_part, leaf_surf, vmax, est = surface(refine)
     if est > max_elements:
         raise MeshError(f"h={h:g} would give about {est:.3g} tetrahedra, more than "
@@ -381,14 +312,20 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     t0 = time.perf_counter()
     p, t, faces = renumber(p, t, faces)
     times["renumber"] = time.perf_counter() - t0
+    # the mesher's own points on curved facets lie on the chords (see ._snap): onto
+    # the surface with them, caps removed first, as the midpoints of every split below
+    t0 = time.perf_counter()
+    t, faces, fleaf, n_caps = drop_boundary_caps(p, t, faces, fleaf, leaf_surf)
+    p = snap_vertices(p, t, faces, fleaf, leaf_surf, 0)
+    times["snap"] = time.perf_counter() - t0
     if refine:
         times["refine"] = 0.0
         for _ in range(refine):
             t0 = time.perf_counter()
             nold = len(p)
-            p, t, faces, fleaf = _refine(p, t, faces, fleaf)
+            p, t, faces, fleaf = red_refine(p, t, faces, fleaf)
             t, _ = orient(p, t)
-            p = _snap_vertices(p, t, faces, fleaf, leaf_surf, nold)
+            p = snap_vertices(p, t, faces, fleaf, leaf_surf, nold)
             t1 = time.perf_counter()
             p, t, faces = renumber(p, t, faces)
             times["refine"] += t1 - t0
@@ -411,7 +348,8 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     times["facets"] = time.perf_counter() - t0
     stats = {"n_elements": int(mesh.nelements), "n_vertices": int(mesh.nvertices),
              "n_tetgen": n_tetgen, "estimated_elements": float(est),
-             "n_surface_triangles": len(F), "n_holes": len(holes), "seconds": times,
+             "n_surface_triangles": len(F), "n_holes": len(holes), "n_caps": n_caps,
+             "seconds": times,
              "mesher": mesher, "refine": refine}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      bf[on_surf], ci[bleaf[on_surf]], curves, stats, entities=ent)

@@ -58,7 +58,7 @@ def _entities(t, local, n):  # pragma: no cover - compiled
     for v in range(n):
         start[v + 1] += start[v]
     key = np.empty(m, np.int64)  # the other vertices of the facet, as one integer
-    orig = np.empty(m, np.int64)
+    orig = np.empty(m, np.int64)  # ix·nt + c: the flat index into t2f
     nxt = start[:n].copy()
     for ix in range(nloc):  # in the order (local facet, cell): equal keys keep it
         for c in range(nt):
@@ -75,8 +75,8 @@ def _entities(t, local, n):  # pragma: no cover - compiled
                 key[b + 1], orig[b + 1] = key[b], orig[b]
                 b -= 1
             key[b + 1], orig[b + 1] = k, o
-    facets = np.empty((d, m), np.int64)
-    t2f = np.empty((nloc, nt), np.int64)
+    facets = np.empty((d, m), t.dtype)
+    t2f = np.empty(nloc * nt, np.int64)
     f2t = np.full((2, m), -1, np.int32)
     nf = 0
     for v in range(n):
@@ -91,13 +91,13 @@ def _entities(t, local, n):  # pragma: no cover - compiled
                 facets[r, nf] = k % n
                 k //= n
             for e in range(a, b):
-                t2f[orig[e] // nt, orig[e] % nt] = nf
+                t2f[orig[e]] = nf
             f2t[0, nf] = orig[a] % nt
             if b - a > 1:
                 f2t[1, nf] = orig[b - 1] % nt
             nf += 1
             a = b
-    return facets[:, :nf].copy(), t2f, f2t[:, :nf].copy()
+    return facets[:, :nf].copy(), t2f.reshape(nloc, nt), f2t[:, :nf].copy()
 
 
 def mesh_entities(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -140,8 +140,8 @@ def simplex_entities(t: np.ndarray, local, n: int):
 
     Returns
     -------
-    ent : (m, ne) int64
-        Sorted vertices of each distinct sub-simplex, in lexicographic order
+    ent : (m, ne) int
+        Sorted vertices of each distinct sub-simplex (the dtype of ``t``), in lexicographic order
         (``np.unique`` of their keys).
     t2e : (k, nc) int64
         The sub-simplex of each cell's local one.
@@ -153,7 +153,10 @@ def simplex_entities(t: np.ndarray, local, n: int):
     local = np.ascontiguousarray(local, dtype=np.int64)
     if float(n) ** (local.shape[1] - 1) >= 2.0**62:  # the keys would overflow
         raise MeshError(f"a mesh of {n} vertices is too large for 64-bit facet keys")
-    return _entities(np.ascontiguousarray(t, dtype=np.int64), local, int(n))
+    t = np.asarray(t)
+    if t.dtype not in (np.int32, np.int64):
+        t = t.astype(np.int64)
+    return _entities(t, local, int(n))  # any layout: mesh.t.T is read without a copy
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,8 +225,8 @@ def simplex_mesh(p, t) -> skfem.Mesh:
     (its facets: :func:`mesh_entities`)."""
     p = np.ascontiguousarray(np.asarray(p, dtype=np.float64).T)
     t = np.asarray(t)
-    if p.shape[0] == 3:
-        return skfem.MeshTet(p, np.ascontiguousarray(t.T))
+    if p.shape[0] == 3:  # (scikit-fem keeps a tet's vertex order, so its orientation)
+        return skfem.MeshTet(p, np.ascontiguousarray(t.T, dtype=np.int32))  # one copy
     # each triangle's vertices ascending, as scikit-fem's MeshTri ``sort_t`` makes
     # them, but sorted along the short rows (scikit-fem sorts the (3, nc) array by
     # columns: 0.33 s at 1.8M triangles, and again in every ``with_boundaries``)

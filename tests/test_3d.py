@@ -344,6 +344,29 @@ def test_tetgen_keeps_the_element_budget():
             fn.mesh_world3d(world, 0.3, **kw)
 
 
+@pytest.mark.parametrize("refine", [0, 1, 2])
+def test_boundary_vertices_lie_on_the_exact_spheres(refine):
+    """The mesher's points on curved facets and every split's midpoints are projected onto
+    the spheres (boundary caps removed first). Without it 41-54 % of the outer sphere's
+    vertices were off it at h = 0.1, by up to twice the chord error, and the volume was
+    the chord polyhedron's."""
+    from femnav._simplex import signed_volumes
+
+    wm = mesh_world3d(SHELL, 0.1, refine=refine)
+    m = wm.mesh
+    for name, rad in (("wall", B), ("goal", A)):
+        v = np.unique(m.facets[:, m.boundaries[name]])
+        on = np.abs(np.linalg.norm(m.p[:, v], axis=0) - rad) < 1e-9
+        assert on.mean() > 0.85, (name, on.mean())
+    vol = signed_volumes(m.p.T, m.t.T) / 6
+    assert vol.min() > 0
+    # near the volume of chords of size h (≈ area · h²/(8R) per sphere), not of the size
+    # TetGen met (h·2^refine): measured 0.98 / 1.77 / 2.86 of it, and 1.52 / 4.13 / 9.50
+    # with only the midpoints projected
+    chord = 4 * np.pi * (B**2 * 0.1**2 / (8 * B) - A**2 * 0.1**2 / (8 * A))
+    assert abs(vol.sum() - SHELL_VOLUME) < (1.2, 2.2, 3.5)[refine] * chord, vol.sum()
+
+
 def test_auto_refine_switches_at_the_estimate(monkeypatch):
     """refine="auto" (the default) meshes at h below AUTO_REFINE_TETS estimated tets, at
     2h split into 8 above, at 4h split twice above AUTO_REFINE2_TETS; a bad refine is a

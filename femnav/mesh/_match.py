@@ -5,9 +5,9 @@ would silently give the V of the other world. The mesh knows its boundary
 parts by name; each part's facets must lie on that part of the world: a point
 just outside the free space across a facet (its centre moved outward by a
 twentieth, or for curved parts half, of the facet's size) must be inside the named
-part. A part passes when
-most of its facets do (curved parts are realised by chords, so a few facets may
-miss by less than the chord's sagitta).
+part. A part passes when most of its facets do (curved parts are realised by
+chords, so a few facets may miss by less than the chord's sagitta); at most
+:data:`MATCH_SAMPLE` facets of a part, evenly spread, are checked.
 """
 
 from __future__ import annotations
@@ -17,10 +17,13 @@ import numpy as np
 from ..errors import MeshError
 from ._worldmesh import WorldMesh, outward_normals
 
-__all__ = ["check_mesh_matches"]
+__all__ = ["check_mesh_matches", "MATCH_SHARE", "MATCH_SAMPLE"]
 
 #: share of a part's facets that must lie on the part
 MATCH_SHARE = 0.8
+#: facets checked per part at most (evenly spread; the share's standard error ≤ 0.7 %):
+#: every facet of a 1e6-vertex 3D room took 2.4 s of the solve
+MATCH_SAMPLE = 4000
 
 
 def check_mesh_matches(wm: WorldMesh, world) -> None:
@@ -59,6 +62,8 @@ def check_mesh_matches(wm: WorldMesh, world) -> None:
         facets = np.asarray(facets, int)
         if facets.size == 0:
             continue
+        n_all = len(facets)
+        facets = facets[:: -(-n_all // MATCH_SAMPLE)]  # at most MATCH_SAMPLE, evenly spread
         verts = p[wm.facets[:, facets].T]  # (k, d, d)
         centre = verts.mean(axis=1)
         size = np.linalg.norm(verts[:, 1] - verts[:, 0], axis=1)
@@ -70,7 +75,7 @@ def check_mesh_matches(wm: WorldMesh, world) -> None:
         share = float(hit.mean())
         if share < MATCH_SHARE:
             where = centre[~hit][0]
-            bad.append(f"{name!r} ({share:.0%} of its {len(facets)} facets lie on it; e.g. "
+            bad.append(f"{name!r} ({share:.0%} of its {n_all} facets lie on it; e.g. "
                        f"near {np.round(where, 3).tolist()})")
     if bad:
         raise MeshError("the mesh is not a mesh of this world: its boundary parts "

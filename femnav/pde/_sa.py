@@ -32,13 +32,15 @@ _GS = ("gauss_seidel", {"sweep": "symmetric"})
 
 
 def _level(A, P=None):
+    """A level of the hierarchy, and ``Pᵀ A P`` (None without ``P``)."""
     from pyamg.multilevel import MultilevelSolver
 
     lev = MultilevelSolver.Level()
     lev.A = A
-    if P is not None:
-        lev.P, lev.R = P, P.T.tocsr()
-    return lev
+    if P is None:
+        return lev, None
+    lev.P, lev.R = P, P.T.tocsr()  # the transpose once (0.1-0.3 s per level at 1e6)
+    return lev, (lev.R @ (A @ P)).tocsr()
 
 
 def sa_hierarchy(A: sp.csr_matrix, top: sp.csr_matrix | None = None):
@@ -65,21 +67,23 @@ def sa_hierarchy(A: sp.csr_matrix, top: sp.csr_matrix | None = None):
     from pyamg.multilevel import MultilevelSolver
     from pyamg.relaxation.relaxation import gauss_seidel
     from pyamg.relaxation.smoothing import change_smoothers
-    from pyamg.strength import symmetric_strength_of_connection
 
     A = sp.csr_matrix(A)
     levels = []
     if top is not None:
         top = sp.csr_matrix(top)
-        levels.append(_level(A, top))
-        A = (top.T @ (A @ top)).tocsr()
+        lev, A = _level(A, top)
+        levels.append(lev)
     B = np.ones(A.shape[0])
     improve = True
     while A.shape[0] > MAX_COARSE and len(levels) < _MAX_LEVELS - 1:
         if improve:  # the candidate relaxed against A x = 0 (pyamg's default, finest only)
             gauss_seidel(A, B, np.zeros_like(B), iterations=4, sweep="symmetric")
             improve = False
-        agg, _ = standard_aggregation(symmetric_strength_of_connection(A, theta=0.0))
+        # θ = 0: pyamg's symmetric strength keeps every entry (|aᵢⱼ|² ≥ 0·|aᵢᵢaⱼⱼ|) and the
+        # aggregation reads only its pattern, so A's own pattern is the strength graph
+        # (building it took 2.5 s of the setup at 1e6 3D unknowns)
+        agg, _ = standard_aggregation(A)
         if agg.shape[1] == 0 or agg.shape[1] >= A.shape[0]:
             break  # nothing to aggregate: this level is the coarsest
         T, Bc = fit_candidates(sp.csr_matrix(agg), B[:, None])
@@ -89,10 +93,10 @@ def sa_hierarchy(A: sp.csr_matrix, top: sp.csr_matrix | None = None):
         DA = A.copy()
         DA.data *= np.repeat(w, np.diff(DA.indptr))
         P = (T - DA @ T).tocsr()
-        levels.append(_level(A, P))
-        A = (P.T.tocsr() @ (A @ P)).tocsr()
+        lev, A = _level(A, P)
+        levels.append(lev)
         B = np.asarray(Bc).ravel()
-    levels.append(_level(A))
+    levels.append(_level(A)[0])
     ml = MultilevelSolver(levels, coarse_solver="pinv")
     change_smoothers(ml, presmoother=_GS, postsmoother=_GS)
     return ml

@@ -13,12 +13,16 @@ wheel, AGPL-3) then makes a quality constrained-Delaunay mesh (radius-edge
 ratio ≤ 2, dihedral angles ≥ 10°, volume ≤ that of the regular tetrahedron
 of edge h) and hands the facet markers back on every refined boundary face.
 ``refine=k`` meshes at 2^k·h with TetGen and splits every tet into 8, k times
-(new boundary vertices projected onto the exact curved surfaces): several
-times faster for large meshes. The default ``refine="auto"`` takes k = 1 from
-:data:`AUTO_REFINE_TETS` estimated tetrahedra on (measured on the exact shell of
-``tests/test_3d.py`` at the same h, 60k–480k tets: the mesh is made 10–13×
-faster, the L2 error of Ψ is 1.3–1.6× and the max error 1.5–5× that of TetGen's
-mesh at h; TetGen makes 16–25k tets/s here, so ~60 s at 1e6 tets).
+(:mod:`._split`); the mesher's points on curved facets and every split's new
+boundary midpoints are projected onto the exact curved surfaces (:mod:`._snap`).
+The default ``refine="auto"`` takes k = 1 from :data:`AUTO_REFINE_TETS` and k = 2
+from :data:`AUTO_REFINE2_TETS` estimated tetrahedra on. Measured on the exact shell
+of ``tests/test_3d.py`` at h = 0.1 / 0.07 / 0.05 (60k–500k tets), L2 error of Ψ
+(Laplace): k = 0: 2.0e-3 / 9.5e-4 / –; k = 1: 2.3e-3 / 9.9e-4 / 5.0e-4;
+k = 2: 4.1e-3 / 2.3e-3 / 1.1e-3 (max error 1.2–3× k = 1's). Before the
+projection of the mesher's own points k = 1 gave 5.9e-3 / 2.3e-3 / 1.2e-3. TetGen
+makes 16–45k tets/s here (the 1e6-vertex room: 805k tets in 17 s at 2h, 104k in
+1.2 s at 4h).
 Closed cavities (obstacles or goals that do not touch the wall) get one hole
 point each, found by casting a ray from a cavity face into the cavity.
 

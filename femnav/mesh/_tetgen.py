@@ -214,10 +214,12 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         TetGen meshes at size ``h·2^refine``, then each tet is split into 8
         that many times (new boundary vertices projected onto the exact
         curved surfaces). Much faster than TetGen for large meshes; the
-        tets stay within three similarity classes of TetGen's (no longer
+        tets stay within a few similarity classes of TetGen's (no longer
         Delaunay), and the error at the same h is larger (see the module
-        notes). ``"auto"``: 1 where TetGen at h would make more than
-        :data:`AUTO_REFINE_TETS` tetrahedra, else 0.
+        notes); surfaces without an exact form (STL parts, Minkowski offsets)
+        keep facets of size ``h·2^refine``. ``"auto"``: 1 where TetGen at h
+        would make more than :data:`AUTO_REFINE_TETS` tetrahedra, 2 above
+        :data:`AUTO_REFINE2_TETS`, else 0.
     min_ratio, min_dihedral : float
         TetGen quality bounds (radius-edge ratio ≥ 1.1, dihedral angle in
         [0, 18] degrees: TetGen may not terminate beyond).

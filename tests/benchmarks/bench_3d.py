@@ -1,7 +1,7 @@
 """3D end to end: TetGen throughput on the room example and a ~1e6-unknown P1 solve.
 
 Run:  python tests/benchmarks/bench_3d.py [--quick] [--route refine|tetgen|both]
-      [--h H] [--amg auto|rs|sa|air] [--profile] [--reference]
+      [--h H] [--amg auto|rs|sa|air] [--profile] [--reference] [--breakdown]
 
 1. Meshing throughput: the furnished room of ``examples/ex05_room.py``
    meshed by :func:`femnav.mesh.mesh_world3d` at a few h; prints tets,
@@ -18,7 +18,8 @@ Run:  python tests/benchmarks/bench_3d.py [--quick] [--route refine|tetgen|both]
    stage (``field.info["seconds"]`` and the mesher's own split), the solver's
    iterations and sweeps, and peak memory. ``--amg`` picks the multigrid of
    the scaled solve (default ``"auto"``); ``--profile`` prints the top
-   cProfile entries of the solve.
+   cProfile entries of the solve; ``--breakdown`` the seconds of the solve
+   stage's parts (as ``solve_scaling.py --breakdown``).
 Not collected by pytest.
 """
 
@@ -68,7 +69,7 @@ def throughput(world, hs):
               f"{wm.stats['n_tetgen'] / tg:9.0f} {total:9.2f}", flush=True)
 
 
-def big_solve(problem, h, route, profile, amg="auto", reference=False):
+def big_solve(problem, h, route, profile, amg="auto", reference=False, parts=None):
     print(f"\n~1e6-unknown P1 solve, route {route!r}, h = {h}, amg {amg!r}:", flush=True)
     t0 = time.perf_counter()
     wm = mesh_world3d(problem.world, h, max_elements=20_000_000,
@@ -90,6 +91,8 @@ def big_solve(problem, h, route, profile, amg="auto", reference=False):
     print(f"  assemble {s['assemble']:.1f} s, solve {s['solve']:.1f} s "
           f"(solve() total {t_solve:.1f} s); end to end {t_mesh + t_solve:.1f} s; "
           f"peak RSS {peak_gb():.1f} GB", flush=True)
+    if parts is not None:
+        print("  solve stage: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()), flush=True)
     x = np.array([[0.6, 0.4, 1.2], [2.4, 2.0, 1.6]])
     print(f"  V at two points: {np.round(field.value(x), 4)}")
     if prof:
@@ -110,6 +113,7 @@ def main(argv=None):
     ap.add_argument("--route", choices=["auto", "refine", "tetgen", "both"], default="auto")
     ap.add_argument("--reference", action="store_true")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--breakdown", action="store_true")
     ap.add_argument("--h", type=float, default=None, help="mesh size of the big solve")
     ap.add_argument("--amg", default="auto", choices=["auto", "rs", "sa", "air"])
     ap.add_argument("--no-throughput", action="store_true")
@@ -119,8 +123,16 @@ def main(argv=None):
         throughput(ex.WORLD, (0.3, 0.2) if args.quick else (0.2, 0.14, 0.1))
     h = args.h or (0.15 if args.quick else 0.05)
     routes = ["refine", "tetgen"] if args.route == "both" else [args.route]
+    parts = None
+    if args.breakdown:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from solve_scaling import _instrument
+
+        parts = _instrument()
     for route in routes:
-        big_solve(ex.PROBLEM, h, route, args.profile, args.amg, args.reference)
+        big_solve(ex.PROBLEM, h, route, args.profile, args.amg, args.reference, parts)
+        if parts is not None:
+            parts.clear()
 
 
 if __name__ == "__main__":

@@ -309,7 +309,9 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
                 n_cut += int(ok.sum())
             keep = w > 0
             if cut.size:  # a link without flux extrapolates Ψ constantly (NaN)
-                ghosts.append((cut, nb[cut], t[cut], np.where(w[cut] > 0, pc, np.nan)))
+                te = _ghost_theta(world, cut, Xf[cut] + s * a * hs, part[part >= 0], t[cut],
+                                  dist)
+                ghosts.append((cut, nb[cut], te, np.where(w[cut] > 0, pc, np.nan)))
             dead = node[~keep[node]]
             if dead.size:
                 ghosts.append((dead, nb[dead], np.ones(dead.size), np.full(dead.size, np.nan)))
@@ -344,13 +346,45 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
     return A, x, phi, bnode, ghost
 
 
+def _ghost_theta(world, cut, xj, part, theta, dist):
+    """The θ ``(K,)`` of the ghost extrapolation of the cut links from the unknowns
+    ``cut : (K,)`` (ranks) to the nodes ``xj : (K, n)`` across the parts ``part : (K,)``:
+    ``d_i/(d_i − d_j)`` with the part's signed distances at both ends (``dist``: per
+    part, at the unknowns), the axis crossing ``theta`` where ``d_j ≥ 0`` (the node is
+    not inside that part).
+
+    The extrapolation along the grid line, ``Ψ_j = Ψ_i + (Ψ_b − Ψ_i)/θ``, is the linear
+    function of the distance to the surface only where the surface is flat. A line
+    that grazes a curved surface crosses it at θ ≈ ½ from a node a small d_i away,
+    and a node just inside (d_j → 0⁻) then got Ψ_j ≈ −Ψ_i: ex13 at 16⁵, a node at
+    d_j = −4·10⁻⁴ held −1.0 × the Ψ of its neighbours, where Ψ linear in d gives
+    −0.03. The field's wall layer reads the slope (Ψ_j − Ψ_b)/d_j of such a node
+    (:mod:`femnav.field._grid_layer`): it was 10–100× the neighbours' slopes, V had a
+    false valley along the surface (V 1.81 at d = 0.06, 2.34 at d = 0.13) and the
+    closed-loop cost rose 0.6 above V. With the distances, every link gives
+    ``Ψ_b + d_j (Ψ_i − Ψ_b)/d_i``: the slope of the unknown, carried to the ghost.
+    """
+    te = np.array(theta, dtype=float)
+    names = world.part_names
+    for p in np.unique(part):
+        m = np.flatnonzero(part == p)
+        if int(p) not in dist:
+            continue
+        di = dist[int(p)][cut[m]]
+        dj = world.distance(names[p], world.wrap(xj[m].copy()))
+        ok = (dj < 0) & (di > 0)
+        te[m[ok]] = di[ok] / (di[ok] - dj[ok])
+    return np.clip(te, THETA_MIN, 1.0)
+
+
 def ghost_values(V, free, used, ghost, lam):
     """V at the non-free nodes next to the unknowns whose own value no row uses.
 
-    Where a grid line crosses a surface at ``θh`` (value ``Ψ_b``), the node
-    beyond gets the linear extrapolation ``Ψ_i + (Ψ_b − Ψ_i)/θ`` of Ψ along it
-    (negative when Ψ_b ≪ Ψ_i), so that the multilinear Ψ of the field meets
-    ``Ψ_b`` at the surface; across a link without flux (no condition, or no
+    Where a grid line crosses a surface (value ``Ψ_b``), the node beyond gets
+    the linear extrapolation ``Ψ_i + (Ψ_b − Ψ_i)/θ`` of Ψ (negative when
+    Ψ_b ≪ Ψ_i), so that the field's Ψ meets ``Ψ_b`` at the surface; θ is
+    ``d_i/(d_i − d_j)`` of the part's signed distance where both are known
+    (:func:`_ghost_theta`: Ψ linear in the distance), else the axis crossing; across a link without flux (no condition, or no
     noise nor drift toward it) it gets ``Ψ_i``. A node reached from several
     unknowns takes the mean of their extrapolations.
 

@@ -142,7 +142,12 @@ def estimate_value(problem, A, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray
     rows = np.concatenate([i.astype(idx), np.full(len(bdofs), n, dtype=idx)])
     cols = np.concatenate([j.astype(idx), np.asarray(bdofs, dtype=idx)])
     vals = np.concatenate([w, phi - pmin + tiny])
-    G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+    if np.all(rows[1:] >= rows[:-1]):  # a symmetric pattern: the edges come in row order
+        indptr = np.zeros(n + 2, dtype=idx)  # (no COO → CSR sort: 0.8 s at 1e6 3D)
+        np.cumsum(np.bincount(rows, minlength=n + 1), out=indptr[1:])
+        G = sp.csr_matrix((vals, cols, indptr), shape=(n + 1, n + 1))
+    else:
+        G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
     dist = dijkstra(G, directed=False, indices=n)[:n]
     if not np.all(np.isfinite(dist)):
         raise SolverError(f"{np.sum(~np.isfinite(dist))} DOFs are not connected to any "

@@ -10,12 +10,17 @@ workspace discs ``DISCS`` with any link costs φ = 10. The world is an
 :class:`~femnav.ImplicitWorld` on the 3-torus with two user functions:
 
 * collision: ``min over links and discs of (segment-to-centre distance − radius)``,
-  a workspace distance, divided by the arm's reach ``ΣLINKS`` (moving the
-  joints by δ moves no point by more than ΣLINKS·|δ|, so this is a lower
-  bound of the distance in joint space: safe for the rollouts' wall-step
-  limit, and its zero set is the collision surface the grid's
-  Shortley–Weller nodes use);
-* goal: ``(|hand(q) − TARGET| − 0.15) / ΣLINKS``, likewise.
+  a workspace distance, divided by ``LIPSCHITZ`` = √(Σᵢ ρᵢ²), ρᵢ the reach beyond
+  joint i (2.4, 1.4, 0.6): moving the joints by δ moves no point of the arm by
+  more than Σᵢ ρᵢ|δᵢ| ≤ LIPSCHITZ·|δ|, so this is a lower bound of the distance
+  in joint space; its zero set is the collision surface the grid's
+  Shortley–Weller nodes use. The rollouts limit their steps near it with the
+  first-order distance d/|∇d|, which this strongly curved surface can make
+  larger than the true one: 12 of 2000 paths collide (48³), against a bound of
+  4·10⁻⁹. Declaring the lower bound (``ImplicitWorld(..., lower_bounds=("discs",))``)
+  makes the limits use d itself: 2 of 2000, but the rollouts take 9× as long
+  (954 s against 106 s for certify's 2000 paths plus 2000 more), so it is off here;
+* goal: ``(|hand(q) − TARGET| − 0.15) / LIPSCHITZ``, likewise.
 
 :func:`femnav.solve` solves on a 48³ periodic grid (:func:`~femnav.pde.solve_implicit`);
 the feedback is ``u* = −R⁻¹∇V``.
@@ -45,6 +50,7 @@ N_PATHS = 300 if COARSE else 2000
 
 LINKS = np.array([1.0, 0.8, 0.6])
 REACH = float(LINKS.sum())
+LIPSCHITZ = float(np.sqrt(np.sum(np.cumsum(LINKS[::-1])[::-1] ** 2)))  # √(2.4² + 1.4² + 0.6²)
 DISCS = (((1.1, 1.0), 0.3), ((-0.4, 1.5), 0.35), ((1.0, -1.1), 0.3), ((-1.5, -0.5), 0.3))
 TARGET, TARGET_R = np.array([-1.3, 0.7]), 0.15
 SIGMA2, LAM, ALPHA, HIT = 0.3, 0.3, 0.1, 10.0
@@ -67,18 +73,18 @@ def _segment_distance(a, b, c):
 
 
 def collision(q):
-    """Smallest link-to-disc clearance over the arm's reach ``(N,)`` (< 0: a link hits a disc)."""
+    """Smallest link-to-disc clearance over LIPSCHITZ ``(N,)`` (< 0: a link hits a disc)."""
     P = joints(q)
     out = np.full(len(q), np.inf)
     for c, r in DISCS:
         for k in range(len(LINKS)):
             out = np.minimum(out, _segment_distance(P[:, k], P[:, k + 1], np.asarray(c)) - r)
-    return out / REACH
+    return out / LIPSCHITZ
 
 
 def reached(q):
-    """Hand-to-target distance minus its radius, over the reach ``(N,)``."""
-    return (np.linalg.norm(joints(q)[:, -1] - TARGET, axis=1) - TARGET_R) / REACH
+    """Hand-to-target distance minus its radius, over LIPSCHITZ ``(N,)``."""
+    return (np.linalg.norm(joints(q)[:, -1] - TARGET, axis=1) - TARGET_R) / LIPSCHITZ
 
 
 WORLD = fn.ImplicitWorld(bounds=[(-np.pi, np.pi)] * 3, periodic=[True] * 3,

@@ -3,6 +3,7 @@
 from functools import lru_cache
 
 import numpy as np
+import pytest
 from test_implicit import A_IN, B_OUT, LAM, PHI_B, shell
 
 import femnav as fn
@@ -55,6 +56,41 @@ def test_scaled_distances_are_calibrated_and_projected():
     assert np.allclose(got[:, 1], np.minimum(0.1, np.linalg.norm(x, axis=1) - R), rtol=1e-3)
     pts, part = dom.project(np.array([[0.99, 0.0, 0.2]]))
     assert dom.part_names[part[0]] == "wall" and np.allclose(pts, [[1.0, 0.0, 0.2]])
+
+
+def test_declared_lower_bounds_limit_the_steps_as_given():
+    """The same scaled ball declared a lower bound (``lower_bounds``): the step limits
+    and the clearance (column 1) read the user's value, 0.25 × the distance, while the
+    exits and the bridge (column 0) keep the calibrated distance; a non-obstacle
+    name is refused."""
+    R = 0.5
+
+    def ball(X):
+        return 0.25 * (np.linalg.norm(X, axis=1) - R)
+
+    def goal(X):
+        return np.linalg.norm(X - 0.8, axis=1) - 0.1
+
+    world = fn.ImplicitWorld(bounds=[(-1, 1)] * 3, obstacles={"ball": ball},
+                             goals={"goal": goal}, lower_bounds=("ball",))
+    field = fn.solve(fn.NavigationProblem(world, sigma=1.0, lam=1.0,
+                                          costs={"goal": 0.0, "ball": 3.0, "wall": 3.0}), 0.1)
+    dom = field.rollout_domain
+    X = field.origin + np.indices(field.V.shape).reshape(3, -1).T * field.h
+    true = np.linalg.norm(X, axis=1) - R
+    near = (true > 0) & (true < 0.2) & (np.abs(X).max(axis=1) < 0.6)
+    assert np.allclose(dom.table[near, 1], 0.25 * true[near], rtol=1e-6)
+    assert np.abs(dom.table[near, 0] - true[near]).max() < 2e-3
+    E = np.random.default_rng(1).normal(size=(5, 3))
+    x = E / np.linalg.norm(E, axis=1, keepdims=True) * (R + np.array([0.001, 0.003, 0.01, 0.03,
+                                                                       0.1]))[:, None]
+    got = dom.point_distances(x, np.full((5, 3), 0.1))
+    d = np.linalg.norm(x, axis=1) - R
+    assert np.allclose(got[:, 1], 0.25 * d, rtol=1e-6)
+    assert np.allclose(got[:, 0], np.minimum(0.1, d), rtol=1e-3)
+    with pytest.raises(fn.GeometryError, match="lower_bounds"):
+        fn.ImplicitWorld(bounds=[(-1, 1)] * 3, obstacles={"ball": ball}, goals={"goal": goal},
+                         lower_bounds=("goal",))
 
 
 BALL_C, BALL_R = np.array([0.1, 0.1, 0.0, 0.0]), 0.3

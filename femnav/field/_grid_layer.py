@@ -18,7 +18,11 @@ deeper inside, which hold φ), ``∇Ψ_h = S ∇d + d ∇S`` with ∇d(x) by cen
 differences of the user's function (step 10⁻⁴ h; 2n + 1 calls per point in a
 cut cell). Ψ_h meets Ψ_b on the true surface and c → 1 there;
 at the nodes it is the nodal Ψ (where S_k is the only slope). Only ratios of d
-enter, so a scaled distance (ex12) serves as well.
+enter, so a scaled distance (ex12) serves as well. A ghost corner's slope is its
+free neighbours' (the solver extrapolates ghosts linearly in d,
+:func:`femnav.pde._implicit_stencil._ghost_theta`): extrapolated along grid lines
+instead, a ghost just inside a curved surface could read 10–100× their slope
+(ex13 at 16⁵: a false valley of V along a ball and a closed-loop cost 0.6 above V).
 """
 
 from __future__ import annotations

@@ -51,6 +51,15 @@ class ImplicitWorld:
     obstacles, goals : dict of str to callable
         ``f(X : (N, n)) -> (N,)``: float (a signed distance, < 0 inside) or bool
         (True inside). At least one goal.
+    lower_bounds : sequence of str, optional
+        Obstacles whose function is guaranteed to be at most the (Euclidean, in
+        these coordinates) distance to their surface from outside, e.g. a
+        workspace clearance divided by a Lipschitz constant of the map to the
+        workspace. Closed-loop steps near them are limited with the function as
+        it is, a distance that no step of the limits can jump past; otherwise
+        (default) with the first-order distance ``f/|∇f|``, which a strongly curved
+        surface can make larger than the true one. Exits, the Brownian bridge
+        and the field use ``f/|∇f|`` either way.
 
     Raises
     ------
@@ -62,6 +71,7 @@ class ImplicitWorld:
     periodic: tuple = None
     obstacles: Mapping = field(default_factory=dict)
     goals: Mapping = field(default_factory=dict)
+    lower_bounds: tuple = ()
 
     def __post_init__(self):
         try:
@@ -80,6 +90,17 @@ class ImplicitWorld:
         object.__setattr__(self, "periodic", tuple(bool(p) for p in per))
         set_parts(self, _check_parts("obstacles", self.obstacles),
                   _check_parts("goals", self.goals))
+        lb = (self.lower_bounds,) if isinstance(self.lower_bounds, str) else self.lower_bounds
+        try:
+            lb = tuple(lb)
+        except TypeError:
+            raise GeometryError(f"lower_bounds={self.lower_bounds!r} must be a sequence of "
+                                "obstacle names") from None
+        bad = [n for n in lb if n not in self.obstacles]
+        if bad:
+            raise GeometryError(f"lower_bounds: {bad[0]!r} is not an obstacle; accepted: "
+                                f"{tuple(self.obstacles)}")
+        object.__setattr__(self, "lower_bounds", lb)
 
     @property
     def dim(self) -> int:

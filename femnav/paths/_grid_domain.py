@@ -14,7 +14,10 @@ signed distances and from the box faces; predicate parts have none (no limit
 there). The wall-step limit applies where ``nᵀΣn > 0`` for the normal n of the
 nearest boundary (a box face's axis, or the central-difference gradient of
 the nearest part's distance within 3 cells), as on meshes: with noise on the
-velocity only, not at a position obstacle.
+velocity only, not at a position obstacle. An obstacle the world declares a
+lower bound of the distance (``ImplicitWorld(lower_bounds=...)``) limits the
+steps with the user's value itself rather than the first-order ``d/|∇d|``
+(below), which a strongly curved surface makes too large.
 
 Brownian bridge (as on meshes): between steps a path is stopped with the
 probability ``exp(−2 d₀d₁ / (nᵀΣn · dt))`` and its exit is the nearest point of
@@ -250,6 +253,8 @@ def _node_table(world, X, h, tab):
     distance (|∇d| = 1), and a first-order distance for a scaled one (ex12's
     workspace clearance over the reach, a lower bound several times too small,
     made the Brownian bridge stop 29 % of the paths at discs instead of 6 %).
+    An obstacle in ``world.lower_bounds`` enters column 1 (the step limits, the
+    clearance) as the user's value itself; column 0 (the bridge) takes ``d/|∇d|``.
     """
     K, n = X.shape
     b = np.asarray(world.bounds)
@@ -264,11 +269,14 @@ def _node_table(world, X, h, tab):
             tab[:, 1] = np.minimum(tab[:, 1], d)
     reach = 3 * float(np.max(h))
     stretch = 1.0
+    exits = tab[:, 1].copy()  # the boundary distance of the exits: f/|∇f| everywhere
+    lower = getattr(world, "lower_bounds", ())
     for name in (*world.obstacles, *world.goals):
         d = world.distance(name, X)
         if d is None:
             continue  # a predicate: no distance
         d = np.maximum(d, 0.0)
+        raw = d.copy()
         near = np.flatnonzero(d < reach)
         g = None
         if near.size:
@@ -280,12 +288,15 @@ def _node_table(world, X, h, tab):
                 stretch = max(stretch, float(np.max(1 / gn[pos])))
             d[near] = d[near] / gn
         col = 1 if name in world.obstacles else 2
-        tab[:, col] = np.minimum(tab[:, col], d)
+        # a declared lower bound limits the steps as it is (column 1), not f/|∇f|
+        tab[:, col] = np.minimum(tab[:, col], raw if name in lower else d)
+        if col == 1:
+            exits = np.minimum(exits, d)
         sel = d < best
         best[sel] = d[sel]
         nrm[sel] = np.nan  # far from the surface: unknown
         if g is not None:
             m = sel[near]
             nrm[near[m]] = g[m] / np.maximum(np.linalg.norm(g[m], axis=1, keepdims=True), 1e-300)
-    tab[:, 0] = np.minimum(tab[:, 1], tab[:, 2])
+    tab[:, 0] = np.minimum(exits, tab[:, 2])
     return nrm, stretch

@@ -357,8 +357,9 @@ def _ghost_theta(world, cut, xj, part, theta, dist):
     function of the distance to the surface only where the surface is flat. A line
     that grazes a curved surface crosses it at θ ≈ ½ from a node a small d_i away,
     and a node just inside (d_j → 0⁻) then got Ψ_j ≈ −Ψ_i: ex13 at 16⁵, a node at
-    d_j = −4·10⁻⁴ held −1.0 × the Ψ of its neighbours, where Ψ linear in d gives
-    −0.03. The field's wall layer reads the slope (Ψ_j − Ψ_b)/d_j of such a node
+    d_j = −4·10⁻⁴ held −0.11 … −0.43 × the Ψ of its seven free neighbours (the mean
+    of their extrapolations), where Ψ linear in d gives −0.003 … −0.033. The field's
+    wall layer reads the slope (Ψ_j − Ψ_b)/d_j of such a node
     (:mod:`femnav.field._grid_layer`): it was 10–100× the neighbours' slopes, V had a
     false valley along the surface (V 1.81 at d = 0.06, 2.34 at d = 0.13) and the
     closed-loop cost rose 0.6 above V. With the distances, every link gives
@@ -384,8 +385,9 @@ def ghost_values(V, free, used, ghost, lam):
     the linear extrapolation ``Ψ_i + (Ψ_b − Ψ_i)/θ`` of Ψ (negative when
     Ψ_b ≪ Ψ_i), so that the field's Ψ meets ``Ψ_b`` at the surface; θ is
     ``d_i/(d_i − d_j)`` of the part's signed distance where both are known
-    (:func:`_ghost_theta`: Ψ linear in the distance), else the axis crossing; across a link without flux (no condition, or no
-    noise nor drift toward it) it gets ``Ψ_i``. A node reached from several
+    (:func:`_ghost_theta`: Ψ linear in the distance), else the axis crossing;
+    across a link without flux (no condition, or no noise nor drift toward it)
+    it gets ``Ψ_i``. A node reached from several
     unknowns takes the mean of their extrapolations.
 
     Parameters

@@ -15,11 +15,15 @@ workspace discs ``DISCS`` with any link costs φ = 10. The world is an
   more than Σᵢ ρᵢ|δᵢ| ≤ LIPSCHITZ·|δ|, so this is a lower bound of the distance
   in joint space; its zero set is the collision surface the grid's
   Shortley–Weller nodes use. The rollouts limit their steps near it with the
-  first-order distance d/|∇d|, which this strongly curved surface can make
-  larger than the true one: 12 of 2000 paths collide (48³), against a bound of
-  4·10⁻⁹. Declaring the lower bound (``ImplicitWorld(..., lower_bounds=("discs",))``)
-  makes the limits use d itself: 2 of 2000, but the rollouts take 9× as long
-  (954 s against 106 s for certify's 2000 paths plus 2000 more), so it is off here;
+  first-order distance d/|∇d|, which this strongly curved surface (|∇d| by central
+  differences down to 0.01 on the colliding paths) can make many times larger
+  than the true one: 6 of 2000 paths (48³, seed 1) collide, 5 of them by a
+  full step from d ≈ 0.06 read as 0.2–1.1, against a bound of 4·10⁻⁹. Declaring
+  the lower bound (``ImplicitWorld(..., lower_bounds=("discs",))``) makes the
+  limits use d itself: none of 2000 (with the step floor at 10⁻¹⁰ dt; at 10⁻⁶ dt
+  2, from floored steps), but the rollouts take 14× as long (659 s against 45 s
+  for 2000 paths: with |∇d| ≈ 0.35 the limited steps are 8× shorter), so it is
+  off here;
 * goal: ``(|hand(q) − TARGET| − 0.15) / LIPSCHITZ``, likewise.
 
 :func:`femnav.solve` solves on a 48³ periodic grid (:func:`~femnav.pde.solve_implicit`);

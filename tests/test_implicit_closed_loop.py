@@ -126,3 +126,26 @@ def test_cut_cells_repel_like_lambda_over_d():
         dv = (field.value(X + 1e-6 * E) - field.value(X - 1e-6 * E)) / 2e-6
         rel = np.abs(dv / np.einsum("ij,ij->i", field.gradient(X), E) - 1)
         assert np.median(rel) < 1e-3 and np.mean(rel < 1e-2) > 0.95, np.quantile(rel, [.5, .95])
+
+
+def test_paths_next_to_a_costly_wall_do_not_jump_in_from_the_step_floor():
+    """2D box, a costly disc given by 0.3 × its distance (its surface between nodes), 400
+    closed-loop paths started 5 σ√(10⁻⁶ dt) = 1.25e−4 from it. Under u* ≈ σ²/d (a
+    Bessel(3) process) collisions are at most e^{−(φ−V)/λ} (≤ 1e−5 here). With the wall
+    step floored at 10⁻⁶ dt, whose noise exceeds wall_noise · d below 1.7e−4, 26 of
+    400 jumped in or were stopped by the bridge (measured); with 10⁻¹⁰ dt, none."""
+    R, phi, lam, h = 0.4 + 0.05 / 3, 15.0, 0.5, 0.05
+    world = fn.ImplicitWorld(
+        bounds=[(-1, 1)] * 2,
+        obstacles={"disc": lambda X: 0.3 * (np.linalg.norm(X, axis=1) - R)},
+        goals={"goal": lambda X: np.linalg.norm(X - 0.75, axis=1) - 0.15})
+    field = fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=lam,
+                                          costs={"goal": 0.0, "disc": phi, "wall": phi}), h)
+    dt = h ** 2 / (4 * 0.5)
+    ang = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    x0 = (R + 5 * np.sqrt(0.5 * 1e-6 * dt)) * np.c_[np.cos(ang), np.sin(ang)]
+    r = field.simulate(x0, n_paths=50, seed=0, dt=dt, t_max=0.02, max_steps=20000)
+    bound = np.exp(-(phi - np.max(field.value(x0))) / lam)
+    n = len(r.outcome)
+    coll = np.sum(r.outcome == "collision")
+    assert coll <= n * bound + 3 * np.sqrt(n * bound), (coll, n, bound)

@@ -38,7 +38,14 @@ from ._results import Rollouts
 
 __all__ = ["noise_factor", "run_rollouts"]
 
-_WALL_FLOOR = 1e-6  # shortest step near walls, as a fraction of dt (below it: the bridge)
+# Shortest step near walls, as a fraction of dt (below it: the bridge). A floored step's
+# noise exceeds wall_noise · d once d < σ√(floor·dt)/wall_noise, and a path there lands in
+# or is bridged with O(1) probability per step. Next to a costly wall u* ≈ σ²/d (a Bessel(3)
+# process), so a path reaches that distance from a cell away with probability ≈ √floor:
+# ex12 (48³, lower_bounds, 2000 paths) lost 2 paths so (hundreds of floored steps at
+# f ≈ 1e−4, then a −1.1σ draw; a bridge stop), against a bound of 4e−9; 1e−10: none,
+# rollouts ×1.4 (659 s against 470 s). A 2D disc, starts 1.25e−4 from it: 26 of 400 → 0.
+_WALL_FLOOR = 1e-10
 
 
 def noise_factor(sigma: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ A strong drift shortens a path's step (``|f + G u| dt ≤ h/2``).
 Steps near walls. Where noise acts across the nearest obstacle or wall
 (``nᵀΣn > 0``) a closed-loop step is shortened twice: its drift to at most
 ``wall_step · d`` and its noise to ``√(nᵀΣn dt) ≤ wall_noise · d`` (d the
-distance; both floored at 1e-6 dt). In the wall layer, where u* ≈ Σn/d, the drift
+distance; both floored at 1e-10 dt). In the wall layer, where u* ≈ Σn/d, the drift
 limit alone caps the noise at about 0.24 d; farther out (a cell or so, where u*
 repels less than λ/d) a default step's noise of half a cell jumps into a curved
 obstacle or is stopped by the bridge. Measured (collisions against the bound
@@ -141,7 +141,7 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     wall_step : float or None
         A step is also shortened so that ``|f + G u| dt ≤ wall_step · d``, d the
         distance to the nearest obstacle or wall, where the noise acts across it
-        (``nᵀΣn > 0``), down to ``1e−6 dt`` (the bridge test covers the rest). Next to a costly wall Ψ is linear, so u* grows like λ/d, a drift
+        (``nᵀΣn > 0``), down to ``1e−10 dt`` (the bridge test covers the rest). Next to a costly wall Ψ is linear, so u* grows like λ/d, a drift
         that Euler steps of a fixed dt cannot follow: without this limit, README
         world, P1 h = 0.2, 16 % of the paths hit walls (the bound from V is
         0.06 %) and the mean cost was 14.1 against V = 12.6; with 0.05, 0.1 % and
@@ -149,7 +149,7 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     wall_noise : float or None
         A step is also shortened so that its noise across the nearest obstacle or
         wall is at most ``wall_noise · d``: ``dt ≤ (wall_noise · d)² / nᵀΣn``, where
-        ``nᵀΣn > 0``, down to ``1e−6 dt`` (as ``wall_step``). The drift limit alone
+        ``nᵀΣn > 0``, down to ``1e−10 dt`` (as ``wall_step``). The drift limit alone
         lets a step of noise ≈ d jump into an obstacle (or get stopped by the
         bridge) from where u* does not yet repel like λ/d; see the module notes
         for the measurements that chose the default 0.15. Closed loop (and drift)

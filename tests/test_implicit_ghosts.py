@@ -80,3 +80,26 @@ def test_value_next_to_a_curved_wall_matches_the_exact_solution():
     d = rng.uniform(0.002, H, len(E))
     err = np.abs(field.value(CENTRE + (R_BALL + d)[:, None] * E) - exact_value(R_BALL + d))
     assert err.max() < 0.25 and err.mean() < 0.05, (err.max(), err.mean())
+
+
+def test_a_node_on_the_surface_is_the_surface():
+    """Grid nodes that lie on a disc (here at rounding distance 1e−16: R = 8h) belong to it.
+    They were free, with their Shortley–Weller link clipped at THETA_MIN: V there was that of
+    a boundary 0.01 h away (4.28 against φ = 15), the wall layer skipped their cells, and the
+    field's repulsion next to them fell to 0 (d·(−∂V/∂n)/λ = 0.002 at d = 1e−6). Next to a
+    costly wall Ψ is linear in d: V rises like −λ log d and the repulsion is λ/d."""
+    import femnav as fn
+
+    R, lam = 0.4, 0.5
+    world = fn.ImplicitWorld(bounds=[(-1, 1)] * 2,
+                             obstacles={"disc": lambda X: np.linalg.norm(X, axis=1) - R},
+                             goals={"goal": lambda X: np.linalg.norm(X - 0.75, axis=1) - 0.15})
+    field = fn.solve(fn.NavigationProblem(world, sigma=0.5, lam=lam,
+                                          costs={"goal": 0.0, "disc": 15.0, "wall": 15.0}), 0.05)
+    for e in (np.array([1.0, 0.0]), np.array([0.0, 1.0])):  # along grid lines through nodes
+        d = np.array([1e-3, 1e-6])
+        X = (R + d)[:, None] * e
+        v = field.value(X)
+        assert v[1] - v[0] > 0.9 * lam * np.log(1e3), v
+        rep = -field.gradient(X) @ e * d / lam
+        assert np.all((rep > 0.8) & (rep < 1.2)), rep

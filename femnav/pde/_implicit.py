@@ -34,7 +34,7 @@ from .._validate import count
 from ..errors import ProblemError, SolverError
 from ..field import GridFieldND
 from ._estimate import estimate_value
-from ._implicit_stencil import directions, ghost_values, grid_axes, grid_rows
+from ._implicit_stencil import THETA_MIN, directions, ghost_values, grid_axes, grid_rows
 from ._sweeps import sweep_solve
 
 __all__ = ["solve_implicit"]
@@ -153,10 +153,26 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
                        layer=layer)
 
 
+def _on_surface(hs) -> float:
+    """A node whose part function is at most this is the part's (on its surface).
+
+    A free node closer to a surface than ``THETA_MIN·h`` has its Shortley–Weller
+    link clipped at ``THETA_MIN``: its value was that of a boundary 0.01 h away,
+    V ≈ V_neighbour + λ ln(1/THETA_MIN) instead of ≈ φ, and the field's wall layer
+    skipped its cells (no corner inside). A disc of radius 8h with nodes on it at
+    rounding distance 1e−16: V at 1e−8 from it 4.28 against φ = 15, repulsion
+    (−∂V/∂n)·d/λ 0 instead of 1. With a scaled distance the band is ``THETA_MIN·h``
+    over the scale, at most a few hundredths of a cell in practice.
+    """
+    return THETA_MIN * float(np.min(hs))
+
+
 def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
     """Free nodes ``(total,) bool`` and φ at the others ``(total,)`` (NaN where a
-    degenerate problem imposes none; the smallest φ of the parts containing a node)."""
+    degenerate problem imposes none; the smallest φ of the parts containing a node,
+    or lying on its surface: :func:`_on_surface`)."""
     world = problem.world
+    snap = _on_surface(hs)
     total = int(np.prod(shape))
     cost = problem.dirichlet_cost if getattr(problem, "degenerate", False) else problem.boundary_cost
     free = np.ones(total, bool)
@@ -172,9 +188,9 @@ def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
         ph = np.full(len(idx), np.nan)
         if wall.any():
             ph[wall] = cost("wall", X[wall])
-        ins = world.inside(X)
         busy = wall
-        for name, mask in ins.items():
+        for name in (*world.obstacles, *world.goals):
+            mask = world.evaluate(name, X) <= snap  # (a predicate: −1 inside, +1 outside)
             if mask.any():
                 ph[mask] = np.fmin(ph[mask], cost(name, X[mask]))
                 busy = busy | mask
@@ -189,6 +205,7 @@ def _layer(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 18):
     into ``part_names``) and φ ``(total,)`` (see :class:`~femnav.field.GridFieldND`);
     None when no part has a distance."""
     world = problem.world
+    snap = _on_surface(hs)
     total = int(np.prod(shape))
     names = world.part_names
     dn = np.full(total, np.inf, np.float32)
@@ -204,7 +221,8 @@ def _layer(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 18):
                 continue
             any_d = True
             dn[idx] = np.minimum(dn[idx], d)
-            ins = (d <= 0) & (d < deep[idx]) | ((d <= 0) & (pn[idx] < 0))
+            on = d <= snap  # inside or on the surface, as _classify
+            ins = on & (d < deep[idx]) | (on & (pn[idx] < 0))
             pn[idx[ins]] = names.index(name)
             deep[idx[ins]] = np.minimum(deep[idx[ins]], d[ins])
     if not any_d:

@@ -1,5 +1,8 @@
 """The grid and its rows (2n + 1 points, more for a full Σ) for :func:`~femnav.pde.solve_implicit`.
 
+(A little over 400 lines: the rows, the surface crossings they need and the ghost
+values those crossings leave share one bookkeeping of links, kept in one place.)
+
 :func:`grid_axes` places the nodes; :func:`grid_rows` builds, axis by axis,
 the weights of each unknown's 2n neighbours: ``½Σ_kk`` times the
 Shortley–Weller second difference and the upwinded drift ``max(±f_k, 0)/h_±``,
@@ -15,7 +18,8 @@ keeps positive weights and is first order locally, which makes V second order
 (the local error O(h) sits on O(1/h) nodes next to a surface of codimension
 one, against O(h²) elsewhere). Parts given by predicates keep the staircase
 (θ = 1, the node inside). θ is clipped at :data:`THETA_MIN` (weights up to
-1/θ_min times the usual ones). A part thinner than a cell that lies between
+1/θ_min times the usual ones; a node nearer a surface than that belongs to the
+part, :func:`femnav.pde._implicit._on_surface`). A part thinner than a cell that lies between
 two unknowns is caught where ``d_i + d_j`` is below the link's length
 (:func:`_thin_links`). A general Σ is split over lattice directions, the
 axes and face diagonals (:func:`directions`), when it is diagonally dominant

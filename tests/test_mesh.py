@@ -330,3 +330,14 @@ def test_vertex_components_match_scipy():
                           shape=(n, n))
         k2, lab2 = connected_components(G, directed=False)
         assert k == k2 and np.array_equal(lab, lab2)
+
+
+def test_facet_keys_refuse_to_overflow():
+    """Triangle keys a·n² + b·n + c overflow int64 from n ≈ 2.1e6 vertices: a MeshError,
+    not keys that wrap around and match the wrong facets."""
+    from femnav.mesh._worldmesh import _keys
+
+    tri = np.array([[0, 1, 2], [2, 1, 0]])
+    assert _keys(tri, 2_000_000)[0] == _keys(tri, 2_000_000)[1] == 2_000_000 + 2
+    with pytest.raises(fn.MeshError, match="too large for 64-bit facet keys"):
+        _keys(tri, 2_200_000)

@@ -54,9 +54,15 @@ def drop_boundary_caps(p: np.ndarray, t: np.ndarray, faces: np.ndarray, fleaf: n
     """
     t = np.asarray(t, dtype=np.int64)
     n = len(p)
-    fk = _keys(faces, n)
+    # faces keyed by the ranks of the boundary vertices (any other vertex: one rank past
+    # them), so the keys stay far from int64 overflow at any mesh size
+    bv = np.unique(faces)
+    rank = np.full(n, len(bv), np.int64)
+    rank[bv] = np.arange(len(bv))
+    nb = len(bv) + 1
+    fk = _keys(rank[faces], nb)
     order = np.argsort(fk)
-    loc = np.stack([_keys(t[:, list(f)], n) for f in _TET_FACES], axis=1)  # (nt, 4)
+    loc = np.stack([_keys(rank[t[:, list(f)]], nb) for f in _TET_FACES], axis=1)  # (nt, 4)
     pos = np.minimum(np.searchsorted(fk, loc, sorter=order), len(fk) - 1)
     hit = fk[order[pos]] == loc
     cand = np.flatnonzero(hit.sum(axis=1) == 2)
@@ -77,7 +83,7 @@ def drop_boundary_caps(p: np.ndarray, t: np.ndarray, faces: np.ndarray, fleaf: n
     ok &= np.abs(np.sum(nrm[0] * nrm[1], axis=1)) > CAP_COS  # faces' orientation is arbitrary
     cand, h, lf = cand[ok], h[ok], lf[ok, 0]
     inner = np.stack([t[cand][:, list(f)] for f in _TET_FACES], axis=1)[~h].reshape(-1, 2, 3)
-    ik = _keys(inner.reshape(-1, 3), n).reshape(-1, 2)
+    ik = _keys(rank[inner.reshape(-1, 3)], nb).reshape(-1, 2)
     uk, cnt = np.unique(ik, return_counts=True)
     shared = np.isin(ik, uk[cnt > 1]).any(axis=1)
     keep = np.ones(len(t), bool)

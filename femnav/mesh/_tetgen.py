@@ -19,7 +19,7 @@ The default ``refine="auto"`` takes k = 1 from :data:`AUTO_REFINE_TETS` and k = 
 from :data:`AUTO_REFINE2_TETS` estimated tetrahedra on. Measured on the exact shell
 of ``tests/test_3d.py`` at h = 0.1 / 0.07 / 0.05 (60k–500k tets), L2 error of Ψ
 (Laplace): k = 0: 2.0e-3 / 9.5e-4 / –; k = 1: 2.3e-3 / 9.9e-4 / 5.0e-4;
-k = 2: 4.1e-3 / 2.3e-3 / 1.1e-3 (max error 1.2–3× k = 1's). Before the
+k = 2: 4.1e-3 / 2.3e-3 / 1.1e-3 (max error 0.95–3.1× k = 1's). Before the
 projection of the mesher's own points k = 1 gave 5.9e-3 / 2.3e-3 / 1.2e-3. TetGen
 makes 16–45k tets/s here (the 1e6-vertex room: 805k tets in 17 s at 2h, 104k in
 1.2 s at 4h).

@@ -141,8 +141,8 @@ def simplex_entities(t: np.ndarray, local, n: int):
     Returns
     -------
     ent : (m, ne) int
-        Sorted vertices of each distinct sub-simplex (the dtype of ``t``), in lexicographic order
-        (``np.unique`` of their keys).
+        Sorted vertices of each distinct sub-simplex (the dtype of ``t``), in
+        lexicographic order (``np.unique`` of their keys).
     t2e : (k, nc) int64
         The sub-simplex of each cell's local one.
     e2t : (2, ne) int32
@@ -236,6 +236,9 @@ def simplex_mesh(p, t) -> skfem.Mesh:
 
 def _keys(nodes, n):
     """Integer key of each sorted row of ``nodes : (k, m)`` (lexicographic order)."""
+    nodes = np.asarray(nodes)
+    if float(n) ** nodes.shape[1] >= 2.0**63:  # the keys would overflow
+        raise MeshError(f"a mesh of {n} vertices is too large for 64-bit facet keys")
     nodes = np.sort(nodes, axis=1).astype(np.int64)
     key = nodes[:, 0]
     for c in range(1, nodes.shape[1]):

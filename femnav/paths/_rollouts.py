@@ -141,7 +141,8 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     wall_step : float or None
         A step is also shortened so that ``|f + G u| dt ≤ wall_step · d``, d the
         distance to the nearest obstacle or wall, where the noise acts across it
-        (``nᵀΣn > 0``), down to ``1e−10 dt`` (the bridge test covers the rest). Next to a costly wall Ψ is linear, so u* grows like λ/d, a drift
+        (``nᵀΣn > 0``), down to ``1e−10 dt`` (the bridge test covers the rest).
+        Next to a costly wall Ψ is linear, so u* grows like λ/d, a drift
         that Euler steps of a fixed dt cannot follow: without this limit, README
         world, P1 h = 0.2, 16 % of the paths hit walls (the bound from V is
         0.06 %) and the mean cost was 14.1 against V = 12.6; with 0.05, 0.1 % and

@@ -174,3 +174,82 @@ def test_from_dynamics_with_callable_matrices_on_an_implicit_world():
         G=lambda x: np.tile(Gc, (len(x), 1, 1)), B=lambda x: np.tile(Gc, (len(x), 1, 1)),
         noise_cov=0.5, R=1.0)
     assert problem.lam == pytest.approx(0.5) and problem.degenerate
+
+
+def _front_problem(angle):
+    """State (x, y, w): x, y drift at unit speed along ``angle`` (no noise there), noise
+    and control on w only, which x and y do not see. Goal [0.8, 1.6] × [1.6, 2.0]
+    (φ = 0), the box faces φ = 10, q = 1. Along the straight characteristics
+    V = τ + φ(exit): a jump of φ across the characteristics through the goal's corners."""
+    c, s = np.cos(angle), np.sin(angle)
+
+    def goal(X):
+        q = np.abs(X[:, :2] - [1.2, 1.8]) - [0.4, 0.2]
+        return np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+
+    world = fn.ImplicitWorld(bounds=[(0, 2), (0, 2), (-1, 1)], periodic=[False, False, True],
+                             goals={"goal": goal})
+    prob = fn.NavigationProblem.from_dynamics(
+        world, f=lambda X: np.c_[np.full(len(X), c), np.full(len(X), s), np.zeros(len(X))],
+        G=[[0.0], [0.0], [1.0]], B=[[0.0], [0.0], [1.0]], noise_cov=0.25, R=1.0, q=1.0,
+        costs={"goal": 0.0, "wall": 10.0})
+
+    def exact(P):
+        """V at points ``P : (K, 2)`` (the exit along the characteristic, sampled)."""
+        t = np.linspace(0, 3, 30001)
+        X = P[:, None, :] + t[None, :, None] * np.array([c, s])
+        inside_goal = (np.abs(X[..., 0] - 1.2) < 0.4) & (np.abs(X[..., 1] - 1.8) < 0.2)
+        out = (X < 0).any(axis=2) | (X > 2).any(axis=2)
+        hit_goal = np.where(inside_goal.any(axis=1), inside_goal.argmax(axis=1), t.size)
+        hit_wall = np.where(out.any(axis=1), out.argmax(axis=1), t.size)
+        return np.where(hit_goal < hit_wall, t[np.minimum(hit_goal, t.size - 1)],
+                        t[np.minimum(hit_wall, t.size - 1)] + 10.0)
+
+    return prob, exact
+
+
+@pytest.mark.parametrize("deg", [45.0, 135.0])
+def test_transport_along_a_diagonal_keeps_a_sharp_front(deg):
+    """Pure transport in (x, y) along a lattice diagonal with a jump of φ = 10 across
+    it: V at the nodes two cells or more from the jump stays within 1.5 of the exact
+    value on the costly side. Upwinding axis by axis spreads the chain across the
+    drift by ~√(h·|f|·t), and the soft minimum V = −λ log E e^{−C/λ} turns any such
+    spread into V far below the exact value (the axis split: 10.5 below at h = 0.05;
+    a double integrator among discs, noise on the velocity only, slid around them in
+    the discrete model and into them in the closed loop: ex11). The lattice-direction
+    upwinding (:func:`~femnav.pde._implicit_stencil.drift_rates`) moves along the
+    diagonal itself (measured 0.30 and 0.33: the first-order error along the drift). Between
+    an axis and a diagonal it still spreads (at 30°: √(h|f| t (cos − sin) sin cos),
+    half the axis split's), and V next to such a front stays low."""
+    prob, exact = _front_problem(np.deg2rad(deg))
+    fld = solve_implicit(prob, (0.05, 0.05, 0.25))
+    # the nodal values (between nodes next to the jump the interpolated Ψ mixes both
+    # sides: a weight of 1e−15 of the goal side outweighs the costly side's e^{−40})
+    i, j = np.nonzero(fld.free[:, :, 0])
+    P = fld.origin[:2] + np.c_[i, j] * fld.h[:2]
+    V = fld.V[i, j, 0]
+    Ve = exact(P)
+    # the distance across the drift to the characteristics through the goal's corners
+    c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+    corners = np.array([[0.8, 1.6], [0.8, 2.0], [1.6, 1.6], [1.6, 2.0]])
+    d = np.min(np.abs((P[:, None, :] - corners[None]) @ np.array([-s, c])), axis=1)
+    in_goal = (np.abs(P[:, 0] - 1.2) <= 0.4 + 1e-9) & (np.abs(P[:, 1] - 1.8) <= 0.2 + 1e-9)
+    far = (d >= 0.1) & ~in_goal & (Ve > 10)
+    assert far.sum() > 100
+    err = np.max(Ve[far] - V[far])
+    assert err < 1.5, err
+
+
+def test_a_front_between_lattice_directions_solves_at_the_solver_noise_level():
+    """At 30° the graph estimate W takes the goal side of the front for nodes on the
+    costly side, so Φ = e^{−(V−W)/λ} ≈ e^{−40} there and the first (multigrid,
+    BiCGStab) sweep returned Φ ≈ −1e−13 at 509 nodes: the solve raised "lost
+    positivity". Values within the solver's noise are floored and re-solved at the
+    new scale (:data:`femnav.pde._sweeps._NOISE`); V is then nowhere above the exact
+    solution by more than the first-order error along the drift (measured 0.11)."""
+    prob, exact = _front_problem(np.deg2rad(30.0))
+    fld = solve_implicit(prob, (0.05, 0.05, 0.25))
+    i, j = np.nonzero(fld.free[:, :, 0])
+    V = fld.V[i, j, 0]
+    assert np.all(np.isfinite(V))
+    assert np.max(V - exact(fld.origin[:2] + np.c_[i, j] * fld.h[:2])) < 0.25

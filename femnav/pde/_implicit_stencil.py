@@ -265,7 +265,12 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
     bnodes, cut_x, cut_phi = [], [], []
     ghosts = []  # (free index, node, θ, φ at the crossing; NaN: no flux) of unused neighbours
     n_cut = 0
-    for a, wd, k in directions(problem.sigma, hs):
+    rates = drift_rates(drift, hs)
+    dirs = directions(problem.sigma, hs)
+    known = {tuple(a) for a, _, _ in dirs}
+    dirs += [(np.array(a), 0.0, None) for a in rates if a not in known]  # transport only
+    for a, wd, k in dirs:
+        r = rates.get(tuple(a))
         th, nbs = {}, {}
         for s in (1, -1):
             nb = fi.astype(np.int64)
@@ -288,8 +293,8 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
         for s in (1, -1):
             t = th[s]
             w = wd / (t * tsum)
-            if k is not None:
-                w = w + np.maximum(s * drift[:, k], 0.0) / (t * hs[k])
+            if r is not None:
+                w = w + r[0 if s == 1 else 1] / t
             nb, lk, part = nbs[s]
             col = np.empty(nf, np.int64)
             col[:] = -1
@@ -312,11 +317,14 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
                 cut_phi.append(pc[ok])
                 n_cut += int(ok.sum())
             keep = w > 0
-            if cut.size:  # a link without flux extrapolates Ψ constantly (NaN)
-                te = _ghost_theta(world, cut, Xf[cut] + s * a * hs, part[part >= 0], t[cut],
+            # a transport-only diagonal leaves ghosts only where it carries flux
+            g = keep[cut] if wd == 0.0 else np.ones(cut.size, bool)
+            if g.any():  # a link without flux extrapolates Ψ constantly (NaN)
+                cg = cut[g]
+                te = _ghost_theta(world, cg, Xf[cg] + s * a * hs, part[part >= 0][g], t[cg],
                                   dist)
-                ghosts.append((cut, nb[cut], te, np.where(w[cut] > 0, pc, np.nan)))
-            dead = node[~keep[node]]
+                ghosts.append((cg, nb[cg], te, np.where(w[cg] > 0, pc[g], np.nan)))
+            dead = node[~keep[node]] if wd != 0.0 else node[:0]
             if dead.size:
                 ghosts.append((dead, nb[dead], np.ones(dead.size), np.full(dead.size, np.nan)))
             bn = keep.copy()
@@ -348,6 +356,63 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
     bnode = np.r_[ub, np.full(n_cut, -1)]
     ghost = tuple(np.concatenate(g) for g in zip(*ghosts)) if ghosts else None
     return A, x, phi, bnode, ghost
+
+
+def drift_rates(drift, hs) -> dict:
+    """The upwinded drift as jump rates along lattice directions: ``f = Σ_a r_a (a∘h)``.
+
+    In grid units ``g = f/h``, a node's two largest ``|g_k|`` (axes i, j) share the
+    face diagonal ``sign(g_i) e_i + sign(g_j) e_j`` at the rate ``|g_j|``; axis i
+    keeps ``|g_i| − |g_j|`` and the others their own ``|g_k|``. All rates are ≥ 0
+    (an M-matrix, as the axis-by-axis upwinding) and the first moment is f
+    exactly; the numerical diffusion across the drift, ``h|f| sinθ cosθ (sinθ +
+    cosθ)`` per axis pair at the angle θ from an axis, falls to ``h|f| sinθ cosθ
+    (cosθ − sinθ)`` (θ ≤ 45°; none along an axis or a diagonal). Across it the
+    axis-split chain had a free spread that its optimal control exploited:
+    ex11 (a double integrator, noise on the velocity only) paths slid around a
+    disc in the discrete model and into it in the closed loop.
+
+    Parameters
+    ----------
+    drift : (nf, n) float
+    hs : (n,) float
+
+    Returns
+    -------
+    dict
+        ``{a: (r₊, r₋)}``, ``a`` a tuple with entries in {−1, 0, 1} (first nonzero
+        +1), ``r± : (nf,)`` the rates of the jumps to ``x ± a∘h``.
+    """
+    g = np.asarray(drift, dtype=float) / np.asarray(hs, dtype=float)
+    nf, n = g.shape
+    ag = np.abs(g)
+    rate = ag.copy()
+    out = {}
+    if n >= 2 and nf:
+        order = np.argsort(-ag, axis=1, kind="stable")
+        rows = np.arange(nf)
+        i1, i2 = order[:, 0], order[:, 1]
+        rd = ag[rows, i2]
+        rate[rows, i1] -= rd
+        rate[rows, i2] = 0.0
+        lo, hi = np.minimum(i1, i2), np.maximum(i1, i2)
+        sg = np.sign(g)
+        s_lo, s_hi = sg[rows, lo], sg[rows, hi]
+        has = rd > 0
+        for p in np.unique(lo[has] * n + hi[has]):
+            a_, b_ = divmod(int(p), n)
+            for sab in (1, -1):
+                m = has & (lo == a_) & (hi == b_) & (s_lo * s_hi == sab)
+                if not m.any():
+                    continue
+                a = np.zeros(n, int)
+                a[a_], a[b_] = 1, sab
+                out[tuple(a)] = (np.where(m & (s_lo > 0), rd, 0.0),
+                                 np.where(m & (s_lo < 0), rd, 0.0))
+    for k in range(n):
+        a = tuple(np.eye(n, dtype=int)[k])
+        out[a] = (np.where(g[:, k] > 0, rate[:, k], 0.0), np.where(g[:, k] < 0, rate[:, k], 0.0))
+    return out
 
 
 def _ghost_theta(world, cut, xj, part, theta, dist):

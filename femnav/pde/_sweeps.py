@@ -28,6 +28,7 @@ __all__ = ["sweep_solve", "REPAIR_LIMIT", "LOG_SPREAD"]
 REPAIR_LIMIT = 0.05  # largest share of DOFs a local repair may make first-order
 LOG_SPREAD = 30.0  # a sweep is final when log Φ spans less than this
 _ATTEMPTS = 6  # solves per sweep with a local repair
+_NOISE = 1e-6  # Φ ≤ 0 above −NOISE·max Φ: below the solve's resolution, re-solved (not raised)
 _ANDERSON = 3  # depth of the Anderson mixing of the refitted sweeps
 _STALL = 4  # refitted sweeps without progress before they stop
 
@@ -178,13 +179,25 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
                 break  # nothing left to repair, or too much for a local repair: raise
             mask |= ring
             A = enforce_m_matrix(A, where=mask)
+        floored = False
+        if np.any(bad) and sweep + 1 < max_sweeps and np.all(np.isfinite(Phi)):
+            # Φ ≤ 0 within the solver's noise (|Φ| ≤ NOISE·max Φ: the scale W was far
+            # below V there, Φ = e^{−(V−W)/λ} tiny) is unresolved, not lost: floored, and
+            # the next sweep solves again at the new scale, where a true loss of
+            # positivity is O(1). A 30° transport front (φ jumps by 10 across it, the
+            # graph estimate took the cheaper side): min Φ −1.3e−13 on the first sweep.
+            top = float(np.max(Phi))
+            if top > 0 and np.all(Phi[bad] > -_NOISE * top):
+                Phi = np.maximum(Phi, _NOISE * top)
+                floored = True
+                bad[:] = False
         if np.any(bad):
             raise SolverError(f"{what} lost positivity at {bad.sum()} of {len(Phi)} {unit} "
                               f"(min Φ = {np.nanmin(Phi):.3g})" + (f"; {hint}" if hint else ""))
         logphi = np.log(Phi)
         V = scale.copy()
         V[interior] -= lam * logphi
-        scaled = logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD
+        scaled = not floored and (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD)
         if "spread" in info and interior.size and np.ptp(V[interior]) / lam > info["spread"]:
             # the unscaled symmetric solve had relative accuracy for a range of V/λ of
             # info["spread"] (that of W and of φ, and 3 decades); V spans more (e.g. a

@@ -6,9 +6,10 @@ nodes, which are the wall). A node is a Dirichlet node when it is on a wall
 face or inside a part (``f(x) ≤ 0``), with the smallest cost of those parts;
 the rest are unknowns. At an unknown the operator
 ``−(q/λ)Ψ + f·∇Ψ + ½ Σ_kk ∂²_k Ψ`` is the paper's finite-difference stencil on
-2n + 1 points: central second differences and first-order upwinded drift,
-all off-diagonal weights ≥ 0, so the matrix is an M-matrix (Ψ > 0, no interior
-minimum of V). Σ must be diagonal here, positive semi-definite (a general Σ
+2n + 1 points: central second differences and first-order upwinded drift
+(along the axes, and along a face diagonal shared by a node's two largest
+drift components: :func:`._implicit_stencil.drift_rates`), all off-diagonal
+weights ≥ 0, so the matrix is an M-matrix (Ψ > 0, no interior minimum of V). Σ must be diagonal here, positive semi-definite (a general Σ
 needs a wider monotone stencil, not built). Next to a part given by a signed
 distance the stencil is Shortley–Weller's (the true distance to the surface
 along each axis, :mod:`._implicit_stencil`): V converges at second order

@@ -5,8 +5,9 @@ values those crossings leave share one bookkeeping of links, kept in one place.)
 
 :func:`grid_axes` places the nodes; :func:`grid_rows` builds, axis by axis,
 the weights of each unknown's 2n neighbours: ``½Σ_kk`` times the
-Shortley–Weller second difference and the upwinded drift ``max(±f_k, 0)/h_±``,
-all ≥ 0, so the matrix is an M-matrix. A neighbour inside a part given by a
+Shortley–Weller second difference and the upwinded drift, as jump rates along
+the axes and one face diagonal (:func:`drift_rates`, each divided by the link's
+θ), all ≥ 0, so the matrix is an M-matrix. A neighbour inside a part given by a
 signed distance is replaced by the point where the grid line crosses the
 part's surface (found by :func:`crossings`), at distance ``θh`` (θ ∈ (0, 1]);
 its cost φ there becomes a boundary value of its own. The second difference

@@ -28,7 +28,7 @@ __all__ = ["sweep_solve", "REPAIR_LIMIT", "LOG_SPREAD"]
 REPAIR_LIMIT = 0.05  # largest share of DOFs a local repair may make first-order
 LOG_SPREAD = 30.0  # a sweep is final when log Φ spans less than this
 _ATTEMPTS = 6  # solves per sweep with a local repair
-_NOISE = 1e-6  # Φ ≤ 0 above −NOISE·max Φ: below the solve's resolution, re-solved (not raised)
+_NOISE = 1e-6  # Φ ≤ 0 above −NOISE·max Φ: below the solve's resolution, re-solved
 _ANDERSON = 3  # depth of the Anderson mixing of the refitted sweeps
 _STALL = 4  # refitted sweeps without progress before they stop
 

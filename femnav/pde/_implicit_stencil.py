@@ -171,13 +171,14 @@ def directions(sigma, hs):
     return out
 
 
-def _thin_links(world, Xf, step, flat, nb, free, dist):
+def _thin_links(world, Xf, step, flat, nb, free, dist, rows=None):
     """Links between two unknowns that pass through a part given by a signed distance.
 
     A link of length L can only meet the part where ``d_i + d_j < L`` (d is
     1-Lipschitz); there the points at 1/4, 1/2 and 3/4 of it are tested, and
     the first inside one brackets the crossing (:func:`crossings`). Thinner
-    slivers that miss all three points are not seen.
+    slivers that miss all three points are not seen. ``rows : (nf,) bool``, if
+    given, limits the search to those unknowns.
 
     Returns
     -------
@@ -187,7 +188,7 @@ def _thin_links(world, Xf, step, flat, nb, free, dist):
     part : (K,) int
     """
     L = float(np.linalg.norm(step))
-    fr = np.flatnonzero(free[nb])
+    fr = np.flatnonzero(free[nb] if rows is None else free[nb] & rows)
     found = np.zeros(len(Xf), bool)
     theta, part = np.ones(len(Xf)), np.full(len(Xf), -1)
     for p, d in dist.items():
@@ -272,6 +273,8 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
     dirs += [(np.array(a), 0.0, None) for a in rates if a not in known]  # transport only
     for a, wd, k in dirs:
         r = rates.get(tuple(a))
+        # a transport-only diagonal: only the rows that hop along it need its crossings
+        act = (r[0] > 0) | (r[1] > 0) if wd == 0.0 else np.ones(nf, bool)
         th, nbs = {}, {}
         for s in (1, -1):
             nb = fi.astype(np.int64)
@@ -281,12 +284,12 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
                     j = np.mod(j, shape[ax])
                 nb = nb + (j - gf[:, ax]) * strides[ax]
             t = np.ones(nf)
-            lk = np.flatnonzero(~free[nb])
+            lk = np.flatnonzero(~free[nb] & act)
             part = np.full(lk.size, -1)
             if sw and lk.size:
                 t[lk], part = crossings(world, Xf[lk], Xf[lk] + s * a * hs)
             if sw and dist:
-                thin, tt, pt = _thin_links(world, Xf, s * a * hs, flat, nb, free, dist)
+                thin, tt, pt = _thin_links(world, Xf, s * a * hs, flat, nb, free, dist, act)
                 lk, part = np.r_[lk, thin], np.r_[part, pt]
                 t[thin] = tt
             th[s], nbs[s] = t, (nb, lk, part)

@@ -270,11 +270,13 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
     rates = drift_rates(drift, hs)
     dirs = directions(problem.sigma, hs)
     known = {tuple(a) for a, _, _ in dirs}
-    dirs += [(np.array(a), 0.0, None) for a in rates if a not in known]  # transport only
-    for a, wd, k in dirs:
+    n_diff = len(dirs)  # then the transport-only diagonals
+    dirs += [(np.array(a), 0.0, None) for a in rates if a not in known]
+    for di, (a, wd, k) in enumerate(dirs):
+        only = di >= n_diff
         r = rates.get(tuple(a))
         # a transport-only diagonal: only the rows that hop along it need its crossings
-        act = (r[0] > 0) | (r[1] > 0) if wd == 0.0 else np.ones(nf, bool)
+        act = (r[0] > 0) | (r[1] > 0) if only else np.ones(nf, bool)
         th, nbs = {}, {}
         for s in (1, -1):
             nb = fi.astype(np.int64)
@@ -322,13 +324,13 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
                 n_cut += int(ok.sum())
             keep = w > 0
             # a transport-only diagonal leaves ghosts only where it carries flux
-            g = keep[cut] if wd == 0.0 else np.ones(cut.size, bool)
+            g = keep[cut] if only else np.ones(cut.size, bool)
             if g.any():  # a link without flux extrapolates Ψ constantly (NaN)
                 cg = cut[g]
                 te = _ghost_theta(world, cg, Xf[cg] + s * a * hs, part[part >= 0][g], t[cg],
                                   dist)
                 ghosts.append((cg, nb[cg], te, np.where(w[cg] > 0, pc[g], np.nan)))
-            dead = node[~keep[node]] if wd != 0.0 else node[:0]
+            dead = node[~keep[node]] if not only else node[:0]
             if dead.size:
                 ghosts.append((dead, nb[dead], np.ones(dead.size), np.full(dead.size, np.nan)))
             bn = keep.copy()

@@ -9,8 +9,10 @@ the rest are unknowns. At an unknown the operator
 2n + 1 points: central second differences and first-order upwinded drift
 (along the axes, and along a face diagonal shared by a node's two largest
 drift components: :func:`._implicit_stencil.drift_rates`), all off-diagonal
-weights ≥ 0, so the matrix is an M-matrix (Ψ > 0, no interior minimum of V). Σ must be diagonal here, positive semi-definite (a general Σ
-needs a wider monotone stencil, not built). Next to a part given by a signed
+weights ≥ 0, so the matrix is an M-matrix (Ψ > 0, no interior minimum of V).
+Σ is positive semi-definite; a full Σ is split over the axes and face
+diagonals where it is diagonally dominant in grid units
+(:func:`._implicit_stencil.directions`), else a ProblemError says what to change. Next to a part given by a signed
 distance the stencil is Shortley–Weller's (the true distance to the surface
 along each axis, :mod:`._implicit_stencil`): V converges at second order
 (measured on the 3D shell: mean error 0.0056 → 0.0014 from h = 0.1 to 0.05;

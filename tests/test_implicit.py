@@ -155,3 +155,30 @@ def test_gradient_paths_in_four_dimensions_reach_the_goal_downhill():
         assert d.reason == "goal", d.reason
         assert abs(np.linalg.norm(d.path[-1]) - A_IN) < 1e-2  # ends on the goal sphere
         assert np.all(np.diff(field.value(d.path[:-1])) <= 1e-9)  # V never rises
+
+
+def test_drift_rates_reproduce_the_drift_and_cut_the_spread_across_it():
+    """The lattice-direction rates: all ≥ 0, first moment ``Σ r (a∘h) = f`` exactly
+    (random 5D drifts, uneven h), and in 2D the variance across the drift is
+    ``h|f| sinθ cosθ (cosθ − sinθ)`` (θ ≤ 45° from an axis; the axis split's is
+    ``h|f| sinθ cosθ (sinθ + cosθ)``): 0 on a diagonal."""
+    from femnav.pde._implicit_stencil import drift_rates
+
+    rng = np.random.default_rng(3)
+    f = rng.normal(size=(500, 5))
+    f[:50, 3] = 0.0
+    hs = np.array([0.1, 0.2, 0.15, 0.3, 0.05])
+    r = drift_rates(f, hs)
+    assert all(min(rp.min(), rm.min()) >= 0 for rp, rm in r.values())
+    first = sum((rp - rm)[:, None] * (np.array(a) * hs) for a, (rp, rm) in r.items())
+    assert np.allclose(first, f, atol=1e-12)
+    h = 0.1
+    th = np.deg2rad(np.linspace(0, 45, 10))
+    v = np.c_[np.cos(th), np.sin(th)]
+    r2 = drift_rates(v, np.array([h, h]))
+    nperp = np.c_[-np.sin(th), np.cos(th)]
+    var = sum((rp + rm) * (nperp @ (np.array(a) * h)) ** 2
+              for a, (rp, rm) in r2.items())
+    s, c = np.sin(th), np.cos(th)
+    assert np.allclose(var, h * s * c * (c - s), atol=1e-12)
+    assert var[-1] < 1e-12 and np.all(var <= h * s * c * (s + c) + 1e-15)

@@ -6,25 +6,27 @@ nodes, which are the wall). A node is a Dirichlet node when it is on a wall
 face or inside a part (``f(x) ≤ 0``), with the smallest cost of those parts;
 the rest are unknowns. At an unknown the operator
 ``−(q/λ)Ψ + f·∇Ψ + ½ Σ_kk ∂²_k Ψ`` is the paper's finite-difference stencil on
-2n + 1 points: central second differences and first-order upwinded drift
-(along the axes, and along a face diagonal shared by a node's two largest
-drift components: :func:`._implicit_stencil.drift_rates`), all off-diagonal
+2n + 1 points, plus one face diagonal where the drift has two nonzero
+components: central second differences and first-order upwinded drift (along
+the axes, and along the diagonal shared by a node's two largest drift
+components: :func:`._implicit_stencil.drift_rates`), all off-diagonal
 weights ≥ 0, so the matrix is an M-matrix (Ψ > 0, no interior minimum of V).
 Σ is positive semi-definite; a full Σ is split over the axes and face
 diagonals where it is diagonally dominant in grid units
-(:func:`._implicit_stencil.directions`), else a ProblemError says what to change. Next to a part given by a signed
-distance the stencil is Shortley–Weller's (the true distance to the surface
-along each axis, :mod:`._implicit_stencil`): V converges at second order
-(measured on the 3D shell: mean error 0.0056 → 0.0014 from h = 0.1 to 0.05;
-predicates, a staircase: 0.131 → 0.067). Degenerate Σ (noise on some axes
-only): boundary values are used only where the process can exit (upwinding;
-see :mod:`._implicit_stencil`). Same solve as everything else: the graph
+(:func:`._implicit_stencil.directions`), else a ProblemError says what to
+change. Next to a part given by a signed distance the stencil is
+Shortley–Weller's (the true distance to the surface along each axis,
+:mod:`._implicit_stencil`): V converges at second order (measured on the 3D
+shell: mean error 0.0056 → 0.0014 from h = 0.1 to 0.05; predicates, a
+staircase: 0.131 → 0.067). Degenerate Σ (noise on some axes only): boundary
+values are used only where the process can exit (upwinding; see
+:mod:`._implicit_stencil`). Same solve as everything else: the graph
 shortest-path estimate W and the scaled sweeps of
 :func:`~femnav.pde.sweep_solve` (multigrid: Ruge–Stüben in 3–6D, AIR's setup
 fills in). The field's nodes beyond a surface get ghost values
 (:func:`._implicit_stencil.ghost_values`). Node indices are int32 below 2³¹
-nodes and no per-node Python object exists; the matrix holds at most
-2n + 1 entries per unknown.
+nodes and no per-node Python object exists; with a diagonal Σ the matrix
+holds at most 2n + 2 entries per unknown (a full Σ adds its face diagonals).
 """
 
 from __future__ import annotations

@@ -137,9 +137,9 @@ def directions(sigma, hs):
 
     Returns
     -------
-    list of (a : (n,) int, w : float, axis : int or None)
-        ``½w`` is the weight of the second difference along ``±a∘h``; ``axis``
-        is the axis whose drift is upwinded along it (None for diagonals).
+    list of (a : (n,) int, w : float)
+        ``½w`` is the weight of the second difference along ``±a∘h`` (the drift's
+        rates along the same directions: :func:`drift_rates`).
 
     Raises
     ------
@@ -161,13 +161,13 @@ def directions(sigma, hs):
             f"and face diagonals (axis {k}: Σ_kk/h_k² = {St[k, k]:.4g} < Σ_l |Σ_kl|/(h_k h_l) "
             f"= {np.abs(off[k]).sum():.4g}); Σ must be diagonally dominant in grid units: "
             "choose h per axis so that it is, or rotate the coordinates to Σ's axes")
-    out = [(np.eye(n, dtype=int)[k], max(float(wk[k]), 0.0), k) for k in range(n)]
+    out = [(np.eye(n, dtype=int)[k], max(float(wk[k]), 0.0)) for k in range(n)]
     for k in range(n):
         for m in range(k + 1, n):
             if off[k, m] != 0.0:
                 a = np.zeros(n, int)
                 a[k], a[m] = 1, int(np.sign(off[k, m]))
-                out.append((a, abs(float(off[k, m])), None))
+                out.append((a, abs(float(off[k, m]))))
     return out
 
 
@@ -269,10 +269,10 @@ def grid_rows(problem, origin, hs, shape, free, phi_node, *, sw: bool = True):
     n_cut = 0
     rates = drift_rates(drift, hs)
     dirs = directions(problem.sigma, hs)
-    known = {tuple(a) for a, _, _ in dirs}
+    known = {tuple(a) for a, _ in dirs}
     n_diff = len(dirs)  # then the transport-only diagonals
-    dirs += [(np.array(a), 0.0, None) for a in rates if a not in known]
-    for di, (a, wd, k) in enumerate(dirs):
+    dirs += [(np.array(a), 0.0) for a in rates if a not in known]
+    for di, (a, wd) in enumerate(dirs):
         only = di >= n_diff
         r = rates.get(tuple(a))
         # a transport-only diagonal: only the rows that hop along it need its crossings

@@ -188,6 +188,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
             # graph estimate took the cheaper side): min Φ −1.3e−13 on the first sweep.
             top = float(np.max(Phi))
             if top > 0 and np.all(Phi[bad] > -_NOISE * top):
+                # every Φ below the floor is as unresolved (a scale for the next sweep
+                # only; flooring just the Φ ≤ 0 took one sweep more on the 30° front)
                 Phi = np.maximum(Phi, _NOISE * top)
                 floored = True
                 bad[:] = False

@@ -52,7 +52,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
           maxiter: int = 500, amg: str = "auto",
           monotone: bool | str = "auto", mesher: str | None = None,
           adapt: dict | None = None,
-          initial: NavigationField | None = None) -> NavigationField:
+          initial: NavigationField | None = None,
+          scheme: str = "upwind") -> NavigationField:
     """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
 
     Parameters
@@ -138,6 +139,11 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         sweeps 5 → 3–4 per mesh; a direct solve gains nothing.
         With ``adapt``, the first mesh's solve starts from it. Not on an
         :class:`~femnav.geometry.ImplicitWorld`.
+    scheme : {"upwind", "semi-lagrangian"}
+        An :class:`~femnav.geometry.ImplicitWorld`'s grid rows (see
+        :func:`~femnav.pde.solve_implicit`): the finite differences (default), or
+        the semi-Lagrangian chain for transport with degenerate noise (ex11).
+        Meshes take ``"upwind"`` only (their drift is the weak form's).
 
     Returns
     -------
@@ -185,7 +191,10 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                                "order=1")
         return solve_implicit(problem, problem.world.scale / 50 if h is None else h,
                               max_sweeps=count("max_sweeps", max_sweeps, 1, ProblemError),
-                              solver=solver, tol=tol, amg=amg)
+                              solver=solver, tol=tol, amg=amg, scheme=scheme)
+    if scheme != "upwind":
+        raise ProblemError(f"scheme={scheme!r}: only an ImplicitWorld's grid has a "
+                           "semi-Lagrangian scheme; a mesh solve takes scheme='upwind'")
     if h is not None:
         h = positive_number("h", h, MeshError)
     if goal_h is not None:

@@ -39,6 +39,7 @@ from .._validate import count
 from ..errors import ProblemError, SolverError
 from ..field import GridFieldND
 from ._estimate import estimate_value
+from ._implicit_sl import sl_rows
 from ._implicit_stencil import THETA_MIN, directions, ghost_values, grid_axes, grid_rows
 from ._sweeps import sweep_solve
 
@@ -47,7 +48,7 @@ __all__ = ["solve_implicit"]
 
 def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_000,
                    solver: str = "auto", tol: float = 1e-10, shortley_weller: bool = True,
-                   amg: str = "auto", ghost_nodes: bool = True):
+                   amg: str = "auto", ghost_nodes: bool = True, scheme: str = "upwind"):
     """Solve a navigation problem on an ImplicitWorld by finite differences on a grid.
 
     Parameters
@@ -75,6 +76,16 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     ghost_nodes : bool
         Extrapolated values at the nodes beyond a surface (default), so that the
         field meets φ at the surface; False: φ at those nodes (the staircase field).
+    scheme : {"upwind", "semi-lagrangian"}
+        ``upwind``: the finite-difference rows above (a continuous-time chain on
+        the grid). ``semi-lagrangian``: one step of fixed length Δt per row,
+        interpolated multilinearly (:mod:`._implicit_sl`): no numerical spread
+        along the drift, far less across it, for transport-dominated problems
+        with degenerate noise (ex11: collisions of the closed loop 27 % → 12 %
+        at the same grid); first-order at the parts (the staircase), any Σ,
+        up to (noise points) × 2ⁿ entries per row. Its field is the
+        multilinear Ψ (no ghost nodes: ``ghost_nodes`` and ``shortley_weller``
+        do not apply).
 
     Returns
     -------
@@ -84,23 +95,31 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     n = world.dim
     S = np.asarray(problem.sigma, dtype=float)
     max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
+    if scheme not in ("upwind", "semi-lagrangian"):
+        raise ProblemError(f"scheme={scheme!r} is not one of 'upwind', 'semi-lagrangian'")
+    sl = scheme == "semi-lagrangian"
     origin, hs, shape = grid_axes(world, h)
-    directions(S, hs)  # a ProblemError now when Σ has no monotone stencil on this grid
+    if not sl:
+        directions(S, hs)  # a ProblemError now when Σ has no monotone stencil on this grid
     total = int(np.prod(shape))
     if total > count("max_nodes", max_nodes, 1, ProblemError):
         raise ProblemError(f"h={h!r} gives a grid of {' x '.join(map(str, shape))} = {total} "
                            f"nodes, more than max_nodes={max_nodes}; use a larger h")
     timing = {}
     t0 = time.perf_counter()
-    free, phi_node = _classify(problem, origin, hs, shape)
+    free, phi_node = _classify(problem, origin, hs, shape, exit_costs=sl)
     nf = int(free.sum())
     if nf == 0:
         raise SolverError(f"h={h!r}: the grid has no free node; choose a smaller h")
     timing["classify"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    A, xall, phi, bnode, ghost = grid_rows(problem, origin, hs, shape, free, phi_node,
-                                    sw=shortley_weller)
+    if sl:
+        A, xall, phi, bnode = sl_rows(problem, origin, hs, shape, free, phi_node)
+        ghost, ghost_nodes = None, False
+    else:
+        A, xall, phi, bnode, ghost = grid_rows(problem, origin, hs, shape, free, phi_node,
+                                               sw=shortley_weller)
     N = A.shape[0]
     if N == nf:
         raise SolverError(f"h={h!r}: no boundary value reaches the unknowns (no exit)")
@@ -151,7 +170,7 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     layer = _layer(problem, origin, hs, shape, free, phi_node) \
         if ghost_nodes and not problem.singular else None
     info.update(unknowns=nf, grid=tuple(int(s) for s in shape), h=hs.tolist(), seconds=timing,
-                boundary_points=int(np.sum(bnode < 0)))
+                boundary_points=int(np.sum(bnode < 0)), scheme=scheme)
     return GridFieldND(problem=problem, origin=origin, h=hs, V=V.reshape(tuple(shape)),
                        free=free.reshape(tuple(shape)), info=info,
                        sign=None if sign is None else sign.reshape(tuple(shape)),
@@ -172,14 +191,16 @@ def _on_surface(hs) -> float:
     return THETA_MIN * float(np.min(hs))
 
 
-def _classify(problem, origin, hs, shape, chunk: int = 1 << 18):
+def _classify(problem, origin, hs, shape, chunk: int = 1 << 18, exit_costs: bool = False):
     """Free nodes ``(total,) bool`` and φ at the others ``(total,)`` (NaN where a
-    degenerate problem imposes none; the smallest φ of the parts containing a node,
-    or lying on its surface: :func:`_on_surface`)."""
+    degenerate problem imposes none, unless ``exit_costs``: the parts' exit costs
+    everywhere; the smallest φ of the parts containing a node, or lying on its
+    surface: :func:`_on_surface`)."""
     world = problem.world
     snap = _on_surface(hs)
     total = int(np.prod(shape))
-    cost = problem.dirichlet_cost if getattr(problem, "degenerate", False) else problem.boundary_cost
+    cost = problem.dirichlet_cost if getattr(problem, "degenerate", False) and not exit_costs \
+        else problem.boundary_cost
     free = np.ones(total, bool)
     phi = np.full(total, np.nan)
     for s0 in range(0, total, chunk):

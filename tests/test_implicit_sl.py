@@ -1,0 +1,118 @@
+"""The semi-Lagrangian grid chain (``scheme="semi-lagrangian"``, :mod:`femnav.pde._implicit_sl`)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import femnav as fn
+from femnav.errors import ProblemError
+from femnav.pde import solve_implicit
+from femnav.pde._implicit import _classify
+from femnav.pde._implicit_sl import sl_rows, sl_steps
+from femnav.pde._implicit_stencil import grid_axes
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_implicit_boundary import _front_problem  # noqa: E402
+
+FAR = {"far": lambda X: np.hypot(X[:, 0] - 5, X[:, 1] - 5) - 0.1}  # a goal never reached
+
+
+def _exponential(lam=0.5, s2=0.5, c=1.0, a=(1.0, 1.0)):
+    """Drift c along x, noise s2 on y only, q such that Ψ = exp(a·x − 2) solves
+    ``c Ψ_x + ½ s2 Ψ_yy = (q/λ) Ψ``: V = λ(2 − a·x) exactly, imposed on the walls."""
+    a = np.asarray(a)
+    q = lam * (c * a[0] + 0.5 * s2 * a[1] ** 2)
+    world = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)], goals=FAR)
+    phi = lambda X: lam * (2 - X @ a)  # noqa: E731
+    prob = fn.NavigationProblem(
+        world, sigma=np.diag([0.0, s2]), lam=lam, alpha=q, degenerate=True,
+        drift=lambda X: np.c_[np.full(len(X), c), np.zeros(len(X))], costs={"wall": phi})
+    return prob, phi
+
+
+def test_an_exponential_solution_converges_at_first_order():
+    """Transport in x, noise in y: the nodal error halves with h (measured 0.013, 0.0078,
+    0.0040: rates 0.79, 0.94; the upwind rows: 0.010, 0.0054, 0.0027). With the noise
+    step interpolated between nodes (1.5 cells) instead of landing on them, the variance
+    was 11 % too large at every h: 0.019, 0.011, 0.0074, 0.0065 down to h = 0.0125
+    (rates 0.78 → 0.2)."""
+    prob, phi = _exponential()
+    err = []
+    for h in (0.1, 0.05, 0.025):
+        f = solve_implicit(prob, h, scheme="semi-lagrangian")
+        X = f.origin + np.argwhere(f.free) * f.h
+        err.append(np.max(np.abs(f.V[f.free] - phi(X))))
+    rates = np.log2(np.array(err[:-1]) / np.array(err[1:]))
+    assert np.all(rates > 0.7), (err, rates)
+    assert err[-1] < 0.006, err
+
+
+def test_rows_are_an_m_matrix_with_the_moments_of_the_step():
+    """Random drift in 3D, noise on one axis: every weight is ≥ 0; with q = 0 the weights
+    of a row sum to 1; at rows whose step stays inside, the first moment is fΔt and the
+    noise axis's second moment Σ_kk Δt exactly (the multilinear weights reproduce
+    linear functions; the noise lands on nodes)."""
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(3, 3))
+    M[2] = 0.0  # no drift along the noisy axis
+    world = fn.ImplicitWorld(bounds=[(-1, 1)] * 3, goals={"g": lambda X: np.linalg.norm(
+        X - 0.5, axis=1) - 0.2})
+    prob = fn.NavigationProblem(world, sigma=np.diag([0.0, 0.0, 0.3]), lam=0.3,
+                                degenerate=True, drift=lambda X: X @ M.T,
+                                costs={"g": 0.0, "wall": 2.0})
+    origin, hs, shape = grid_axes(world, 0.1)
+    free, phi_node = _classify(prob, origin, hs, shape, exit_costs=True)
+    A, x, phi, bnode = sl_rows(prob, origin, hs, shape, free, phi_node)
+    nf = int(free.sum())
+    X = x[:nf]
+    dt, _, _ = sl_steps(prob.drift_at(X), prob.sigma, hs)
+    W = -A[:nf].tocsr().multiply(dt[:, None])  # step probabilities (diagonal: own − 1)
+    W = W.tolil()
+    W.setdiag(W.diagonal() + 1.0)
+    W = W.tocsr()
+    assert W.data.min() >= -1e-15
+    assert np.allclose(np.asarray(W.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+    inner = np.asarray(W[:, nf:].sum(axis=1)).ravel() == 0  # no boundary value touched
+    assert inner.sum() > 1000
+    Wi = W[inner]
+    m1 = Wi @ x - X[inner]
+    assert np.allclose(m1, prob.drift_at(X[inner]) * dt[inner, None], atol=1e-12)
+    m2 = Wi @ x[:, 2] ** 2 - X[inner, 2] ** 2  # E[(x + ξ)²] − x² = Σ_kk Δt
+    assert np.allclose(m2, 0.3 * dt[inner], rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("deg", [45.0, 135.0])
+def test_transport_along_a_diagonal_is_exact(deg):
+    """The front of :func:`test_implicit_boundary._front_problem`: steps of two cells along
+    a lattice diagonal land on nodes, so V at the nodes is exact (the upwind rows: 0.30
+    and 0.33 below it on the costly side, the first-order error along the drift)."""
+    prob, exact = _front_problem(np.deg2rad(deg))
+    fld = solve_implicit(prob, (0.05, 0.05, 0.25), scheme="semi-lagrangian")
+    i, j = np.nonzero(fld.free[:, :, 0])
+    P = fld.origin[:2] + np.c_[i, j] * fld.h[:2]
+    c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+    corners = np.array([[0.8, 1.6], [0.8, 2.0], [1.6, 1.6], [1.6, 2.0]])
+    d = np.min(np.abs((P[:, None, :] - corners[None]) @ np.array([-s, c])), axis=1)
+    off = d > 1e-9  # not on a characteristic that grazes a corner of the goal
+    assert off.sum() > 1000
+    # (exact() samples the characteristic every 1e−4)
+    assert np.max(np.abs(fld.V[i, j, 0] - exact(P))[off]) < 1e-3
+
+
+def test_bad_schemes_are_refused():
+    prob, _ = _exponential()
+    with pytest.raises(ProblemError, match="scheme='upwind'"):
+        fn.solve(fn.NavigationProblem(prob.world, sigma=[[0.5, 0.1], [0.1, 0.5]], lam=0.5,
+                                      costs={"wall": 1.0}), 0.1, scheme="semi-lagrangian")
+    with pytest.raises(ProblemError, match="is not one of"):
+        fn.solve(prob, 0.1, scheme="lagrange")
+    world = fn.World(fn.box((0, 0), (2, 2)), goals={"g": fn.disc((1, 1), 0.3)})
+    with pytest.raises(ProblemError, match="only an ImplicitWorld"):
+        fn.solve(fn.NavigationProblem(world), 0.5, scheme="semi-lagrangian")
+    free = fn.NavigationProblem(prob.world, sigma=np.diag([0.0, 0.5]), lam=0.5,
+                                degenerate=True, drift=prob.drift,
+                                costs={"wall": fn.NO_CONDITION})
+    with pytest.raises(ProblemError, match="no cost"):
+        fn.solve(free, 0.1, scheme="semi-lagrangian")

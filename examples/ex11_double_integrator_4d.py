@@ -10,10 +10,14 @@ The state is 4D, ``f = (v, 0)``, ``G = B = (0, I)ᵀ``, so ``Σ = diag(0, 0, σ�
 is singular and λ = σ²R = 0.25 (:meth:`~femnav.NavigationProblem.from_dynamics`).
 The world is an :class:`~femnav.ImplicitWorld` whose parts are exact signed
 distances; :func:`femnav.solve` solves on a 4D grid
-(:func:`~femnav.pde.solve_implicit`): upwinded transport in p, diffusion in
-v, boundary values only where the process can exit (Fichera: the position
-walls and discs only where the velocity points into them), Shortley–Weller
-nodes at the discs and the goal. The feedback is ``u* = −∂_v V``.
+(:func:`~femnav.pde.solve_implicit`) with ``scheme="semi-lagrangian"``: each
+node takes one step of a fixed length Δt (p moves by vΔt, interpolated
+multilinearly; v moves by a noise of whole cells with the exact variance),
+and a step that crosses a disc or a wall ends there at its cost. The
+finite-difference rows (``scheme="upwind"``) hop at random times, which lets
+the discrete model's optimal control "wait" and slide across the drift; their
+closed loop hit the discs from start 0 in 27 % of the paths (h_p = 0.1) where
+V promised at most 4·10⁻⁶. The feedback is ``u* = −∂_v V``.
 
 Baseline. The position-only Navigation PDE ``½σ²ΔΨ = 0`` in the plane with the
 same discs, goal disc and walls (φ = 10), solved on a 2D grid, gives V_pos(p);
@@ -22,9 +26,9 @@ grid search (lowest mean cost over the starts, no timeouts); both controllers
 run with the same noise and the same rollout code (:func:`femnav.paths.rollouts`).
 
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: grid (0.2, 0.3) and fewer paths,
-else (0.1, 0.15), h_p and h_v): ``LAM``, ``UNKNOWNS``, ``SOLVE_SECONDS``,
-``V_STARTS`` (V at ``STARTS``), ``V_COARSE`` (on the grid twice as coarse;
-``DISC_TOL = |V − V_COARSE|``), ``CERTIFICATE`` (closed-loop cost against V,
+else (0.05, 0.15), h_p and h_v: 2.0M unknowns, about 11 GB): ``LAM``, ``UNKNOWNS``, ``SOLVE_SECONDS``,
+``V_STARTS`` (V at ``STARTS``), ``V_COARSE`` (on the grid twice as coarse,
+1.5× in coarse mode; ``DISC_TOL = |V − V_COARSE|``), ``CERTIFICATE`` (closed-loop cost against V,
 Feynman–Kac Ψ), ``COLLISIONS`` and ``COLLISION_BOUND`` = e^{−(φ−V)/λ} per
 start, ``PD_GAINS``, ``PD_COST``, ``PD_STDERR``, ``PD_SUCCESS``, ``OPT_COST``,
 ``OPT_STDERR``, ``OPT_SUCCESS``. All of them as plain numbers in ``RESULTS``.
@@ -43,7 +47,10 @@ import femnav as fn
 from femnav.paths import certify, rollouts, simulate
 
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
-H_P, H_V = (0.2, 0.3) if COARSE else (0.1, 0.15)
+H_P, H_V = (0.2, 0.3) if COARSE else (0.05, 0.15)
+# the grid of V_COARSE: 1.5× in coarse mode (2× would close the gaps between the discs)
+COARSEN = 1.5 if COARSE else 2.0
+SCHEME = "semi-lagrangian"
 N_PATHS, N_SWEEP = (200, 50) if COARSE else (1000, 100)
 T_MAX = 30.0
 
@@ -75,11 +82,12 @@ PROBLEM = fn.NavigationProblem.from_dynamics(
 LAM = PROBLEM.lam
 
 _t = time.perf_counter()
-FIELD = fn.solve(PROBLEM, (H_P, H_P, H_V, H_V))
+FIELD = fn.solve(PROBLEM, (H_P, H_P, H_V, H_V), scheme=SCHEME)
 SOLVE_SECONDS = time.perf_counter() - _t
 UNKNOWNS = FIELD.info["unknowns"]
 V_STARTS = FIELD.value(STARTS)
-V_COARSE = fn.solve(PROBLEM, (2 * H_P, 2 * H_P, 2 * H_V, 2 * H_V)).value(STARTS)
+V_COARSE = fn.solve(PROBLEM, COARSEN * np.array([H_P, H_P, H_V, H_V]),
+                    scheme=SCHEME).value(STARTS)
 DISC_TOL = np.abs(V_STARTS - V_COARSE)
 CERTIFICATE = certify(FIELD, STARTS, n_paths=N_PATHS, seed=0, t_max=T_MAX)
 
@@ -188,7 +196,7 @@ if __name__ == "__main__":
     plot(out / "ex11_double_integrator_4d.png")
     print(f"λ = {LAM:g}, grid h_p = {H_P}, h_v = {H_V}: {UNKNOWNS} unknowns, "
           f"solved in {SOLVE_SECONDS:.1f} s ({FIELD.info['seconds']})")
-    print(f"V at the starts {np.round(V_STARTS, 4)}; twice coarser {np.round(V_COARSE, 4)}")
+    print(f"V at the starts {np.round(V_STARTS, 4)}; {COARSEN:g}× coarser {np.round(V_COARSE, 4)}")
     print(CERTIFICATE)
     print(f"certificate holds (3 SE + |V_h − V_2h|): {CERTIFICATE.holds(DISC_TOL)}")
     print(f"collisions under u* {COLLISIONS} against e^(−(φ−V)/λ) = {COLLISION_BOUND}")

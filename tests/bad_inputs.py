@@ -75,6 +75,8 @@ BAD_INPUTS = [
      lambda: fn.solve(_problem(), h=0.001, max_elements=100_000), fn.MeshError),
     ("h ≤ 0", lambda: fn.solve(_problem(), h=-1.0), fn.MeshError),
     ("order = 3", lambda: fn.solve(_problem(), h=0.5, order=3), fn.SolverError),
+    ("scheme='semi-lagrangian' on a mesh (ImplicitWorld grids only)",
+     lambda: fn.solve(_problem(), h=0.5, scheme="semi-lagrangian"), fn.ProblemError),
     ("an AMG solve that does not converge",
      lambda: fn.solve(_problem(alpha=1.0), h=0.2, solver="amg", maxiter=1), fn.SolverError),
     ("a mesh file that does not exist", lambda: fn.load_mesh("missing.msh"), fn.MeshError),

@@ -27,6 +27,8 @@ fills in). The field's nodes beyond a surface get ghost values
 (:func:`._implicit_stencil.ghost_values`). Node indices are int32 below 2³¹
 nodes and no per-node Python object exists; with a diagonal Σ the matrix
 holds at most 2n + 2 entries per unknown (a full Σ adds its face diagonals).
+``scheme="semi-lagrangian"`` replaces these rows by steps of a fixed length
+(:mod:`._implicit_sl`), for transport with degenerate noise.
 """
 
 from __future__ import annotations

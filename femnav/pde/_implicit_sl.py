@@ -50,6 +50,7 @@ __all__ = ["sl_rows", "sl_steps", "COURANT", "NOISE_CELLS", "SAMPLES"]
 
 COURANT = 2.0  # cells the drift moves per step along its fastest axis
 NOISE_CELLS = 1.5  # largest standard deviation of a step's noise, in cells of each axis
+LAZY = 0.25  # probability that a noisy axis stays put (no even/odd split of its nodes)
 SAMPLES = 4  # points of a step's segment at which the parts' functions are checked
 _PRODUCT_RANK = 2  # a noise on more axes moves one axis per step (4m patterns, not 4^m)
 _MAX_ENTRIES = 4e8  # entries of the assembled rows (before merging) a solve may make
@@ -106,10 +107,10 @@ def sl_steps(drift: np.ndarray, sigma: np.ndarray, hs: np.ndarray):
     star = m > _PRODUCT_RANK
     lengths = {}  # per noisy axis: c (cells) and the probability b of c + 1
     for k in noisy:
-        v = s[k] * dt / hs[k] ** 2 * (m if star else 1)
+        v = s[k] * dt / hs[k] ** 2 * (m if star else 1) / (1.0 - LAZY)
         c = np.floor(np.sqrt(v) + 1e-12)
         lengths[k] = (c, np.clip((v - c * c) / (2 * c + 1), 0.0, 1.0))
-    slots = ((-1, 1), (-1, 0), (1, 0), (1, 1))  # (sign, +1 cell or not)
+    slots = ((0, 0), (-1, 1), (-1, 0), (1, 0), (1, 1))  # (sign, +1 cell or not)
     if star:
         pats = [((k, sl),) for k in noisy for sl in slots]
     else:
@@ -121,7 +122,7 @@ def sl_steps(drift: np.ndarray, sigma: np.ndarray, hs: np.ndarray):
         for k, (sg, up) in pat:
             c, b = lengths[k]
             d[:, k] = sg * (c + up) * hs[k]
-            pr = pr * 0.5 * (b if up else 1.0 - b)
+            pr = pr * (LAZY if sg == 0 else (1.0 - LAZY) * 0.5 * (b if up else 1.0 - b))
         disp.append(d)
         prob.append(pr)
     return dt, disp, prob

@@ -83,11 +83,10 @@ def test_rows_are_an_m_matrix_with_the_moments_of_the_step():
     assert np.allclose(m2, 0.3 * dt[inner], rtol=1e-10, atol=1e-14)
 
 
-@pytest.mark.parametrize("deg", [45.0, 135.0])
-def test_transport_along_a_diagonal_is_exact(deg):
-    """The front of :func:`test_implicit_boundary._front_problem`: steps of two cells along
-    a lattice diagonal land on nodes, so V at the nodes is exact (the upwind rows: 0.30
-    and 0.33 below it on the costly side, the first-order error along the drift)."""
+def _front_nodes(deg):
+    """The semi-Lagrangian solve of the front at ``deg``: per free node (x, y) its V, the
+    exact V, the distance across the drift to the characteristics through the goal's
+    corners, and whether it lies in the goal."""
     prob, exact = _front_problem(np.deg2rad(deg))
     fld = solve_implicit(prob, (0.05, 0.05, 0.25), scheme="semi-lagrangian")
     i, j = np.nonzero(fld.free[:, :, 0])
@@ -95,10 +94,20 @@ def test_transport_along_a_diagonal_is_exact(deg):
     c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
     corners = np.array([[0.8, 1.6], [0.8, 2.0], [1.6, 1.6], [1.6, 2.0]])
     d = np.min(np.abs((P[:, None, :] - corners[None]) @ np.array([-s, c])), axis=1)
+    in_goal = (np.abs(P[:, 0] - 1.2) <= 0.4 + 1e-9) & (np.abs(P[:, 1] - 1.8) <= 0.2 + 1e-9)
+    return fld.V[i, j, 0], exact(P), d, in_goal
+
+
+@pytest.mark.parametrize("deg", [45.0, 135.0])
+def test_transport_along_a_diagonal_is_exact(deg):
+    """The front of :func:`test_implicit_boundary._front_problem`: steps of two cells along
+    a lattice diagonal land on nodes, so V at the nodes is exact (the upwind rows: 0.30
+    and 0.33 below it on the costly side, the first-order error along the drift)."""
+    V, Ve, d, _ = _front_nodes(deg)
     off = d > 1e-9  # not on a characteristic that grazes a corner of the goal
     assert off.sum() > 1000
     # (exact() samples the characteristic every 1e−4)
-    assert np.max(np.abs(fld.V[i, j, 0] - exact(P))[off]) < 1e-3
+    assert np.max(np.abs(V - Ve)[off]) < 1e-3
 
 
 def test_bad_schemes_are_refused():
@@ -116,3 +125,17 @@ def test_bad_schemes_are_refused():
                                 costs={"wall": fn.NO_CONDITION})
     with pytest.raises(ProblemError, match="no cost"):
         fn.solve(free, 0.1, scheme="semi-lagrangian")
+
+
+def test_a_front_between_lattice_directions():
+    """At 30° the steps end between nodes. On the cheap side (V = the travel time to the
+    goal) the error is that of the interpolation only: measured 0.033 (upwind rows 0.23).
+    On the costly side the interpolant still mixes in the goal side: with λ = 0.25 a weight
+    w of it lowers V by up to φ − λ log(1/w); measured mean 1.21 below the exact V over the
+    nodes two cells or more from the front (upwind 1.91), the largest 9.8 (upwind 10.4)."""
+    V, Ve, d, in_goal = _front_nodes(30.0)
+    far = (d >= 0.1) & ~in_goal
+    cheap, costly = far & (Ve < 10), far & (Ve > 10)
+    assert cheap.sum() > 100 and costly.sum() > 100
+    assert np.max(np.abs(V - Ve)[cheap]) < 0.1
+    assert np.mean((Ve - V)[costly]) < 1.5

@@ -49,17 +49,19 @@ def test_an_exponential_solution_converges_at_first_order():
     assert err[-1] < 0.008, err
 
 
-def test_rows_are_an_m_matrix_with_the_moments_of_the_step():
-    """Random drift in 3D, noise on one axis: every weight is ≥ 0; with q = 0 the weights
+@pytest.mark.parametrize("seed", range(6))
+def test_rows_are_an_m_matrix_with_the_moments_of_the_step(seed):
+    """Random drifts in 3D, noise on one axis: every weight is ≥ 0; with q = 0 the weights
     of a row sum to 1; at rows whose step stays inside, the first moment is fΔt and the
     noise axis's second moment Σ_kk Δt exactly (the multilinear weights reproduce
     linear functions; the noise lands on nodes)."""
-    rng = np.random.default_rng(3)
-    M = rng.normal(size=(3, 3))
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(3, 3)) * rng.uniform(0.2, 5.0)
     M[2] = 0.0  # no drift along the noisy axis
     world = fn.ImplicitWorld(bounds=[(-1, 1)] * 3, goals={"g": lambda X: np.linalg.norm(
         X - 0.5, axis=1) - 0.2})
-    prob = fn.NavigationProblem(world, sigma=np.diag([0.0, 0.0, 0.3]), lam=0.3,
+    s2 = rng.uniform(0.05, 2.0)
+    prob = fn.NavigationProblem(world, sigma=np.diag([0.0, 0.0, s2]), lam=0.3,
                                 degenerate=True, drift=lambda X: X @ M.T,
                                 costs={"g": 0.0, "wall": 2.0})
     origin, hs, shape = grid_axes(world, 0.1)
@@ -80,7 +82,7 @@ def test_rows_are_an_m_matrix_with_the_moments_of_the_step():
     m1 = Wi @ x - X[inner]
     assert np.allclose(m1, prob.drift_at(X[inner]) * dt[inner, None], atol=1e-12)
     m2 = Wi @ x[:, 2] ** 2 - X[inner, 2] ** 2  # E[(x + ξ)²] − x² = Σ_kk Δt
-    assert np.allclose(m2, 0.3 * dt[inner], rtol=1e-10, atol=1e-14)
+    assert np.allclose(m2, s2 * dt[inner], rtol=1e-10, atol=1e-14)
 
 
 def _front_nodes(deg):

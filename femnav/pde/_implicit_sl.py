@@ -167,7 +167,7 @@ def sl_rows(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 16):
     Parameters
     ----------
     problem : NavigationProblem
-        On an ImplicitWorld; Σ positive semi-definite (any, not only diagonal).
+        On an ImplicitWorld; Σ diagonal, positive semi-definite.
     origin, hs : (n,) float
     shape : (n,) int
     free : (total,) bool
@@ -210,7 +210,8 @@ def sl_rows(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 16):
     names = [p for p in world.part_names if p != "wall"]
     S = np.asarray(problem.sigma, dtype=float)
     _, disp0, _ = sl_steps(np.zeros((0, n)), S, hs)
-    n_moved = sum(1 for k in range(n) if S[k, k] == 0)  # interpolated: the drift's axes
+    n_moved = sum(1 for k in range(n) if S[k, k] == 0)  # interpolated (a drift on a noisy
+    # axis interpolates there too: then this count is low)
     if nf * len(disp0) * 2 ** n_moved > _MAX_ENTRIES:
         raise ProblemError(f"the semi-Lagrangian rows would hold {nf} × {len(disp0)} × "
                            f"{2 ** n_moved} entries (more than {_MAX_ENTRIES:.0e}); use a larger "
@@ -289,21 +290,36 @@ def sl_rows(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 16):
         raise ProblemError("scheme='semi-lagrangian': a step ends in a cell whose corner "
                            "lies in a part without a cost (NO_CONDITION or a Condition's mask); "
                            "give it a cost, or use scheme='upwind'")
-    nx = int(sum(len(e) for e in exit_phi))
+    # exits: one boundary value per row and cost (the first exit point stands for the
+    # row's others of that cost: the points only place the graph estimate's sources)
+    er = np.concatenate(exit_r) if exit_r else np.zeros(0, np.int64)
+    ep = np.concatenate(exit_phi) if exit_phi else np.zeros(0)
+    ew = np.concatenate(exit_w) if exit_w else np.zeros(0)
+    exx = np.vstack(exit_x) if exit_x else np.zeros((0, n))
+    order = np.lexsort((ep, er))
+    er, ep, ew, exx = er[order], ep[order], ew[order], exx[order]
+    first = np.flatnonzero(np.r_[True, (er[1:] != er[:-1]) | (ep[1:] != ep[:-1])]) \
+        if er.size else np.zeros(0, np.int64)
+    ew = np.add.reduceat(ew, first) if er.size else ew
+    er, ep, exx = er[first], ep[first], exx[first]
+    nx = len(er)
     N = nf + len(ub) + nx
-    brow = np.concatenate(node_r + exit_r) if (node_r or exit_r) else np.zeros(0, np.int64)
-    bcol = np.r_[nf + inv, nf + len(ub) + np.arange(nx)]
-    bw = np.concatenate(node_w + exit_w) if (node_w or exit_w) else np.zeros(0)
-    Pb = sp.csr_matrix((bw, (brow, bcol)), shape=(nf, N))
     inv_dt = 1.0 / dts
-    W = sp.hstack([P, sp.csr_matrix((nf, N - nf))], format="csr") + Pb
-    W = sp.diags(inv_dt) @ W
-    A = sp.vstack([sp.diags(inv_dt, shape=(nf, N)) - W, sp.csr_matrix((N - nf, N))],
-                  format="csr")
-    A.sum_duplicates()
+    brow = np.r_[np.concatenate(node_r) if node_r else np.zeros(0, np.int64), er]
+    bcol = np.r_[inv, len(ub) + np.arange(nx)]
+    bw = np.r_[np.concatenate(node_w) if node_w else np.zeros(0), ew]
+    del node_r, node_w, exit_r, exit_w, exit_x, exit_phi
+    Pb = sp.csr_matrix((-bw * inv_dt[brow], (brow, bcol)), shape=(nf, N - nf))
+    P.data *= -np.repeat(inv_dt, np.diff(P.indptr))
+    P = P + sp.diags(inv_dt)
+    H = sp.hstack([P, Pb], format="csr")
+    del P, Pb
+    H.sum_duplicates()
+    # rows nf…N−1 (the boundary values) are empty
+    indptr = np.r_[H.indptr, np.full(N - nf, H.indptr[-1], H.indptr.dtype)]
+    A = sp.csr_matrix((H.data, H.indices, indptr), shape=(N, N))
     grid_x = origin + np.array(np.unravel_index(ub, tuple(shape))).T * hs
-    x = np.vstack([origin + np.array(np.unravel_index(fi, tuple(shape))).T * hs, grid_x]
-                  + exit_x)
-    phi = np.r_[phi_b, np.concatenate(exit_phi) if exit_phi else np.zeros(0)]
+    x = np.vstack([origin + np.array(np.unravel_index(fi, tuple(shape))).T * hs, grid_x, exx])
+    phi = np.r_[phi_b, ep]
     bnode = np.r_[ub, np.full(nx, -1)]
     return A, x, phi, bnode

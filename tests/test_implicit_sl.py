@@ -122,6 +122,8 @@ def test_bad_schemes_are_refused():
     world = fn.World(fn.box((0, 0), (2, 2)), goals={"g": fn.disc((1, 1), 0.3)})
     with pytest.raises(ProblemError, match="only an ImplicitWorld"):
         fn.solve(fn.NavigationProblem(world), 0.5, scheme="semi-lagrangian")
+    with pytest.raises(ProblemError, match="is not one of"):
+        fn.solve(fn.NavigationProblem(world), 0.5, scheme="lagrange")
     free = fn.NavigationProblem(prob.world, sigma=np.diag([0.0, 0.5]), lam=0.5,
                                 degenerate=True, drift=prob.drift,
                                 costs={"wall": fn.NO_CONDITION})

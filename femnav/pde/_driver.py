@@ -176,6 +176,8 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         raise SolverError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
     if amg not in _AMGS:
         raise SolverError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
+    if scheme not in ("upwind", "semi-lagrangian"):
+        raise ProblemError(f"scheme={scheme!r} is not one of 'upwind', 'semi-lagrangian'")
     if monotone not in ("auto", True, False):
         raise SolverError(f"monotone={monotone!r} must be 'auto', True or False")
     if initial is not None:

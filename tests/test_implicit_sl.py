@@ -143,3 +143,39 @@ def test_a_front_between_lattice_directions():
     assert cheap.sum() > 100 and costly.sum() > 100
     assert np.max(np.abs(V - Ve)[cheap]) < 0.1
     assert np.mean((Ve - V)[costly]) < 1.5
+
+
+def _double_integrator():
+    """A planar double integrator (noise and control on the velocity only, λ = 0.25, q = 1)
+    with one disc |p − (2, 2)| < 0.5 (φ = 10) and a goal at rest near (3.3, 3.4)."""
+    disc = lambda X: np.hypot(X[:, 0] - 2.0, X[:, 1] - 2.0) - 0.5  # noqa: E731
+
+    def goal(X):
+        dp = np.hypot(X[:, 0] - 3.3, X[:, 1] - 3.4) - 0.3
+        dv = np.hypot(X[:, 2], X[:, 3]) - 0.3
+        return np.hypot(np.maximum(dp, 0), np.maximum(dv, 0)) + np.minimum(np.maximum(dp, dv), 0)
+
+    world = fn.ImplicitWorld(bounds=[(0, 4), (0, 4), (-1.5, 1.5), (-1.5, 1.5)],
+                             obstacles={"disc": disc}, goals={"goal": goal})
+    G = np.r_[np.zeros((2, 2)), np.eye(2)]
+    return fn.NavigationProblem.from_dynamics(
+        world, f=lambda X: np.c_[X[:, 2:], np.zeros((len(X), 2))], G=G, B=G, noise_cov=0.25,
+        R=1.0, q=1.0, costs={"goal": 0.0, "obstacle": 10.0, "wall": 10.0})
+
+
+def test_a_double_integrator_on_a_disc_moving_in_has_the_cost_of_the_disc():
+    """At 10⁻³ from the disc and moving into it at 0.5–1.2 the robot cannot brake (that
+    costs w³/4d ≥ 30) and hits at once: V = φ = 10 up to the running cost. The fixed
+    steps give it (median over 400 states: measured 10.04, 10th percentile 7.8); the
+    upwind rows' chain hops at random times and brakes in its model: median 4.88 on this
+    grid (on ex11's grid, h_p = 0.1: 10.02 against 6.40; its upwind closed loop hit the
+    discs in 27 % of the paths)."""
+    prob = _double_integrator()
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, 2 * np.pi, 400)
+    nrm = np.c_[np.cos(a), np.sin(a)]
+    w, t = rng.uniform(0.5, 1.2, 400), rng.uniform(-0.5, 0.5, 400)
+    X = np.c_[2.0 + 0.501 * nrm, -w[:, None] * nrm + t[:, None] * np.c_[-nrm[:, 1], nrm[:, 0]]]
+    fld = fn.solve(prob, (0.2, 0.2, 0.3, 0.3), scheme="semi-lagrangian")
+    med = np.median(fld.value(X))
+    assert abs(med - 10.0) < 0.25, med

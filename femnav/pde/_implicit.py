@@ -83,9 +83,10 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
         the grid). ``semi-lagrangian``: one step of fixed length Δt per row,
         interpolated multilinearly (:mod:`._implicit_sl`): no numerical spread
         along the drift, far less across it, for transport-dominated problems
-        with degenerate noise (ex11: collisions of the closed loop 27 % → 12 %
-        at the same grid); first-order at the parts (the staircase), any Σ,
-        up to (noise points) × 2ⁿ entries per row. Its field is the
+        with degenerate noise (ex11 at h_p = 0.1: closed-loop collisions
+        27 % → 16 %; at h_p = 0.05 its certificate holds); first order at the
+        parts (the staircase), a diagonal Σ only, up to (noise patterns) ×
+        2^(axes the drift moves) entries per row. Its field is the
         multilinear Ψ (no ghost nodes: ``ghost_nodes`` and ``shortley_weller``
         do not apply).
 

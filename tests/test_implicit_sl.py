@@ -179,3 +179,12 @@ def test_a_double_integrator_on_a_disc_moving_in_has_the_cost_of_the_disc():
     fld = fn.solve(prob, (0.2, 0.2, 0.3, 0.3), scheme="semi-lagrangian")
     med = np.median(fld.value(X))
     assert abs(med - 10.0) < 0.25, med
+
+
+def test_a_grid_over_the_entry_budget_is_refused(monkeypatch):
+    import femnav.pde._implicit_sl as sl
+
+    prob, _ = _exponential()
+    monkeypatch.setattr(sl, "_MAX_ENTRIES", 1000)
+    with pytest.raises(ProblemError, match="use a larger h or scheme='upwind'"):
+        fn.solve(prob, 0.05, scheme="semi-lagrangian")

@@ -22,8 +22,9 @@ interpolated linearly in f) ends there, ``τ_ε = θΔt``, with the part's cost 
 the multilinear interpolant of its cell's corners (along the axes the drift
 moved; the noise lands on nodes), a corner that is not free holding its
 node's φ (the staircase: a part given by a distance is first-order here, not
-Shortley–Weller). All weights are ≥ 0 and sum to ``e^{−qΔt/λ} ≤ 1``: divided
-by Δt, the rows form an M-matrix, solved by the same scaled sweeps.
+Shortley–Weller). All weights are ≥ 0 and sum to at most 1 (``e^{−qΔt/λ}``
+where no step exits): divided by Δt, the rows form an M-matrix, solved by the
+same scaled sweeps.
 
 The transport moves by a fixed length: no spread along the drift from the
 holding times, and from the interpolation at most ``h²/(4Δt)`` per axis
@@ -128,9 +129,10 @@ def sl_steps(drift: np.ndarray, sigma: np.ndarray, hs: np.ndarray):
     return dt, disp, prob
 
 
-def _exits(world, X, D, names):
+def _exits(world, X, D, names, f0):
     """The first exit of each segment ``X → X + D`` (both ``(M, n)``): ``θ (M,)``
-    (inf: none) and the part, an index into ``names`` (−1: the box's wall)."""
+    (inf: none) and the part, an index into ``names`` (−1: the box's wall).
+    ``f0``: each part's function at ``X`` (the same for every noise pattern)."""
     M, n = X.shape
     b = np.asarray(world.bounds)
     theta = np.full(M, np.inf)
@@ -145,7 +147,7 @@ def _exits(world, X, D, names):
         theta[hit] = tk[hit]
         which[hit] = -1
     for p, name in enumerate(names):
-        f_prev, t_prev = world.evaluate(name, X), 0.0
+        f_prev, t_prev = f0[p], 0.0
         first = np.full(M, np.inf)
         for s in range(1, SAMPLES + 1):
             t = s / SAMPLES
@@ -227,10 +229,11 @@ def sl_rows(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 16):
         dt, disp, prob = sl_steps(F, S, hs)
         dts[r0] = dt
         decay = problem.state_cost(X) / lam
+        f0 = [world.evaluate(name, X) for name in names]
         rows, cols, wts = [], [], []
         for dn, pr in zip(disp, prob):
             D = F * dt[:, None] + dn
-            theta, which = _exits(world, X, D, names)
+            theta, which = _exits(world, X, D, names, f0)
             ex = np.flatnonzero(np.isfinite(theta))
             if ex.size:
                 xb = world.wrap(X[ex] + theta[ex, None] * D[ex])

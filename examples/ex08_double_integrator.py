@@ -139,7 +139,7 @@ def plot_phase(path):
     import matplotlib.pyplot as plt
 
     from femnav.io import save_figure
-    from femnav.pde import dirichlet_data
+    from femnav.fem import dirichlet_data
 
     p, v = np.linspace(0, P_MAX, 321), np.linspace(-V_MAX, V_MAX, 161)
     P, Vv = np.meshgrid(p, v)

@@ -10,7 +10,7 @@ The state is 4D, ``f = (v, 0)``, ``G = B = (0, I)ᵀ``, so ``Σ = diag(0, 0, σ�
 is singular and λ = σ²R = 0.25 (:meth:`~femnav.NavigationProblem.from_dynamics`).
 The world is an :class:`~femnav.ImplicitWorld` whose parts are exact signed
 distances; :func:`femnav.solve` solves on a 4D grid
-(:func:`~femnav.pde.solve_implicit`) with ``scheme="semi-lagrangian"``: each
+(:func:`~femnav.grid.solve_implicit`) with ``scheme="semi-lagrangian"``: each
 node takes one step of a fixed length Δt (p moves by vΔt, interpolated
 multilinearly; v moves by a noise of whole cells with the exact variance),
 and a step that crosses a disc or a wall ends there at its cost. The

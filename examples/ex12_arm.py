@@ -26,7 +26,7 @@ workspace discs ``DISCS`` with any link costs φ = 10. The world is an
   off here;
 * goal: ``(|hand(q) − TARGET| − 0.15) / LIPSCHITZ``, likewise.
 
-:func:`femnav.solve` solves on a 48³ periodic grid (:func:`~femnav.pde.solve_implicit`);
+:func:`femnav.solve` solves on a 48³ periodic grid (:func:`~femnav.grid.solve_implicit`);
 the feedback is ``u* = −R⁻¹∇V``.
 
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: 32³ and fewer paths): ``N_NODES``,

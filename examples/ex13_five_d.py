@@ -5,7 +5,7 @@ R = λΣ⁻¹ = I) and a small state cost α = 0.25 must reach the ball of radiu
 0.3 around ``GOAL`` (φ = 0) while avoiding three 5-balls ``BALLS`` and the box
 faces (φ = 6). The parts are exact signed distances, so the grid's boundary
 nodes are Shortley–Weller's. :func:`femnav.solve` solves on the 5D grid
-(:func:`~femnav.pde.solve_implicit`, multigrid), ``N_AXIS`` nodes per axis.
+(:func:`~femnav.grid.solve_implicit`, multigrid), ``N_AXIS`` nodes per axis.
 
 Checks. The closed-loop cost from ``START`` against V within 3 SE plus the
 grid difference |V_h − V_{1.5h}|; collisions against e^{−(φ−V)/λ}; and a

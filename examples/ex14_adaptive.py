@@ -7,7 +7,7 @@ is known. V is hard in two places a uniform mesh does not know about: at the
 goal (V″ ~ λ/(r² log(b/a))) and in the wall's log layer (φ/λ ≈ 29, Ψ → 4e−13
 at the wall, where V's error λ|Ψ − Ψ_h|/Ψ falls only like h).
 
-:func:`femnav.pde.solve_adaptive` starts from a uniform h0 = 0.2 mesh and
+:func:`femnav.fem.solve_adaptive` starts from a uniform h0 = 0.2 mesh and
 repeats estimate (:meth:`~femnav.NavigationField.error_estimate`, max norm)
 → target size per cell → re-mesh with a size field → solve, until the
 estimate is below ``tol``. Each mesh is Delaunay in the Σ⁻¹ metric, so the
@@ -37,7 +37,7 @@ import os
 import numpy as np
 
 import femnav as fn
-from femnav.pde import solve_adaptive
+from femnav.fem import solve_adaptive
 
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
 TOL = 0.01 if COARSE else 0.002

@@ -19,20 +19,25 @@ from ._version import __version__
 
 # public name -> module that defines it (relative to femnav)
 _LAZY = {
-    **dict.fromkeys(["FemnavError", "FemnavWarning", "GeometryError", "MeshError",
-                     "ProblemError", "SceneError", "SolverError"], ".errors"),
+    **dict.fromkeys(["FemnavError", "FemnavWarning", "FemnavDeprecationWarning", "GeometryError",
+                     "MeshError", "ProblemError", "SceneError", "SolverError"], ".errors"),
     **dict.fromkeys(["Shape", "World", "box", "disc", "ellipse", "polygon", "rectangle", "star",
                      "Solid", "World3D", "ImplicitWorld", "ball", "box3", "capsule", "cylinder",
                      "mesh_from_file",
                      "corridor_world", "maze_world", "two_corridor_world"], ".geometry"),
     **dict.fromkeys(["WorldMesh", "load_mesh", "mesh_world", "mesh_world3d", "grid_mesh"],
                     ".mesh"),
-    "NavigationField": ".field",
-    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics", "solve",
-                     "solve_basis", "SuperpositionBasis", "solve_implicit"], ".pde"),
-    **dict.fromkeys(["Descent", "FeynmanKac", "RolloutDomain", "Rollouts", "descend",
-                     "feynman_kac", "simulate", "certify"], ".paths"),
-    **dict.fromkeys(["CSpace", "RigidRobot", "solve_cspace"], ".cspace"),
+    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics"],
+                    ".problem"),
+    "SolverOptions": ".linalg",
+    "Field": ".field",
+    **dict.fromkeys(["Descent", "FeynmanKac", "Rollouts", "Certificate"], ".paths"),
+    **dict.fromkeys(["NavigationField", "RolloutDomain", "solve_basis", "SuperpositionBasis"],
+                    ".fem"),
+    "GridFieldND": ".grid",
+    **dict.fromkeys(["CSpace", "CSpaceField", "RigidRobot", "solve_cspace"], ".cspace"),
+    **dict.fromkeys(["solve", "descend", "simulate", "feynman_kac", "certify",
+                     "solve_implicit"], ".facade"),
     "compare": ".baselines",
     "progress": "._progress",
     **dict.fromkeys(["load_scene", "parse_scene", "load_field"], ".io"),
@@ -60,17 +65,19 @@ def __dir__():
 if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from ._progress import progress
     from .baselines import compare
-    from .cspace import CSpace, RigidRobot, solve_cspace
-    from .errors import (FemnavError, FemnavWarning, GeometryError, MeshError, ProblemError,
-                         SceneError, SolverError)
-    from .field import NavigationField
+    from .cspace import CSpace, CSpaceField, RigidRobot, solve_cspace
+    from .errors import (FemnavDeprecationWarning, FemnavError, FemnavWarning, GeometryError,
+                         MeshError, ProblemError, SceneError, SolverError)
+    from .facade import certify, descend, feynman_kac, simulate, solve, solve_implicit
+    from .fem import NavigationField, RolloutDomain, SuperpositionBasis, solve_basis
+    from .field import Field
     from .geometry import (ImplicitWorld, Shape, Solid, World, World3D, ball, box, box3, capsule,
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
                            polygon, rectangle, star, two_corridor_world)
+    from .grid import GridFieldND
     from .io import load_field, load_scene, parse_scene
+    from .linalg import SolverOptions
     from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d
-    from .paths import (Descent, FeynmanKac, RolloutDomain, Rollouts, certify, descend,
-                        feynman_kac, simulate)
-    from .pde import (NO_CONDITION, Condition, NavigationProblem, SuperpositionBasis,
-                      from_dynamics, solve, solve_basis, solve_implicit)
+    from .paths import Certificate, Descent, FeynmanKac, Rollouts
+    from .problem import NO_CONDITION, Condition, NavigationProblem, from_dynamics
     from .studies import sweep

@@ -4,7 +4,11 @@ Every error femnav raises on purpose derives from :class:`FemnavError`; its
 message names the offending field, the value received and what is accepted.
 """
 
+import warnings
+
 __all__ = [
+    "FemnavDeprecationWarning",
+    "warn_deprecated",
     "FemnavError",
     "GeometryError",
     "MeshError",
@@ -42,6 +46,18 @@ class SceneError(FemnavError, ValueError):
 
 class FemnavWarning(UserWarning):
     """Warnings about questionable but solvable input."""
+
+
+class FemnavDeprecationWarning(DeprecationWarning):
+    """A name or keyword that keeps working for one more release; the message names
+    its new spelling."""
+
+
+def warn_deprecated(old: str, new: str, stacklevel: int = 3) -> None:
+    """Warn that ``old`` is deprecated in favour of ``new`` (attributed to the caller of
+    the function that calls this, by default)."""
+    warnings.warn(f"{old} is deprecated and will be removed in femnav 0.4; use {new}",
+                  FemnavDeprecationWarning, stacklevel=stacklevel)
 
 
 def positive_number(name, value, error=FemnavError):

@@ -30,7 +30,7 @@ import femnav as fn
 import femnav.geometry as g3
 from femnav.mesh import mesh_world3d, p2_mesh3d
 
-from femnav.pde import assemble, dirichlet_data, make_basis
+from femnav.fem import assemble, dirichlet_data, make_basis
 
 A, B = 0.5, 1.0
 SHELL = g3.World3D(g3.ball((0, 0, 0), B), goals={"goal": g3.ball((0, 0, 0), A)})

@@ -6,8 +6,8 @@ from skfem import BilinearForm, asm
 
 import femnav as fn
 import femnav.geometry as g3
-from femnav.pde import make_basis
-from femnav.pde._assemble_p2 import _curved_cells, p2_diffusion_and_mass
+from femnav.fem import make_basis
+from femnav.fem._assemble_p2 import _curved_cells, p2_diffusion_and_mass
 
 
 def _quadrature(basis, S):
@@ -45,7 +45,7 @@ def test_p2_matrices_equal_quadrature(dim):
 def test_lazy_basis_numbers_dofs_as_scikit_fem(case):
     import skfem
 
-    from femnav.pde import LazyBasis
+    from femnav.fem import LazyBasis
 
     if case == "tri_curved":
         world = fn.World(fn.box((0, 0), (6, 4)), obstacles={"p": fn.disc((3, 2), 0.8)},

@@ -122,7 +122,7 @@ def test_periodic_seam_values_and_gradients(space, field):
     # the gripper rotated in its own frame by 7 layers: V(x, y, θ) = V_old(x, y, θ + β), the
     # same discrete problem up to the DOF order, so equal to the iterative solve's accuracy
     # (every Ψ to a relative POINTWISE_ERROR: V to λ·POINTWISE_ERROR; measured 2.7e−8)
-    from femnav.pde._krylov import POINTWISE_ERROR
+    from femnav.linalg._krylov import POINTWISE_ERROR
 
     k = 7
     shifted = CSpace(gripper(360.0 * k / nt), DOMAIN, obstacles={"nut": NUT}, target="nut",

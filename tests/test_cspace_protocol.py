@@ -13,7 +13,7 @@ import pytest
 
 import femnav as fn
 from femnav.cspace import TWO_PI, CSpace, PoseRollouts, RigidRobot, solve_cspace
-from femnav.field import NavigationField
+from femnav.fem import NavigationField
 from femnav.paths import Descent, PathDomain, Rollouts
 
 NUT = fn.rectangle((-0.55, -0.55), (0.55, 0.55))

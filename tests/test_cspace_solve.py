@@ -7,7 +7,7 @@ import pytest
 import scipy.sparse as sp
 
 import femnav as fn
-import femnav.pde as pde
+import femnav.linalg as pde
 from femnav.cspace import DIRECT_LIMIT_3D, TWO_PI, CSpace, RigidRobot, solve_cspace
 
 A_IN, B_OUT = 0.5, 2.0

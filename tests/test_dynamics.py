@@ -20,15 +20,8 @@ import pytest
 import femnav as fn
 from femnav.mesh import grid_mesh
 from femnav.paths import certify, rollouts
-from femnav.pde import (
-    NO_CONDITION,
-    Condition,
-    assemble,
-    assemble_parts,
-    dirichlet_data,
-    from_dynamics,
-    make_basis,
-)
+from femnav.problem import NO_CONDITION, Condition, from_dynamics
+from femnav.fem import assemble, assemble_parts, dirichlet_data, make_basis
 
 BOX = fn.World(fn.box((0, 0), (2, 2)), goals={"goal": fn.disc((1.5, 1.5), 0.2)})
 

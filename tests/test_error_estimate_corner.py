@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.field import error_estimate
+from femnav.fem import error_estimate
 
 LAM = 1.0
 CUT = fn.box((0, -2), (2, 0))  # the quadrant x > 0, y < 0 is not free

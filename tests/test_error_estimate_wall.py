@@ -53,7 +53,7 @@ def test_unresolved_wall_climbs_at_large_kappa_h_are_excluded():
     excluded, and the estimate is no longer their cap λκh = c·h (measured before: 0.126 /
     0.063 at h = 0.1 / 0.05, = 1.26 c·h; now 0.055 / 0.021 against a true error 0.043 /
     0.0033 at ≥ 0.2 from the walls)."""
-    from femnav.field import error_estimate
+    from femnav.fem import error_estimate
 
     box = fn.box((0, 0), (4, 1))
     w = fn.World(box, goals={"goal": fn.rectangle((-1, -1), (0.2, 2)) & box})

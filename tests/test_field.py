@@ -8,7 +8,7 @@ import skfem
 from exact import annulus_log_psi
 
 import femnav as fn
-from femnav.field import NavigationField
+from femnav.fem import NavigationField
 from femnav.mesh import WorldMesh
 
 A, B = 0.5, 2.0

@@ -138,12 +138,12 @@ def test_errors_name_the_field():
 
 
 def test_estimate_is_the_taxicab_eikonal_distance(monkeypatch):
-    """The scaling W comes from femnav.pde.estimate_value on the grid matrix: with
+    """The scaling W comes from femnav.linalg.estimate_value on the grid matrix: with
     Σ = I (a 4-neighbour stencil), q = α and every φ = 0 it is √(2αλ)·h times the
     taxicab distance to the nearest Dirichlet node (scipy's distance transform)."""
     from scipy.ndimage import distance_transform_cdt
 
-    grid_mod = importlib.import_module("femnav.baselines._grid_fdm")
+    grid_mod = importlib.import_module("femnav.grid._fdm")
     seen = {}
     real = grid_mod.sweep_solve
 

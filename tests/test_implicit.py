@@ -162,7 +162,7 @@ def test_drift_rates_reproduce_the_drift_and_cut_the_spread_across_it():
     (random 5D drifts, uneven h), and in 2D the variance across the drift is
     ``h|f| sinθ cosθ (cosθ − sinθ)`` (θ ≤ 45° from an axis; the axis split's is
     ``h|f| sinθ cosθ (sinθ + cosθ)``): 0 on a diagonal."""
-    from femnav.pde._implicit_stencil import drift_rates
+    from femnav.grid._stencil import drift_rates
 
     rng = np.random.default_rng(3)
     f = rng.normal(size=(500, 5))

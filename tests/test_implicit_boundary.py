@@ -5,7 +5,7 @@ import pytest
 
 import femnav as fn
 from femnav.mesh import grid_mesh
-from femnav.pde import solve_implicit
+from femnav.grid import solve_implicit
 from test_implicit import shell, shell_error
 
 
@@ -217,7 +217,7 @@ def test_transport_along_a_diagonal_keeps_a_sharp_front(deg):
     spread into V far below the exact value (the axis split: 10.5 below at h = 0.05;
     a double integrator among discs, noise on the velocity only, slid around them in
     the discrete model and into them in the closed loop: ex11). The lattice-direction
-    upwinding (:func:`~femnav.pde._implicit_stencil.drift_rates`) moves along the
+    upwinding (:func:`~femnav.grid._stencil.drift_rates`) moves along the
     diagonal itself (measured 0.30 and 0.33: the first-order error along the drift). Between
     an axis and a diagonal it still spreads (at 30°: √(h|f| t (cos − sin) sin cos),
     half the axis split's), and V next to such a front stays low."""
@@ -245,7 +245,7 @@ def test_a_front_between_lattice_directions_solves_at_the_solver_noise_level():
     costly side, so Φ = e^{−(V−W)/λ} ≈ e^{−40} there and the first (multigrid,
     BiCGStab) sweep returned Φ ≈ −1e−13 at 509 nodes: the solve raised "lost
     positivity". Values within the solver's noise are floored and re-solved at the
-    new scale (:data:`femnav.pde._sweeps._NOISE`); V is then nowhere above the exact
+    new scale (:data:`femnav.linalg._sweeps._NOISE`); V is then nowhere above the exact
     solution by more than the first-order error along the drift (measured 0.11)."""
     prob, exact = _front_problem(np.deg2rad(30.0))
     fld = solve_implicit(prob, (0.05, 0.05, 0.25))

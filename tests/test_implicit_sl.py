@@ -1,4 +1,4 @@
-"""The semi-Lagrangian grid chain (``scheme="semi-lagrangian"``, :mod:`femnav.pde._implicit_sl`)."""
+"""The semi-Lagrangian grid chain (``scheme="semi-lagrangian"``, :mod:`femnav.grid._sl`)."""
 
 import sys
 from pathlib import Path
@@ -8,10 +8,10 @@ import pytest
 
 import femnav as fn
 from femnav.errors import ProblemError
-from femnav.pde import solve_implicit
-from femnav.pde._implicit import _classify
-from femnav.pde._implicit_sl import sl_rows, sl_steps
-from femnav.pde._implicit_stencil import grid_axes
+from femnav.grid import solve_implicit
+from femnav.grid._solve import _classify
+from femnav.grid._sl import sl_rows, sl_steps
+from femnav.grid._stencil import grid_axes
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_implicit_boundary import _front_problem  # noqa: E402
@@ -182,7 +182,7 @@ def test_a_double_integrator_on_a_disc_moving_in_has_the_cost_of_the_disc():
 
 
 def test_a_grid_over_the_entry_budget_is_refused(monkeypatch):
-    import femnav.pde._implicit_sl as sl
+    import femnav.grid._sl as sl
 
     prob, _ = _exponential()
     monkeypatch.setattr(sl, "_MAX_ENTRIES", 1000)

@@ -2,13 +2,19 @@
 
 femnav's subpackages follow the data flow (README, "Package layout")::
 
-    errors, _validate, _simplex, _compat, _version
-      < geometry < mesh < field < pde < paths < {cspace, baselines} < io < cli
+    errors, _validate, _simplex, _compat, _version, _progress
+      < geometry < mesh < problem < linalg < field < paths
+      < {fem, grid} < cspace < facade < baselines < io < studies < ros < cli
 
+``field`` holds the Field protocol only, ``paths`` knows only the protocols, and
+each discretisation (``fem``, ``grid``, ``cspace``) is a vertical slice above them.
 A module imports only from its own subpackage or from a layer below it. The
 few convenience methods that call upward import lazily, inside the method, and
-are listed in :data:`UPWARD`. No module imports another subpackage's private
-module by a private name, and the module graph has no cycle.
+are listed in :data:`UPWARD` (at most :data:`MAX_UPWARD`). No module imports
+another subpackage's private module by a private name, no module reads a
+private attribute (``obj._name``) of an object whose class another subpackage
+defines, no module is over :data:`MAX_LINES` lines without saying why in its
+docstring, and the module graph has no cycle.
 """
 
 from __future__ import annotations
@@ -22,26 +28,21 @@ PACKAGE = Path(__file__).resolve().parents[1] / "femnav"
 
 LAYERS = {
     "errors": 0, "_compat": 0, "_version": 0, "_progress": 0, "_validate": 0.5, "_simplex": 0.5,
-    "geometry": 1, "mesh": 2, "field": 3, "pde": 4, "paths": 5,
-    "cspace": 6, "baselines": 6, "io": 7, "studies": 7.5, "cli": 8, "__main__": 8.5, "__init__": 9,
+    "geometry": 1, "mesh": 2, "problem": 3, "linalg": 4, "field": 5, "paths": 6,
+    "fem": 7, "grid": 7, "cspace": 7.5, "facade": 8, "baselines": 8.5, "io": 9, "studies": 9.5,
+    "ros": 9.7, "cli": 10, "__main__": 10.5, "__init__": 11,
 }
 
 #: (module, function) pairs allowed to import from a higher layer, lazily: the
 #: convenience methods a user expects on a field or a result.
 UPWARD = {
-    ("femnav.field._navigation", "descend"), ("femnav.field._navigation", "simulate"),
-    ("femnav.field._navigation", "save"), ("femnav.field._navigation", "rollout_domain"),
-    ("femnav.field._navigation", "to_grid"),
-    ("femnav.field._grid", "rollout_domain"), ("femnav.field._grid", "simulate"),
-    ("femnav.field._grid", "descend"),
-    ("femnav.cspace._field", "descend"), ("femnav.cspace._field", "simulate"),
-    ("femnav.cspace._field", "rollout"), ("femnav.cspace._field", "save"),
+    # every field's save() writes through the file layer (FieldMethods, the one place)
+    ("femnav.field._protocol", "save"),
+    # CompareResult.figure() draws with the plotting module of io
     ("femnav.baselines._comparison", "figure"),
-    # within pde: the classmethod NavigationProblem.from_dynamics builds on the problem class
-    ("femnav.pde._problem", "from_dynamics"),
-    # within pde: solve(adapt=...) hands over to the adaptive loop, which calls solve per mesh
-    ("femnav.pde._driver", "_adaptive"),
 }
+MAX_UPWARD = 4
+MAX_LINES = 450
 
 
 def _modules():
@@ -195,3 +196,82 @@ def test_top_level_names_all_resolve():
 
     for name in femnav.__all__:
         assert getattr(femnav, name) is not None
+
+
+def test_upward_calls_are_few():
+    assert len(UPWARD) <= MAX_UPWARD
+
+
+def _private_attributes_by_package():
+    """Private attribute names (``_x``, not dunder) each subpackage defines on its classes:
+    methods, properties, class attributes and ``self._x = ...`` assignments."""
+    out = {}
+    for module, path in MODULES.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        top = _top(module)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef):
+                for b in node.body:
+                    names = []
+                    if isinstance(b, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                        names = [b.name]
+                    elif isinstance(b, ast.Assign):
+                        names = [t.id for t in b.targets if isinstance(t, ast.Name)]
+                    elif isinstance(b, ast.AnnAssign) and isinstance(b.target, ast.Name):
+                        names = [b.target.id]
+                    for n in names:
+                        if n.startswith("_") and not n.startswith("__"):
+                            out.setdefault(n, set()).add(top)
+            elif (isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store)
+                  and isinstance(node.value, ast.Name) and node.value.id == "self"
+                  and node.attr.startswith("_") and not node.attr.startswith("__")):
+                out.setdefault(node.attr, set()).add(top)
+    return out
+
+
+PRIVATE = _private_attributes_by_package()
+
+
+def private_reads(modules=MODULES, private=PRIVATE):
+    """``module:line: expr`` for every read of a private attribute defined only by other
+    subpackages' classes (``self._x`` and ``cls._x`` are a class's own)."""
+    bad = []
+    for module, path in modules.items():
+        top = _top(module)
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if not (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                    and not node.attr.startswith("__")):
+                continue
+            if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                continue
+            owners = private.get(node.attr)
+            if owners and top not in owners:
+                bad.append(f"{module}:{node.lineno}: {ast.unparse(node)} "
+                           f"(defined in {', '.join(sorted(owners))})")
+    return bad
+
+
+def test_no_private_attributes_read_across_slices():
+    bad = private_reads()
+    assert not bad, "private attributes read across slices:\n" + "\n".join(bad)
+
+
+def test_private_read_check_can_fail(tmp_path):
+    """A module of one slice reading a private method of another's class is found."""
+    f = tmp_path / "probe.py"
+    f.write_text("def peek(field):\n    return field._eval_cells(None, None)\n")
+    bad = private_reads({"femnav.paths._probe": f}, PRIVATE)
+    assert bad and "_eval_cells" in bad[0], bad
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_modules_are_small_or_say_why(module):
+    path = MODULES[module]
+    text = path.read_text(encoding="utf-8")
+    n = text.count("\n")
+    if n <= MAX_LINES:
+        return
+    doc = ast.get_docstring(ast.parse(text)) or ""
+    assert "lines" in doc and ("on purpose" in doc or "because" in doc), (
+        f"{module} has {n} lines (> {MAX_LINES}) and its docstring does not say why")

@@ -8,7 +8,8 @@ same discrete solution either way (checked against sparse LU)."""
 import numpy as np
 
 import femnav as fn
-from femnav.pde import assemble, dirichlet_data, make_basis, scaled_solve
+from femnav.fem import assemble, dirichlet_data, make_basis
+from femnav.linalg import scaled_solve
 
 WORLD = fn.World(fn.box((0, 0), (6, 4)), obstacles={"p": fn.disc((3, 2), 0.8)},
                  goals={"g": fn.disc((5.3, 3.3), 0.3)})

@@ -5,7 +5,7 @@ import pytest
 import skfem
 
 from femnav.errors import GeometryError
-from femnav.field import PointLocator, interpolate_p1, p1_cell_gradients
+from femnav.fem import PointLocator, interpolate_p1, p1_cell_gradients
 
 
 def _mesh(kind):

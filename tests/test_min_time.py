@@ -63,7 +63,7 @@ def test_auto_above_the_direct_limit_factors_once_and_reuses(monkeypatch):
     """Above DIRECT_LIMIT (lowered here) the scaled minimum-time system still goes to
     LU (DIRECT_LIMIT_SCALED), factored once: the later sweeps reuse the factors as a
     preconditioner, and V equals fresh LU solves on every sweep."""
-    import femnav.pde._linear as lin
+    import femnav.linalg._linear as lin
 
     world = maze_world()
     problem = fn.NavigationProblem(world, sigma=SIGMA2, lam=LAM, alpha=ALPHA, costs=MAZE_COSTS)

@@ -17,7 +17,7 @@ from exact import annulus_log_psi
 
 import femnav as fn
 
-S = importlib.import_module("femnav.pde")
+S = importlib.import_module("femnav.fem")
 
 WORLD = fn.World(
     fn.box((0, 0), (4, 3)),

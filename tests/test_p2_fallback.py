@@ -3,7 +3,7 @@
 import numpy as np
 
 from femnav.field._logspace import log_p2
-from femnav.field._p2 import P2_EDGES, SUB_SIMPLICES, p2_shape, sub_p1
+from femnav.fem._p2 import P2_EDGES, SUB_SIMPLICES, p2_shape, sub_p1
 
 LAM = 0.5
 

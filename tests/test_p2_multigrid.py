@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.pde import LazyBasis
+from femnav.fem import LazyBasis
 
 WORLD = fn.World(fn.box((0, 0), (6, 4)), obstacles={"p": fn.disc((3, 2), 0.8)},
                  goals={"g": fn.disc((5.3, 3.3), 0.3)})
@@ -34,7 +34,7 @@ def test_p2_amg_equals_lu(mesh, alpha, monkeypatch):
 
 
 def test_coarse_prolongation_reproduces_p1_functions(mesh):
-    from femnav.pde import make_basis
+    from femnav.fem import make_basis
 
     b2 = make_basis(mesh, 2)
     P = b2.coarse_prolongation()

@@ -6,7 +6,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from femnav.pde._krylov import POINTWISE_ERROR, pointwise_cg
+from femnav.linalg._krylov import POINTWISE_ERROR, pointwise_cg
 
 
 def screened(m=120, kappa_h=0.25):

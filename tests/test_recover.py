@@ -7,7 +7,7 @@ from skfem.quadrature import get_quadrature
 from skfem.refdom import RefTet, RefTri
 
 from femnav.errors import GeometryError
-from femnav.field import average_gradient, p1_cell_gradients, recover_gradient
+from femnav.fem import average_gradient, p1_cell_gradients, recover_gradient
 
 MESHES = {
     "square": lambda k: skfem.MeshTri().refined(k),

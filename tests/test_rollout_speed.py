@@ -1,4 +1,4 @@
-"""The compiled rollout steps (femnav.paths._compiled) against the numpy steps they replace.
+"""The compiled rollout steps (femnav.fem._compiled) against the numpy steps they replace.
 
 Correctness, not timing (tests/benchmarks/rollouts.py times them). The compiled
 steps draw the same random numbers in the same order as the numpy steps, so from
@@ -14,8 +14,8 @@ import pytest
 
 import femnav as fn
 import femnav.geometry as g3
-import femnav.paths._compiled as compiled
-from femnav.paths._compiled_eval import AVAILABLE, grad_p1, grad_p2, walk
+import femnav.fem._compiled as compiled
+from femnav.fem._compiled_eval import AVAILABLE, grad_p1, grad_p2, walk
 
 
 

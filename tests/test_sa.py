@@ -5,7 +5,7 @@ import pyamg
 import pytest
 import scipy.sparse as sp
 
-from femnav.pde._sa import MAX_COARSE, SA_OMEGA, sa_hierarchy
+from femnav.linalg._sa import MAX_COARSE, SA_OMEGA, sa_hierarchy
 
 
 def _fem_matrix(n=100, shift=0.01):

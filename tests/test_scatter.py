@@ -1,6 +1,6 @@
 """The compiled assembly pieces against scipy/scikit-fem doing the same thing slowly.
 
-* :func:`femnav.pde._scatter.cells_to_csr` (cell matrices → one CSR matrix with
+* :func:`femnav.linalg._scatter.cells_to_csr` (cell matrices → one CSR matrix with
   duplicates summed) equals ``coo_matrix(...).tocsr()`` for full cell matrices,
   symmetric pair lists with a diagonal, several value arrays at once, repeated
   DOFs within a cell and rows with no entry; its rows are sorted.
@@ -13,7 +13,7 @@ import pytest
 import scipy.sparse as sp
 
 from femnav.mesh import simplex_entities
-from femnav.pde._scatter import cells_to_csr
+from femnav.linalg._scatter import cells_to_csr
 
 
 def _coo(dofs, vals, n, li, lj):
@@ -72,7 +72,7 @@ def test_tet_edges_equal_scikit_fem():
 def test_row_signs_and_longest_edge():
     """The driver's M-matrix test and κh's longest edge against plain numpy."""
     from femnav._simplex import longest_edge
-    from femnav.pde._scatter import row_signs
+    from femnav.linalg._scatter import row_signs
 
     rng = np.random.default_rng(3)
     A = sp.random(200, 200, density=0.05, random_state=4, format="csr")
@@ -114,7 +114,7 @@ def test_signed_volumes_equal_the_determinants(d):
 
 
 def test_undirected_edges_are_the_pattern_union():
-    from femnav.pde._estimate import undirected_edges
+    from femnav.linalg._estimate import undirected_edges
 
     A = sp.random(300, 300, density=0.03, random_state=7, format="csr")
     A.data[::5] = 0.0  # stored zeros are edges too
@@ -128,7 +128,7 @@ def test_undirected_edges_are_the_pattern_union():
 
 
 def test_asymmetry_without_the_transpose():
-    from femnav.pde._scatter import asymmetry
+    from femnav.linalg._scatter import asymmetry
 
     A = sp.random(200, 200, density=0.05, random_state=9, format="csr")
     S = (A + A.T).tocsr()
@@ -140,7 +140,7 @@ def test_asymmetry_without_the_transpose():
 def test_asymmetry_lower_entry_without_mirror_and_index_types():
     # the fast pass compares upper entries with their mirrors; a lower entry with
     # no upper mirror must still count, with int32 and int64 indices alike
-    from femnav.pde._scatter import asymmetry
+    from femnav.linalg._scatter import asymmetry
 
     A = sp.random(100, 100, density=0.05, random_state=3, format="csr")
     S = (A + A.T).tolil()

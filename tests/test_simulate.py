@@ -206,7 +206,7 @@ def test_paths_and_rollouts_in_3d():
     """Dimension-agnostic paths on a tet mesh of a box (only the wall is meshed)."""
     import skfem
 
-    from femnav.field import NavigationField
+    from femnav.fem import NavigationField
     from femnav.geometry import World3D, ball, box3
     from femnav.mesh import WorldMesh
 

@@ -12,11 +12,11 @@ import pytest
 import scipy.sparse as sp
 
 import femnav as fn
-import femnav.pde._linear as lin
+import femnav.linalg._linear as lin
 from femnav.errors import SolverError
 from femnav.geometry import MAZE_COSTS, corridor_world, maze_world
-from femnav.pde._krylov import guarded_krylov
-from femnav.pde._ordered import ordered_gauss_seidel, upper_weight
+from femnav.linalg._krylov import guarded_krylov
+from femnav.linalg._ordered import ordered_gauss_seidel, upper_weight
 
 
 def test_minimum_time_maze_iterative_matches_direct():

@@ -204,7 +204,7 @@ def test_amg_basis_solves(order):
     λ·POINTWISE_ERROR — although a basis function decays much faster than its graph
     estimate (Ψ_g = 0 on every other part): sweep_solve sweeps again where V spans more
     than the unscaled path's pointwise accuracy covers (measured ≤ 5e-8)."""
-    from femnav.pde._krylov import POINTWISE_ERROR
+    from femnav.linalg._krylov import POINTWISE_ERROR
 
     basis = fn.solve_basis(problem(0.1), h=0.1 * order, order=order, solver="amg")
     assert any("unscaled" in str(g["solver"]) or g["retry"] for g in basis.info["groups"])

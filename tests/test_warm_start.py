@@ -14,7 +14,7 @@ import pytest
 from exact import annulus_log_psi
 
 import femnav as fn
-from femnav.pde import solve_adaptive
+from femnav.fem import solve_adaptive
 
 A, B, LAM, S2, PHI = 0.3, 3.0, 0.7, 1.5, 3.0
 ANNULUS = fn.World(fn.disc((0, 0), B), goals={"goal": fn.disc((0, 0), A)})

@@ -11,7 +11,8 @@ from ._sphere_world import (SphereWorld, DescentResult, KappaResult, beta, navig
 from ._star_world import (StarObstacle, StarWorld, ellipse_obstacle, polygon_star_obstacle,
                           star_obstacle, unit_directions, boundary_points, h_lambda, h_jacobian,
                           star_navigation_function, star_navigation_gradient, star_log_ratio)
-from ._grid_fdm import GridField, solve_grid, rasterize, grid_parts
+from ..facade import solve_grid
+from ..grid import GridField, rasterize, grid_parts, solve_fdm
 from ._comparison import compare, CompareResult, MethodResult, rk_world, COLUMNS, METHODS
 from ._mppi import MPPIRun, mppi_rollouts, straight_line_cost
 
@@ -20,6 +21,6 @@ __all__ = ["SphereWorld", "DescentResult", "KappaResult", "beta", "navigation_fu
            "find_kappa", "StarObstacle", "StarWorld", "ellipse_obstacle", "polygon_star_obstacle",
            "star_obstacle", "unit_directions", "boundary_points", "h_lambda", "h_jacobian",
            "star_navigation_function", "star_navigation_gradient", "star_log_ratio",
-           "GridField", "solve_grid", "rasterize", "grid_parts",
+           "GridField", "solve_grid", "solve_fdm", "rasterize", "grid_parts",
            "compare", "CompareResult", "MethodResult", "rk_world", "COLUMNS", "METHODS",
            "MPPIRun", "mppi_rollouts", "straight_line_cost"]

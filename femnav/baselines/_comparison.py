@@ -45,7 +45,7 @@ import numpy as np
 
 from ..errors import FemnavWarning, GeometryError, ProblemError
 from ..geometry import World
-from ..pde import NavigationProblem
+from ..problem import NavigationProblem
 
 __all__ = ["compare", "CompareResult", "MethodResult", "rk_world", "COLUMNS", "METHODS"]
 
@@ -355,7 +355,7 @@ def compare(world_or_problem, methods=METHODS, *, x0=None, n_starts=8, n_paths=2
     CompareResult
     """
     from ..paths import simulate
-    from ..pde import solve
+    from ..facade import solve
 
     if isinstance(world_or_problem, NavigationProblem):
         if problem_kwargs:
@@ -397,7 +397,7 @@ def compare(world_or_problem, methods=METHODS, *, x0=None, n_starts=8, n_paths=2
                 fld, solve_s, policy = fem, fem_s, _safe(fem.control)
                 note = f"P{order}, h = {h:g}, {fem.info['unknowns']} unknowns"
             elif name == "grid_fdm":
-                from ._grid_fdm import solve_grid
+                from ..grid._fdm import solve_grid
 
                 fld = solve_grid(problem, grid_h or h)
                 solve_s, policy = sum(fld.info["seconds"].values()), _safe(fld.control)

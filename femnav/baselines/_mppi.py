@@ -35,7 +35,7 @@ import numpy as np
 
 from .._validate import count, finite, points, seed_sequence
 from ..errors import GeometryError, ProblemError
-from ..field import NavigationField
+from ..fem import NavigationField
 from ..paths import Rollouts, apply_control_matrix, noise_factor
 
 __all__ = ["MPPIRun", "mppi_rollouts", "straight_line_cost"]

@@ -24,7 +24,7 @@ def _report(field, stages, out=sys.stdout):
 
 def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None, mesher=None):
     from ..io import plot_field, save_figure
-    from ..pde import solve
+    from ..facade import solve
 
     stages = {}
     t = time.perf_counter()
@@ -64,7 +64,7 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
 
 def _cmd_demo(args):
     from ..geometry import CORRIDOR_PARAMETERS, corridor_world
-    from ..pde import NavigationProblem
+    from ..problem import NavigationProblem
 
     out = Path(args.out)
     if not out.is_dir():

@@ -5,9 +5,9 @@ Modules here are private; this package's public names are the ones below."""
 from ._space import RigidRobot, CSpace, TWO_PI
 from ._mesh import CSpaceMesh, mesh_cspace, extruded_mesh, grid_triangles, extrude
 from ._field import CSpaceField
-from ._solve import solve_cspace, DIRECT_LIMIT_3D
+from ._solve import solve_cspace, solve_cspace_problem, DIRECT_LIMIT_3D
 from ._stored import cspace_arrays, cspace_from_arrays
-from ._paths import CSpaceDomain, PosePath, PoseRollouts, descend, simulate, rollout
+from ._paths import CSpaceDomain, PosePath, descend, simulate
 
 __all__ = [
     "RigidRobot",
@@ -22,11 +22,27 @@ __all__ = [
     "extrude",
     "CSpaceField",
     "solve_cspace",
+    "solve_cspace_problem",
     "DIRECT_LIMIT_3D",
     "CSpaceDomain",
     "PosePath",
-    "PoseRollouts",
     "descend",
     "simulate",
-    "rollout",
 ]
+
+
+def __getattr__(name: str):
+    """Deprecated names (one release): ``PoseRollouts`` is :class:`femnav.paths.Rollouts`,
+    ``rollout`` is :func:`simulate`."""
+    from ..errors import warn_deprecated
+
+    if name == "PoseRollouts":
+        from ..paths import Rollouts
+
+        warn_deprecated("femnav.cspace.PoseRollouts", "femnav.paths.Rollouts", stacklevel=2)
+        return Rollouts
+    if name == "rollout":
+        warn_deprecated("femnav.cspace.rollout", "femnav.cspace.simulate (or fn.simulate)",
+                        stacklevel=2)
+        return simulate
+    raise AttributeError(f"module 'femnav.cspace' has no attribute {name!r}")

@@ -5,14 +5,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..errors import ProblemError
-from ..field import NavigationField
-from ..pde import NavigationProblem, make_basis
+from ..errors import ProblemError, warn_deprecated
+from ..field import FieldMethods
+from ..fem import NavigationField
+from ..problem import NavigationProblem
+from ..fem import make_basis
 from ._mesh import CSpaceMesh
-from ._space import CSpace, _poses
+from ._space import TWO_PI, CSpace, _poses
 
 __all__ = ["CSpaceField"]
 
@@ -33,7 +37,7 @@ class _PeriodicField(NavigationField):
 
 
 @dataclass(frozen=True, eq=False)
-class CSpaceField:
+class CSpaceField(FieldMethods):
     """V, ∇V and u* at poses ``(x, y, θ)`` (θ taken modulo 2π).
 
     Attributes
@@ -57,7 +61,7 @@ class CSpaceField:
 
     @classmethod
     def from_values(cls, mesh: CSpaceMesh, problem, V: np.ndarray, info: dict | None = None, *,
-                    basis=None) -> "CSpaceField":
+                    basis=None, blend: np.ndarray | None = None) -> "CSpaceField":
         """The field of reduced nodal values ``V : (n_red,)`` on ``mesh`` (no solve).
 
         Parameters
@@ -69,6 +73,8 @@ class CSpaceField:
         info : dict, optional
         basis : skfem.CellBasis, optional
             The P1 basis of ``mesh.wmesh`` (made when not given).
+        blend : (n_vertices,) float, optional
+            The stored :attr:`~femnav.fem.NavigationField.vertex_blend` of a loaded field.
         """
         V = np.asarray(V, float)
         if V.shape != (mesh.P.shape[1],):
@@ -77,7 +83,7 @@ class CSpaceField:
         info = {} if info is None else info
         basis = make_basis(mesh.wmesh, 1) if basis is None else basis
         nav = _PeriodicField(problem=problem, wmesh=mesh.wmesh, basis=basis, V=mesh.P @ V,
-                             info=info, G=problem.G, cmesh=mesh)
+                             info=info, G=problem.G, cmesh=mesh, blend=blend)
         return cls(mesh.cspace, mesh, problem, V, nav, info)
 
     def _eval(self, poses, fn):
@@ -92,43 +98,59 @@ class CSpaceField:
         return g
 
     @property
+    def dim(self) -> int:
+        """3: a pose ``(x, y, θ)`` is a point."""
+        return 3
+
+    @property
     def lam(self) -> float:
         return self.problem.lam
 
-    def value(self, poses) -> np.ndarray:
-        """V at ``poses : (N, 3)`` → ``(N,)`` (a float for one pose; NaN outside the domain)."""
-        return self._eval(poses, self.nav.value)
+    @property
+    def G(self) -> Any:
+        """The control matrix in scaled coordinates (the problem's)."""
+        return self.problem.G
 
-    def desirability(self, poses) -> np.ndarray:
-        """Ψ = exp(−V/λ) at ``poses : (N, 3)`` → ``(N,)`` (NaN outside the domain)."""
-        return np.exp(-self.value(poses) / self.lam)
+    @property
+    def control_cost(self) -> np.ndarray:
+        return self.problem.control_cost
 
-    def gradient(self, poses, scaled: bool = False, smooth: bool = True) -> np.ndarray:
+    @property
+    def bounds(self) -> np.ndarray:
+        """``(3, 2)``: the workspace box in x and y, and θ ∈ [0, 2π]."""
+        b = self.nav.bounds
+        return np.array([b[0], b[1], [0.0, TWO_PI]])
+
+    def value(self, x: ArrayLike) -> Any:
+        """V at poses ``x : (N, 3)`` → ``(N,)`` (a float for one pose; NaN outside the domain)."""
+        return self._eval(x, self.nav.value)
+
+    def gradient(self, x: ArrayLike, *, smooth: bool = True, scaled: bool = False) -> Any:
         """∇V ``(N, 3)``: ``(∂V/∂x, ∂V/∂y, ∂V/∂θ)``, or ∂/∂s (``scaled``)."""
-        return self._eval(poses, lambda z: self._unscale(self.nav.gradient(z, smooth=smooth),
-                                                         scaled))
+        return self._eval(x, lambda z: self._unscale(self.nav.gradient(z, smooth=smooth),
+                                                     scaled))
 
-    def value_and_gradient(self, poses, scaled: bool = False):
-        """V ``(N,)`` and ∇V ``(N, 3)`` (as :meth:`gradient`) at ``poses : (N, 3)``,
+    def value_and_gradient(self, x: ArrayLike, *, scaled: bool = False) -> tuple[Any, Any]:
+        """V ``(N,)`` and ∇V ``(N, 3)`` (as :meth:`gradient`) at poses ``x : (N, 3)``,
         locating the poses once."""
-        p, single = _poses(poses)
+        p, single = _poses(x)
         v, g = self.nav.value_and_gradient(self.cspace.to_scaled(p))
         g = self._unscale(g, scaled)
         return (v[0], g[0]) if single else (v, g)
 
-    def control(self, poses, scaled: bool = False) -> np.ndarray:
+    def control(self, x: ArrayLike, *, scaled: bool = False) -> Any:
         """u* = −R⁻¹∇V ``(N, 3)``: rates ``(ẋ, ẏ, θ̇)`` (``(ẋ, ẏ, ṡ)`` when ``scaled``)."""
         def f(z):
             u = self.nav.control(z)
             if not scaled:
                 u[:, 2] /= self.cspace.ell
             return u
-        return self._eval(poses, f)
+        return self._eval(x, f)
 
-    def contains(self, poses) -> np.ndarray:
-        """Whether ``poses : (N, 3)`` are in the free C-space (exact: no contact, not in
+    def contains(self, x: ArrayLike) -> Any:
+        """Whether poses ``x : (N, 3)`` are in the free C-space (exact: no contact, not in
         the goal, inside the domain) → ``(N,) bool`` (a bool for one pose)."""
-        p, single = _poses(poses)
+        p, single = _poses(x)
         out = (self.cspace.classify(p) < 0) & self.nav.contains(self.cspace.to_scaled(p))
         return bool(out[0]) if single else out
 
@@ -136,33 +158,40 @@ class CSpaceField:
         """Mesh classification of poses (see :meth:`CSpaceMesh.label_at`)."""
         return self.mesh.label_at(poses, return_node)
 
-    def descend(self, poses, **kwargs):
+    # -- the hooks of the path layer (femnav.field.Field), in scaled coordinates ------
+    def domain(self) -> Any:
+        """The free C-space in scaled coordinates ``(x, y, ℓ_θ θ)``
+        (:class:`~femnav.cspace.CSpaceDomain`)."""
+        from ._paths import CSpaceDomain
+
+        return CSpaceDomain(self)
+
+    def evaluate_located(self, cells: np.ndarray, bary: np.ndarray, want_grad: bool = True,
+                         smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """V and ∂V/∂z at points located by :meth:`domain` (scaled coordinates)."""
+        return self.nav.evaluate_located(cells, bary, want_grad, smooth)
+
+    def control_from_gradient(self, x: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """Scaled rates ``u = −R⁻¹Gᵀ g`` for scaled points and gradients ``(K, 3)``."""
+        return self.nav.control_from_gradient(x, g)
+
+    def compiled_tables(self) -> dict | None:
+        """None: C-space steps are certified on the exact polygons (numpy steps)."""
+        return None
+
+    def descend(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Gradient-flow paths with exact certificates; see :func:`femnav.cspace.descend`."""
         from ._paths import descend
 
-        return descend(self, poses, **kwargs)
+        return descend(self, x0, **kwargs)
 
-    def simulate(self, poses, **kwargs):
+    def simulate(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Closed-loop stochastic rollouts; see :func:`femnav.cspace.simulate`."""
         from ._paths import simulate
 
-        return simulate(self, poses, **kwargs)
+        return simulate(self, x0, **kwargs)
 
-    rollout = simulate  # the former name
-
-    def save(self, path):
-        """Write the field atomically; returns the path.
-
-        ``.npz``: femnav's own file, read back by :func:`femnav.load_field` as a
-        CSpaceField (mesh, values, the problem's plain parameters and the C-space's
-        polygons, so ``contains``, ``descend`` and ``simulate`` work without the
-        original shapes). ``.vtu``/``.vtk``/``.xdmf``: :meth:`NavigationField.save`
-        of :attr:`nav` for ParaView — the unreduced extruded tetrahedral mesh in
-        scaled coordinates ``(x, y, ℓ_θ θ)`` (layers 0..n_theta, the seam layer
-        θ = 2π repeating θ = 0), ∇V with ∂/∂s.
-        """
-        from ..io import save_field, save_npz
-
-        if str(path).lower().endswith(".npz"):
-            return save_npz(self, path)
-        return save_field(self.nav, path)
+    def rollout(self, x0: ArrayLike, **kwargs: Any) -> Any:
+        """Deprecated: :meth:`simulate`."""
+        warn_deprecated("CSpaceField.rollout", "CSpaceField.simulate")
+        return self.simulate(x0, **kwargs)

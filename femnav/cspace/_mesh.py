@@ -42,8 +42,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import GeometryError, MeshError
-from ..field import PointLocator
-from ..field import recover_gradient
+from ..fem import PointLocator
+from ..fem import recover_gradient
 from .._simplex import orient
 from .._validate import positive_number
 from ..mesh import (
@@ -187,7 +187,7 @@ class CSpaceMesh:
 
 
 class _PrismLocator:
-    """``locate(z) -> (cells, bary)`` like :class:`~femnav.field.PointLocator`, for
+    """``locate(z) -> (cells, bary)`` like :class:`~femnav.fem.PointLocator`, for
     the extruded mesh: the 2D triangle (barycentrics β for its sorted vertices
     a < b < c), the layer and the height w ∈ [0, 1] in it; the prism's tets
     (a,b,c,c'), (a,b,b',c'), (a,a',b',c') hold w ≤ β_c, β_c ≤ w ≤ β_b + β_c and

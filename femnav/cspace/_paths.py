@@ -27,11 +27,8 @@ from ._space import TWO_PI
 if TYPE_CHECKING:
     from ._field import CSpaceField
 
-__all__ = ["CSpaceDomain", "PosePath", "PoseRollouts", "descend", "simulate", "rollout"]
+__all__ = ["CSpaceDomain", "PosePath", "descend", "simulate"]
 
-#: Closed-loop rollouts in a C-space are :class:`~femnav.paths.Rollouts`
-#: (``exit_point`` and ``paths`` in scaled coordinates, θ unwrapped).
-PoseRollouts = Rollouts
 
 _K = np.arange(100) + 0.5  # 100 near-uniform directions (Fibonacci sphere)
 _DIRS = np.column_stack([np.sqrt(1 - (1 - 2 * _K / 100) ** 2) * np.cos(np.pi * (1 + 5 ** 0.5) * _K),
@@ -106,6 +103,10 @@ class CSpaceDomain:
             part[rest] = self.cs.classify(pb[rest])
         return ex, part
 
+    def compiled_steps(self, problem, field, controlled: bool, policy):
+        """None: the kernel's numpy steps (see :meth:`femnav.paths.PathDomain.compiled_steps`)."""
+        return None
+
     def classify(self, z: np.ndarray) -> np.ndarray:
         """Exact part of poses ``z`` (scaled), −1 where free."""
         return np.asarray(self.cs.classify(self.poses(z)), int)
@@ -120,7 +121,7 @@ class CSpaceDomain:
 
     def interpolate(self, table: np.ndarray, cells: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """Nodal ``table`` at located points → ``(K, columns)``."""
-        return interpolate_p1(self.nav._t, cells, bary, table)
+        return interpolate_p1(self.nav.cell_vertices, cells, bary, table)
 
 
 @dataclass(frozen=True, eq=False)
@@ -182,9 +183,11 @@ def descend(field: CSpaceField, poses, *, step: float | None = None, max_steps: 
     return out[0] if single else out
 
 
-def simulate(field: CSpaceField, poses, n_paths: int = 1, dt: float = 1e-3, seed=0,
-             t_max: float = 20.0, controlled: bool = True, policy=None, record=False, *,
-             drift_step: float | None = None, max_steps: int | None = None) -> Rollouts:
+def simulate(field: CSpaceField, poses, n_paths: int = 1, dt: float | None = None, seed=0,
+             t_max: float | None = None, controlled: bool = True, policy=None, record=False, *,
+             drift_step: float | None = None, max_steps: int | None = None,
+             bridge: bool = False, wall_step: float | None = None,
+             wall_noise: float | None = None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dz = (f + u) dt + Σ^{1/2} dW`` in scaled coordinates.
 
     :func:`femnav.paths.simulate` on the C-space domain: each step is certified
@@ -198,7 +201,8 @@ def simulate(field: CSpaceField, poses, n_paths: int = 1, dt: float = 1e-3, seed
     poses : (K, 3) or (3,) float
         Start poses; ``n_paths`` paths leave from each.
     n_paths : int
-    dt, t_max : float
+    dt, t_max : float, optional
+        Default 1e-3 and 20.
     seed : int, SeedSequence or None
         Default 0 (reproducible); None: fresh entropy.
     controlled : bool
@@ -209,6 +213,10 @@ def simulate(field: CSpaceField, poses, n_paths: int = 1, dt: float = 1e-3, seed
     drift_step : float, optional
         Shorten steps so that ``|f + u| dt ≤ drift_step · h`` (default: never).
     max_steps : int, optional
+    bridge, wall_step, wall_noise
+        Accepted for the :class:`~femnav.field.Field` protocol's calls (as
+        :func:`femnav.certify` makes them) and unused: a C-space has no boundary
+        distances, so there is no bridge test and no step limit near walls.
 
     Returns
     -------
@@ -217,10 +225,8 @@ def simulate(field: CSpaceField, poses, n_paths: int = 1, dt: float = 1e-3, seed
         ``min_clearance`` NaN (not tracked).
     """
     P0, single = points(poses, 3, "poses", GeometryError)
-    r = _simulate(field.nav, field.cspace.to_scaled(P0, wrap=False), n_paths, dt, seed, t_max,
+    r = _simulate(field.nav, field.cspace.to_scaled(P0, wrap=False), n_paths,
+                  1e-3 if dt is None else dt, seed, 20.0 if t_max is None else t_max,
                   controlled, policy, record, bridge=False, drift_step=drift_step,
                   max_steps=max_steps, domain=CSpaceDomain(field))
     return replace(r, x0=P0, single=single)
-
-
-rollout = simulate

@@ -1,4 +1,4 @@
-"""The C-space solve: the shared solve driver (:func:`~femnav.pde.sweep_solve`) on ``PᵀAP``
+"""The C-space solve: the shared solve driver (:func:`~femnav.linalg.sweep_solve`) on ``PᵀAP``
 of the periodic mesh."""
 
 
@@ -10,20 +10,21 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from .._validate import count, positive_number
-from ..errors import MeshError, ProblemError, SolverError
-from ..pde import assemble, assemble_parts, dirichlet_data, make_basis
-from ..pde import estimate_value, max_plus_bound, sweep_solve
-from ..pde import DIRECT_LIMIT_3D, NavigationProblem
+from ..errors import ProblemError, SolverError, warn_deprecated
+from ..fem import assemble, assemble_parts, dirichlet_data, make_basis
+from ..linalg import estimate_value, max_plus_bound, sweep_solve
+from ..linalg import DIRECT_LIMIT_3D, SOLVER_OPTION_NAMES, SolverOptions
+from ..problem import NavigationProblem
 from ._field import CSpaceField
 from ._mesh import CSpaceMesh, mesh_cspace
 from ._space import TWO_PI, CSpace
 
-__all__ = ["solve_cspace", "DIRECT_LIMIT_3D"]  # DIRECT_LIMIT_3D: the one of femnav.pde
+__all__ = ["solve_cspace", "solve_cspace_problem", "DIRECT_LIMIT_3D"]  # DIRECT_LIMIT_3D: the one of femnav.linalg
 
 
 def _embedding(cmesh):
     """θ on a circle of radius ℓ: the nodes ``(n, 4)`` and the map back from the
-    embedding, for :func:`~femnav.pde.estimate_value` (chords across the seam
+    embedding, for :func:`~femnav.linalg.estimate_value` (chords across the seam
     have the right length)."""
     ell, z = cmesh.cspace.ell, cmesh.nodes
     ang = z[:, 2] / ell
@@ -56,32 +57,50 @@ def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
                  q: Callable | None = None, drift: Callable | None = None,
                  costs: Mapping | None = None, R=None, G=None, degenerate: bool | None = None,
                  dirichlet: str | None = None, h: float | None = None, n_theta: int = 18,
-                 mesh: CSpaceMesh | None = None, solver: str = "auto", tol: float = 1e-10,
-                 maxiter: int = 500, amg: str = "auto", max_sweeps: int = 3) -> CSpaceField:
+                 mesh: CSpaceMesh | None = None, **legacy) -> CSpaceField:
+    """Deprecated: ``fn.solve(fn.NavigationProblem(cspace, ...), h, n_theta=...)``.
+
+    Keeps working for one release (a :class:`~femnav.errors.FemnavDeprecationWarning`);
+    the problem's parameters build ``NavigationProblem(cspace, ...)`` and the solver
+    keywords (``solver``, ``tol``, ``maxiter``, ``amg``, ``max_sweeps``) a
+    :class:`~femnav.SolverOptions` (or pass ``options=``).
+    """
+    warn_deprecated("fn.solve_cspace(cspace, ...)",
+                    "fn.solve(fn.NavigationProblem(cspace, ...), h, n_theta=...)")
+    options = legacy.pop("options", None)
+    bad = sorted(set(legacy) - set(SOLVER_OPTION_NAMES))
+    if bad:
+        raise ProblemError(f"solve_cspace got an unknown keyword {bad[0]!r}")
+    if legacy:
+        options = (options or SolverOptions()).replace(**legacy)
+    problem = _problem(cspace, problem, dict(
+        sigma=sigma, lam=lam, alpha=alpha, q=q, drift=drift, costs=costs, R=R, G=G,
+        degenerate=degenerate, dirichlet=dirichlet))
+    return solve_cspace_problem(problem, h, n_theta=n_theta, mesh=mesh, options=options)
+
+
+def solve_cspace_problem(problem: NavigationProblem, h: float | None = None, *,
+                         n_theta: int = 18, mesh: CSpaceMesh | None = None,
+                         options: SolverOptions | None = None) -> CSpaceField:
     """Solve the navigation PDE on the periodic C-space; return a :class:`CSpaceField`.
+
+    The C-space route of :func:`femnav.solve`.
 
     Parameters
     ----------
-    cspace : CSpace
-    problem : NavigationProblem, optional
-        A problem made by the user on ``cspace`` (``NavigationProblem(cspace, ...)``);
-        exclusive with the problem's parameters below.
-    sigma : float or (3, 3) float
-        Σ in scaled coordinates ``(x, y, ℓ_θ θ)``; R = λΣ⁻¹ there.
-    lam, alpha, q, drift, costs, R, G, degenerate, dirichlet
-        As for :class:`~femnav.NavigationProblem` (``q``, ``drift``, ``G`` and
-        callable costs take scaled points ``(N, 3)``); parts are
-        ``cspace.part_names``. Parameters not given take its defaults.
+    problem : NavigationProblem
+        On a :class:`CSpace` (``NavigationProblem(cspace, ...)``): Σ in scaled
+        coordinates ``(x, y, ℓ_θ θ)`` (R = λΣ⁻¹ there); ``q``, ``drift``, ``G``
+        and callable costs take scaled points ``(N, 3)``; parts are
+        ``cspace.part_names``.
     h, n_theta : float, int
         Mesh (ignored when ``mesh`` is given); default ``h = cspace.scale / 40``.
     mesh : CSpaceMesh, optional
-    solver : {"auto", "direct", "amg"}
-        "auto": direct up to :data:`DIRECT_LIMIT_3D` unknowns (the 3D limit of
-        :func:`~femnav.pde.scaled_solve`), else AMG.
-    tol, maxiter, amg
-        Of the iterative solve (see :func:`~femnav.pde.scaled_solve`).
-    max_sweeps : int
-        Re-scalings of the unknowns (see :func:`~femnav.pde.sweep_solve`).
+    options : SolverOptions, optional
+        ``solver="auto"``: direct up to :data:`DIRECT_LIMIT_3D` unknowns (the 3D
+        limit of :func:`~femnav.linalg.scaled_solve`), else AMG; ``max_sweeps``
+        re-scalings of the unknowns (:func:`~femnav.linalg.sweep_solve`);
+        ``fitted``, ``fit_rtol``, ``fit_kh`` and ``monotone`` do not apply.
 
     Returns
     -------
@@ -90,20 +109,21 @@ def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
     Raises
     ------
     ProblemError
-        Bad problem parameters, or ``problem=`` together with them.
-    MeshError
-        A bad ``h`` or ``n_theta``.
+        A problem not on a C-space, a bad ``h`` or ``n_theta``.
     SolverError
         No boundary value, or a solve that loses positivity.
     """
-    problem = _problem(cspace, problem, dict(
-        sigma=sigma, lam=lam, alpha=alpha, q=q, drift=drift, costs=costs, R=R, G=G,
-        degenerate=degenerate, dirichlet=dirichlet))
-    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
+    cspace = problem.world
+    if not isinstance(cspace, CSpace):
+        raise ProblemError(f"problem: its world must be a CSpace, got a "
+                           f"{type(cspace).__name__}")
+    opts = SolverOptions() if options is None else options
+    max_sweeps, solver, tol, maxiter, amg = (opts.max_sweeps, opts.solver, opts.tol,
+                                             opts.maxiter, opts.amg)
     timing = {}
     t0 = time.perf_counter()
     if mesh is None:
-        h = cspace.scale / 40 if h is None else positive_number("h", h, MeshError)
+        h = cspace.scale / 40 if h is None else positive_number("h", h, ProblemError)
         mesh = mesh_cspace(cspace, h, n_theta)
     cmesh = mesh
     timing["mesh"] = time.perf_counter() - t0

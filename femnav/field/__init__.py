@@ -1,22 +1,11 @@
-"""The navigation field: point location, gradient recovery and the one field class (V, ∇V, u* at any point).
+"""The Field protocol every navigation field answers, and what the fields share:
+log-space evaluation and grid sampling.
 
 Modules here are private; this package's public names are the ones below."""
 
-from ._locate import PointLocator, interpolate_p1, p1_cell_gradients
-from ._recover import average_gradient, recover_gradient
-from ._navigation import NavigationField
-from ._resolution import check_resolution
-from ._error import error_estimate
-from ._grid import GridFieldND
+from ._logspace import P2_FLOOR, log_p1, log_p1_one, log_p2, psi_weights
+from ._protocol import Field, FieldMethods, PROTOCOL_METHODS, PROTOCOL_ATTRIBUTES
+from ._sample import sample_grid, MAX_GRID_POINTS
 
-__all__ = [
-    "PointLocator",
-    "interpolate_p1",
-    "p1_cell_gradients",
-    "average_gradient",
-    "recover_gradient",
-    "NavigationField",
-    "check_resolution",
-    "error_estimate",
-    "GridFieldND",
-]
+__all__ = ["Field", "FieldMethods", "PROTOCOL_METHODS", "PROTOCOL_ATTRIBUTES", "sample_grid",
+           "MAX_GRID_POINTS", "P2_FLOOR", "log_p1", "log_p1_one", "log_p2", "psi_weights"]

@@ -16,7 +16,7 @@ as a log-sum-exp of ``log bₖ − Vₖ/λ`` instead (exact, no underflow).
 P2: shape functions go negative, and where Ψ varies by large factors over an
 element the quadratic Ψ_h can approach or cross zero. Where
 ``Σ Nₖ eₖ ≤ P2_FLOOR · Σ |Nₖ| eₖ`` (Ψ_h is not resolved by the element there),
-:func:`log_p2` says so and the caller (:func:`femnav.field._p2.eval_p2`) takes the
+:func:`log_p2` says so and the caller (:func:`femnav.fem._p2.eval_p2`) takes the
 log-space P1 interpolant on the element's red refinement (its DOFs as the
 vertices of 4 triangles / 8 tetrahedra): Ψ > 0 there by construction. The
 quadratic interpolant of V, used before, overshoots in a wall layer and turned

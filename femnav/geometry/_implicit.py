@@ -5,7 +5,7 @@ obstacles and goals, each a vectorised function ``f(X : (N, n)) -> (N,)``: a
 signed distance (float, negative inside) or a predicate (bool, True inside) —
 the way motion-planning libraries take a "state validity checker". The box's
 faces (non-periodic axes) are the part ``"wall"``. Nothing is meshed: femnav
-solves on a Cartesian grid (:func:`femnav.pde.solve_implicit`).
+solves on a Cartesian grid (:func:`femnav.grid.solve_implicit`).
 """
 
 from __future__ import annotations

@@ -16,65 +16,15 @@ import numpy as np
 
 from .._validate import positive_number
 from ..errors import FemnavError
+from ..field import MAX_GRID_POINTS, sample_grid
 from ._files import atomic_path, check_output_path
 
 __all__ = ["grid_of", "write_grid", "write_costmap", "LETHAL", "MAX_GRID_POINTS"]
 
+#: the grid sampling of :meth:`Field.to_grid` under its former name
+grid_of = sample_grid
+
 LETHAL = 254  # costmap_2d's lethal obstacle value; 0–253 are graded costs
-MAX_GRID_POINTS = 50_000_000
-
-
-def grid_of(field, resolution: float, bounds=None) -> dict:
-    """Sample ``field`` at the cell centres of a regular grid.
-
-    Parameters
-    ----------
-    field : NavigationField
-    resolution : float
-        Cell size (the same along every axis).
-    bounds : (d, 2) float, optional
-        ``[(lo, hi), ...]`` per axis; default the mesh's bounding box.
-
-    Returns
-    -------
-    dict
-        ``x``, ``y`` (and ``z``): ``(n_axis,)`` cell-centre coordinates; ``V``:
-        ``(ny, nx)`` (or ``(nz, ny, nx)``); ``grad_V`` and ``control``: the same
-        with a trailing axis of length d; ``free``: bool, True in the free space
-        and inside goals (where V is the goal's cost and u* = 0); NaN elsewhere
-        (obstacles, outside the domain). Arrays are indexed ``[iy, ix]`` (row = y),
-        as images are.
-    """
-    res = positive_number("resolution", resolution)
-    d = field.dim
-    if bounds is None:
-        lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
-    else:
-        b = np.asarray(bounds, dtype=float)
-        if b.shape != (d, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
-            raise FemnavError(f"bounds={bounds!r} must be {d} pairs (lo, hi) with lo < hi")
-        lo, hi = b[:, 0], b[:, 1]
-    n = np.maximum(1, np.ceil((hi - lo) / res - 1e-9)).astype(int)
-    if np.prod(n.astype(float)) > MAX_GRID_POINTS:
-        raise FemnavError(f"resolution={res:g} gives {int(np.prod(n.astype(float))):,} grid "
-                          f"points, more than {MAX_GRID_POINTS:,}; use a coarser resolution")
-    axes = [lo[k] + res * (np.arange(n[k]) + 0.5) for k in range(d)]
-    mesh = np.meshgrid(*axes[::-1], indexing="ij")[::-1]  # [iz,] iy, ix order
-    pts = np.column_stack([m.ravel() for m in mesh])
-    shape = mesh[0].shape
-    V, g = field.value_and_gradient(pts)  # one location pass for both
-    free = np.isfinite(V)
-    g[~free] = np.nan
-    u = np.full(pts.shape, np.nan)
-    if free.any():
-        c = field.control(pts[free])
-        u = np.full((len(pts), c.shape[1]), np.nan)
-        u[free] = c
-    out = {name: a for name, a in zip("xyz", axes)}
-    out.update(V=V.reshape(shape), grad_V=g.reshape(shape + (d,)),
-               control=u.reshape(shape + (u.shape[1],)), free=free.reshape(shape),
-               resolution=res, origin=lo.copy())
-    return out
 
 
 def write_grid(field, path, resolution: float, bounds=None) -> Path:

@@ -67,7 +67,7 @@ except ModuleNotFoundError:  # Python < 3.11
 
 from ..errors import FemnavError, SceneError
 from .. import geometry as geo
-from ..pde import NavigationProblem
+from ..problem import NavigationProblem
 
 __all__ = ["Scene", "load_scene", "parse_scene", "shape_from_spec", "MAX_SCENE_BYTES", "MAX_DEPTH"]
 

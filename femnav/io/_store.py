@@ -242,9 +242,9 @@ def _field_meta(fld):
     for k, name in enumerate(names):
         arrays[f"facets_{k}"] = wm.facets[:, mesh.boundaries[name]]
     # how the field blends Ψ_h and V interpolation per vertex depends on the drift and q at
-    # the vertices (NavigationField._theta): store it, so the loaded field answers the same
+    # the vertices (NavigationField.vertex_blend): store it, so the loaded field answers the same
     # without those callables
-    arrays["theta"] = np.asarray(fld._theta, float)
+    arrays["theta"] = np.asarray(fld.vertex_blend, float)
     if fld.order == 2:
         arrays["p2_doflocs"] = fld.basis.doflocs  # every DOF (a straight mesh: edge midpoints)
         arrays["p2_t"] = fld.basis.mesh.t
@@ -335,9 +335,9 @@ def load_field(path):
     """
     import skfem
 
-    from ..field import NavigationField
+    from ..fem import NavigationField
     from ..mesh import WorldMesh, facet_index, simplex_mesh
-    from ..pde import LazyBasis, make_basis
+    from ..fem import LazyBasis, make_basis
 
     if not isinstance(path, (str, Path)):
         raise FemnavError(f"field file {path!r} must be a file name (str or Path)")
@@ -379,7 +379,7 @@ def load_field(path):
     V = arrays["V"]
     if V.shape != (basis.N,):
         raise FemnavError(f"{str(path)!r}: {V.size} values for {basis.N} DOFs")
-    from ..field import PointLocator
+    from ..fem import PointLocator
 
     lo, hi = p.min(axis=1), p.max(axis=1)
     fpts = [p.T[arrays[f"facets_{k}"].T] for k in range(len(meta["names"]))]
@@ -395,11 +395,9 @@ def load_field(path):
     if meta.get("stored_order", meta["order"]) != meta["order"]:
         info["loaded_as"] = (f"P1 from the vertex values of a P{meta['stored_order']} field "
                              "(a .vtu holds no edge DOFs; save .npz to keep them)")
-    out = NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
-                          G=arrays.get("G"))
-    if "theta" in arrays:  # the stored per-vertex blend (see save_npz); a cached property
-        out.__dict__["_theta"] = arrays["theta"]
-    return out
+    # the stored per-vertex blend (see save_npz), when the file has one
+    return NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
+                           G=arrays.get("G"), blend=arrays.get("theta"))
 
 
 def _load_cspace(path, meta, arrays):
@@ -417,9 +415,7 @@ def _load_cspace(path, meta, arrays):
                             dict(meta["costs"]), arrays["R"], arrays.get("G"),
                             tuple(meta["missing"]), str(path), meta["degenerate"])
     info = {"loaded_from": str(path), "femnav_version": meta["femnav"], "mesh": cm.stats}
-    out = CSpaceField.from_values(cm, problem, arrays["cs_V"], info)
-    out.nav.__dict__["_theta"] = arrays["theta"]
-    return out
+    return CSpaceField.from_values(cm, problem, arrays["cs_V"], info, blend=arrays["theta"])
 
 
 def save_field(field, path):

@@ -1,5 +1,5 @@
 """Structured right-triangle meshes of rectilinear worlds (axis-aligned: an M-matrix for
-a diagonal, possibly singular, Σ; see :mod:`femnav.pde` on degenerate noise)."""
+a diagonal, possibly singular, Σ; see :mod:`femnav.fem` on degenerate noise)."""
 
 
 from __future__ import annotations

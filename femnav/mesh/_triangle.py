@@ -11,8 +11,8 @@ the mesh is made in the coordinates ``y = T x`` in which Σ becomes isotropic
 (``T = (Σ/s)^{-1/2}``) and mapped back: a Delaunay mesh in y is what makes the
 P1 matrix of ``Tr(Σ∇²)`` an M-matrix. With a size field (``size=``,
 ``goal_h``) the curved chords are split to it before meshing
-(:mod:`._curvesplit`). (Over 400 lines: :func:`mesh_world` is one pipeline,
-and the two Delaunay helpers are its last step.)
+(:mod:`._curvesplit`). (Over 450 lines because :func:`mesh_world` is one
+pipeline, and the two Delaunay helpers are its last step.)
 """
 from __future__ import annotations
 

@@ -4,20 +4,17 @@ Feynman–Kac and certificates.
 
 Modules here are private; this package's public names are the ones below."""
 
-from ._domain import PathDomain, RolloutDomain, boundary_crossing, CROSSING_BISECTIONS
-from ._domain import _apply_G as apply_control_matrix
-from ._results import Rollouts, RolloutResult, FeynmanKac, Certificate, MIN_GOAL_PATHS, MAX_TIMEOUT
+from ._domain import PathDomain, boundary_crossing, CROSSING_BISECTIONS
+from ._domain import apply_control_matrix
+from ._results import Rollouts, FeynmanKac, Certificate, MIN_GOAL_PATHS, MAX_TIMEOUT
 from ._kernel import noise_factor
 from ._integrate import Descent, integrate
 from ._descent import descend, Track, trajectory
 from ._rollouts import simulate, feynman_kac
 from ._certify import rollouts, certify
-from ._grid_domain import GridDomain
 
 __all__ = [
     "PathDomain",
-    "RolloutDomain",
-    "GridDomain",
     "boundary_crossing",
     "CROSSING_BISECTIONS",
     "Descent",
@@ -32,9 +29,18 @@ __all__ = [
     "rollouts",
     "certify",
     "trajectory",
-    "RolloutResult",
     "Certificate",
     "Track",
     "MIN_GOAL_PATHS",
     "MAX_TIMEOUT",
 ]
+
+
+def __getattr__(name: str):
+    """Deprecated names (one release): ``RolloutResult`` is :class:`Rollouts`."""
+    if name == "RolloutResult":
+        from ..errors import warn_deprecated
+
+        warn_deprecated("femnav.paths.RolloutResult", "femnav.paths.Rollouts", stacklevel=2)
+        return Rollouts
+    raise AttributeError(f"module 'femnav.paths' has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""Closed-loop certificates of a model (see :mod:`femnav.pde._dynamics`): rollouts
+"""Closed-loop certificates of a model (see :mod:`femnav.problem._dynamics`): rollouts
 under its own dynamics and noise (:func:`rollouts`, a thin wrapper of
 :func:`~femnav.paths.simulate`) and the optimality certificate :func:`certify`."""
 
@@ -10,18 +10,31 @@ import warnings
 import numpy as np
 
 from .._validate import count, points, seed_sequence
-from ..errors import FemnavWarning, GeometryError, ProblemError
+from ..errors import FemnavWarning, GeometryError, ProblemError, warn_deprecated
 from ._results import Certificate, Rollouts
-from ._rollouts import WALL_NOISE, WALL_STEP, psi_estimate, simulate
+from ._rollouts import WALL_NOISE, WALL_STEP, psi_estimate
 
 __all__ = ["rollouts", "certify"]
+
+
+def _closed_loop(field, X0, n_paths, dt, seed, t_max, policy="optimal", *, bridge=True,
+                 drift_step=0.5, wall_step=WALL_STEP, wall_noise=WALL_NOISE) -> Rollouts:
+    """``field.simulate`` under u* (``policy="optimal"``), none (None) or a callable."""
+    if not (policy is None or callable(policy) or policy == "optimal"):
+        raise ProblemError(f"policy={policy!r} must be 'optimal', None or a callable")
+    return field.simulate(X0, n_paths=n_paths, dt=dt, seed=seed, t_max=t_max,
+                          controlled=policy is not None,
+                          policy=policy if callable(policy) else None, bridge=bridge,
+                          drift_step=drift_step, wall_step=wall_step, wall_noise=wall_noise)
 
 
 def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
              t_max: float | None = None, policy="optimal", bridge: bool = True,
              drift_step: float | None = 0.5, wall_step: float | None = WALL_STEP,
              wall_noise: float | None = WALL_NOISE) -> Rollouts:
-    """Euler–Maruyama rollouts of the model ``dx = (f + G u) dt + F dW`` (``FFᵀ = Σ``).
+    """Deprecated: ``field.simulate(x0, policy=...)`` (:func:`femnav.simulate`).
+
+    Euler–Maruyama rollouts of the model ``dx = (f + G u) dt + F dW`` (``FFᵀ = Σ``).
 
     :func:`~femnav.paths.simulate` with the policy given by name.
 
@@ -50,12 +63,11 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     Rollouts
         Statistics per start always (``per_start``), also for one ``(d,)`` start.
     """
-    if not (policy is None or callable(policy) or policy == "optimal"):
-        raise ProblemError(f"policy={policy!r} must be 'optimal', None or a callable")
+    warn_deprecated("femnav.paths.rollouts(field, x0, policy=...)",
+                    "femnav.simulate(field, x0, policy=...) (policy=None: controlled=False)")
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
-    return simulate(field, X0, n_paths, dt, seed, t_max, controlled=policy is not None,
-                    policy=policy if callable(policy) else None, bridge=bridge,
-                    drift_step=drift_step, wall_step=wall_step, wall_noise=wall_noise)
+    return _closed_loop(field, X0, n_paths, dt, seed, t_max, policy, bridge=bridge,
+                        drift_step=drift_step, wall_step=wall_step, wall_noise=wall_noise)
 
 
 def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
@@ -66,7 +78,8 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
 
     Parameters
     ----------
-    field : NavigationField
+    field : Field
+        Any field (mesh, grid or C-space): its own ``simulate`` rolls out.
     x0 : (K, d) or (d,) float
     n_paths : int
         Paths per start (closed loop, and again uncontrolled for Feynman–Kac).
@@ -91,14 +104,14 @@ def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
     X0 = points(x0, field.dim, "x0", GeometryError)[0]
     n_paths = count("n_paths", n_paths)
     closed, passive = seed_sequence(seed).spawn(2)
-    r = rollouts(field, X0, n_paths, dt, closed, t_max, wall_step=wall_step,
-                 wall_noise=wall_noise)
+    r = _closed_loop(field, X0, n_paths, dt, closed, t_max, wall_step=wall_step,
+                     wall_noise=wall_noise)
     done = r.outcome != "timeout"
     mean, se = r.per_start(r.cost, done)
     pm = ps = np.full(len(X0), np.nan)
     pg = pok = None
     if feynman_kac:
-        u = rollouts(field, X0, n_paths, dt, passive, t_max, policy=None)
+        u = _closed_loop(field, X0, n_paths, dt, passive, t_max, policy=None)
         pm, ps, pg, pok = psi_estimate(u, field.lam, "uncontrolled paths")
     cert = Certificate(X0, np.asarray(field.value(X0)), mean, se,
                        r.per_start((r.outcome == "goal").astype(float))[0],

@@ -13,8 +13,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .._validate import count, finite, points
+from ..field import Field
 from ..errors import GeometryError, ProblemError
-from ._domain import _apply_G
+from ._domain import apply_control_matrix as _apply_G
 from ._integrate import Descent, integrate
 
 __all__ = ["Descent", "descend", "Track", "trajectory"]
@@ -30,22 +31,22 @@ def _velocity(field, x, cells, bary, flow, h):
     to the element gradient above ~84°, seen in layers the mesh does not resolve,
     e.g. a narrow gap between costly walls), the element gradient is used.
     """
-    v, g = field._eval_located(cells, bary)
-    if field.order == 1:
-        g0 = field._eval_located(cells, bary, smooth=False)[1]
-        cos = np.einsum("nd,nd->n", g, g0)
-        bad = ~(cos > 0.1 * np.linalg.norm(g, axis=1) * np.linalg.norm(g0, axis=1))
-        g[bad] = g0[bad]
+    v, g = field.evaluate_located(cells, bary)
+    g0 = field.evaluate_located(cells, bary, smooth=False)[1]  # P1: the element gradient
+    cos = np.einsum("nd,nd->n", g, g0)
+    bad = ~(cos > 0.1 * np.linalg.norm(g, axis=1) * np.linalg.norm(g0, axis=1))
+    g[bad] = g0[bad]
     flat = ~(np.linalg.norm(g, axis=1) > _FLAT * (1.0 + np.abs(v)) / h)
     if flow == "gradient":
         return v, -g, flat
-    return v, _apply_G(field.G, x, field._control_from_gradient(x, g)), flat
+    return v, _apply_G(field.G, x, field.control_from_gradient(x, g)), flat
 
 
 def _domain_of(field):
-    if not hasattr(field, "rollout_domain"):
-        raise ProblemError(f"field must be a NavigationField, got {type(field).__name__}")
-    return field.rollout_domain
+    if not isinstance(field, Field):
+        raise ProblemError(f"field must be a femnav field (femnav.field.Field), got "
+                           f"{type(field).__name__}")
+    return field.domain()
 
 
 def descend(field, x0, *, step: float | None = None, t_max: float | None = None,
@@ -131,8 +132,8 @@ def trajectory(field, x0, dt: float | None = None, t_max: float | None = None,
     t_max = 10 * dom.scale if t_max is None else finite("t_max", t_max, 0, strict=True)
 
     def flow(x, cells, bary, mode, s):
-        v, g = field._eval_located(cells, bary)
-        vel = _apply_G(field.G, x, field._control_from_gradient(x, g))
+        v, g = field.evaluate_located(cells, bary)
+        vel = _apply_G(field.G, x, field.control_from_gradient(x, g))
         if prob.drift is not None:
             vel = vel + prob.drift_at(x)
         return v, vel, ~np.isfinite(vel).all(axis=1)

@@ -14,12 +14,13 @@ shortened so that its drift is at most ``wall_step · d`` and its noise at most
 ``wall_noise · d`` (floored at ``_WALL_FLOOR · dt``; the measurements are in
 :mod:`femnav.paths._rollouts`).
 
-Two implementations of the steps, one per case (never both for one case): on a
-:class:`RolloutDomain` with nothing user-defined in the loop (u* of a
-:class:`~femnav.NavigationField` or no control; constant G, R, α; no policy,
-drift or q callable) the steps are compiled (:mod:`._compiled`, numba: a loop
-over paths per step, so a small batch costs paths × steps, not numpy calls ×
-steps); everything else — policies, drifts, state-cost functions, callable G,
+Two implementations of the steps, one per case (never both for one case): a
+domain whose :meth:`~femnav.paths.PathDomain.compiled_steps` returns a runner
+(the mesh domain :class:`femnav.fem.RolloutDomain` with nothing user-defined in the
+loop: u* of a field's :meth:`~femnav.field.Field.compiled_tables` or no control;
+constant G, R, α; no policy, drift or q callable) runs compiled steps
+(:mod:`femnav.fem._compiled`, numba: a loop over paths per step, so a small batch
+costs paths × steps, not numpy calls × steps); everything else — policies, drifts, state-cost functions, callable G,
 C-spaces, grid domains — takes the numpy steps (:func:`_numpy_steps`), which
 call the user's functions once per step for all paths. Without numba the numpy
 steps run everywhere. Both draw the same random numbers in the same order (a
@@ -33,7 +34,7 @@ import numpy as np
 
 from .._progress import stage
 from ..errors import ProblemError
-from ._domain import _apply_G
+from ._domain import apply_control_matrix as _apply_G
 from ._results import Rollouts
 
 __all__ = ["noise_factor", "run_rollouts"]
@@ -125,12 +126,10 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
     out = (code, t_exit, run, length, clear, a_pt, b_pt)
     first = slot[idx] >= 0
     history = [(idx[first], X[first])]
-    from ._compiled import run_steps, tables  # lazily: numba loads on the first rollout
-
-    tabs = tables(dom, problem, fld, controlled, policy)
+    run_steps = dom.compiled_steps(problem, fld, controlled, policy)
     with stage("rollouts", total=n, unit="path") as bar:
-        if tabs is not None:  # mesh domain, no callables in the loop: compiled steps
-            state = run_steps(tabs, dom, rng, T, L, R, dt=dt, t_max=t_max,
+        if run_steps is not None:  # the domain compiles this case (no callables in the loop)
+            state = run_steps(rng, T, L, R, dt=dt, t_max=t_max,
                               alpha=problem.alpha if has_q else 0.0, drift_step=drift_step,
                               wall_step=wall_step, wall_noise=wall_noise,
                               wall_floor=_WALL_FLOOR, noisy=noisy,
@@ -199,7 +198,7 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
         rate = problem.state_cost(Xw) if has_q else 0.0
         if controlled:
             if u_star:  # the field's own ∇V (what field.control gives)
-                u = fld._control_from_gradient(Xw, fld._eval_located(cells, bary)[1])
+                u = fld.control_from_gradient(Xw, fld.evaluate_located(cells, bary)[1])
             else:
                 u = _call_policy(policy, Xw, m, len(R))
             vel = vel + _apply_G(G, Xw, u)

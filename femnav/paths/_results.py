@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Rollouts", "RolloutResult", "FeynmanKac", "Certificate", "MIN_GOAL_PATHS",
+__all__ = ["Rollouts", "FeynmanKac", "Certificate", "MIN_GOAL_PATHS",
            "MAX_TIMEOUT"]
 
 
@@ -129,11 +129,6 @@ class Rollouts:
                 f"success={np.round(self.success, 4)}, collision={np.round(self.collision, 4)}, "
                 f"timeout={np.round(self.timeout, 4)}, mean_cost={np.round(self.mean_cost, 4)} "
                 f"± {np.round(self.cost_stderr, 4)})")
-
-
-#: The former result of :func:`~femnav.paths.rollouts` (``per_start``, ``cost``,
-#: ``outcome``, ``exit_time``); exit part names are now :attr:`Rollouts.part_name`.
-RolloutResult = Rollouts
 
 
 #: Fewer paths than this reaching a goal (per start) make a Feynman–Kac estimate

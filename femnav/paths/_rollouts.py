@@ -40,7 +40,7 @@ where every path is, ×2 (the 4D ball) to ×3 (ex13 at 12⁵).
 
 Speed. On a mesh with nothing user-defined in the loop (u* of a field or no
 control; no policy, drift or q callable) the steps are compiled with numba
-(:mod:`femnav.paths._compiled`): the cost is proportional to paths × steps
+(:mod:`femnav.fem._compiled`): the cost is proportional to paths × steps
 (README world, P1 h = 0.1: 10 paths in ≈ 0.07 s instead of 2–4 s; the first
 rollout of a session loads the compiled code, ≈ 0.5 s, and the very first on a
 machine compiles it once). Policies and drifts keep the numpy steps, which
@@ -65,9 +65,8 @@ import numpy as np
 
 from .._validate import count, finite, points, seed_sequence
 from ..errors import FemnavWarning, GeometryError, ProblemError
-from ..field import GridFieldND, NavigationField
-from ..pde import NavigationProblem
-from ._domain import RolloutDomain
+from ..field import Field
+from ..problem import NavigationProblem
 from ._kernel import run_rollouts
 from ._results import MIN_GOAL_PATHS, FeynmanKac, Rollouts
 
@@ -77,15 +76,19 @@ WALL_STEP = 0.05  # |f + G u| dt / distance to the boundary
 WALL_NOISE = 0.15  # √(nᵀΣn dt) / distance to the boundary
 
 
-def _resolve(field, controlled, policy, domain, h):
-    if isinstance(field, (NavigationField, GridFieldND)):
-        return field, field.problem, domain or field.rollout_domain
+def _resolve(field, controlled, policy, domain):
     if isinstance(field, NavigationProblem):
         if controlled and policy is None:
             raise ProblemError("field: a NavigationProblem has no u*; pass policy= or "
-                               "controlled=False, or pass a NavigationField")
-        return None, field, domain or RolloutDomain.for_problem(field, h)
-    raise ProblemError(f"field must be a NavigationField or a NavigationProblem, "
+                               "controlled=False, or pass a field")
+        if domain is None:
+            raise ProblemError("domain: a NavigationProblem needs the PathDomain to roll out "
+                               "in; pass domain=, or call femnav.simulate, which meshes "
+                               "the problem's world")
+        return None, field, domain
+    if isinstance(field, Field):
+        return field, field.problem, domain or field.domain()
+    raise ProblemError(f"field must be a field (femnav.field.Field) or a NavigationProblem, "
                        f"got {type(field).__name__}")
 
 
@@ -105,7 +108,7 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
              t_max: float | None = None, controlled: bool = True, policy=None, record=False,
              *, bridge: bool = True, drift_step: float | None = 0.5,
              wall_step: float | None = WALL_STEP, wall_noise: float | None = WALL_NOISE,
-             max_steps: int | None = None, domain=None, h: float | None = None) -> Rollouts:
+             max_steps: int | None = None, domain=None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` until exit.
 
     All paths advance together (only the running ones); each stops at its
@@ -113,9 +116,12 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
 
     Parameters
     ----------
-    field : NavigationField or NavigationProblem
-        A problem needs ``policy`` (or ``controlled=False``); its world is then
-        meshed once (size ``h``) unless ``domain`` is given.
+    field : Field or NavigationProblem
+        A field whose :meth:`~femnav.field.Field.evaluate_located` works in the
+        coordinates of its :meth:`~femnav.field.Field.domain` (every field's own
+        ``simulate`` calls this engine so). A problem needs ``policy`` (or
+        ``controlled=False``) and ``domain`` (:func:`femnav.simulate` meshes its
+        world when none is given).
     x0 : (K, d) or (d,) float
         Starts; ``n_paths`` paths leave from each.
     n_paths : int
@@ -158,14 +164,13 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
     max_steps : int, optional
         Limit on steps; default ``20 · t_max / dt``.
     domain : PathDomain, optional
-        Default the field's :attr:`~femnav.NavigationField.rollout_domain`.
-    h : float, optional
+        Default the field's :meth:`~femnav.field.Field.domain`.
 
     Returns
     -------
     Rollouts
     """
-    fld, problem, dom = _resolve(field, controlled, policy, domain, h)
+    fld, problem, dom = _resolve(field, controlled, policy, domain)
     X0, single = points(x0, problem.dim, "x0", GeometryError)
     if not np.all(np.isfinite(X0)):
         raise GeometryError(f"x0 must be finite, got {X0.tolist()[:4]}")

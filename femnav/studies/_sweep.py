@@ -24,14 +24,14 @@ __all__ = ["sweep"]
 
 
 def _solve_keywords() -> frozenset:
-    from ..pde import solve
+    from ..facade import solve
 
     return frozenset(p for p in inspect.signature(solve).parameters if p != "problem")
 
 
 def _task(make_problem, measure, combo, solve_kwargs, seed, index):
     """One combination: build, solve, measure. Runs on a worker; returns one table row."""
-    from ..pde import solve
+    from ..facade import solve
 
     solve_keys = _solve_keywords()
     kw_problem = {k: v for k, v in combo.items() if k not in solve_keys}

@@ -57,7 +57,7 @@ sys.path[:0] = [HERE, os.path.dirname(HERE)]
 
 import femnav as fn  # noqa: E402
 from exact import annulus_log_psi  # noqa: E402
-from femnav.pde import solve_adaptive  # noqa: E402
+from femnav.fem import solve_adaptive
 
 A, B, LAM, S2, PHI = 0.05, 3.0, 0.7, 1.5, 20.0
 EPS = (0.0, 1e-3, 3e-3, 1e-2)

@@ -21,11 +21,7 @@ import skfem
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
 
-from femnav.field import (  # noqa: E402
-    PointLocator,
-    interpolate_p1,
-    recover_gradient,  # noqa: E402
-)
+from femnav.fem import PointLocator, interpolate_p1, recover_gradient
 
 
 def _median_time(fn, repeat):

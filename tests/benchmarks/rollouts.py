@@ -45,7 +45,7 @@ def measure(orders, paths, repeats, numpy_steps=False) -> dict:
                                    costs={"dock": 0.0, "obstacle": 20.0, "wall": 20.0})
     out = {"times": {}, "first_call": {}, "cost": {}}
     try:
-        import femnav.paths._compiled as compiled
+        import femnav.fem._compiled as compiled
     except ImportError:  # the committed code before the compiled steps
         compiled = None
     if numpy_steps and compiled is not None:

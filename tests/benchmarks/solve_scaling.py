@@ -73,8 +73,8 @@ def main():
 
 def _instrument() -> dict:
     """Wrap the solve stage's parts to add up their seconds (name → seconds)."""
-    import femnav.pde._driver as drv
-    import femnav.pde._linear as lin
+    import femnav.fem._solve as drv
+    import femnav.linalg._linear as lin
 
     spent = {}
 

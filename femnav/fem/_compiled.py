@@ -14,7 +14,7 @@ order, the stream of ``rng.standard_normal((m, r))``), then the Brownian-bridge
 uniforms of the paths near a wall (the stream of ``rng.random(near.size)``), so
 a seed gives the same paths up to rounding (numba's ``Generator`` methods are
 numpy's algorithms). A step's end is located by a walk from the path's cell
-(:func:`~femnav.paths._compiled_eval.walk`); where the walk fails (an exit, a
+(:func:`~femnav.fem._compiled_eval.walk`); where the walk fails (an exit, a
 concave corner) the kernel returns to Python, the :class:`PointLocator` locates
 those points, and the step resumes. Recorded paths are flushed every
 :data:`CHUNK` steps (also the progress-bar tick). The exits found are bisected
@@ -27,9 +27,7 @@ import math
 
 import numpy as np
 
-from ..field import NavigationField
 from ._compiled_eval import AVAILABLE, grad_p1, grad_p2, jit, walk
-from ._domain import RolloutDomain
 
 __all__ = ["tables", "run_steps", "CHUNK"]
 
@@ -41,8 +39,11 @@ def _empty(*shape, dtype=float):
 
 
 def tables(dom, problem, fld, controlled, policy):
-    """The arrays of the compiled case as a tuple for :func:`run_steps`, or None."""
-    if not AVAILABLE or type(dom) is not RolloutDomain:
+    """The arrays of the compiled case as a tuple for :func:`run_steps`, or None.
+
+    ``fld`` is any field of the :class:`~femnav.field.Field` protocol: its
+    :meth:`~femnav.field.Field.compiled_tables` (None: not compiled)."""
+    if not AVAILABLE:
         return None
     if policy is not None or problem.drift is not None or problem.q is not None:
         return None
@@ -53,24 +54,16 @@ def tables(dom, problem, fld, controlled, policy):
     P1 = (_empty(0), _empty(0, 0), _empty(0, 0))
     if not controlled:
         return (0, 1.0, dom.t.astype(np.int64), _empty(0)) + P1 + P2, _empty(d, d), _empty(0, d)
-    if not isinstance(fld, NavigationField) or callable(fld.G) or fld.dim != d:
-        return None
-    cls = type(fld)
-    if (cls._eval_located is not NavigationField._eval_located
-            or cls._eval_p2 is not NavigationField._eval_p2
-            or cls._control_from_gradient is not NavigationField._control_from_gradient):
-        return None  # a field with its own evaluation: the numpy steps call it
-    tab = fld._eval_tables
-    if tab["t"].shape != dom.t.shape:
-        return None
+    tab = fld.compiled_tables() if fld.dim == d else None
+    if tab is None or tab["t"].shape != dom.t.shape:
+        return None  # no tables (a callable G, another evaluation): the numpy steps call it
     head = (tab["order"], tab["lam"], tab["t"], tab["V"])
     if tab["order"] == 1:
         ev = head + (tab["theta"], tab["psi_gradient"], tab["nodal_gradient"]) + P2
     else:
         ev = head + P1 + (tab["dofs"], tab["lambda_grad"], tab["curved"], tab["doflocs"], tab["p"],
                           tab["sub_maps"], tab["sub_simplices"], tab["edges"], tab["floor"])
-    GT = _empty(0, d) if fld.G is None else np.ascontiguousarray(np.asarray(fld.G, float).T)
-    return ev, np.ascontiguousarray(fld._gain, dtype=float), GT  # GT (0, d): G = I
+    return ev, tab["gain"], tab["GT"]  # GT (0, d): G = I
 
 
 @jit

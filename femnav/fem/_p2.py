@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._logspace import log_p1, log_p2
+from ..field._logspace import log_p1, log_p2
 
 __all__ = ["eval_p2", "p2_shape", "p2_jacobian", "sub_p1", "P2_EDGES", "SUB_SIMPLICES"]
 

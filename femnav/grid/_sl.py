@@ -1,4 +1,4 @@
-"""A semi-Lagrangian grid chain for :func:`~femnav.pde.solve_implicit` (``scheme="semi-lagrangian"``).
+"""A semi-Lagrangian grid chain for :func:`~femnav.grid.solve_implicit` (``scheme="semi-lagrangian"``).
 
 The finite-difference rows (:mod:`._implicit_stencil`) are a continuous-time
 Markov chain: a node hops to a neighbour after an exponential holding time. Its

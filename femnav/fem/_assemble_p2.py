@@ -26,7 +26,7 @@ import scipy.sparse as sp
 import skfem
 
 from .._simplex import affine_maps
-from ._scatter import cells_to_csr
+from ..linalg._scatter import cells_to_csr
 
 __all__ = ["p2_diffusion_and_mass"]
 

@@ -4,7 +4,7 @@ The representation and the composition are in :mod:`._superpose` (its module
 notes say what is exact); here the groups are found (``dirichlet_data`` with
 trial costs, so the exit rule and :class:`~femnav.Condition` masks are kept),
 the operator of the reference solve is frozen, and each group is solved by the
-sweeps of :func:`~femnav.pde.sweep_solve` (P1) or signed scaled solves (P2).
+sweeps of :func:`~femnav.linalg.sweep_solve` (P1) or signed scaled solves (P2).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Sequence
+from typing import Any
 from dataclasses import replace
 
 import numpy as np
@@ -20,36 +21,38 @@ import scipy.sparse as sp
 from ..errors import FemnavWarning, ProblemError, SolverError
 from ..mesh import WorldMesh
 from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, wave_vectors
-from ._driver import solve
-from ._estimate import estimate_value, max_plus_bound
-from ._linear import DIRECT_FALLBACK, direct_is_cheaper, scaled_solve
-from ._problem import NO_CONDITION, Condition, NavigationProblem
-from ._scatter import complement
+from ._solve import solve_mesh
+from ..linalg import (LOG_SPREAD, SOLVER_OPTION_NAMES, SolverOptions, complement,
+                      estimate_value, max_plus_bound, options_from, scaled_solve, sweep_solve)
+from ..linalg._linear import DIRECT_FALLBACK, direct_is_cheaper
+from ..problem import NO_CONDITION, Condition, NavigationProblem
 from ._superpose import SuperpositionBasis
-from ._sweeps import LOG_SPREAD, sweep_solve
 
 __all__ = ["solve_basis"]
 
 
 def solve_basis(problem: NavigationProblem, h: float | None = None, *,
                 parts: Sequence[str] | None = None, order: int = 1, mesh: WorldMesh | None = None,
-                goal_h: float | None = None, fitted: bool = True, fit_kh: float = 0.3,
-                monotone: bool | str = "auto", solver: str = "auto", tol: float = 1e-10,
-                maxiter: int = 500, amg: str = "auto", **solve_kwargs) -> SuperpositionBasis:
+                goal_h: float | None = None, max_elements: int | None = None,
+                options: SolverOptions | None = None, **legacy: Any) -> SuperpositionBasis:
     """Solve once per group of boundary DOFs; compose fields for any constant costs later.
 
     Parameters
     ----------
     problem : NavigationProblem
     h : float, optional
-        Mesh size, as in :func:`~femnav.pde.solve`.
+        Mesh size, as in :func:`~femnav.fem.solve`.
     parts : sequence of str, optional
         The parts whose costs may change (default: every part of the world).
         The others keep the problem's costs (callables allowed) and cost one
         basis function together.
-    order, mesh, goal_h, fitted, fit_kh, monotone, solver, tol, maxiter, amg
-        As in :func:`~femnav.pde.solve`; ``**solve_kwargs`` (``max_sweeps``,
-        ``fit_rtol``, ``max_elements``) go to the reference solve.
+    order, mesh, goal_h, max_elements
+        As in :func:`femnav.solve`.
+    options : SolverOptions, optional
+        The reference solve's and every basis solve's (``max_sweeps`` bounds the
+        basis functions' sweeps too).
+    **legacy
+        The solver options as keywords (``tol=...``): deprecated, use ``options``.
 
     Returns
     -------
@@ -62,8 +65,14 @@ def solve_basis(problem: NavigationProblem, h: float | None = None, *,
         problem cost is :data:`~femnav.NO_CONDITION` or a :class:`~femnav.Condition`.
     SolverError
         Where the reference solve repaired the maximum principle locally, or a
-        basis solve lost positivity; and as :func:`~femnav.pde.solve`.
+        basis solve lost positivity; and as :func:`~femnav.fem.solve`.
     """
+    bad_kw = sorted(set(legacy) - set(SOLVER_OPTION_NAMES))
+    if bad_kw:
+        raise ProblemError(f"solve_basis got an unknown keyword {bad_kw[0]!r}; accepted: parts, "
+                           f"order, mesh, goal_h, max_elements, options")
+    opts = options_from(options, legacy, "fn.solve_basis")
+    fitted, fit_kh, monotone = opts.fitted, opts.fit_kh, opts.monotone
     names = tuple(problem.world.part_names)
     parts = names if parts is None else parts
     if isinstance(parts, str) or not all(isinstance(p, str) for p in parts):
@@ -79,9 +88,8 @@ def solve_basis(problem: NavigationProblem, h: float | None = None, *,
         if c is NO_CONDITION or isinstance(c, Condition):
             raise ProblemError(f"parts: {p!r} has cost {c!r}; a basis part needs a plain cost")
     t0 = time.perf_counter()
-    ref = solve(problem, h, order=order, mesh=mesh, goal_h=goal_h, fitted=fitted, fit_kh=fit_kh,
-                monotone=monotone, solver=solver, tol=tol, maxiter=maxiter, amg=amg,
-                **solve_kwargs)
+    ref = solve_mesh(problem, h, order=order, mesh=mesh, goal_h=goal_h,
+                     max_elements=max_elements, options=opts)
     if "monotone_repaired" in ref.info:
         raise SolverError("solve_basis: the P1 matrix needed a local repair of the maximum "
                           f"principle ({ref.info['monotone_repaired']} DOFs), which would differ "
@@ -117,7 +125,8 @@ def solve_basis(problem: NavigationProblem, h: float | None = None, *,
     values = np.full((len(groups), len(x)), np.inf)
     signs = np.zeros((len(groups), len(x)))
     per = []
-    kw = {"solver": solver, "tol": tol, "maxiter": maxiter, "amg": amg, "dim3": problem.dim == 3}
+    kw = {"solver": opts.solver, "tol": opts.tol, "maxiter": opts.maxiter, "amg": opts.amg,
+          "dim3": problem.dim == 3, "max_sweeps": opts.max_sweeps}
     coupled = abs(sp.csr_matrix(A)[interior]).sum(axis=0).A1 > 0  # columns reaching unknowns
     for gi, (dofs, phi) in enumerate(zip(dof_sets, data)):
         values[gi, dofs] = phi
@@ -148,12 +157,12 @@ def solve_basis(problem: NavigationProblem, h: float | None = None, *,
 
 
 def _positive_sweeps(A, interior, dofs, phi, W, lam, what, kw):
-    """P1: :func:`~femnav.pde.sweep_solve`; an AMG solve that lost positivity is repeated
-    with the sparse LU (where :func:`~femnav.pde.direct_is_cheaper` allows a fall-back).
+    """P1: :func:`~femnav.linalg.sweep_solve`; an AMG solve that lost positivity is repeated
+    with the sparse LU (where :func:`~femnav.linalg.direct_is_cheaper` allows a fall-back).
 
     A basis function is 0 on every other part, so it can fall far below its
     graph estimate (which sees no absorbing boundary); when that estimate spans
-    less than :data:`~femnav.pde.SYMMETRIC_SPREAD` λ the first sweep is the
+    less than :data:`~femnav.linalg.SYMMETRIC_SPREAD` λ the first sweep is the
     unscaled symmetric AMG solve, whose clipped iterate is then 0 where Ψ_g is
     tiny (measured: 13 of 2.3e5 DOFs behind the shelves of the warehouse at
     h = 0.025). The LU solves the scaled system, which has no such floor.
@@ -162,15 +171,14 @@ def _positive_sweeps(A, interior, dofs, phi, W, lam, what, kw):
     try:
         # (where the unscaled symmetric path's tolerance did not cover the range of V_g,
         # sweep_solve itself sweeps once more, scaled by V_g)
-        return sweep_solve(A, interior, dofs, phi, W, lam, max_sweeps=3, what=what,
-                           hint=hint, **kw)
+        return sweep_solve(A, interior, dofs, phi, W, lam, what=what, hint=hint, **kw)
     except SolverError as exc:
         limit = DIRECT_FALLBACK * (0.1 if kw["dim3"] else 1.0)
         n = len(interior)
         if "lost positivity" not in str(exc) or kw["solver"] == "direct" or not \
                 direct_is_cheaper(n, A.nnz * n // A.shape[0], kw["dim3"], limit=limit):
             raise
-    V, info = sweep_solve(A, interior, dofs, phi, W, lam, max_sweeps=3, what=what, hint=hint,
+    V, info = sweep_solve(A, interior, dofs, phi, W, lam, what=what, hint=hint,
                           **{**kw, "solver": "direct"})
     info["retried"] = "direct (the AMG solve lost positivity)"
     return V, info
@@ -181,16 +189,18 @@ def _signed_sweeps(A, interior, dofs, phi, W, lam, what, kw):
 
     A P2 basis function with data 1 on its group and 0 on the next group's DOFs
     undershoots below 0 near the jump (the sum of all of them, the solution, is
-    positive), so :func:`~femnav.pde.sweep_solve` (which checks Φ > 0) does not
-    apply. The scaled solve (:func:`~femnav.pde.scaled_solve`) is repeated with
+    positive), so :func:`~femnav.linalg.sweep_solve` (which checks Φ > 0) does not
+    apply. The scaled solve (:func:`~femnav.linalg.scaled_solve`) is repeated with
     ``W ← W − λ log max(|Φ|, e^{−LOG_SPREAD})`` until that logarithm spans less
-    than :data:`LOG_SPREAD` (at most 3 sweeps, as :func:`sweep_solve` does
+    than :data:`LOG_SPREAD` (at most ``max_sweeps``, as :func:`sweep_solve`
     without refitting; at least 2 after an unscaled AMG solve, see
     :func:`_positive_sweeps`). Returns V ``(n,)``, the sign of Φ ``(ni,)`` and the info.
     """
     scale = np.array(W, dtype=float)
     scale[dofs] = phi
-    for sweep in range(3):
+    kw = dict(kw)
+    max_sweeps = kw.pop("max_sweeps")
+    for sweep in range(max_sweeps):
         Phi, info = scaled_solve(A, interior, dofs, phi, scale, lam, **kw)
         if not np.all(np.isfinite(Phi)):
             raise SolverError(f"{what} is not finite at {int(np.sum(~np.isfinite(Phi)))} DOFs; "
@@ -201,7 +211,8 @@ def _signed_sweeps(A, interior, dofs, phi, W, lam, what, kw):
         V[interior] -= lam * logphi
         scaled = logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD
         # after an unscaled first solve once more (see _positive_sweeps)
-        if (scaled and (sweep > 0 or "unscaled" not in str(info.get("method")))) or sweep == 2:
+        if (scaled and (sweep > 0 or "unscaled" not in str(info.get("method")))) or \
+                sweep == max_sweeps - 1:
             break
         scale = V
     info["sweeps"] = sweep + 1
@@ -215,7 +226,7 @@ def _estimate(problem, A, x, dofs, phi, bdofs):
     Without the other groups' rows (Ψ_g = 0 there, so their rows bound nothing);
     the graph estimate alone overshoots V_g by up to ~8 % of the distance far
     from the group (e^{100s} in Φ on the screened test case), the bound is
-    tight where κh ≫ 1 (see :func:`~femnav.pde.max_plus_bound`).
+    tight where κh ≫ 1 (see :func:`~femnav.linalg.max_plus_bound`).
     """
     W = estimate_value(problem, A, x, dofs, phi)
     if problem.q is None and problem.alpha == 0:
@@ -244,7 +255,7 @@ def _part_dofs(problem, ref, part):
 
 
 def _fit_active(problem, ref, fitted, fit_kh):
-    """Whether :func:`~femnav.pde.solve` used the fitted reaction (P1, q > 0, κh > fit_kh)."""
+    """Whether :func:`~femnav.fem.solve` used the fitted reaction (P1, q > 0, κh > fit_kh)."""
     if not (fitted and ref.order == 1 and (problem.q is not None or problem.alpha > 0)):
         return False
     wm = ref.wmesh
@@ -258,7 +269,7 @@ def _fit_active(problem, ref, fitted, fit_kh):
 
 def _frozen_operator(problem, ref, fitted, fit_kh, monotone):
     """The matrix of the reference solve (the fitted reaction frozen at its V) and the DOFs."""
-    from ..field import average_gradient
+    from ._recover import average_gradient
 
     basis = ref.basis
     p1 = ref.order == 1

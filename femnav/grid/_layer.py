@@ -1,4 +1,4 @@
-"""The wall layer of a grid field in the cells a surface cuts (:class:`~femnav.field.GridFieldND`).
+"""The wall layer of a grid field in the cells a surface cuts (:class:`~femnav.grid.GridFieldND`).
 
 Next to a costly wall Ψ is linear in the distance d, so ``u* = λ∇Ψ/Ψ ≈ λ n/d``:
 the radial process is a Bessel process of dimension 3, which never reaches the
@@ -20,7 +20,7 @@ cut cell). Ψ_h meets Ψ_b on the true surface and c → 1 there;
 at the nodes it is the nodal Ψ (where S_k is the only slope). Only ratios of d
 enter, so a scaled distance (ex12) serves as well. A ghost corner's slope is its
 free neighbours' (the solver extrapolates ghosts linearly in d,
-:func:`femnav.pde._implicit_stencil._ghost_theta`): extrapolated along grid lines
+:func:`femnav.grid._stencil._ghost_theta`): extrapolated along grid lines
 instead, a ghost just inside a curved surface could read 10–100× their slope
 (ex13 at 16⁵: a false valley of V along a ball and a closed-loop cost 0.6 above V).
 """

@@ -9,7 +9,7 @@ locator, the recovered nodal gradient and the interpolation tables, and
 ``R⁻¹Gᵀ``. A single point takes a short path (pure-python location, one
 small gather) so that ``control(x)`` costs about 10–20 µs (P1 and P2).
 
-The module is over ~400 lines on purpose: it is the one query object of the
+The module is over 450 lines on purpose: it is the one query object of the
 package (value, gradient, control, contains, goals, control matrices and the
 cached tables they share); its kernels live beside it (``_logspace``: Ψ_h in log
 space; ``_p2``: isoparametric P2 evaluation; ``_locate``; ``_recover``).
@@ -20,22 +20,27 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._simplex import lambda_gradients, longest_edges
 from .._validate import matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
+from ..field import FieldMethods
 from ..mesh import WorldMesh
+from ..paths import descend as paths_descend
+from ..paths import simulate as paths_simulate
+from ._domain import RolloutDomain
 from ._locate import PointLocator
-from ._logspace import P2_FLOOR, log_p1_one, psi_weights
+from ..field import P2_FLOOR, log_p1_one, psi_weights
 from ._p2 import _SUB_MAPS, P2_EDGES, SUB_SIMPLICES, eval_p2
 
-if TYPE_CHECKING:  # the field is below the pde layer: problems are duck-typed here
-    from ..pde import NavigationProblem
+if TYPE_CHECKING:
+    from ..problem import NavigationProblem
 
 __all__ = ["NavigationField"]
 
@@ -46,15 +51,15 @@ __all__ = ["NavigationField"]
 _Z_CAP = 600.0
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
-_SHARED = ("locator", "nodal_gradient", "psi_gradient", "_theta", "_t", "_cell_dofs", "_lambda_grad",
-           "_curved", "rollout_domain", "_eval_tables")
+_SHARED = ("locator", "nodal_gradient", "psi_gradient", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad",
+           "_curved", "rollout_domain")
 
 # caches that do not depend on V (nor on the boundary costs): shared by with_values
-_V_FREE = ("locator", "_theta", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain")
+_V_FREE = ("locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain")
 
 
 @dataclass(frozen=True, eq=False)
-class NavigationField:
+class NavigationField(FieldMethods):
     """Solution of a navigation problem on a mesh.
 
     Attributes
@@ -72,6 +77,9 @@ class NavigationField:
         :meth:`with_control_matrix`.
     R : None or (m, m) float
         Control cost; ``None`` takes ``problem.control_cost``.
+    blend : None or (n_vertices,) float
+        The per-vertex blend of :attr:`vertex_blend` when it cannot be computed
+        from the problem (a loaded field, whose drift and q are not stored).
     """
 
     problem: NavigationProblem
@@ -81,6 +89,7 @@ class NavigationField:
     info: dict = field(default_factory=dict)
     G: object = None
     R: object = None
+    blend: np.ndarray | None = field(default=None, repr=False)
 
     # -- basic properties -------------------------------------------------
     @property
@@ -112,14 +121,12 @@ class NavigationField:
     # -- derived, built once ----------------------------------------------
     @cached_property
     def locator(self) -> PointLocator:
-        """The :class:`~femnav.field.PointLocator` of the (straight-sided) mesh."""
+        """The :class:`~femnav.fem.PointLocator` of the (straight-sided) mesh."""
         return PointLocator(self.mesh.p.T, self.mesh.t.T)
 
     @cached_property
-    def rollout_domain(self):
+    def rollout_domain(self) -> RolloutDomain:
         """Boundary distances and parts at the vertices (see :mod:`femnav.paths`)."""
-        from ..paths import RolloutDomain
-
         return RolloutDomain.from_mesh(self.wmesh, self.problem.world, self.locator)
 
     @cached_property
@@ -156,14 +163,17 @@ class NavigationField:
         return np.ascontiguousarray(out)
 
     @cached_property
-    def _theta(self):
-        """``(n_vertices,)`` in [0, 1]: how far V, rather than Ψ, is linear near a vertex.
+    def vertex_blend(self) -> np.ndarray:
+        """``(n_vertices,)`` in [0, 1]: how far V, rather than Ψ, is linear near a vertex
+        (:attr:`blend` when given, as by a loaded field).
 
         From the local κh + |f|h/σ²_min (κ = √(2q/(λσ²_min)), h the vertex's
         mean cell size): 0 below 0.1 (Ψ smooth on the mesh: wall layers,
         Laplace), 1 above 0.5 (Ψ far from linear across a cell, the plane waves the
         fitted reaction is exact for: V is linear).
         """
+        if self.blend is not None:
+            return np.asarray(self.blend, dtype=float)
         nv, x = self.mesh.nvertices, self.mesh.p.T[:self.mesh.nvertices]
         pr = self.problem
         if pr.singular or type(self).nodal_gradient is not NavigationField.nodal_gradient:
@@ -180,6 +190,11 @@ class NavigationField:
         hn = np.bincount(t.ravel(), np.repeat(size, t.shape[1]), nv) / np.maximum(
             np.bincount(t.ravel(), minlength=nv), 1)
         return np.clip((rate * hn - 0.1) / 0.4, 0.0, 1.0)
+
+    @property
+    def cell_vertices(self) -> np.ndarray:
+        """``(n_cells, d+1) int``: the vertices of each (straight) cell, C-contiguous."""
+        return self._t
 
     @cached_property
     def _t(self):
@@ -214,18 +229,31 @@ class NavigationField:
             return None
         return self._Rinv if self.G is None else self._Rinv @ np.asarray(self.G).T
 
+    def compiled_tables(self) -> dict | None:
+        """The arrays :meth:`evaluate_located` reads (∇V, smooth), C-contiguous, for the
+        compiled rollout kernel (:mod:`femnav.fem._compiled_eval`), or None for a
+        callable G (the kernel then calls :meth:`evaluate_located` and
+        :meth:`control_from_gradient`).
+
+        Keys: ``order``, ``lam``, ``t``, ``V``, ``gain`` (R⁻¹Gᵀ, ``(m, d)``), ``GT``
+        (Gᵀ, ``(m, d)``; ``(0, d)`` for G = I); P1 ``theta``, ``psi_gradient``,
+        ``nodal_gradient``; P2 ``dofs``, ``lambda_grad``, ``curved``, ``doflocs``,
+        ``p``, ``sub_maps``, ``sub_simplices``, ``edges``, ``floor``. A subclass that
+        changes :meth:`evaluate_located` returns None here.
+        """
+        if self._gain is None:
+            return None
+        return self._tables
+
     @cached_property
-    def _eval_tables(self) -> dict:
-        """The arrays :meth:`_eval_located` reads (∇V, smooth), C-contiguous, for the
-        compiled rollout kernel (:mod:`femnav.paths._compiled_eval`): ``order``,
-        ``lam``, ``t``, ``V``; P1 ``theta``, ``psi_gradient``, ``nodal_gradient``; P2
-        ``dofs``, ``lambda_grad``, ``curved``, ``doflocs``, ``p``, ``sub_maps``,
-        ``sub_simplices``, ``edges``, ``floor``."""
+    def _tables(self) -> dict:
         c = np.ascontiguousarray
+        d = self.dim
+        GT = np.zeros((0, d)) if self.G is None else c(np.asarray(self.G, float).T)
         out = {"order": self.order, "lam": float(self.lam), "t": c(self._t, dtype=np.int64),
-               "V": c(self.V, dtype=float)}
+               "V": c(self.V, dtype=float), "gain": c(self._gain, dtype=float), "GT": GT}
         if self.order == 1:
-            out.update(theta=c(self._theta, dtype=float), psi_gradient=c(self.psi_gradient),
+            out.update(theta=c(self.vertex_blend, dtype=float), psi_gradient=c(self.psi_gradient),
                        nodal_gradient=c(self.nodal_gradient))
             return out
         nv = self.dim + 1
@@ -237,7 +265,8 @@ class NavigationField:
         return out
 
     # -- evaluation at located points ---------------------------------------
-    def _eval_located(self, cells, bary, want_grad=True, smooth=True):
+    def evaluate_located(self, cells: np.ndarray, bary: np.ndarray, want_grad: bool = True,
+                         smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0).
 
         V is −λ log Ψ_h in log space (:mod:`._logspace`), blended by θ into the
@@ -252,7 +281,7 @@ class NavigationField:
         nodes = np.take(self._t, cells, axis=0)
         Vn = np.take(self.V, nodes)
         V, w = psi_weights(Vn, bary, self.lam)
-        theta = np.take(self._theta, nodes).mean(axis=1)
+        theta = np.take(self.vertex_blend, nodes).mean(axis=1)
         lin = np.flatnonzero(theta > 0)  # κh not small: blend in the interpolant of V
         if lin.size:
             V[lin] += theta[lin] * (np.einsum("nk,nk->n", bary[lin], Vn[lin]) - V[lin])
@@ -284,11 +313,11 @@ class NavigationField:
         return v[0], (g[0] if want_grad else None)
 
     def _p1_one(self, c, b, want_grad, smooth):
-        """:meth:`_eval_located` for one P1 point, in Python floats (b a list)."""
+        """:meth:`evaluate_located` for one P1 point, in Python floats (b a list)."""
         nodes = self._t[c]
-        theta = self._theta[nodes]
+        theta = self.vertex_blend[nodes]
         if theta.any() or not (want_grad and smooth):
-            v, g = self._eval_located(np.array([c]), np.array([b]), want_grad, smooth)
+            v, g = self.evaluate_located(np.array([c]), np.array([b]), want_grad, smooth)
             return v[0], (g[0] if want_grad else None)
         V, w = log_p1_one(self.V[nodes].tolist(), b, self.lam)
         wb = [max(bk, 0.0) * wk for bk, wk in zip(b, w)]
@@ -326,11 +355,11 @@ class NavigationField:
                 return self._p1_one(c, bary[0].tolist(), want_grad, smooth)
             if not self._curved[c]:
                 return self._p2_one(c, bary[0], want_grad)
-            v, g = self._eval_located(cells, bary, want_grad, smooth)
+            v, g = self.evaluate_located(cells, bary, want_grad, smooth)
             return v[0], (g[0] if want_grad else None)
         ok = cells >= 0
         if ok.all():
-            return self._eval_located(cells, bary, want_grad, smooth)
+            return self.evaluate_located(cells, bary, want_grad, smooth)
         val, in_goal = self._goal_values(x[~ok])
         out = np.full(n, np.nan)
         out[~ok] = val
@@ -339,14 +368,14 @@ class NavigationField:
             grad = np.full((n, d), np.nan)
             grad[np.flatnonzero(~ok)[in_goal]] = 0.0
         if ok.any():
-            v, g = self._eval_located(cells[ok], bary[ok], want_grad, smooth)
+            v, g = self.evaluate_located(cells[ok], bary[ok], want_grad, smooth)
             out[ok] = v
             if want_grad:
                 grad[ok] = g
         return out, grad
 
     # -- queries ----------------------------------------------------------
-    def contains(self, x):
+    def contains(self, x: ArrayLike) -> Any:
         """Whether points lie in the meshed free space.
 
         Parameters
@@ -361,27 +390,24 @@ class NavigationField:
         out = self.locator.locate(x)[0] >= 0
         return bool(out[0]) if single else out
 
-    def value(self, x):
+    def value(self, x: ArrayLike) -> Any:
         """V at ``x : (N, d)`` → ``(N,)`` (a float for one ``(d,)`` point; NaN outside)."""
         return self._eval(x, False)[0]
 
-    def desirability(self, x):
-        """Ψ = exp(−V/λ) at ``x : (N, d)`` → ``(N,)`` (NaN outside)."""
-        return np.exp(-self.value(x) / self.lam)
-
-    def gradient(self, x, smooth: bool = True):
+    def gradient(self, x: ArrayLike, *, smooth: bool = True, scaled: bool = False) -> Any:
         """∇V at ``x : (N, d)`` → ``(N, d)`` (``(d,)`` for one point; NaN outside).
 
         P1: the recovered continuous gradient (``smooth=True``) or the raw
         piecewise-constant one; P2: the (isoparametric) element gradient.
+        ``scaled`` has no effect (a mesh field has no scaled coordinates).
         """
         return self._eval(x, True, smooth)[1]
 
-    def value_and_gradient(self, x):
+    def value_and_gradient(self, x: ArrayLike, *, scaled: bool = False) -> tuple[Any, Any]:
         """V ``(N,)`` and ∇V ``(N, d)`` at ``x : (N, d)``, locating the points once."""
         return self._eval(x, True)
 
-    def _control_from_gradient(self, x, g):
+    def control_from_gradient(self, x: np.ndarray, g: np.ndarray) -> np.ndarray:
         """``u = −R⁻¹ G(x)ᵀ g`` for ``x, g : (K, d)`` → ``(K, m)``."""
         gain = self._gain
         if gain is not None:
@@ -395,12 +421,14 @@ class NavigationField:
                                f"{int((~np.isfinite(Gx)).any(axis=(1, 2)).sum())} of {len(x)} points")
         return -(np.einsum("ndm,nd->nm", Gx, g) @ self._Rinv.T)
 
-    def control(self, x):
+    def control(self, x: ArrayLike, *, scaled: bool = False) -> Any:
         """Optimal feedback ``u* = −R⁻¹ G(x)ᵀ ∇V(x)``.
 
         Parameters
         ----------
         x : (N, d) or (d,) float
+        scaled : bool
+            No effect (a mesh field has no scaled coordinates).
 
         Returns
         -------
@@ -414,13 +442,13 @@ class NavigationField:
                 return -(gain @ g)
             if np.isnan(g[0]):
                 return np.full(len(self._Rinv), np.nan)
-            return self._control_from_gradient(np.asarray(x, float)[None], g[None])[0]
+            return self.control_from_gradient(np.asarray(x, float)[None], g[None])[0]
         if self._gain is not None:
             return -g.dot(self._gain.T)
         ok = ~np.isnan(g[:, 0])
         u = np.full((len(g), len(self._Rinv)), np.nan)
         if ok.any():
-            u[ok] = self._control_from_gradient(np.asarray(x, float)[ok], g[ok])
+            u[ok] = self.control_from_gradient(np.asarray(x, float)[ok], g[ok])
         return u
 
     def with_values(self, V: np.ndarray, problem=None, info: dict | None = None) -> NavigationField:
@@ -494,44 +522,35 @@ class NavigationField:
         return new
 
     # -- paths ------------------------------------------------------------
-    def descend(self, x0, **kwargs):
+    def domain(self) -> RolloutDomain:
+        """The meshed free space as the rollout kernel sees it (:attr:`rollout_domain`)."""
+        return self.rollout_domain
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """``(d, 2)``: the mesh's bounding box ``[(lo, hi), ...]``."""
+        return np.column_stack([self.mesh.p.min(axis=1), self.mesh.p.max(axis=1)])
+
+    def descend(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Gradient-flow paths from ``x0``; see :func:`femnav.paths.descend`."""
-        from ..paths import descend
+        return paths_descend(self, x0, **kwargs)
 
-        return descend(self, x0, **kwargs)
-
-    def simulate(self, x0, **kwargs):
+    def simulate(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Closed-loop stochastic rollouts; see :func:`femnav.paths.simulate`."""
-        from ..paths import simulate
-
-        return simulate(self, x0, **kwargs)
+        return paths_simulate(self, x0, **kwargs)
 
     def check_resolution(self, layer: float = 1.0) -> dict:
         """Wall-layer width ``λ/|∇V|`` on the costly walls against h, and a verdict;
-        see :func:`femnav.field.check_resolution`."""
+        see :func:`femnav.fem.check_resolution`."""
         from ._resolution import check_resolution
 
         return check_resolution(self, layer)
 
     def error_estimate(self, norm: str = "max", margin: float = 0.0) -> dict:
         """Per-cell a posteriori indicators of V's error and a global estimate
-        (recovery-based; P1); see :func:`femnav.field.error_estimate` (``norm``:
+        (recovery-based; P1); see :func:`femnav.fem.error_estimate` (``norm``:
         "max", "energy" or "mean"; ``margin``: the estimate at least this far from
         the walls)."""
         from ._error import error_estimate
 
         return error_estimate(self, norm, margin)
-
-    def to_grid(self, resolution: float, bounds=None) -> dict:
-        """V, ∇V and u* at the cell centres of a regular grid (NaN off the free space);
-        see :func:`femnav.io.grid_of` for the arrays."""
-        from ..io import grid_of
-
-        return grid_of(self, resolution, bounds)
-
-    def save(self, path):
-        """Write the field atomically: ``.vtu``/``.vtk``/``.xdmf`` (Ψ, V, ∇V for ParaView) or
-        ``.npz`` (femnav's own file, read back by :func:`femnav.load_field`); returns the path."""
-        from ..io import save_field
-
-        return save_field(self, path)

@@ -1,6 +1,6 @@
 """The one solve driver: scaled solves in sweeps from an estimate of V.
 
-Every solve of femnav — :func:`~femnav.pde.solve` (finite elements, 2D and
+Every solve of femnav — :func:`~femnav.fem.solve` (finite elements, 2D and
 3D), the C-space solve and the grid baseline — runs :func:`sweep_solve` on its
 assembled matrix: the scaled solve (:func:`~._linear.scaled_solve`) is repeated
 with the last V as the new scaling until Φ spans less than e³⁰, with one
@@ -19,7 +19,7 @@ import numpy as np
 from .._validate import count
 from .._progress import advance, logger
 from ..errors import FemnavWarning, ProblemError, SolverError
-from ._assemble import enforce_m_matrix
+from ._mmatrix import enforce_m_matrix
 from ._estimate import max_plus_bound
 from ._linear import scaled_solve
 

@@ -22,7 +22,7 @@ staircase: 0.131 → 0.067). Degenerate Σ (noise on some axes only): boundary
 values are used only where the process can exit (upwinding; see
 :mod:`._implicit_stencil`). Same solve as everything else: the graph
 shortest-path estimate W and the scaled sweeps of
-:func:`~femnav.pde.sweep_solve` (multigrid: Ruge–Stüben in 3–6D, AIR's setup
+:func:`~femnav.linalg.sweep_solve` (multigrid: Ruge–Stüben in 3–6D, AIR's setup
 fills in). The field's nodes beyond a surface get ghost values
 (:func:`._implicit_stencil.ghost_values`). Node indices are int32 below 2³¹
 nodes and no per-node Python object exists; with a diagonal Σ the matrix
@@ -39,18 +39,19 @@ import numpy as np
 
 from .._validate import count
 from ..errors import ProblemError, SolverError
-from ..field import GridFieldND
-from ._estimate import estimate_value
-from ._implicit_sl import sl_rows
-from ._implicit_stencil import THETA_MIN, directions, ghost_values, grid_axes, grid_rows
-from ._sweeps import sweep_solve
+from ._field import GridFieldND
+from ..linalg._estimate import estimate_value
+from ._sl import sl_rows
+from ._stencil import THETA_MIN, directions, ghost_values, grid_axes, grid_rows
+from ..linalg._sweeps import sweep_solve
+from ..linalg import SolverOptions
 
 __all__ = ["solve_implicit"]
 
 
-def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_000,
-                   solver: str = "auto", tol: float = 1e-10, shortley_weller: bool = True,
-                   amg: str = "auto", ghost_nodes: bool = True, scheme: str = "upwind"):
+def solve_implicit(problem, h, *, max_nodes: int = 40_000_000, shortley_weller: bool = True,
+                   ghost_nodes: bool = True, scheme: str = "upwind",
+                   options: SolverOptions | None = None) -> GridFieldND:
     """Solve a navigation problem on an ImplicitWorld by finite differences on a grid.
 
     Parameters
@@ -60,21 +61,13 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
         semi-definite when ``problem.degenerate``); f and q may be callables.
     h : float or (n,) float
         Node spacing (per axis), rounded so that the nodes fit the box.
-    max_sweeps : int
-        Scaled sweeps (see :func:`~femnav.pde.sweep_solve`).
     max_nodes : int
         Budget of grid nodes (free or not); a larger grid is refused. The
         default 4e7 keeps the peak memory of a 6D grid under ~10 GB (measured:
         16⁶ = 1.7e7 nodes, 3.5 GB).
-    solver : {"auto", "direct", "amg"}
-        ``auto``: multigrid for 3–6D grids above 5000 unknowns (4D, 49.6k
-        unknowns: SA + CG 0.75 s, SuperLU 451 s), else as in :func:`solve`.
-    tol : float
     shortley_weller : bool
         Shortley–Weller rows next to parts given by signed distances (default);
         False: the staircase (the nodes inside), as for predicates.
-    amg : {"auto", "air", "rs", "sa"}
-        See :func:`~femnav.pde.scaled_solve`.
     ghost_nodes : bool
         Extrapolated values at the nodes beyond a surface (default), so that the
         field meets φ at the surface; False: φ at those nodes (the staircase field).
@@ -90,6 +83,12 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
         multilinear Ψ (no ghost nodes: ``ghost_nodes`` and ``shortley_weller``
         do not apply).
 
+    options : SolverOptions, optional
+        ``solver="auto"`` takes multigrid for 3–6D grids above 5000 unknowns (4D,
+        49.6k unknowns: SA + CG 0.75 s, SuperLU 451 s), else as on meshes;
+        ``fitted``, ``fit_rtol``, ``fit_kh`` and ``monotone`` do not apply (the
+        grid rows are an M-matrix by construction).
+
     Returns
     -------
     GridFieldND
@@ -97,7 +96,8 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     world = problem.world
     n = world.dim
     S = np.asarray(problem.sigma, dtype=float)
-    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
+    opts = SolverOptions() if options is None else options
+    max_sweeps, solver, tol, amg = opts.max_sweeps, opts.solver, opts.tol, opts.amg
     if scheme not in ("upwind", "semi-lagrangian"):
         raise ProblemError(f"scheme={scheme!r} is not one of 'upwind', 'semi-lagrangian'")
     sl = scheme == "semi-lagrangian"
@@ -163,7 +163,8 @@ def solve_implicit(problem, h, *, max_sweeps: int = 6, max_nodes: int = 40_000_0
     W0 = estimate_value(problem, A, emb, np.arange(nf, N), phi, sigma=sig_e, to_x=to_x)
     W, info = sweep_solve(A, np.arange(nf), np.arange(nf, N), phi, W0, problem.lam,
                           max_sweeps=max_sweeps, what="solve_implicit", unit="nodes",
-                          hint="", solver=solver, tol=tol, amg=amg, dim3=n >= 3)
+                          hint="", solver=solver, tol=tol, amg=amg, maxiter=opts.maxiter,
+                          dim3=n >= 3)
     timing["solve"] = time.perf_counter() - t0
     V = np.where(np.isnan(phi_node), np.inf, phi_node)
     V[free] = W[:nf]
@@ -231,7 +232,7 @@ def _classify(problem, origin, hs, shape, chunk: int = 1 << 18, exit_costs: bool
 def _layer(problem, origin, hs, shape, free, phi_node, chunk: int = 1 << 18):
     """Per node: the smallest signed distance ``(total,) float32`` of the parts given
     by distances, the part containing the node ``(total,) int8`` (−1: none; index
-    into ``part_names``) and φ ``(total,)`` (see :class:`~femnav.field.GridFieldND`);
+    into ``part_names``) and φ ``(total,)`` (see :class:`~femnav.grid.GridFieldND`);
     None when no part has a distance."""
     world = problem.world
     snap = _on_surface(hs)

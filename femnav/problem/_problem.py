@@ -36,9 +36,10 @@ from .._validate import matched_noise_residual
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
+from ._dynamics import problem_from_dynamics
 from ..geometry import CLASS_NAMES, World
 
-__all__ = ["NavigationProblem", "DEFAULT_COSTS", "NO_CONDITION", "Condition"]
+__all__ = ["NavigationProblem", "DEFAULT_COSTS", "NO_CONDITION", "Condition", "from_dynamics"]
 
 DEFAULT_COSTS = {"goal": 0.0, "obstacle": 20.0, "wall": 20.0}
 
@@ -241,10 +242,9 @@ class NavigationProblem:
     @classmethod
     def from_dynamics(cls, world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None,
                       costs=None, tol=1e-6, **kwargs):
-        """The problem of ``dx = (f + G u) dt + B L dω``; see :func:`femnav.pde.from_dynamics`."""
-        from ._dynamics import from_dynamics
-
-        return from_dynamics(world, f, G, B, noise_cov, R, q=q, costs=costs, tol=tol, **kwargs)
+        """The problem of ``dx = (f + G u) dt + B L dω``; see :func:`femnav.from_dynamics`."""
+        return problem_from_dynamics(cls, world, f, G, B, noise_cov, R, q=q, costs=costs,
+                                     tol=tol, **kwargs)
 
     def with_costs(self, costs: Mapping | None = None, **changes) -> "NavigationProblem":
         """A copy with some boundary costs changed (the others kept), and optionally
@@ -388,3 +388,12 @@ class NavigationProblem:
                                    f"{mask.shape}; expected a ({len(x)},) bool array")
             out = np.where(mask, out, np.nan)
         return out
+
+
+def from_dynamics(world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None, costs=None,
+                  tol: float = 1e-6, **kwargs) -> NavigationProblem:
+    return problem_from_dynamics(NavigationProblem, world, f, G, B, noise_cov, R, q=q,
+                                 costs=costs, tol=tol, **kwargs)
+
+
+from_dynamics.__doc__ = problem_from_dynamics.__doc__

@@ -9,7 +9,7 @@ gives basis functions Ψ_g, and for constant costs ``c_p`` on the basis parts
 
 so a field for new costs needs no linear solve. A group is the set of boundary
 DOFs that touch the same basis parts (a DOF shared by a dock and the wall is a
-group of its own: :func:`~femnav.pde.dirichlet_data` gives it the smaller
+group of its own: :func:`~femnav.fem.dirichlet_data` gives it the smaller
 cost, which is not linear in the costs; its own basis function keeps the
 combination exact). Parts that are not in the basis keep the problem's costs
 (callables too) and form one more basis function with coefficient 1.
@@ -18,8 +18,8 @@ Representation: log space, no underflow (chosen over detecting the underflow
 and refusing, which would refuse exactly the cases — strong screening, minimum
 time — where a re-solve is most expensive). Each basis function is stored as
 ``V_g = −λ log |Ψ_g|`` (+inf where Ψ_g = 0: on the other groups' DOFs) and its
-sign, computed by the scaled sweeps of :func:`~femnav.pde.solve`
-(:func:`~femnav.pde.sweep_solve`, unknowns ``Ψ_g = exp(−W_g/λ) Φ_g``), so a Ψ_g
+sign, computed by the scaled sweeps of :func:`~femnav.fem.solve`
+(:func:`~femnav.linalg.sweep_solve`, unknowns ``Ψ_g = exp(−W_g/λ) Φ_g``), so a Ψ_g
 far below 1e−308 keeps full relative accuracy (the underflow test: Ψ_g down to
 e^{−856}, wall data e^{−2000}). The field for costs c is the log-sum-exp
 
@@ -39,13 +39,13 @@ survival of the killing rate q/λ). A junction group counts for the part of
 smallest cost among its parts (ties: shared equally).
 
 What is exact. With ``fitted=True`` and a state cost with κh > ``fit_kh``
-(P1), :func:`~femnav.pde.solve` re-assembles the reaction along ∇V of its own
+(P1), :func:`~femnav.fem.solve` re-assembles the reaction along ∇V of its own
 solution, so its operator depends on the costs. The basis freezes it at the
 reference solve's V (the problem's own costs): the combination is exact for
 that operator, and it differs from a re-solve with other costs by the change of
 the fitted reaction (measured in ``tests/test_superposition.py`` and the
 benchmark). Without a fitted reaction (Laplace, κh ≤ ``fit_kh``,
-``fitted=False``, P2) it equals :func:`~femnav.pde.solve` to solver accuracy.
+``fitted=False``, P2) it equals :func:`~femnav.fem.solve` to solver accuracy.
 A P1 matrix that needed a local repair of the maximum principle is refused
 (each group's repair would differ): pass ``monotone=True``.
 """
@@ -63,10 +63,10 @@ import numpy as np
 
 from .._validate import finite, points
 from ..errors import ProblemError, SolverError
-from ._problem import MAX_COST, NO_CONDITION, Condition, NavigationProblem
+from ..problem._problem import MAX_COST, NO_CONDITION, Condition, NavigationProblem
 
 if TYPE_CHECKING:
-    from ..field import NavigationField
+    from ._field import NavigationField
 
 __all__ = ["SuperpositionBasis"]
 

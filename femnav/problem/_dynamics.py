@@ -74,9 +74,8 @@ from .._validate import matched_noise_residual
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
-from ._problem import NavigationProblem
 
-__all__ = ["from_dynamics"]
+__all__ = ["problem_from_dynamics"]
 
 
 def _matrices(name, value, pts, rows):
@@ -137,11 +136,11 @@ def _check_scale(Gx, Bx, Se, Rm, A, S, aa, lam):
             f"{sizes}; rescale the control: G → G/c with R → c² R for a c near |G|")
 
 
-def from_dynamics(world, f: Callable | None = None, G=None, B=None, noise_cov=1.0, R=1.0,
-                  q=None, costs: Mapping | None = None, tol: float = 1e-6, *,
-                  n_samples: int = 64, seed: int = 0,
-                  dirichlet: str | None = None) -> NavigationProblem:
-    """A :class:`~femnav.NavigationProblem` from ``dx = (f + G u) dt + B L dω``.
+def problem_from_dynamics(problem_class: type, world, f: Callable | None = None, G=None, B=None,
+                          noise_cov=1.0, R=1.0, q=None, costs: Mapping | None = None,
+                          tol: float = 1e-6, *, n_samples: int = 64, seed: int = 0,
+                          dirichlet: str | None = None):
+    """A ``problem_class`` (:class:`~femnav.NavigationProblem`) from ``dx = (f + G u) dt + B L dω``.
 
     Parameters
     ----------
@@ -210,6 +209,6 @@ def from_dynamics(world, f: Callable | None = None, G=None, B=None, noise_cov=1.
     kw = {"alpha": float(q)} if q is not None and not callable(q) else {"q": q}
     with warnings.catch_warnings():  # the mismatch was checked above against tol
         warnings.simplefilter("ignore", FemnavWarning)
-        return NavigationProblem(world, sigma=Sig, lam=lam, drift=f, costs=costs or {}, R=Rm,
+        return problem_class(world, sigma=Sig, lam=lam, drift=f, costs=costs or {}, R=Rm,
                                  G=G if callable(G) else Gx[0].copy(), degenerate=singular,
                                  dirichlet=dirichlet or ("exit" if singular else "all"), **kw)

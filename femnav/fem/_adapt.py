@@ -1,7 +1,7 @@
 """Adaptive meshes for V: estimate → mark → re-mesh with a size field → solve.
 
 Each step reads the recovery-based indicators η_T of the current P1 field
-(:func:`femnav.field.error_estimate`, on V, with its wall-layer weight) and
+(:func:`femnav.fem.error_estimate`, on V, with its wall-layer weight) and
 turns them into a target edge length per cell, from the rate at which η_T
 falls with h_T on that cell:
 
@@ -28,7 +28,7 @@ with the local error e_T = C_T h^p (C_T from η_T), minimising Σ|T| C h^p at a
 given ∫ h^{-2} gives C h^{p+2} = μ (Lagrange), so h* = (μ/C_T)^{1/(p+2)} with μ
 set (bisection) so the predicted mean is ``theta · tol``, then clipped as above.
 Cells the estimator excludes (unresolved wall climbs, corners of costly walls,
-cells within ``margin`` of a wall: :func:`~femnav.field.error_estimate`) keep
+cells within ``margin`` of a wall: :func:`~femnav.fem.error_estimate`) keep
 their size: a zero indicator would coarsen them.
 
 Measured in the minimum-time maze (``tests/benchmarks/adapt.py maze_same``): at
@@ -77,10 +77,11 @@ import numpy as np
 from .._simplex import longest_edges, volumes
 from .._validate import count, finite
 from ..errors import FemnavWarning, MeshError, ProblemError
-from ..field import error_estimate
+from ._error import error_estimate
 from ..geometry import World
 from ..mesh import mesh_world
-from ._driver import solve
+from ..linalg import SOLVER_OPTION_NAMES, SolverOptions
+from ._solve import solve_mesh
 
 __all__ = ["solve_adaptive"]
 
@@ -188,7 +189,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     tol : float
         Target: ``error_estimate(field, norm, margin)["estimate"] ≤ tol``.
     norm : {"max", "energy", "mean"}
-        See :func:`femnav.field.error_estimate`; the marking rule of each is in
+        See :func:`femnav.fem.error_estimate`; the marking rule of each is in
         the module docstring.
     max_unknowns : int
         Stop before a mesh would exceed this many vertices (predicted from the sizes).
@@ -212,14 +213,15 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         Solve each mesh after the first from the previous field's V
         (:func:`solve`'s ``initial``); False: from the graph estimate of V.
     margin : float
-        :func:`~femnav.field.error_estimate`'s ``margin``: the target is V's
+        :func:`~femnav.fem.error_estimate`'s ``margin``: the target is V's
         error at least this far from the walls (the cells closer keep their size).
         Next to a corner of a costly wall V's error per cell does not fall with h
         (see there), so with ``margin=0`` a max-norm ``tol`` below ≈ 0.5 λ is
         reached only where the world has no such corners.
     **solve_kwargs
-        Passed to :func:`solve` (not ``h``, ``mesh``, ``goal_h``); an
-        ``initial`` field warm-starts the first mesh's solve.
+        ``options`` (a :class:`~femnav.SolverOptions` for every solve), ``mesher``
+        and ``max_elements`` (for every mesh), and ``initial`` (a field that
+        warm-starts the first mesh's solve).
 
     Returns
     -------
@@ -271,11 +273,17 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
                                finite("curvature_tol", curvature_tol, 0, strict=True))
     S = problem.sigma
     sigma = None if np.allclose(S, S[0, 0] * np.eye(2)) else S
-    if solve_tol is not None:
-        solve_kwargs["tol"] = solve_tol
+    options = solve_kwargs.pop("options", None) or SolverOptions()
+    legacy = {k: solve_kwargs.pop(k) for k in SOLVER_OPTION_NAMES if k in solve_kwargs}
+    options = options.replace(**legacy, **({} if solve_tol is None else {"tol": solve_tol}))
     # the mesher's own options go to every mesh_world of the sequence
     mesh_kw = {k: solve_kwargs.pop(k) for k in ("mesher", "max_elements") if k in solve_kwargs}
     initial = solve_kwargs.pop("initial", None)
+    if solve_kwargs:
+        raise ProblemError(f"solve_adaptive got an unknown keyword {sorted(solve_kwargs)[0]!r}; "
+                           "accepted: tol, norm, max_unknowns, max_steps, theta, curvature_tol, "
+                           "order, callback, solve_tol, warm, margin, options, mesher, "
+                           "max_elements, initial")
     history, reason = [], "max_steps"
     t0 = time.perf_counter()
     first = None if curv is None else (lambda x: np.minimum(curv(x), h0))
@@ -283,7 +291,7 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
     for step in range(max_steps + 1):
         t_mesh = time.perf_counter() - t0
         t0 = time.perf_counter()
-        field = solve(problem, mesh=wm, initial=initial, **solve_kwargs)
+        field = solve_mesh(problem, mesh=wm, initial=initial, options=options)
         t_solve = time.perf_counter() - t0
         if warm:
             initial = field

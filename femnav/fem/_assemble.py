@@ -28,12 +28,12 @@ from skfem import BilinearForm, asm
 from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals
 from ._assemble_p2 import p2_diffusion_and_mass
-from ._problem import NavigationProblem
-from ._scatter import cells_to_csr, p1_cell_pairs
+from ..problem._problem import NavigationProblem
+from ..linalg import cells_to_csr, enforce_m_matrix, p1_cell_pairs
 
 _P2_ELEMENTS = (skfem.ElementTriP2, skfem.ElementTetP2)
 
-__all__ = ["assemble", "assemble_parts", "enforce_m_matrix", "dirichlet_data", "exit_vertices",
+__all__ = ["assemble", "assemble_parts", "dirichlet_data", "exit_vertices",
            "fitted_reaction", "wave_vectors", "smooth_nodal",
            "p1_diffusion_and_mass"]
 
@@ -235,43 +235,6 @@ def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: 
     if monotone:
         A = enforce_m_matrix(A)
     return A
-
-
-def enforce_m_matrix(A, cap=None, where: np.ndarray | None = None) -> sp.csr_matrix:
-    """Add the least symmetric zero-row-sum diffusion making off-diagonals ≤ 0.
-
-    ``d_ij = max(0, a_ij, a_ji)`` for ``i ≠ j`` (at most ``cap_ij`` when a cap is
-    given); ``A ← A − D + diag(D 1)``.
-
-    Parameters
-    ----------
-    A : (n, n) sparse
-    cap : (n, n) sparse, optional
-        Upper bound of the added diffusion per pair. :func:`assemble` passes the
-        size of the convection entries, so only what the drift causes is
-        upwinded: a positive entry of the diffusion matrix itself (3D meshes, or a
-        mesh not Delaunay in the Σ⁻¹ metric) is left alone — removing it would add
-        O(1) artificial diffusion, an inconsistent scheme.
-    where : (n,) bool, optional
-        Only pairs with an end in ``where`` are corrected (a local repair).
-
-    Returns
-    -------
-    (n, n) scipy.sparse.csr_matrix
-    """
-    A = sp.csr_matrix(A)
-    C = A.tocoo()
-    off = C.row != C.col
-    if where is not None:
-        off &= where[C.row] | where[C.col]
-    Apos = sp.csr_matrix((np.maximum(C.data[off], 0.0), (C.row[off], C.col[off])), shape=A.shape)
-    if Apos.nnz == 0 or Apos.max() <= 0:
-        return A
-    D = Apos.maximum(Apos.T)
-    if cap is not None:
-        D = D.minimum(cap)
-    D.eliminate_zeros()
-    return (A - D + sp.diags(np.asarray(D.sum(axis=1)).ravel())).tocsr()
 
 
 def exit_vertices(problem: NavigationProblem, mesh: WorldMesh, facets: np.ndarray) -> np.ndarray:

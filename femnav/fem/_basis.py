@@ -108,7 +108,7 @@ class LazyBasis:
 
         Coarse DOF ``j`` is fine DOF ``j`` (the vertices come first), so a solver can
         restrict it to the interior DOFs; the multigrid of P2 systems uses it as its
-        first coarse level (:func:`~femnav.pde.scaled_solve`, ``coarse=``).
+        first coarse level (:func:`~femnav.linalg.scaled_solve`, ``coarse=``).
         """
         if self.elem.maxdeg == 1:
             return None

@@ -1,4 +1,4 @@
-"""The field of a Cartesian-grid solve in n dimensions (:func:`femnav.pde.solve_implicit`).
+"""The field of a Cartesian-grid solve in n dimensions (:func:`femnav.grid.solve_implicit`).
 
 V is stored at every node (solved at free nodes, φ at Dirichlet nodes).
 Between nodes it is evaluated like the finite-element fields: the multilinear
@@ -16,16 +16,22 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import product
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..errors import GeometryError
+from ..errors import GeometryError, ProblemError
+from ..field import FieldMethods
+from ..paths import descend as paths_descend
+from ..paths import simulate as paths_simulate
+from ._domain import GridDomain
 
 __all__ = ["GridFieldND"]
 
 
 @dataclass(frozen=True, eq=False)
-class GridFieldND:
+class GridFieldND(FieldMethods):
     """V on a Cartesian grid with the query interface of a NavigationField.
 
     Attributes
@@ -143,7 +149,7 @@ class GridFieldND:
                     dws.append(dw)
                     grad[idx, k] = -self.lam * np.einsum("kc,kc->k", dw, e) / s
             if self.layer is not None:  # cut cells: Ψ_b + d(x) S(x) (see ._grid_layer)
-                from ._grid_layer import layer_values
+                from ._layer import layer_values
 
                 es = e if self.sign is None else np.where(self.sign.ravel()[ci] < 0,
                                                           -np.abs(e), np.abs(e))
@@ -166,75 +172,86 @@ class GridFieldND:
             return val[0], (grad[0] if want_grad else None)
         return val, grad
 
-    # -- what the rollout kernel reads (as of a NavigationField) ---------------
+    # -- the hooks of the path layer (femnav.field.Field) ----------------------
     order = 1
 
     @property
-    def G(self):
+    def G(self) -> Any:
+        """The problem's control matrix (constant or None: grid fields take no callable G)."""
         return self.problem.G
 
     @property
     def control_cost(self) -> np.ndarray:
         return self.problem.control_cost
 
+    @property
+    def bounds(self) -> np.ndarray:
+        """``(n, 2)``: the box of the grid ``[(lo, hi), ...]``."""
+        hi = self.origin + self.h * (np.array(self.V.shape) - 1)
+        return np.column_stack([self.origin, hi])
+
     @cached_property
-    def _gain(self):
+    def _gain(self) -> np.ndarray:
         """``R⁻¹Gᵀ : (m, n)``."""
         GT = np.eye(self.dim) if self.G is None else np.asarray(self.G, dtype=float).T
         return np.linalg.solve(self.control_cost, GT)
 
-    def _control_from_gradient(self, x, g):
+    def control_from_gradient(self, x: np.ndarray | None, g: np.ndarray) -> np.ndarray:
+        """``u = −R⁻¹Gᵀ g`` for ``g : (K, n)`` → ``(K, m)`` (G constant: ``x`` unused)."""
         return -(g @ self._gain.T)
 
-    def _eval_located(self, cells, t, want_grad=True, smooth=True):
+    def evaluate_located(self, cells: np.ndarray, bary: np.ndarray, want_grad: bool = True,
+                         smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """V and ∇V in grid cells ``cells : (K,)`` (flat lower-corner index) at fractional
+        coordinates ``bary : (K, n)``, as :meth:`GridDomain.locate` gives them."""
         i = np.array(np.unravel_index(cells, self.V.shape)).T
-        return self._eval_cells(i, t, want_grad)
+        return self._eval_cells(i, bary, want_grad)
+
+    def compiled_tables(self) -> dict | None:
+        """None: grid rollouts take the kernel's numpy steps."""
+        return None
 
     @cached_property
-    def rollout_domain(self):
-        """The :class:`~femnav.paths.GridDomain` of this field (user functions at each step)."""
-        from ..paths import GridDomain
-
+    def rollout_domain(self) -> GridDomain:
+        """The :class:`~femnav.grid.GridDomain` of this field (user functions at each step)."""
         return GridDomain.from_field(self)
 
-    def descend(self, x0, **kwargs):
+    def domain(self) -> GridDomain:
+        """The grid's free space as the rollout kernel sees it (:attr:`rollout_domain`)."""
+        return self.rollout_domain
+
+    def descend(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Gradient-flow paths of V; see :func:`femnav.paths.descend`."""
-        from ..paths import descend
+        return paths_descend(self, x0, **kwargs)
 
-        return descend(self, x0, **kwargs)
-
-    def simulate(self, x0, **kwargs):
+    def simulate(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Closed-loop rollouts under u*; see :func:`femnav.paths.simulate`."""
-        from ..paths import simulate
+        return paths_simulate(self, x0, **kwargs)
 
-        return simulate(self, x0, **kwargs)
-
-    def contains(self, x):
+    # -- the user's calls ------------------------------------------------------
+    def contains(self, x: ArrayLike) -> Any:
         """True where V is defined: the point's cell has a free corner, ``(N,)``."""
         v, _ = self._eval(x, want_grad=False)
         return np.isfinite(v)
 
-    def value(self, x):
+    def value(self, x: ArrayLike) -> Any:
         """V at ``x : (N, n)`` → ``(N,)`` (NaN outside)."""
         return self._eval(x, want_grad=False)[0]
 
-    def desirability(self, x):
-        return np.exp(-self.value(x) / self.lam)
-
-    def gradient(self, x):
-        """∇V at ``x : (N, n)`` → ``(N, n)``."""
+    def gradient(self, x: ArrayLike, *, smooth: bool = True, scaled: bool = False) -> Any:
+        """∇V at ``x : (N, n)`` → ``(N, n)`` (``smooth`` and ``scaled`` have no effect:
+        the multilinear Ψ's gradient, in the grid's coordinates)."""
         return self._eval(x)[1]
 
-    def value_and_gradient(self, x):
+    def value_and_gradient(self, x: ArrayLike, *, scaled: bool = False) -> tuple[Any, Any]:
+        """V ``(N,)`` and ∇V ``(N, n)`` at ``x : (N, n)``, locating the points once."""
         return self._eval(x)
 
-    def control(self, x):
+    def control(self, x: ArrayLike, *, scaled: bool = False) -> Any:
         """``u* = −R⁻¹Gᵀ∇V`` (G the problem's constant control matrix, else I):
         ``(N, n)`` → ``(N, m)``."""
         if callable(self.G):
-            from ..errors import ProblemError
-
             raise ProblemError("grid fields support a constant control matrix G only")
         g = self.gradient(x)
-        return self._control_from_gradient(None, np.atleast_2d(g)).reshape(
+        return self.control_from_gradient(None, np.atleast_2d(g)).reshape(
             np.shape(g)[:-1] + (len(self.control_cost),))

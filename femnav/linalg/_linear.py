@@ -205,7 +205,7 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         iterations, 1.4–1.7 s against 5 s for a new LU and 8 s for AIR's setup.
     coarse : (n, n_c) sparse, optional
         A coarse space for the symmetric multigrid path (P2: the P1 functions,
-        :meth:`~femnav.pde.LazyBasis.coarse_prolongation`); coarse DOF ``j`` is
+        :meth:`~femnav.fem.LazyBasis.coarse_prolongation`); coarse DOF ``j`` is
         DOF ``j``. Restricted to the interior DOFs and used as the first coarse level.
     warm : bool
         ``W`` is an earlier solution (a warm start): the symmetric SA + CG path

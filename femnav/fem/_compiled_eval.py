@@ -4,7 +4,7 @@
   across the face of the most negative barycentric (the arithmetic of
   :meth:`RolloutDomain.relocate`); −1 when the walk meets the mesh boundary, a
   degenerate cell or its step limit: the caller then asks the
-  :class:`~femnav.field.PointLocator` (so concave boundaries and exits are
+  :class:`~femnav.fem.PointLocator` (so concave boundaries and exits are
   decided by the one locator).
 * :func:`grad_p1`, :func:`grad_p2` — ∇V at a located point, the formulas of
   :meth:`NavigationField._eval_located` (P1 smooth: Ψ-weighted ``psi_gradient``
@@ -172,7 +172,7 @@ def _jac_inv(nodes_idx, doflocs, dl, J, Ji):
 @jit
 def grad_p2(t, dofs, V, lgs, curved, doflocs, p, subm, subs, edges, lam, floor, c, b0, g,
             b, lg, N, dl, Vd, e, J, Ji, x, sv, sw):
-    """P2 ∇V (:func:`femnav.field._p2.eval_p2`) at barycentrics ``b0`` of the straight
+    """P2 ∇V (:func:`femnav.fem._p2.eval_p2`) at barycentrics ``b0`` of the straight
     cell ``c`` into ``g : (d,)``; the rest are scratch arrays."""
     nv, d, nl = b0.shape[0], g.shape[0], dofs.shape[1]
     cd = dofs[c]

@@ -1,6 +1,6 @@
-"""The grid and its rows (2n + 1 points, more for a full Σ) for :func:`~femnav.pde.solve_implicit`.
+"""The grid and its rows (2n + 1 points, more for a full Σ) for :func:`~femnav.grid.solve_implicit`.
 
-(A little over 400 lines: the rows, the surface crossings they need and the ghost
+(About 500 lines, because the rows, the surface crossings they need and the ghost
 values those crossings leave share one bookkeeping of links, kept in one place.)
 
 :func:`grid_axes` places the nodes; :func:`grid_rows` builds, axis by axis,
@@ -20,7 +20,7 @@ keeps positive weights and is first order locally, which makes V second order
 one, against O(h²) elsewhere). Parts given by predicates keep the staircase
 (θ = 1, the node inside). θ is clipped at :data:`THETA_MIN` (weights up to
 1/θ_min times the usual ones; a node nearer a surface than that belongs to the
-part, :func:`femnav.pde._implicit._on_surface`). A part thinner than a cell that lies between
+part, :func:`femnav.grid._solve._on_surface`). A part thinner than a cell that lies between
 two unknowns is caught where ``d_i + d_j`` is below the link's length
 (:func:`_thin_links`). A general Σ is split over lattice directions, the
 axes and face diagonals (:func:`directions`), when it is diagonally dominant
@@ -435,7 +435,7 @@ def _ghost_theta(world, cut, xj, part, theta, dist):
     d_j = −4·10⁻⁴ held −0.11 … −0.43 × the Ψ of its seven free neighbours (the mean
     of their extrapolations), where Ψ linear in d gives −0.003 … −0.033. The field's
     wall layer reads the slope (Ψ_j − Ψ_b)/d_j of such a node
-    (:mod:`femnav.field._grid_layer`): it was 10–100× the neighbours' slopes, V had a
+    (:mod:`femnav.grid._layer`): it was 10–100× the neighbours' slopes, V had a
     false valley along the surface (V 1.81 at d = 0.06, 2.34 at d = 0.13) and the
     closed-loop cost rose 0.6 above V. With the distances, every link gives
     ``Ψ_b + d_j (Ψ_i − Ψ_b)/d_i``: the slope of the unknown, carried to the ghost.

@@ -1,6 +1,6 @@
 """The free space of an :class:`~femnav.geometry.ImplicitWorld` as a :class:`PathDomain`.
 
-Rollouts and paths on an n-dimensional grid field (:class:`~femnav.field.GridFieldND`)
+Rollouts and paths on an n-dimensional grid field (:class:`~femnav.grid.GridFieldND`)
 check the user's own functions at every step: a point is free when no obstacle
 or goal function says it is inside and it is inside the box (periodic axes
 wrap). A location is the grid cell of the point (flat index of its lower
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._domain import boundary_crossing
+from ..paths import boundary_crossing
 
 __all__ = ["GridDomain"]
 
@@ -129,6 +129,10 @@ class GridDomain:
         ex = boundary_crossing(self, a, b)
         part = self.classify(b)
         return ex, part
+
+    def compiled_steps(self, problem, field, controlled: bool, policy):
+        """None: the kernel's numpy steps (see :meth:`femnav.paths.PathDomain.compiled_steps`)."""
+        return None
 
     def classify(self, x):
         x = self.wrap(np.atleast_2d(x))

@@ -1,9 +1,8 @@
-"""The solve driver: mesh → assemble → estimate of V → sweeps of scaled solves → field.
+"""The mesh solve: mesh → assemble → estimate of V → sweeps of scaled solves → field.
 
-The linear algebra is in :mod:`._linear` (the scaled solve), the estimates of V
-in :mod:`._estimate` and the sweeps, positivity check and local repair of the
-maximum principle in :mod:`._sweeps` (:func:`sweep_solve`, shared with the
-C-space solve and the grid baseline).
+The linear algebra is in :mod:`femnav.linalg` (the scaled solve, the estimates of
+V, the sweeps, the positivity check and local repair of the maximum principle,
+shared with the grid and C-space solves).
 """
 
 from __future__ import annotations
@@ -16,54 +15,43 @@ import numpy as np
 
 from .._progress import stage
 from .._simplex import longest_edge
-from .._validate import count, finite, positive_number
+from .._validate import positive_number
 from ..errors import FemnavWarning, MeshError, ProblemError, SolverError
 from ..geometry import ImplicitWorld
 from ..mesh import WorldMesh, check_mesh_matches, components_without_goal, mesh_world
 from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, wave_vectors
 from ._basis import make_basis
-from ._estimate import estimate_value, warm_value
-from ._problem import NavigationProblem
-from ._scatter import complement, row_signs
-from ._sweeps import REPAIR_LIMIT, sweep_solve
+from ..linalg import (REPAIR_LIMIT, SolverOptions, complement, estimate_value, row_signs,
+                      sweep_solve, warm_value)
+from ..problem import NavigationProblem
 
 if TYPE_CHECKING:
-    from ..field import NavigationField
+    from ._field import NavigationField
 
-__all__ = ["solve", "KH_LIMIT"]
+__all__ = ["solve_mesh", "KH_LIMIT", "DEFAULT_H_DIVISOR"]
 
-_SOLVERS = ("auto", "direct", "amg")
+#: h when none is given: the world's size (its bounding-box diagonal) over this —
+#: a first solve that takes seconds in 2D and shows the layout of V
+DEFAULT_H_DIVISOR = 50
 KH_LIMIT = 300.0  # largest κh (longest edge) a solve accepts: the scaled entries reach e^{±2κh}
-_AMGS = ("auto", "air", "rs", "sa")
 
 
-def _adaptive(problem, h0, adapt, **kwargs):
-    """``solve(adapt=...)``: the adaptive loop, which calls :func:`solve` on each of its
-    meshes (imported here, so the two modules do not import each other at load time)."""
-    from ._adapt import solve_adaptive
+def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
+               mesh: WorldMesh | None = None, goal_h: float | None = None,
+               max_elements: int | None = None, mesher: str | None = None,
+               initial: NavigationField | None = None,
+               options: SolverOptions | None = None) -> NavigationField:
+    """Solve a navigation problem on a body-fitted mesh; return its :class:`NavigationField`.
 
-    return solve_adaptive(problem, h0, **adapt, **kwargs)
-
-
-def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
-          mesh: WorldMesh | None = None, goal_h: float | None = None, solver: str = "auto",
-          tol: float = 1e-10, max_elements: int | None = None, fitted: bool = True,
-          max_sweeps: int = 20, fit_rtol: float = 1e-4, fit_kh: float = 0.3,
-          maxiter: int = 500, amg: str = "auto",
-          monotone: bool | str = "auto", mesher: str | None = None,
-          adapt: dict | None = None,
-          initial: NavigationField | None = None,
-          scheme: str = "upwind") -> NavigationField:
-    """Solve a navigation problem; return its :class:`~femnav.field.NavigationField`.
+    The mesh route of :func:`femnav.solve` (a :class:`~femnav.World` or a
+    :class:`~femnav.World3D`).
 
     Parameters
     ----------
     problem : NavigationProblem
     h : float
         Mesh size (ignored when ``mesh`` is given). Default: domain size / 50.
-        Any real number > 0 (numpy scalars too). On an
-        :class:`~femnav.geometry.ImplicitWorld` the grid spacing, one number or
-        one per axis (:func:`~femnav.pde.solve_implicit`).
+        Any real number > 0 (numpy scalars too).
     order : {1, 2}
         P1 (maximum principle) or P2 (isoparametric, higher order).
     mesh : WorldMesh, optional
@@ -74,35 +62,36 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         largest in the first ring of nodes around a curved goal (measured on
         the exact annulus with α = 1e6, κh ≈ 70: 3.2 % at h = 0.05, 1.0 % with
         goal_h = 0.01).
-    solver : {"auto", "direct", "amg"}
-    tol : float
-        Relative residual of the iterative solve (on the scaled system).
     max_elements : int, optional
         Mesh budget (see :func:`~femnav.mesh.mesh_world`).
-    fitted : bool
-        P1 with a state cost: use the plane-wave fitted reaction
-        (:func:`fitted_reaction`) along the direction of ∇V, updated from the
-        previous sweep's V until V changes by less than ``fit_rtol`` × its range
-        (at most ``max_sweeps`` solves; Anderson-mixed, they stop early with a
+    mesher : str, optional
+        The mesher that makes the mesh (ignored when ``mesh`` is given):
+        ``"triangle"``, ``"cdt"`` or ``"gmsh"`` in 2D, ``"tetgen"`` or
+        ``"gmsh"`` in 3D (see :func:`~femnav.mesh.mesh_world`,
+        :func:`~femnav.mesh.mesh_world3d`). Default: their default.
+    initial : NavigationField, optional
+        Warm start: a field of the same world (another mesh, order or λ), whose
+        V at the new DOFs replaces the graph estimate of V
+        (:func:`~femnav.linalg.estimate_value`) as the scaling of the solve and
+        the first sweep's plane-wave directions (:func:`~femnav.linalg.warm_value`:
+        the boundary DOFs keep φ, a costly wall's layer is not carried over);
+        the symmetric SA + CG path starts from Ψ = e^{−W/λ} up to a constant
+        (``scaled_solve(warm=True)``). The solution does not depend on it, up
+        to the solve's tolerances (``tol``, and ``fit_rtol`` for fitted sweeps).
+        Measured on adaptive sequences (``tests/benchmarks/adapt.py``, case
+        ``warm``): SA + CG 16 → 10–14 iterations, the α = 100 maze's fitted
+        sweeps 5 → 3–4 per mesh; a direct solve gains nothing.
+    options : SolverOptions, optional
+        On meshes: ``fitted`` is the plane-wave fitted reaction of P1 with a state
+        cost (:func:`fitted_reaction`) along ∇V, updated from the previous sweep's
+        V until V changes by less than ``fit_rtol`` × its range (at most
+        ``max_sweeps`` solves; Anderson-mixed, they stop early with a
         :class:`FemnavWarning` when the change stops falling, see
-        :func:`sweep_solve`). Keeps V accurate when κh ≫ 1. Not used
-        when the largest κh (κ = √(2q/(λ σ²_min)), h the longest edge) is below
-        ``fit_kh``, where plain lumping is as accurate.
-    max_sweeps : int
-        At most this many fitted sweeps (≥ 1; without fitting at most 3
-        re-scalings, see :func:`sweep_solve`). Measured: the κh = 80 and 160
-        annuli of the numerics tests converge in 8–9 sweeps, the paper's maze
-        at α = 100 (κh ≈ 5) in 6–8.
-    fit_rtol, fit_kh : float
-        See ``fitted``.
-    maxiter : int
-        Iteration limit of the AMG-Krylov solve.
-    amg : {"auto", "air", "rs", "sa"}
-        Multigrid of the scaled nonsymmetric solve (see :func:`scaled_solve`).
-    monotone : {"auto", True, False}
-        P1 only. ``True``: remove every positive off-diagonal entry of the
+        :func:`~femnav.linalg.sweep_solve`); not used where the largest κh
+        (κ = √(2q/(λ σ²_min)), h the longest edge) is below ``fit_kh``.
+        ``monotone`` (P1): ``True`` removes every positive off-diagonal entry of the
         matrix by adding the least symmetric zero-row-sum diffusion
-        (:func:`enforce_m_matrix` without a cap). Guarantees the maximum
+        (:func:`~femnav.linalg.enforce_m_matrix` without a cap): the maximum
         principle (Ψ > 0, no interior extremum) on any mesh, at the price of
         an inconsistent diffusion where entries were removed (measured on the
         3D shell: L2 rate 2.1 → 1.2 for Laplace, 2.2 → 0.3 screened).
@@ -114,36 +103,6 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         the Σ⁻¹ metric, so their P1 diffusion needs no repair; 3D
         tetrahedral meshes are not (about a quarter of their off-diagonals
         are positive).
-    mesher : str, optional
-        The mesher that makes the mesh (ignored when ``mesh`` is given):
-        ``"triangle"``, ``"cdt"`` or ``"gmsh"`` in 2D, ``"tetgen"`` or
-        ``"gmsh"`` in 3D (see :func:`~femnav.mesh.mesh_world`,
-        :func:`~femnav.mesh.mesh_world3d`). Default: their default.
-    adapt : dict, optional
-        Adaptive refinement from the uniform mesh of size ``h``: the keywords of
-        :func:`~femnav.pde.solve_adaptive` (``tol`` required; ``norm``,
-        ``max_unknowns``, ``max_steps``, ``theta``, ``curvature_tol``,
-        ``callback``). 2D, P1, no ``mesh`` or ``goal_h``. The returned field's
-        ``info["adapt"]`` holds the sequence (unknowns, estimates).
-    initial : NavigationField, optional
-        Warm start: a field of the same world (another mesh, order or λ), whose
-        V at the new DOFs replaces the graph estimate of V
-        (:func:`~._estimate.estimate_value`) as the scaling of the solve and
-        the first sweep's plane-wave directions (:func:`~._estimate.warm_value`:
-        the boundary DOFs keep φ, a costly wall's layer is not carried over);
-        the symmetric SA + CG path starts from Ψ = e^{−W/λ} up to a constant
-        (``scaled_solve(warm=True)``). The solution does not depend on it, up
-        to the solve's tolerances (``tol``, and ``fit_rtol`` for fitted sweeps).
-        Measured on adaptive sequences (``tests/benchmarks/adapt.py``, case
-        ``warm``): SA + CG 16 → 10–14 iterations, the α = 100 maze's fitted
-        sweeps 5 → 3–4 per mesh; a direct solve gains nothing.
-        With ``adapt``, the first mesh's solve starts from it. Not on an
-        :class:`~femnav.geometry.ImplicitWorld`.
-    scheme : {"upwind", "semi-lagrangian"}
-        An :class:`~femnav.geometry.ImplicitWorld`'s grid rows (see
-        :func:`~femnav.pde.solve_implicit`): the finite differences (default), or
-        the semi-Lagrangian chain for transport with degenerate noise (ex11).
-        Meshes take ``"upwind"`` only (their drift is the weak form's).
 
     Returns
     -------
@@ -151,76 +110,40 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
 
     Raises
     ------
-    MeshError
-        A bad ``h`` or ``goal_h``, or a mesh over budget.
     ProblemError
-        An ``initial`` that is not a NavigationField of this problem's world; a
-        bad ``max_sweeps``, ``maxiter``, ``tol``, ``fit_rtol`` or ``fit_kh``;
-        a state cost too large for the mesh: κh > :data:`KH_LIMIT` with
-        κ = √(2 max q/(λ σ²_min)) and h the longest edge (the scaled system's
-        entries and the fitted reaction reach e^{±2κh}, which leaves double
-        range near κh ≈ 350; measured on the exact annulus: α = 1e8 at
-        κh = 707 gave V 11 % off with stalled sweeps, q ≡ 1e300 a V wrong by
-        146 orders of magnitude without an error). The message gives the
-        largest accepted α (or max q) for the mesh and the h that would take
-        the given one.
+        A bad ``h``, ``goal_h`` or ``order``; an ``initial`` that is not a
+        NavigationField of this problem's world; a state cost too large for the
+        mesh: κh > :data:`KH_LIMIT` with κ = √(2 max q/(λ σ²_min)) and h the
+        longest edge (the scaled system's entries and the fitted reaction reach
+        e^{±2κh}, which leaves double range near κh ≈ 350; measured on the exact
+        annulus: α = 1e8 at κh = 707 gave V 11 % off with stalled sweeps,
+        q ≡ 1e300 a V wrong by 146 orders of magnitude without an error). The
+        message gives the largest accepted α (or max q) for the mesh and the h
+        that would take the given one.
+    MeshError
+        A mesh over budget, or a mesher failure.
     SolverError
-        A bad ``order``, ``solver``, ``amg`` or ``monotone``; a solve that does
-        not converge or loses positivity.
+        A solve that does not converge or loses positivity.
     """
-    from ..field import NavigationField
+    from ._field import NavigationField
 
+    opts = SolverOptions() if options is None else options
+    solver, tol, maxiter, amg = opts.solver, opts.tol, opts.maxiter, opts.amg
+    fitted, max_sweeps, fit_rtol, fit_kh = opts.fitted, opts.max_sweeps, opts.fit_rtol, opts.fit_kh
+    monotone = opts.monotone
     if order not in (1, 2):
-        raise SolverError(f"order={order!r} must be 1 or 2")
-    if solver not in _SOLVERS:
-        raise SolverError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
-    if amg not in _AMGS:
-        raise SolverError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
-    if scheme not in ("upwind", "semi-lagrangian"):
-        raise ProblemError(f"scheme={scheme!r} is not one of 'upwind', 'semi-lagrangian'")
-    if monotone not in ("auto", True, False):
-        raise SolverError(f"monotone={monotone!r} must be 'auto', True or False")
+        raise ProblemError(f"order={order!r} must be 1 or 2")
     if initial is not None:
         _check_initial(initial, problem, NavigationField)
-    if isinstance(problem.world, ImplicitWorld):  # a grid, not a mesh
-        from ._implicit import solve_implicit
-
-        if initial is not None:
-            raise ProblemError("initial= is not supported on an ImplicitWorld (a Cartesian "
-                               "grid solve); solve without it")
-        if mesh is not None or order != 1:
-            raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
-                               "order=1")
-        return solve_implicit(problem, problem.world.scale / 50 if h is None else h,
-                              max_sweeps=count("max_sweeps", max_sweeps, 1, ProblemError),
-                              solver=solver, tol=tol, amg=amg, scheme=scheme)
-    if scheme != "upwind":
-        raise ProblemError(f"scheme={scheme!r}: only an ImplicitWorld's grid has a "
-                           "semi-Lagrangian scheme; a mesh solve takes scheme='upwind'")
+    if isinstance(problem.world, ImplicitWorld):
+        raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: use femnav.solve, "
+                           "which sends it to femnav.grid")
     if h is not None:
-        h = positive_number("h", h, MeshError)
+        h = positive_number("h", h, ProblemError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", goal_h, MeshError)
-    if adapt is not None:
-        if not isinstance(adapt, dict) or "tol" not in adapt:
-            raise ProblemError(f"adapt={adapt!r} must be a dict of solve_adaptive's keywords "
-                               "with at least 'tol', e.g. adapt={'tol': 1e-3}")
-        if mesh is not None or goal_h is not None:
-            raise ProblemError("adapt= makes its own meshes: give h (the first mesh size), "
-                               "not mesh= or goal_h=")
-        return _adaptive(problem, problem.world.scale / 50 if h is None else h, adapt,
-                         order=order, solve_tol=tol, solver=solver, fitted=fitted,
-                         max_sweeps=max_sweeps, fit_rtol=fit_rtol, fit_kh=fit_kh,
-                         maxiter=maxiter, amg=amg, monotone=monotone, initial=initial,
-                         **({} if mesher is None else {"mesher": mesher}),
-                         **({} if max_elements is None else {"max_elements": max_elements}))
-    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
-    maxiter = count("maxiter", maxiter, 1, ProblemError)
-    tol = finite("tol", tol, 0.0, strict=True)
-    fit_rtol = finite("fit_rtol", fit_rtol, 0.0)
-    fit_kh = finite("fit_kh", fit_kh, 0.0)
+        goal_h = positive_number("goal_h", goal_h, ProblemError)
     if mesh is not None and not isinstance(mesh, WorldMesh):
-        raise MeshError(f"mesh={mesh!r} must be a WorldMesh (from femnav.mesh_world, "
+        raise ProblemError(f"mesh={mesh!r} must be a WorldMesh (from femnav.mesh_world, "
                         "mesh_world3d, grid_mesh or load_mesh)")
     timing = {}
     with stage("solve: mesh"):
@@ -229,7 +152,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
             check_mesh_matches(mesh, problem.world)
         if mesh is None:
             if h is None:
-                h = problem.world.scale / 50
+                h = problem.world.scale / DEFAULT_H_DIVISOR
             kw = {} if max_elements is None else {"max_elements": max_elements}
             if mesher is not None:
                 kw["mesher"] = mesher
@@ -276,7 +199,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
         fit = fitted and p1 and parts["M"] is not None and kh > fit_kh
 
         def refit(W):
-            from ..field import average_gradient
+            from ._recover import average_gradient
 
             g = smooth_nodal(mesh.mesh, average_gradient(mesh.mesh.p.T, mesh.mesh.t.T, W))
             return assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]),
@@ -286,7 +209,7 @@ def solve(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
                 "the matrix is not an M-matrix on this mesh (3D or loaded meshes); pass "
                 "monotone=True to enforce the maximum principle, or refine the mesh")
         V, info = sweep_solve(A, interior, bdofs, phi, W, problem.lam,
-                              max_sweeps=max_sweeps if fit else 3, refit=refit if fit else None,
+                              max_sweeps=max_sweeps, refit=refit if fit else None,
                               fit_rtol=fit_rtol, repair=monotone == "auto" and p1,
                               repair_limit=REPAIR_LIMIT, what="the solve", unit="DOFs", hint=hint,
                               solver=solver, tol=tol, maxiter=maxiter, amg=amg,

@@ -29,9 +29,9 @@ At a free node the operator ``−(q/λ)Ψ + f·∇Ψ + ½Tr(Σ∇²Ψ)`` is disc
 
 With all ``w_o ≥ 0`` the matrix is an M-matrix: Ψ > 0, no interior minimum
 of V.  The system is solved with SciPy's sparse direct solver in the scaled
-unknowns of :func:`femnav.pde.scaled_solve` (``Ψ = exp(−W/λ) Φ``, W the
-shortest-path estimate :func:`femnav.pde.estimate_value` of V on the grid
-graph) by femnav's solve driver :func:`femnav.pde.sweep_solve`, so V keeps its
+unknowns of :func:`femnav.linalg.scaled_solve` (``Ψ = exp(−W/λ) Φ``, W the
+shortest-path estimate :func:`femnav.linalg.estimate_value` of V on the grid
+graph) by femnav's solve driver :func:`femnav.linalg.sweep_solve`, so V keeps its
 relative accuracy where Ψ underflows.
 """
 
@@ -47,9 +47,10 @@ import scipy.sparse as sp
 
 from .._validate import count, positive_number
 from ..errors import FemnavError, FemnavWarning, ProblemError, SolverError
-from ..pde import NavigationProblem, estimate_value, sweep_solve
+from ..problem import NavigationProblem
+from ..linalg import SolverOptions, estimate_value, sweep_solve
 
-__all__ = ["GridField", "solve_grid", "rasterize", "grid_parts"]
+__all__ = ["GridField", "solve_fdm", "rasterize", "grid_parts"]
 
 # neighbour offsets (di, dj) in x (i) and y (j)
 _E, _W, _N, _S = (1, 0), (-1, 0), (0, 1), (0, -1)
@@ -282,8 +283,8 @@ def _check_h(h):
     return positive_number("h", h, ProblemError)
 
 
-def solve_grid(problem: NavigationProblem, h: float, *, cross: str = "auto",
-               max_sweeps: int = 3, max_nodes: int = 10_000_000) -> GridField:
+def solve_fdm(problem: NavigationProblem, h: float, *, cross: str = "auto",
+              max_nodes: int = 10_000_000, options: SolverOptions | None = None) -> GridField:
     """Solve a navigation problem by finite differences on a grid of spacing ``h``.
 
     Parameters
@@ -295,9 +296,10 @@ def solve_grid(problem: NavigationProblem, h: float, *, cross: str = "auto",
         bounding box and covers it.
     cross : {"auto", "monotone", "central"}
         Cross-derivative stencil (module docstring).
-    max_sweeps : int
-        Re-scalings of the unknowns when Φ still spans > e³⁰ (≥ 1; the solve
-        driver :func:`femnav.pde.sweep_solve`, as in femnav.solve).
+    options : SolverOptions, optional
+        Only ``max_sweeps`` applies (re-scalings of the unknowns when Φ still
+        spans > e³⁰; :func:`femnav.linalg.sweep_solve`): the baseline always
+        solves by sparse LU.
     max_nodes : int
         Budget of grid nodes (the bounding box's); a larger grid is refused.
 
@@ -316,7 +318,7 @@ def solve_grid(problem: NavigationProblem, h: float, *, cross: str = "auto",
     if problem.dim != 2:
         raise ProblemError(f"problem: the grid method is planar (d = 2), got d = {problem.dim}")
     h = _check_h(h)
-    max_sweeps = count("max_sweeps", max_sweeps, 1, ProblemError)
+    max_sweeps = (SolverOptions() if options is None else options).max_sweeps
     timing = {}
     t0 = time.perf_counter()
     b = problem.world.domain.bounds(problem.world.scale / 2000)

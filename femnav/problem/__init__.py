@@ -1,0 +1,8 @@
+"""The navigation problem: Σ, λ, q, f, costs (:class:`NavigationProblem`), :func:`from_dynamics`, boundary conditions.
+
+Modules here are private; this package's public names are the ones below."""
+
+from ._problem import (NavigationProblem, DEFAULT_COSTS, NO_CONDITION, Condition, from_dynamics)
+from ._dynamics import (problem_from_dynamics)
+
+__all__ = ['NavigationProblem', 'DEFAULT_COSTS', 'NO_CONDITION', 'Condition', 'from_dynamics', 'problem_from_dynamics']

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.cspace import TWO_PI, CSpace, PoseRollouts, RigidRobot, solve_cspace
+import femnav.cspace
+from femnav.cspace import TWO_PI, CSpace, RigidRobot, solve_cspace
 from femnav.fem import NavigationField
 from femnav.paths import Descent, PathDomain, Rollouts
 
@@ -51,8 +52,10 @@ def test_the_whole_navigation_field_protocol(field):
                  "contains", "descend", "simulate", "save"):
         assert callable(getattr(field, name)), name
         assert callable(getattr(NavigationField, name)), name
-    assert field.rollout == field.simulate
-    assert PoseRollouts is Rollouts
+    with pytest.deprecated_call(match="femnav.paths.Rollouts"):
+        assert femnav.cspace.PoseRollouts is Rollouts
+    with pytest.deprecated_call(match="CSpaceField.simulate"):
+        field.rollout([0.0, 0.0, 0.0], n_paths=1, t_max=0.01)
 
 
 def test_values_gradients_and_desirability(space, field):

@@ -24,7 +24,8 @@ from femnav.io import (
     plot_rollouts,
     plot_streamlines,
 )
-from femnav.paths import RolloutDomain, descend, feynman_kac, simulate
+from femnav import descend, feynman_kac, simulate
+from femnav.fem import RolloutDomain
 
 PSI_DT_TOL = 0.01  # stated time-step tolerance on Ψ at dt <= 4e-3 (measured < 0.005)
 COST_DT_TOL = 0.02  # ... on the mean cost at dt = 4e-3 (measured 0.013 ± 0.003)

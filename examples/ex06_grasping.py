@@ -64,7 +64,7 @@ from pathlib import Path
 import numpy as np
 
 import femnav as fn
-from femnav.cspace import CSpace, RigidRobot, solve_cspace
+from femnav.cspace import CSpace, RigidRobot
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
@@ -128,7 +128,7 @@ def resolution_check(field, n=10_000, seed=0):
 GRID_RESULTS, FIELDS = [], []
 for _h, _nt in GRIDS:
     _t0 = time.perf_counter()
-    _f = solve_cspace(CSPACE, h=_h, n_theta=_nt, **PARAMS)
+    _f = fn.solve(fn.NavigationProblem(CSPACE, **PARAMS), _h, n_theta=_nt)
     _f.value(FAR_POSE), _f.gradient(FAR_POSE)  # build the locator and the recovered gradient
     FIELDS.append(_f)
     GRID_RESULTS.append({"h": _h, "h_theta_deg": 360 / _nt, "n_dofs": _f.mesh.stats["n_dofs"],
@@ -172,7 +172,7 @@ _STRICT = CSpace(RigidRobot(GRIPPER.parts, grasp=fn.rectangle((0.0, -0.75), (0.4
                  DOMAIN, obstacles={"nut": NUT}, target="nut", ell=1.0)
 STRICT_GOAL = {"grasp_region": [[0.0, -0.75], [0.45, 0.75]],
                "mean_V": float(np.mean(
-                   solve_cspace(_STRICT, h=0.25, n_theta=18, **PARAMS).value(_noisy)))}
+                   fn.solve(fn.NavigationProblem(_STRICT, **PARAMS), 0.25, n_theta=18).value(_noisy)))}
 
 RESULTS = {
     "robot_radius": GRIPPER.radius,

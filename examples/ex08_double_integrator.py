@@ -24,7 +24,7 @@ goal interval (2.9, 3.1) and the walls (φ = 10), solved exactly (Ψ piecewise
 linear), gives V_pos(p); a PD controller ``u = −k_p V_pos'(p) − k_d v`` tracks
 it (the classical navigation function with damping). Gains from a grid search
 (lowest mean cost over the starts, no timeouts); both controllers run with the
-same noise and the same rollout code (:func:`femnav.paths.rollouts`).
+same noise and the same rollout code (:func:`femnav.simulate`).
 
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: grid (0.025, 0.05) and fewer
 paths, else (0.0125, 0.025)): ``LAM``, ``N_TRIANGLES``, ``V_STARTS`` (V at
@@ -48,7 +48,7 @@ import numpy as np
 
 import femnav as fn
 from femnav.mesh import grid_mesh
-from femnav.paths import certify, rollouts, trajectory
+from femnav.paths import certify, trajectory
 
 HERE = Path(__file__).resolve().parent
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
@@ -105,11 +105,11 @@ def _score(r):
 
 _gains = [(kp, kd) for kp in ((8, 16) if COARSE else (4, 8, 16, 32, 64))
           for kd in ((2, 4) if COARSE else (2, 4, 8))]
-_sweep = {k: _score(rollouts(FIELD, STARTS, N_SWEEP, dt=DT, seed=10, t_max=20,
+_sweep = {k: _score(fn.simulate(FIELD, STARTS, N_SWEEP, dt=DT, seed=10, t_max=20,
                              policy=pd_policy(*k))) for k in _gains}
 PD_GAINS = min(_sweep, key=_sweep.get)
-_pd = rollouts(FIELD, STARTS, N_PATHS, dt=DT, seed=1, t_max=20, policy=pd_policy(*PD_GAINS))
-_opt = rollouts(FIELD, STARTS, N_PATHS, dt=DT, seed=1, t_max=20)
+_pd = fn.simulate(FIELD, STARTS, N_PATHS, dt=DT, seed=1, t_max=20, policy=pd_policy(*PD_GAINS))
+_opt = fn.simulate(FIELD, STARTS, N_PATHS, dt=DT, seed=1, t_max=20)
 PD_COST, PD_STDERR = _pd.per_start(_pd.cost, _pd.outcome != "timeout")
 OPT_COST, OPT_STDERR = _opt.per_start(_opt.cost, _opt.outcome != "timeout")
 PD_SUCCESS = _pd.per_start((_pd.outcome == "goal").astype(float))[0]

@@ -23,7 +23,7 @@ Baseline. The position-only Navigation PDE ``½σ²ΔΨ = 0`` in the plane with 
 same discs, goal disc and walls (φ = 10), solved on a 2D grid, gives V_pos(p);
 a PD controller ``u = −k_p ∇V_pos(p) − k_d v`` tracks it. Gains from a small
 grid search (lowest mean cost over the starts, no timeouts); both controllers
-run with the same noise and the same rollout code (:func:`femnav.paths.rollouts`).
+run with the same noise and the same rollout code (:func:`femnav.simulate`).
 
 Named results (``FEMNAV_EXAMPLES_COARSE=1``: grid (0.2, 0.3) and fewer paths,
 else (0.05, 0.15), h_p and h_v: 2.0M unknowns, about 11 GB): ``LAM``, ``UNKNOWNS``, ``SOLVE_SECONDS``,
@@ -44,7 +44,7 @@ import time
 import numpy as np
 
 import femnav as fn
-from femnav.paths import certify, rollouts, simulate
+from femnav.paths import certify
 
 COARSE = os.environ.get("FEMNAV_EXAMPLES_COARSE", "") not in ("", "0")
 H_P, H_V = (0.2, 0.3) if COARSE else (0.05, 0.15)
@@ -114,11 +114,11 @@ def _score(r):
 
 
 _gains = [(kp, kd) for kp in ((2, 4) if COARSE else (1, 2, 4, 8)) for kd in (1, 2, 4)]
-_sweep = {k: _score(rollouts(FIELD, STARTS, N_SWEEP, seed=10, t_max=T_MAX,
+_sweep = {k: _score(fn.simulate(FIELD, STARTS, N_SWEEP, seed=10, t_max=T_MAX,
                              policy=pd_policy(*k))) for k in _gains}
 PD_GAINS = min(_sweep, key=_sweep.get)
-_pd = rollouts(FIELD, STARTS, N_PATHS, seed=1, t_max=T_MAX, policy=pd_policy(*PD_GAINS))
-_opt = rollouts(FIELD, STARTS, N_PATHS, seed=1, t_max=T_MAX)
+_pd = fn.simulate(FIELD, STARTS, N_PATHS, seed=1, t_max=T_MAX, policy=pd_policy(*PD_GAINS))
+_opt = fn.simulate(FIELD, STARTS, N_PATHS, seed=1, t_max=T_MAX)
 PD_COST, PD_STDERR = _pd.per_start(_pd.cost, _pd.outcome != "timeout")
 OPT_COST, OPT_STDERR = _opt.per_start(_opt.cost, _opt.outcome != "timeout")
 PD_SUCCESS = _pd.per_start((_pd.outcome == "goal").astype(float))[0]
@@ -165,8 +165,8 @@ def plot(path):
         X.shape), levels=levels, cmap="viridis")
     a2.set_title(f"position-only V_pos and PD paths (k_p={PD_GAINS[0]}, k_d={PD_GAINS[1]})",
                  fontsize=10)
-    shown = {a1: simulate(FIELD, STARTS, 4, seed=3, t_max=T_MAX, record=True),
-             a2: simulate(FIELD, STARTS, 4, seed=3, t_max=T_MAX, record=True,
+    shown = {a1: fn.simulate(FIELD, STARTS, 4, seed=3, t_max=T_MAX, record=True),
+             a2: fn.simulate(FIELD, STARTS, 4, seed=3, t_max=T_MAX, record=True,
                           policy=pd_policy(*PD_GAINS))}
     for ax, r in shown.items():
         for c, rad in DISCS:

@@ -12,6 +12,8 @@ __all__ = [
     "FemnavError",
     "GeometryError",
     "MeshError",
+    "MeshOptionError",
+    "InputError",
     "ProblemError",
     "SolverError",
     "SceneError",
@@ -24,7 +26,12 @@ class FemnavError(Exception):
     """Base class of all errors raised by femnav on bad input or failure."""
 
 
-class GeometryError(FemnavError, ValueError):
+class InputError(FemnavError, ValueError):
+    """Bad input: an argument, a file or a value that femnav cannot take (every bad-input
+    error is a ``ValueError``; the narrower classes below say which kind)."""
+
+
+class GeometryError(InputError):
     """A shape or world is empty, degenerate or inconsistent."""
 
 
@@ -32,7 +39,12 @@ class MeshError(FemnavError, RuntimeError):
     """The mesher failed or the mesh would exceed its budget."""
 
 
-class ProblemError(FemnavError, ValueError):
+class MeshOptionError(MeshError, InputError):
+    """A bad argument of a mesher (``h``, ``goal_h``, ``mesher``, a budget): bad input,
+    so a ``ValueError``, and a :class:`MeshError` as the mesh functions always raised."""
+
+
+class ProblemError(InputError):
     """A parameter of a navigation problem is invalid."""
 
 
@@ -40,7 +52,7 @@ class SolverError(FemnavError, RuntimeError):
     """A linear solve failed, did not converge or lost the solution."""
 
 
-class SceneError(FemnavError, ValueError):
+class SceneError(InputError):
     """A scene file cannot be read or has unknown keys / wrong types."""
 
 

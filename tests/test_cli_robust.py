@@ -24,7 +24,7 @@ SCENE = Path(__file__).resolve().parents[1] / "examples" / "corridor.toml"
     (["-o", "{tmp}/out.vtu", "--plot", "{tmp}/missing/fig.png"], "does not exist"),
 ])
 def test_outputs_checked_before_any_work(tmp_path, capsys, monkeypatch, argv, message):
-    import femnav.pde as pde
+    import femnav.facade as pde
 
     def no_solve(*a, **k):  # the check must come first: solving would be a failure here
         raise AssertionError("solved before checking the outputs")

@@ -159,9 +159,9 @@ def test_walk_finds_the_locators_cell(fields):
 
 
 def assert_compiled_gradient(f, c, b):
-    """grad_p1 / grad_p2 at located points equal ``f._eval_located`` to rounding."""
-    tab = f._eval_tables
-    g_ref = f._eval_located(c, b)[1]
+    """grad_p1 / grad_p2 at located points equal ``f.evaluate_located`` to rounding."""
+    tab = f.compiled_tables()
+    g_ref = f.evaluate_located(c, b)[1]
     g = np.empty_like(g_ref)
     d = f.dim
     nv, nl = d + 1, (d + 1) * (d + 2) // 2
@@ -192,5 +192,5 @@ def test_compiled_gradient_is_eval_located(fields, key):
     c, b = f.locator.locate(x)
     ok = c >= 0
     if key == 2:
-        assert f._eval_tables["curved"][c[ok]].any()
+        assert f.compiled_tables()["curved"][c[ok]].any()
     assert_compiled_gradient(f, c[ok], b[ok])

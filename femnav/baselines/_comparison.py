@@ -397,9 +397,9 @@ def compare(world_or_problem, methods=METHODS, *, x0=None, n_starts=8, n_paths=2
                 fld, solve_s, policy = fem, fem_s, _safe(fem.control)
                 note = f"P{order}, h = {h:g}, {fem.info['unknowns']} unknowns"
             elif name == "grid_fdm":
-                from ..grid._fdm import solve_grid
+                from ..grid import solve_fdm
 
-                fld = solve_grid(problem, grid_h or h)
+                fld = solve_fdm(problem, grid_h or h)
                 solve_s, policy = sum(fld.info["seconds"].values()), _safe(fld.control)
                 note = f"h = {fld.h:g}, {fld.info['unknowns']} unknowns"
             else:

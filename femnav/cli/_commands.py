@@ -68,9 +68,9 @@ def _cmd_demo(args):
 
     out = Path(args.out)
     if not out.is_dir():
-        from ..errors import FemnavError
+        from ..errors import InputError
 
-        raise FemnavError(f"--out {str(out)!r} is not an existing folder")
+        raise InputError(f"--out {str(out)!r} is not an existing folder")
     _check_outputs(out / "demo.vtu", out / "demo.png")
     problem = NavigationProblem(corridor_world(1.5), **CORRIDOR_PARAMETERS)
     print("femnav demo: the paper's two-corridor world (Navigation PDE, "
@@ -187,7 +187,7 @@ _SWEEP_PARAMS = {"lam": float, "sigma": float, "alpha": float, "h": float, "orde
 
 def _parse_param(text):
     """``name=v1,v2,...`` → (name, [values]) for ``femnav sweep --param``."""
-    from ..errors import FemnavError
+    from ..errors import FemnavError, InputError
 
     name, sep, values = text.partition("=")
     name = name.strip()
@@ -195,12 +195,12 @@ def _parse_param(text):
         raise FemnavError(f"--param {text!r}: expected name=v1,v2,...")
     kind = _SWEEP_PARAMS.get(name, float if name.startswith("cost.") else None)
     if kind is None:
-        raise FemnavError(f"--param {text!r}: unknown parameter {name!r}; accepted: "
+        raise InputError(f"--param {text!r}: unknown parameter {name!r}; accepted: "
                           f"{sorted(_SWEEP_PARAMS)} and cost.<part or class>")
     try:
         return name, [kind(v) for v in values.split(",") if v.strip()]
     except ValueError:
-        raise FemnavError(f"--param {text!r}: values must be {kind.__name__}s") from None
+        raise InputError(f"--param {text!r}: values must be {kind.__name__}s") from None
 
 
 def _cmd_sweep(args):

@@ -80,6 +80,17 @@ class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def _global_options(p, default):
+    """``--verbose`` and ``--progress/--no-progress`` on ``p`` (the main parser, and every
+    subcommand's with ``default=SUPPRESS``)."""
+    p.add_argument("--verbose", action="store_true",
+                   default=False if default is None else default,
+                   help="show the traceback on failure")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=default,
+                   help="progress bars and stage times on stderr (default: when stderr is "
+                   "a terminal)")
+
+
 def build_parser():
     from .._version import __version__
     from ..mesh import MESHERS_2D, MESHERS_3D
@@ -89,11 +100,18 @@ def build_parser():
                                 description="Optimal navigation functions for noisy robots "
                                 "by finite elements.")
     p.add_argument("--version", action="version", version=f"femnav {__version__}")
-    p.add_argument("--verbose", action="store_true", help="show the traceback on failure")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bars and stage times on stderr (default: when stderr is "
-                   "a terminal)")
+    _global_options(p, None)
+    # the same options after the subcommand (femnav solve scene.toml --progress): defaults
+    # SUPPRESS there, so that an option given before the subcommand is not reset
+    common = argparse.ArgumentParser(add_help=False)
+    _global_options(common, argparse.SUPPRESS)
     sub = p.add_subparsers(dest="command", required=True)
+    _add = sub.add_parser
+
+    def add_parser(name, **kw):
+        return _add(name, parents=[common], **kw)
+
+    sub.add_parser = add_parser
     d = sub.add_parser("demo", help="solve the built-in corridor world", formatter_class=fmt,
                        description="Solve the paper's two-corridor world (Sigma = 2I, "
                        "lambda = 1) and write demo.vtu and demo.png.")
@@ -152,11 +170,9 @@ def build_parser():
     e.add_argument("--costmap", help="costmap YAML (.yaml); the .pgm is written beside it")
     e.add_argument("--v-max", type=_positive_float, help="V mapped to cost 253 "
                    "(default: the largest V)")
-    i = sub.add_parser("info", formatter_class=fmt,
+    sub.add_parser("info", formatter_class=fmt,
                        help="print femnav's version, Python and each backend's version and "
                        "licence")
-    for q in (d, s, c, w, e, i):
-        q.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS)
     return p
 
 

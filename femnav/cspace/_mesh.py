@@ -41,7 +41,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import GeometryError, MeshError
+from ..errors import GeometryError, MeshError, MeshOptionError
 from ..fem import PointLocator
 from ..fem import recover_gradient
 from .._simplex import orient
@@ -250,9 +250,9 @@ def mesh_cspace(cspace: CSpace, h: float, n_theta: int = 18) -> CSpaceMesh:
     A box domain gets the structured grid (:func:`grid_triangles`), a World
     domain :func:`~femnav.mesh_world` of it (its parts become named facets).
     """
-    h = positive_number("h", h, MeshError)
+    h = positive_number("h", h, MeshOptionError)
     if int(n_theta) != n_theta or n_theta < 3:
-        raise MeshError(f"n_theta={n_theta!r} must be an integer >= 3")
+        raise MeshOptionError(f"n_theta={n_theta!r} must be an integer >= 3")
     n_theta = int(n_theta)
     t0 = time.perf_counter()
     if cspace.world is not None:

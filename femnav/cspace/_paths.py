@@ -161,10 +161,10 @@ def descend(field: CSpaceField, poses, *, step: float | None = None, max_steps: 
     Rinv = np.linalg.inv(field.problem.control_cost)
 
     def vflow(z, cells, bary, mode, s):
-        V, g = nav._eval_located(cells, bary)
+        V, g = nav.evaluate_located(cells, bary)
         el = np.flatnonzero(mode == 1)
         if el.size:
-            g[el] = nav._eval_located(cells[el], bary[el], smooth=False)[1]
+            g[el] = nav.evaluate_located(cells[el], bary[el], smooth=False)[1]
         d = -g if flow == "gradient" else -(g @ Rinv.T)
         pr = np.flatnonzero(mode == 2)  # probe: the best of 100 directions
         if pr.size:

@@ -9,7 +9,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .._validate import count, positive_number
+from .._validate import positive_number
 from ..errors import ProblemError, SolverError, warn_deprecated
 from ..fem import assemble, assemble_parts, dirichlet_data, make_basis
 from ..linalg import estimate_value, max_plus_bound, sweep_solve

@@ -7,11 +7,11 @@
   :class:`~femnav.fem.PointLocator` (so concave boundaries and exits are
   decided by the one locator).
 * :func:`grad_p1`, :func:`grad_p2` — ∇V at a located point, the formulas of
-  :meth:`NavigationField._eval_located` (P1 smooth: Ψ-weighted ``psi_gradient``
+  :meth:`NavigationField.evaluate_located` (P1 smooth: Ψ-weighted ``psi_gradient``
   blended by θ into ``nodal_gradient``; P2: isoparametric, Newton-inverted curved
   cells, log-space Ψ_h, the red-refinement P1 fallback) on the arrays of
-  :attr:`NavigationField._eval_tables`, one point at a time with preallocated
-  scratch. ``tests/test_rollout_speed.py`` checks them against ``_eval_located``
+  :meth:`NavigationField.compiled_tables`, one point at a time with preallocated
+  scratch. ``tests/test_rollout_speed.py`` checks them against ``evaluate_located``
   to rounding at random located points: the numpy evaluation stays the reference
   (and the one used by every batch query); these are its per-point transcription.
 

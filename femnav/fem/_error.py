@@ -227,9 +227,9 @@ def error_estimate(field, norm: str = "max", margin: float = 0.0) -> dict:
     live &= ~flat
     cells = np.repeat(np.flatnonzero(live), len(pts))
     bary = np.tile(pts, (int(live.sum()), 1))
-    g_h = field._eval_located(cells, bary, smooth=False)[1]
+    g_h = field.evaluate_located(cells, bary, smooth=False)[1]
     with np.errstate(over="ignore", invalid="ignore"):
-        g_r = field._eval_located(cells, bary, smooth=True)[1]
+        g_r = field.evaluate_located(cells, bary, smooth=True)[1]
     bad = ~np.all(np.isfinite(g_r), axis=1)
     if bad.any():  # psi_gradient overflowed (see the notes): the recovery of V instead
         nodes = t[cells[bad]]

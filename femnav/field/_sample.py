@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import positive_number
-from ..errors import FemnavError
+from ..errors import FemnavError, InputError
 
 __all__ = ["sample_grid", "MAX_GRID_POINTS"]
 
@@ -40,7 +40,7 @@ def sample_grid(field: Any, resolution: float, bounds: Any = None) -> dict[str, 
     d = field.dim
     b = np.asarray(field.bounds if bounds is None else bounds, dtype=float)
     if b.shape != (d, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
-        raise FemnavError(f"bounds={bounds!r} must be {d} pairs (lo, hi) with lo < hi")
+        raise InputError(f"bounds={bounds!r} must be {d} pairs (lo, hi) with lo < hi")
     lo, hi = b[:, 0], b[:, 1]
     n = np.maximum(1, np.ceil((hi - lo) / res - 1e-9)).astype(int)
     if np.prod(n.astype(float)) > MAX_GRID_POINTS:

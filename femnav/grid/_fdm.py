@@ -45,7 +45,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from .._validate import count, positive_number
+from .._validate import positive_number
 from ..errors import FemnavError, FemnavWarning, ProblemError, SolverError
 from ..problem import NavigationProblem
 from ..linalg import SolverOptions, estimate_value, sweep_solve

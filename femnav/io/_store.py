@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..errors import FemnavError, FemnavWarning
+from ..errors import FemnavError, FemnavWarning, InputError
 from ..cspace import CSpaceField, cspace_arrays, cspace_from_arrays, extruded_mesh
 from ._files import FIELD_FORMATS, atomic_path, check_output_path, field_to_meshio
 
@@ -340,10 +340,10 @@ def load_field(path):
     from ..fem import LazyBasis, make_basis
 
     if not isinstance(path, (str, Path)):
-        raise FemnavError(f"field file {path!r} must be a file name (str or Path)")
+        raise InputError(f"field file {path!r} must be a file name (str or Path)")
     path = Path(path)
     if not path.is_file():
-        raise FemnavError(f"field file {str(path)!r} does not exist or is not a file")
+        raise InputError(f"field file {str(path)!r} does not exist or is not a file")
     if path.suffix.lower() == ".vtu":
         arrays, meta = _read_vtu(path)
     else:
@@ -352,7 +352,7 @@ def load_field(path):
                 arrays = {k: data[k] for k in data.files}
             meta = json.loads(str(arrays.pop("meta")))
         except Exception as exc:
-            raise FemnavError(f"{str(path)!r} is not a femnav field file ({exc})") from None
+            raise InputError(f"{str(path)!r} is not a femnav field file ({exc})") from None
     if meta.get("format") != FORMAT:
         raise FemnavError(f"{str(path)!r}: format {meta.get('format')!r}; this femnav "
                           f"({__version__}) reads {FORMAT!r}")
@@ -476,7 +476,7 @@ def _read_vtu(path):
                           "written by femnav's field.save, or was re-saved by another "
                           "program") from None
     except Exception as exc:
-        raise FemnavError(f"{str(path)!r} is not a readable femnav .vtu ({exc})") from None
+        raise InputError(f"{str(path)!r} is not a readable femnav .vtu ({exc})") from None
     d = int(meta["dim"])
     cell, facet = {2: ("triangle", "line"), 3: ("tetra", "triangle")}[d]
     blocks = [(c.type, c.data, i) for i, c in enumerate(m.cells)]

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..errors import SolverError
+from ..errors import ProblemError, SolverError
 from ._krylov import POINTWISE_ERROR, conjugated_solve, krylov_chain, pointwise_cg
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 from ._sa import sa_hierarchy
@@ -270,7 +270,7 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     At = (sp.diags(dinv) @ At).tocsr()
     b = dinv * b
     if solver not in ("direct", "amg"):
-        raise SolverError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
+        raise ProblemError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
     if reuse is not None:
         x = _reused(At, b, Wi, lam, reuse, tol, info)
         if x is not None:
@@ -379,7 +379,7 @@ def _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info, Ad=None):
     Ad = At if Ad is None else Ad  # the setup matrix (see _dropped)
     names = ("air", "rs", "sa")
     if amg not in names + ("auto",):
-        raise SolverError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
+        raise ProblemError(f"amg={amg!r} is not one of 'auto', 'air', 'rs', 'sa'")
     weight = upper_weight(At, Wi)
     info["upper_weight"] = weight
     cache = {}

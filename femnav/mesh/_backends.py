@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._simplex import orient, volumes
-from ..errors import MeshError
+from ..errors import MeshError, MeshOptionError
 from ..geometry import inside_contours
 
 __all__ = ["PSLG", "MESHERS_2D", "MESHERS_3D", "LICENCES", "DEFAULT_MESHER_2D",
@@ -86,7 +86,7 @@ def require(mesher: str):
     try:
         return importlib.import_module(mod)
     except ImportError:
-        raise MeshError(f"mesher={mesher!r} needs the package {pip!r}, which is not installed: "
+        raise MeshOptionError(f"mesher={mesher!r} needs the package {pip!r}, which is not installed: "
                         f"pip install {pip} (licence: {lic})") from None
 
 
@@ -96,7 +96,7 @@ def check_mesher(mesher, dim: int) -> str:
     allowed = MESHERS_2D if dim == 2 else MESHERS_3D
     if not isinstance(mesher, str) or mesher not in allowed:
         opts = ", ".join(f"{m!r} ({LICENCES[m][2]})" for m in allowed)
-        raise MeshError(f"mesher={mesher!r} is not a {dim}D mesher; accepted: {opts}")
+        raise MeshOptionError(f"mesher={mesher!r} is not a {dim}D mesher; accepted: {opts}")
     require(mesher)
     return mesher
 

@@ -23,7 +23,7 @@ import manifold3d as m3d
 import numpy as np
 
 from .._validate import finite
-from ..errors import MeshError
+from ..errors import MeshError, MeshOptionError
 
 __all__ = ["clean_outline", "estimate_elements", "steiner_cap", "check_cap", "tetgen_quality",
            "MAX_OUTLINE_VERTICES", "CLEAN_FRACTION", "MIN_RATIO_LIMIT", "MAX_DIHEDRAL_LIMIT"]
@@ -115,7 +115,7 @@ def check_cap(out: dict, n_before: int, cap: int, max_elements: int, h: float,
     added = len(out.get("vertices", ())) - n_before
     nt = len(out.get("triangles", ()))
     if added >= cap or nt > max_elements:
-        raise MeshError(f"h={h:g} needs more than max_elements={max_elements} triangles "
+        raise MeshOptionError(f"h={h:g} needs more than max_elements={max_elements} triangles "
                         f"({mesher} stopped at {nt} triangles): the world has features "
                         "much smaller than h (narrow gaps, tiny parts, dense outlines); "
                         "use a larger h, simplify the geometry or raise max_elements")
@@ -128,14 +128,14 @@ MIN_RATIO_LIMIT, MAX_DIHEDRAL_LIMIT = 1.1, 18.0
 
 def tetgen_quality(min_ratio, min_dihedral):
     """Validated TetGen quality bounds ``(min_ratio, min_dihedral)``."""
-    min_ratio = finite("min_ratio", min_ratio, error=MeshError)
+    min_ratio = finite("min_ratio", min_ratio, error=MeshOptionError)
     if min_ratio < MIN_RATIO_LIMIT:
-        raise MeshError(f"min_ratio={min_ratio:g} must be >= {MIN_RATIO_LIMIT}: TetGen's "
+        raise MeshOptionError(f"min_ratio={min_ratio:g} must be >= {MIN_RATIO_LIMIT}: TetGen's "
                         "refinement may not terminate for smaller radius-edge ratios (2 is "
                         "the default and guaranteed)")
-    min_dihedral = finite("min_dihedral", min_dihedral, 0.0, error=MeshError)
+    min_dihedral = finite("min_dihedral", min_dihedral, 0.0, error=MeshOptionError)
     if min_dihedral > MAX_DIHEDRAL_LIMIT:
-        raise MeshError(f"min_dihedral={min_dihedral:g} must be <= {MAX_DIHEDRAL_LIMIT:g} "
+        raise MeshOptionError(f"min_dihedral={min_dihedral:g} must be <= {MAX_DIHEDRAL_LIMIT:g} "
                         "degrees: TetGen may not terminate for larger dihedral bounds "
                         "(default 10)")
     return min_ratio, min_dihedral

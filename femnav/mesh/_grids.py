@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from ..errors import MeshError
+from ..errors import MeshError, MeshOptionError
 from ..geometry import inside_contours
 from ._worldmesh import (
     WorldMesh,
@@ -82,7 +82,7 @@ def grid_mesh(world, h) -> WorldMesh:
     """
     hh = np.asarray(h, dtype=float) if np.size(h) in (1, 2) else np.array([np.nan])
     if not np.all(np.isfinite(hh) & (hh > 0)):
-        raise MeshError(f"h={h!r} must be a finite number > 0 or two of them (hx, hy)")
+        raise MeshOptionError(f"h={h!r} must be a finite number > 0 or two of them (hx, hy)")
     polys = [np.asarray(p, float) for p in world.free_space(world.scale / 200).to_polygons()]
     tol = 1e-9 * world.scale
     for p in polys:

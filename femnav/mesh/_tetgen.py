@@ -51,7 +51,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .._simplex import facet_normals, orient, renumber
 from .._validate import count, positive_number, real, spd
-from ..errors import MeshError
+from ..errors import MeshError, MeshOptionError
 from ..geometry import World3D
 from ._backends import DEFAULT_MESHER_3D, NAMES, check_mesher, tetgen_backend
 from ._budget import tetgen_quality as _quality
@@ -78,7 +78,7 @@ def _metric(sigma):
     """``T = (Σ/s)^{-1/2}`` with ``det T = 1`` (identity for isotropic or None)."""
     if sigma is None:
         return np.eye(3)
-    w, Q = np.linalg.eigh(spd("sigma", sigma, 3, error=MeshError))
+    w, Q = np.linalg.eigh(spd("sigma", sigma, 3, error=MeshOptionError))
     w = w / np.cbrt(w.prod())
     return Q @ np.diag(w ** -0.5) @ Q.T
 
@@ -254,12 +254,12 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     backend = tetgen_backend
     if check_mesher(mesher, 3) == "gmsh":
         from ._gmsh import gmsh_backend_3d as backend
-    h = positive_number("h", real("h", h, MeshError), MeshError)
+    h = positive_number("h", real("h", h, MeshOptionError), MeshError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
+        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshOptionError), MeshError)
     auto = isinstance(refine, str) and refine == "auto"
-    refine = 0 if auto else count("refine", refine, 0, MeshError)
-    max_elements = count("max_elements", max_elements, 1, MeshError)
+    refine = 0 if auto else count("refine", refine, 0, MeshOptionError)
+    max_elements = count("max_elements", max_elements, 1, MeshOptionError)
     min_ratio, min_dihedral = _quality(min_ratio, min_dihedral)
     goal_h = min(goal_h or h, h)
     times = {}
@@ -283,7 +283,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
         refine = 1 if est <= AUTO_REFINE2_TETS else 2
         H, free, V, F, leaf, leaf_part, leaf_surf, vmax, est = surface(refine)
     if est > max_elements:
-        raise MeshError(f"h={h:g} would give about {est:.3g} tetrahedra, more than "
+        raise MeshOptionError(f"h={h:g} would give about {est:.3g} tetrahedra, more than "
                         f"max_elements={max_elements}; use a larger h or raise max_elements")
     _check_slivers(world, V, F, leaf_part[leaf])
     holes = _hole_points(V, F)
@@ -300,7 +300,7 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
                         "free space")
     n_tetgen = len(elem)
     if len(node) - len(V) >= cap or n_tetgen > budget:
-        raise MeshError(f"h={h:g} needs more than max_elements={max_elements} tetrahedra "
+        raise MeshOptionError(f"h={h:g} needs more than max_elements={max_elements} tetrahedra "
                         f"({NAMES[mesher]} stopped at {n_tetgen} tetrahedra, {len(node) - len(V)} added "
                         "points): the world has features much smaller than h (thin gaps, "
                         "small parts, fine surfaces) or the quality bounds are too strict; use "

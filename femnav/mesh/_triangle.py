@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from .._compat import jit
 from .._simplex import renumber
 from .._validate import count, finite, positive_number, real, spd
-from ..errors import MeshError
+from ..errors import MeshError, MeshOptionError
 from ..geometry import World
 from ._backends import DEFAULT_MESHER_2D, NAMES, PSLG, check_mesher, triangle_backend
 from ._budget import check_cap, clean_outline, estimate_elements, steiner_cap
@@ -176,24 +176,24 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         package is not installed (the message says what to install).
     """
     backend = _backend(mesher)
-    h = positive_number("h", real("h", h, MeshError), MeshError)
+    h = positive_number("h", real("h", h, MeshOptionError), MeshError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshError), MeshError)
+        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshOptionError), MeshError)
     goal_h = min(goal_h or h, h)
-    min_angle = finite("min_angle", min_angle, 0.0, error=MeshError)
+    min_angle = finite("min_angle", min_angle, 0.0, error=MeshOptionError)
     if min_angle > 33.0:
-        raise MeshError(f"min_angle={min_angle:g} must be <= 33 degrees: Triangle does not "
+        raise MeshOptionError(f"min_angle={min_angle:g} must be <= 33 degrees: Triangle does not "
                         "terminate above about 34")
-    max_elements = count("max_elements", max_elements, 1, MeshError)
+    max_elements = count("max_elements", max_elements, 1, MeshOptionError)
     if size is not None and not callable(size):
-        raise MeshError(f"size={size!r} must be None or a callable x (N, 2) -> (N,) sizes")
+        raise MeshOptionError(f"size={size!r} must be None or a callable x (N, 2) -> (N,) sizes")
     if not isinstance(world, World):
-        raise MeshError(f"world must be a femnav World, got {type(world).__name__}")
+        raise MeshOptionError(f"world must be a femnav World, got {type(world).__name__}")
     times = {}
     t0 = time.perf_counter()
     T = np.eye(2)
     if sigma is not None:
-        w, Q = np.linalg.eigh(spd("sigma", sigma, 2, error=MeshError))
+        w, Q = np.linalg.eigh(spd("sigma", sigma, 2, error=MeshOptionError))
         w = w / np.sqrt(w.prod())
         T = Q @ np.diag(w ** -0.5) @ Q.T
     smin = np.linalg.svd(T, compute_uv=False)[-1]
@@ -210,7 +210,7 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
                  for s in world.goals.values() for p in s.section(goal_h).to_polygons())
         est += 1.6 * gl * smin * (hy / 0.3) / (_EQ_AREA * gy * hy)
     if est > max_elements:
-        raise MeshError(f"h={h:g} would give about {est:.3g} triangles, more than "
+        raise MeshOptionError(f"h={h:g} would give about {est:.3g} triangles, more than "
                         f"max_elements={max_elements}; use a larger h or raise max_elements")
     names = list(world.part_names)
     labels = _label_edges(world, polys, h, goal_h)

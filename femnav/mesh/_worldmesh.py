@@ -20,7 +20,7 @@ import skfem
 
 from .._compat import jit
 from .._simplex import facet_normals
-from ..errors import MeshError
+from ..errors import MeshError, MeshOptionError
 
 __all__ = ["WorldMesh", "simplex_mesh", "mesh_entities", "simplex_entities", "facet_index",
            "with_named_boundaries", "load_mesh", "components_without_goal", "outward_normals",
@@ -284,7 +284,7 @@ def load_mesh(path) -> WorldMesh:
     import meshio
 
     if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
-        raise MeshError(f"load_mesh path={path!r} must be a file name (str or Path)")
+        raise MeshOptionError(f"load_mesh path={path!r} must be a file name (str or Path)")
     if not Path(path).is_file():
         raise MeshError(f"cannot read mesh file {str(path)!r}: no such file")
     try:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._progress import stage
 from .._validate import count, seed_sequence
-from ..errors import FemnavError
+from ..errors import FemnavError, InputError
 
 __all__ = ["sweep"]
 
@@ -99,16 +99,16 @@ def sweep(make_problem: Callable[..., Any], params: Mapping[str, list], *,
     ...                  measure=lambda f, rng: {"V0": float(f.value([1.0, 1.0]))})
     """
     if not callable(make_problem):
-        raise FemnavError(f"make_problem={make_problem!r} must be callable")
+        raise InputError(f"make_problem={make_problem!r} must be callable")
     if measure is not None and not callable(measure):
-        raise FemnavError(f"measure={measure!r} must be callable or None")
+        raise InputError(f"measure={measure!r} must be callable or None")
     if not isinstance(params, Mapping) or not params:
-        raise FemnavError(f"params={params!r} must be a non-empty dict name -> list of values")
+        raise InputError(f"params={params!r} must be a non-empty dict name -> list of values")
     for name, values in params.items():
         if not isinstance(name, str) or isinstance(values, (str, bytes)) or not hasattr(
                 values, "__len__") or len(values) == 0:
-            raise FemnavError(f"params[{name!r}]={values!r} must be a non-empty list of values")
-    replicates = count("replicates", replicates, 1, FemnavError)
+            raise InputError(f"params[{name!r}]={values!r} must be a non-empty list of values")
+    replicates = count("replicates", replicates, 1, InputError)
     solve_kwargs = dict(solve or {})
     unknown = set(solve_kwargs) - _solve_keywords()
     if unknown:

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import GeometryError, ProblemError, positive_number
 
-__all__ = ["real_array", "finite", "spd", "psd", "points", "positive_number", "count", "seed_sequence",
+__all__ = ["MATCHED_NOISE_TOL", "real_array", "finite", "spd", "psd", "points", "positive_number", "count", "seed_sequence",
            "matched_noise_residual", "vector", "real"]
 
 
@@ -128,6 +128,12 @@ def seed_sequence(seed, name="seed", error=ProblemError):
     if seed is None or isinstance(seed, np.random.SeedSequence):
         return np.random.SeedSequence(seed) if seed is None else seed
     return np.random.SeedSequence(count(name, seed, 0, error))
+
+
+#: relative mismatch ``‖λGR⁻¹Gᵀ − Σ‖_F / ‖Σ‖_F`` above which the matched-noise condition
+#: counts as broken (a warning): rounding in a G and R written by hand stays far below
+#: (~1e-15), a real mismatch (another noise or control cost) is far above
+MATCHED_NOISE_TOL = 1e-6
 
 
 def matched_noise_residual(G, R, lam, sigma):

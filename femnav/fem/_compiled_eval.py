@@ -27,6 +27,7 @@ import numpy as np
 
 from .._compat import HAVE_NUMBA as AVAILABLE
 from .._compat import jit
+from ..field import PSI_FLOOR
 
 __all__ = ["AVAILABLE", "jit", "walk", "grad_p1", "grad_p2", "WALK_STEPS"]
 
@@ -84,7 +85,7 @@ def _log_weights(Vn, b, lam, w):
     s = 0.0
     for k in range(n):
         s += max(b[k], 0.0) * math.exp(-(Vn[k] - m) / lam)
-    V = m - lam * math.log(max(s, 1e-300))
+    V = m - lam * math.log(max(s, PSI_FLOOR))
     if not s > 1e-250:  # on the face opposite the smallest V: log-sum-exp
         zmax = -np.inf
         for k in range(n):

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._simplex import lambda_gradients, longest_edges
-from .._validate import matched_noise_residual
+from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -514,7 +514,7 @@ class NavigationField(FieldMethods):
                 new.__dict__[key] = self.__dict__[key]
         if G is not None and not callable(G):
             S = self.lam * G @ np.linalg.solve(new.control_cost, G.T)
-            if matched_noise_residual(G, new.control_cost, self.lam, self.problem.sigma) > 1e-6:
+            if matched_noise_residual(G, new.control_cost, self.lam, self.problem.sigma) > MATCHED_NOISE_TOL:
                 warnings.warn(f"λ G R⁻¹ Gᵀ = {S.tolist()} differs from sigma = "
                               f"{self.problem.sigma.tolist()}: V is not the value of this "
                               "control problem (matched noise broken)", FemnavWarning,

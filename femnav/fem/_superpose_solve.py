@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import FemnavWarning, ProblemError, SolverError
+from ..field import PSI_FLOOR
 from ..mesh import WorldMesh
 from ._assemble import assemble, assemble_parts, dirichlet_data, smooth_nodal, wave_vectors
 from ._solve import solve_mesh
@@ -216,7 +217,7 @@ def _signed_sweeps(A, interior, dofs, phi, W, lam, what, kw):
             break
         scale = V
     info["sweeps"] = sweep + 1
-    V[interior] = scale[interior] - lam * np.log(np.maximum(mag, 1e-300))
+    V[interior] = scale[interior] - lam * np.log(np.maximum(mag, PSI_FLOOR))
     return V, np.sign(Phi), info
 
 

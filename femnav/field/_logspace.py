@@ -30,8 +30,11 @@ import math
 
 import numpy as np
 
-__all__ = ["P2_FLOOR", "log_p1", "log_p1_one", "log_p2", "psi_weights"]
+__all__ = ["PSI_FLOOR", "P2_FLOOR", "log_p1", "log_p1_one", "log_p2", "psi_weights"]
 
+#: floor of an interpolated Ψ sum before its log: the smallest normal double is 2.2e-308,
+#: so V stays finite (at most the cell's min V + 690 λ) where a sum rounds to 0 or below
+PSI_FLOOR = 1e-300
 P2_FLOOR = 1e-3  # P2: Ψ_h below this share of Σ|Nₖ|Ψₖ falls back to the V interpolant
 _EXP_MAX = 700.0  # exponent cap of the gradient weights (never overflows)
 
@@ -58,7 +61,7 @@ def psi_weights(Vn, b, lam):
     b = np.maximum(b, 0.0)
     m = Vn.min(axis=1)
     s = np.einsum("nk,nk->n", b, np.exp(-(Vn - m[:, None]) / lam))
-    V = m - lam * np.log(np.maximum(s, 1e-300))
+    V = m - lam * np.log(np.maximum(s, PSI_FLOOR))
     tiny = ~(s > 1e-250)  # on the face opposite the smallest V: log-sum-exp
     if tiny.any():
         with np.errstate(divide="ignore"):

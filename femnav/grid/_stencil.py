@@ -42,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ProblemError
+from ..field import PSI_FLOOR
 
 __all__ = ["grid_axes", "grid_rows", "directions", "crossings", "ghost_values", "THETA_MIN"]
 
@@ -499,5 +500,5 @@ def ghost_values(V, free, used, ghost, lam):
     acc /= np.bincount(inv, minlength=len(nodes))
     sign = np.ones(len(V), np.int8)
     sign[nodes] = np.where(acc < 0, -1, 1)
-    V[nodes] = m - lam * np.log(np.maximum(np.abs(acc), 1e-300))
+    V[nodes] = m - lam * np.log(np.maximum(np.abs(acc), PSI_FLOOR))
     return sign if (sign < 0).any() else None

@@ -70,7 +70,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .._validate import matched_noise_residual
+from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -138,7 +138,7 @@ def _check_scale(Gx, Bx, Se, Rm, A, S, aa, lam):
 
 def problem_from_dynamics(problem_class: type, world, f: Callable | None = None, G=None, B=None,
                           noise_cov=1.0, R=1.0, q=None, costs: Mapping | None = None,
-                          tol: float = 1e-6, *, n_samples: int = 64, seed: int = 0,
+                          tol: float = MATCHED_NOISE_TOL, *, n_samples: int = 64, seed: int = 0,
                           dirichlet: str | None = None):
     """A ``problem_class`` (:class:`~femnav.NavigationProblem`) from ``dx = (f + G u) dt + B L dω``.
 

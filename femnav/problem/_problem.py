@@ -32,7 +32,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .._validate import finite as _finite
-from .._validate import matched_noise_residual
+from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -232,16 +232,16 @@ class NavigationProblem:
         object.__setattr__(self, "G", G)
         object.__setattr__(self, "R", _spd("R", self.R, G.shape[1]))
         mis = matched_noise_residual(G, self.R, self.lam, self.sigma)
-        if mis > 1e-6:
+        if mis > MATCHED_NOISE_TOL:
             S = self.lam * G @ np.linalg.solve(self.R, G.T)  # for the message
             warnings.warn(f"G, R: λ G R⁻¹ Gᵀ = {S.tolist()} differs from sigma = "
-                          f"{self.sigma.tolist()} (relative mismatch {mis:.3g} > 1e-6): V is "
+                          f"{self.sigma.tolist()} (relative mismatch {mis:.3g} > {MATCHED_NOISE_TOL:g}): V is "
                           "not the value of this control problem (matched noise broken)",
                           FemnavWarning, stacklevel=3)
 
     @classmethod
     def from_dynamics(cls, world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None,
-                      costs=None, tol=1e-6, **kwargs):
+                      costs=None, tol=MATCHED_NOISE_TOL, **kwargs):
         """The problem of ``dx = (f + G u) dt + B L dω``; see :func:`femnav.from_dynamics`."""
         return problem_from_dynamics(cls, world, f, G, B, noise_cov, R, q=q, costs=costs,
                                      tol=tol, **kwargs)
@@ -391,7 +391,7 @@ class NavigationProblem:
 
 
 def from_dynamics(world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None, costs=None,
-                  tol: float = 1e-6, **kwargs) -> NavigationProblem:
+                  tol: float = MATCHED_NOISE_TOL, **kwargs) -> NavigationProblem:
     return problem_from_dynamics(NavigationProblem, world, f, G, B, noise_cov, R, q=q,
                                  costs=costs, tol=tol, **kwargs)
 

@@ -13,6 +13,7 @@ import pytest
 from exact import annulus_log_psi
 
 import femnav as fn
+import femnav.fem
 from femnav.fem import solve_adaptive
 
 A, B, LAM, S2, PHI = 0.1, 3.0, 0.7, 1.5, 20.0
@@ -179,7 +180,7 @@ def test_solve_adapt_keyword_is_solve_adaptive():
     world = fn.World(fn.disc((0, 0), 3.0), goals={"g": fn.disc((0, 0), 0.5)})
     problem = fn.NavigationProblem(world, sigma=1.0, lam=0.7, costs={"g": 0.0, "wall": 3.0})
     a = fn.solve(problem, h=0.5, adapt={"tol": 0.05, "max_steps": 2})
-    b = fn.pde.solve_adaptive(problem, 0.5, tol=0.05, max_steps=2)
+    b = fn.fem.solve_adaptive(problem, 0.5, tol=0.05, max_steps=2)
     assert [r["unknowns"] for r in a.info["adapt"]["history"]] == \
         [r["unknowns"] for r in b.info["adapt"]["history"]]
     np.testing.assert_array_equal(a.V, b.V)
@@ -234,7 +235,7 @@ def test_margin_lets_the_loop_past_the_corners_of_a_costly_wall():
                                                                 "wall": 10.0})
     f = solve_adaptive(p, 0.3, tol=0.1, margin=0.1, max_steps=6)
     assert f.info["adapt"]["stopped"] == "tol" and f.info["adapt"]["margin"] == 0.1
-    e = fn.field.error_estimate(f, "max", margin=0.1)
+    e = fn.fem.error_estimate(f, "max", margin=0.1)
     assert e["estimate"] <= 0.1 and e["excluded"].any()
     with pytest.raises(fn.ProblemError, match="margin"):
         solve_adaptive(p, 0.3, tol=0.1, margin=-0.5)

@@ -239,7 +239,7 @@ def error_estimate(field, norm: str = "max", margin: float = 0.0) -> dict:
     rho = _rho(field, t, h_all)
     # κh not small (θ = 1: V, not Ψ, is linear across a cell, the field interpolates V):
     # the recovery of V without the walls' unresolved climbs (see _linear_recovery)
-    lin = field._theta[t].min(axis=1) >= 1.0
+    lin = field.vertex_blend[t].min(axis=1) >= 1.0
     climb = _climb_cells(field, t, rho, on_b)
     if (lin & live).any() and climb.any():
         G = _linear_recovery(field, t, live, climb)

@@ -31,6 +31,7 @@ from ..geometry import World
 from ._backends import DEFAULT_MESHER_2D, NAMES, PSLG, check_mesher, triangle_backend
 from ._budget import check_cap, clean_outline, estimate_elements, steiner_cap
 from ._curvesplit import split_curved_segments
+from ._valid import check_valid, guarded_moves
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
@@ -273,11 +274,15 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
                             out["segments"])
     bseg = np.sort(bseg, axis=1)
     bmark = out["segment_markers"].reshape(-1) - 1
-    # put boundary vertices that the mesher inserted on chords back on their curve
+    # put boundary vertices that the mesher inserted on chords back on their curve; where
+    # outlines meet or nearly meet a full move can fold cells (both cells of a facet on one
+    # side): such moves are halved until no cell turns over (see guarded_moves)
     bc = ecurve[bmark]
+    p_mesher = p.copy()
     for ci in np.unique(bc[bc >= 0]):
         nodes = np.unique(bseg[bc == ci])
         p[nodes] = curves[ci].project(p[nodes])
+    p, n_held = guarded_moves(p_mesher, p, tri)
     # the projection moves boundary vertices off the mesher's Delaunay positions
     # (and gmsh's meshes need not be Delaunay at all): flip back to a
     # (constrained) Delaunay mesh in the Σ-metric, so every edge with an interior
@@ -289,6 +294,8 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     if len(bad):
         tri, n_flips, ent = _flip_near(p @ T.T, np.ascontiguousarray(mesh.t.T), ent, bad)
         mesh = simplex_mesh(p, tri)
+    check_valid(mesh.p.T, mesh.t.T, f"the {NAMES[mesher]} mesh after projection and flips",
+                entities=(ent[0], ent[1], ent[2]))
     fidx = facet_index(mesh, bseg, ent[0])
     if np.any(fidx < 0):
         raise MeshError(f"internal: a boundary segment from {NAMES[mesher]} is not a mesh facet")
@@ -303,6 +310,7 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     times["facets"] = time.perf_counter() - t0
     stats = {"n_elements": mesh.nelements, "n_vertices": mesh.nvertices,
              "estimated_elements": est, "delaunay_flips": n_flips, "seconds": times,
+             "projections_held": n_held,
              "outline_cleaned": cleaned, "mesher": mesher}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      fidx[keep], bc[keep], curves, stats, entities=ent)

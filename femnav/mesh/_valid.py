@@ -1,0 +1,182 @@
+"""Valid simplex meshes: no flat cell, no fold, no overlap.
+
+A mesh is *valid* when
+
+* every cell has a non-zero signed area (volume), relative to the mesh's largest;
+* every interior facet has its two cells on opposite sides of it (no fold: a
+  fold leaves the M-matrix sign pattern intact but the rows stop reproducing
+  linear functions, an inconsistent scheme);
+* in 2D, the angles of the cells at each interior vertex sum to 2π (no overlap:
+  a patch that winds twice around its vertex sums to 4π, one that leaves a gap
+  to less than 2π).
+
+:func:`fold_report` measures the three; :func:`check_valid` raises a
+:class:`~femnav.MeshError` that names the first bad places. scikit-fem's meshes
+keep no orientation (it sorts each cell's vertices), so orientation is judged per
+facet pair, not by the sign of each cell alone.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import MeshError
+
+__all__ = ["fold_report", "check_valid", "guarded_moves", "signed_volumes", "FLAT_CELL", "ANGLE_SUM_TOL"]
+
+#: a cell is flat when |signed volume| ≤ this × the largest one (rounding of a good cell
+#: is ~1e-16 of it; the meshers' own slivers are far above)
+FLAT_CELL = 1e-12
+#: |Σ angles − 2π| at an interior vertex above this (radians) is an overlap or a gap
+ANGLE_SUM_TOL = 1e-6
+
+
+def signed_volumes(p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Signed area (2D) or volume (3D) of each cell, ``p : (n, d)``, ``t : (m, d+1)`` → ``(m,)``."""
+    v0 = p[t[:, 0]]
+    J = np.stack([p[t[:, k]] - v0 for k in range(1, t.shape[1])], axis=2)  # (m, d, d)
+    fact = 2.0 if p.shape[1] == 2 else 6.0
+    return np.linalg.det(J) / fact
+
+
+def _side(p: np.ndarray, face: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Signed distance-like orientation of points ``q : (k, d)`` against facets ``face``."""
+    a = p[face[:, 0]]
+    if p.shape[1] == 2:
+        b = p[face[:, 1]]
+        return (b[:, 0] - a[:, 0]) * (q[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (q[:, 0] - a[:, 0])
+    b, c = p[face[:, 1]], p[face[:, 2]]
+    return np.einsum("kd,kd->k", np.cross(b - a, c - a), q - a)
+
+
+def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> dict[str, Any]:
+    """The validity of a simplex mesh.
+
+    Parameters
+    ----------
+    p : (n, d) float
+        Vertices (d = 2 or 3).
+    t : (m, d+1) int
+        Cells.
+    entities : (facets, t2f, f2t), optional
+        The mesh's facets as :func:`~femnav.mesh.simplex_entities` gives them
+        (made when not given).
+
+    Returns
+    -------
+    dict
+        ``flat``: indices of flat cells; ``folded``: ``(k, 2)`` cell pairs whose
+        shared facet has both on one side; ``overlap``: (2D) interior vertices
+        whose angle sum is not 2π, with ``angle_sum`` their sums; ``valid``: bool.
+    """
+    from ._worldmesh import simplex_entities
+
+    p = np.asarray(p, dtype=float)
+    t = np.ascontiguousarray(t, dtype=np.int64)
+    d = p.shape[1]
+    vol = signed_volumes(p, t)
+    big = float(np.abs(vol).max(initial=0.0))
+    flat = np.flatnonzero(np.abs(vol) <= FLAT_CELL * big)
+    if entities is None:
+        import skfem
+
+        ref = (skfem.MeshTri if d == 2 else skfem.MeshTet).elem.refdom.facets
+        entities = simplex_entities(t, ref, len(p))
+    facets, _, f2t = entities
+    face = np.asarray(facets).T.astype(np.int64)
+    inner = np.flatnonzero(np.asarray(f2t)[1] >= 0)
+    face, c1, c2 = face[inner], np.asarray(f2t)[0, inner], np.asarray(f2t)[1, inner]
+    fsum = face.sum(axis=1)
+    q1 = p[t[c1].sum(axis=1) - fsum]  # the vertex of each cell opposite the facet
+    q2 = p[t[c2].sum(axis=1) - fsum]
+    s1, s2 = _side(p, face, q1), _side(p, face, q2)
+    tiny = (FLAT_CELL * big) ** 2
+    folded = np.flatnonzero(s1 * s2 >= -tiny)
+    out: dict[str, Any] = {"flat": flat, "folded": np.column_stack([c1[folded], c2[folded]]),
+                           "overlap": np.zeros(0, int), "angle_sum": np.zeros(0)}
+    if d == 2:
+        ang = np.zeros(len(p))
+        for i in range(3):
+            o, u, v = t[:, i], t[:, (i + 1) % 3], t[:, (i + 2) % 3]
+            e1, e2 = p[u] - p[o], p[v] - p[o]
+            cross = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+            np.add.at(ang, o, np.arctan2(cross, np.einsum("ij,ij->i", e1, e2)))
+        interior = np.zeros(len(p), bool)
+        interior[t.ravel()] = True
+        bface = np.asarray(facets)[:, np.asarray(f2t)[1] < 0]
+        interior[bface.ravel()] = False
+        bad = np.flatnonzero(interior & (np.abs(ang - 2 * np.pi) > ANGLE_SUM_TOL))
+        out["overlap"], out["angle_sum"] = bad, ang[bad]
+    out["valid"] = not (len(flat) or len(folded) or len(out["overlap"]))
+    return out
+
+
+def check_valid(p: np.ndarray, t: np.ndarray, where: str = "the mesh",
+                entities: tuple | None = None) -> None:
+    """Raise a :class:`~femnav.MeshError` naming the first bad places unless the mesh is valid
+    (see :func:`fold_report`); ``where`` names the step that made it."""
+    r = fold_report(p, t, entities)
+    if r["valid"]:
+        return
+    p = np.asarray(p, dtype=float)
+    t = np.asarray(t, dtype=np.int64)
+    parts = []
+    if len(r["flat"]):
+        parts.append(f"{len(r['flat'])} flat cells (first at "
+                     f"{np.round(p[t[r['flat'][0]]].mean(axis=0), 6).tolist()})")
+    if len(r["folded"]):
+        parts.append(f"{len(r['folded'])} folded facets (cells on one side; first at "
+                     f"{np.round(p[t[r['folded'][0, 0]]].mean(axis=0), 6).tolist()})")
+    if len(r["overlap"]):
+        k = r["overlap"][0]
+        parts.append(f"{len(r['overlap'])} interior vertices whose angles do not sum to 2π "
+                     f"(first at {np.round(p[k], 6).tolist()}: {r['angle_sum'][0] / np.pi:.4g}π)")
+    raise MeshError(f"{where} is not a valid mesh: {'; '.join(parts)}. This is a femnav bug "
+                    "where outlines meet or nearly meet; a slightly different h, or "
+                    "mesher='triangle', usually avoids it until it is fixed")
+
+
+def guarded_moves(p0: np.ndarray, p1: np.ndarray, t: np.ndarray, rounds: int = 40
+                  ) -> tuple[np.ndarray, int]:
+    """Vertex moves ``p0 → p1`` (e.g. onto curves) held back where they would fold a cell.
+
+    A cell *turns over* when its signed volume changes sign or falls to a tenth of
+    what it was. The moved vertices of such cells go back halfway to ``p0``, and again
+    until no cell turns over (at most ``rounds`` times; then they stay at ``p0``).
+
+    Parameters
+    ----------
+    p0 : (n, d) float
+        A valid mesh's vertices.
+    p1 : (n, d) float
+        The wanted positions.
+    t : (m, d+1) int
+
+    Returns
+    -------
+    p : (n, d) float
+    n_held : int
+        How many vertices did not reach ``p1``.
+    """
+    t = np.asarray(t, dtype=np.int64)
+    v0 = signed_volumes(p0, t)
+    moved = np.any(p1 != p0, axis=1)
+    if not moved.any():
+        return p1, 0
+    # only cells with a moved vertex can turn over
+    cand = np.flatnonzero(moved[t].any(axis=1))
+    tc = t[cand]
+    p = p1.copy()
+    held = np.zeros(len(p0), bool)
+    for k in range(rounds + 1):
+        v = signed_volumes(p, tc)
+        bad = ~(v * np.sign(v0[cand]) > 0.1 * np.abs(v0[cand]))
+        if not bad.any():
+            break
+        verts = np.unique(tc[bad])
+        verts = verts[moved[verts]]
+        held[verts] = True
+        p[verts] = p0[verts] if k == rounds else 0.5 * (p[verts] + p0[verts])
+    return p, int(held.sum())

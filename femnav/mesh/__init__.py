@@ -19,9 +19,13 @@ from ._tetgen import mesh_world3d, p2_mesh3d, TETS_PER_VOLUME, AUTO_REFINE_TETS,
 from ._backends import MESHERS_2D, MESHERS_3D
 from ._grids import grid_mesh, structured_grid
 from ._match import check_mesh_matches
+from ._valid import fold_report, check_valid, guarded_moves
 
 __all__ = [
     "check_mesh_matches",
+    "fold_report",
+    "check_valid",
+    "guarded_moves",
     "WorldMesh",
     "mesh_world",
     "load_mesh",

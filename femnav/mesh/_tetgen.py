@@ -57,6 +57,7 @@ from ._backends import DEFAULT_MESHER_3D, NAMES, check_mesher, tetgen_backend
 from ._budget import tetgen_quality as _quality
 from ._snap import drop_boundary_caps, snap_vertices
 from ._split import red_refine
+from ._valid import check_valid
 from ._worldmesh import (
     DEFAULT_MAX_ELEMENTS,
     WorldMesh,
@@ -340,6 +341,8 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     t0 = time.perf_counter()
     mesh = simplex_mesh(p, t)
     ent = mesh_entities(mesh)
+    check_valid(mesh.p.T, mesh.t.T, f"the {mesher} mesh after projection and refinement",
+                entities=ent)
     bf, idx = _match_facets(ent, faces)
     bleaf = np.where(idx >= 0, fleaf[np.maximum(idx, 0)], -1)
     if np.any(bleaf < 0):

@@ -270,10 +270,12 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
     t0 = time.perf_counter()
     # vertices in a space-filling-curve order, cells by their first vertex: the
     # mesher's insertion order scatters neighbours (see locality_order)
-    p, tri, bseg = renumber(out["vertices"] @ np.linalg.inv(T).T, out["triangles"],
-                            out["segments"])
+    verts, tris, segs_out, smarks = _drop_unused(out["vertices"], out["triangles"],
+                                                 out["segments"],
+                                                 out["segment_markers"].reshape(-1))
+    p, tri, bseg = renumber(verts @ np.linalg.inv(T).T, tris, segs_out)
     bseg = np.sort(bseg, axis=1)
-    bmark = out["segment_markers"].reshape(-1) - 1
+    bmark = smarks - 1
     # put boundary vertices that the mesher inserted on chords back on their curve; where
     # outlines meet or nearly meet a full move can fold cells (both cells of a facet on one
     # side): such moves are halved until no cell turns over (see guarded_moves)
@@ -314,6 +316,21 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
              "outline_cleaned": cleaned, "mesher": mesher}
     return WorldMesh(mesh, {n: world.part_class(n) for n in boundaries},
                      fidx[keep], bc[keep], curves, stats, entities=ent)
+
+
+def _drop_unused(v, tri, seg, marks):
+    """The mesher's vertices without those no triangle uses (a duplicate of an input
+    vertex, which Triangle keeps in its list: a DOF coupled to nothing), and the
+    segments between used vertices."""
+    used = np.zeros(len(v), bool)
+    used[np.asarray(tri).ravel()] = True
+    if used.all():
+        return v, tri, seg, marks
+    new = np.full(len(v), -1, np.int64)
+    new[used] = np.arange(int(used.sum()))
+    seg = new[np.asarray(seg)]
+    ok = (seg >= 0).all(axis=1)
+    return v[used], new[np.asarray(tri)], seg[ok], np.asarray(marks)[ok]
 
 
 def is_delaunay(p, t, entities) -> bool:

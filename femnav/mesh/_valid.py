@@ -18,6 +18,7 @@ facet pair, not by the sign of each cell alone.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -26,8 +27,9 @@ from ..errors import MeshError
 
 __all__ = ["fold_report", "check_valid", "guarded_moves", "signed_volumes", "FLAT_CELL", "ANGLE_SUM_TOL"]
 
-#: a cell is flat when |signed volume| ≤ this × the largest one (rounding of a good cell
-#: is ~1e-16 of it; the meshers' own slivers are far above)
+#: a cell is flat when d!·|signed volume| ≤ this × the product of its edges from vertex 0
+#: (collinear / coplanar vertices up to rounding; as the assembly's test in
+#: :mod:`femnav.linalg._scatter`): a tiny but well-shaped cell in a narrow gap is not flat
 FLAT_CELL = 1e-12
 #: |Σ angles − 2π| at an interior vertex above this (radians) is an overlap or a gap
 ANGLE_SUM_TOL = 1e-6
@@ -77,8 +79,9 @@ def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> 
     t = np.ascontiguousarray(t, dtype=np.int64)
     d = p.shape[1]
     vol = signed_volumes(p, t)
-    big = float(np.abs(vol).max(initial=0.0))
-    flat = np.flatnonzero(np.abs(vol) <= FLAT_CELL * big)
+    edges = np.prod([np.linalg.norm(p[t[:, k]] - p[t[:, 0]], axis=1) for k in range(1, d + 1)],
+                    axis=0)
+    flat = np.flatnonzero(np.abs(vol) * math.factorial(d) <= FLAT_CELL * edges)
     if entities is None:
         import skfem
 
@@ -92,8 +95,9 @@ def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> 
     q1 = p[t[c1].sum(axis=1) - fsum]  # the vertex of each cell opposite the facet
     q2 = p[t[c2].sum(axis=1) - fsum]
     s1, s2 = _side(p, face, q1), _side(p, face, q2)
-    tiny = (FLAT_CELL * big) ** 2
-    folded = np.flatnonzero(s1 * s2 >= -tiny)
+    # both opposite vertices strictly on one side (a vertex on the facet's line/plane
+    # makes a flat cell, reported as such)
+    folded = np.flatnonzero((np.sign(s1) == np.sign(s2)) & (s1 != 0))
     out: dict[str, Any] = {"flat": flat, "folded": np.column_stack([c1[folded], c2[folded]]),
                            "overlap": np.zeros(0, int), "angle_sum": np.zeros(0)}
     if d == 2:
@@ -161,7 +165,7 @@ def guarded_moves(p0: np.ndarray, p1: np.ndarray, t: np.ndarray, rounds: int = 4
         How many vertices did not reach ``p1``.
     """
     t = np.asarray(t, dtype=np.int64)
-    v0 = signed_volumes(p0, t)
+    v0 = signed_volumes(p0, t)  # the mesher's cells, valid
     moved = np.any(p1 != p0, axis=1)
     if not moved.any():
         return p1, 0

@@ -182,3 +182,17 @@ def test_drift_rates_reproduce_the_drift_and_cut_the_spread_across_it():
     s, c = np.sin(th), np.cos(th)
     assert np.allclose(var, h * s * c * (c - s), atol=1e-12)
     assert var[-1] < 1e-12 and np.all(var <= h * s * c * (s + c) + 1e-15)
+
+
+@pytest.mark.parametrize("goal", [
+    lambda X: np.linalg.norm(X - 5.0, axis=1) - 0.3,            # outside the box
+    lambda X: np.linalg.norm(X - 0.33, axis=1) < 0.01,           # a predicate thinner than h
+    lambda X: np.full(len(X), False),                             # empty
+    lambda X: np.linalg.norm(X - 0.1, axis=1) - 0.05,            # a distance between nodes
+])
+def test_a_goal_without_grid_nodes_is_refused(goal):
+    """V would be the wall cost everywhere: refused with the h it was tried at."""
+    world = fn.ImplicitWorld(bounds=[(-1, 1)] * 2, obstacles={}, goals={"goal": goal})
+    pr = fn.NavigationProblem(world, sigma=1.0, lam=1.0, costs={"goal": 0.0, "wall": 3.0})
+    with pytest.raises(fn.ProblemError, match=r"goals\['goal'\] holds no grid node"):
+        fn.solve(pr, 0.2)

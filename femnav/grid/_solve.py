@@ -207,6 +207,7 @@ def _classify(problem, origin, hs, shape, chunk: int = 1 << 18, exit_costs: bool
         else problem.boundary_cost
     free = np.ones(total, bool)
     phi = np.full(total, np.nan)
+    goal_nodes = dict.fromkeys(world.goals, 0)
     for s0 in range(0, total, chunk):
         idx = np.arange(s0, min(total, s0 + chunk))
         g = np.array(np.unravel_index(idx, tuple(shape))).T
@@ -221,11 +222,21 @@ def _classify(problem, origin, hs, shape, chunk: int = 1 << 18, exit_costs: bool
         busy = wall
         for name in (*world.obstacles, *world.goals):
             mask = world.evaluate(name, X) <= snap  # (a predicate: −1 inside, +1 outside)
+            if name in goal_nodes:
+                goal_nodes[name] += int(mask.sum())
             if mask.any():
                 ph[mask] = np.fmin(ph[mask], cost(name, X[mask]))
                 busy = busy | mask
         free[idx] = ~busy
         phi[idx] = ph
+    # (a goal given by a distance that holds no node is not reached through the
+    # Shortley–Weller rows either: measured, V = the wall cost everywhere)
+    empty = [name for name, k in goal_nodes.items() if k == 0]
+    if empty:
+        raise ProblemError(
+            f"goals[{empty[0]!r}] holds no grid node at h={np.round(hs, 6).tolist()} (it is "
+            "empty, thinner than h or outside the box): V would be the wall cost everywhere; "
+            "use a smaller h or a larger goal")
     return free, phi
 
 

@@ -92,7 +92,8 @@ def mppi_rollouts(field: NavigationField, x0, *, terminal="value", policy: str =
                   horizon: int = 20,
                   n_samples: int = 128, n_episodes: int = 20, control_dt: float = 0.02,
                   substeps: int = 4, temperature: float | None = None,
-                  exploration: float = 1.0, t_max: float = 30.0, seed=0) -> MPPIRun:
+                  exploration: float = 1.0, t_max: float = 30.0, seed=0,
+                  max_steps: int = 100_000) -> MPPIRun:
     """Run MPPI from ``x0`` on the field's world and problem, ``n_episodes`` times.
 
     Parameters
@@ -121,6 +122,9 @@ def mppi_rollouts(field: NavigationField, x0, *, terminal="value", policy: str =
         Default λ (the path-integral temperature).
     exploration : float
         ν: sampling covariance ``ν λ R⁻¹ / control_dt``.
+    max_steps : int
+        Budget of control steps per episode (``t_max / control_dt``), checked before
+        any work: a run that would take more is refused.
     t_max : float
         Episodes still running then are timeouts.
     seed : int, SeedSequence or None
@@ -144,10 +148,30 @@ def mppi_rollouts(field: NavigationField, x0, *, terminal="value", policy: str =
     dt = finite("control_dt", control_dt, 0, strict=True)
     t_max = finite("t_max", t_max, 0, strict=True)
     nu = finite("exploration", exploration, 0, strict=True)
+    max_steps = count("max_steps", max_steps)
+    if t_max / dt > max_steps:
+        raise ProblemError(f"control_dt={dt:g} and t_max={t_max:g} make {t_max / dt:.3g} control "
+                           f"steps per episode, more than max_steps={max_steps}; use a larger "
+                           "control_dt, a shorter t_max or raise max_steps")
     temp = finite("temperature", pr.lam if temperature is None else temperature, 0, strict=True)
     if not field.contains(X0)[0]:
         raise GeometryError(f"x0={X0[0].tolist()} is not in the free space")
-    term = field.value if terminal == "value" else terminal
+    if terminal == "value":
+        term = field.value
+    elif terminal is None:
+        term = None
+    else:
+        def term(x):
+            """The user's terminal cost, checked: finite reals ``(N,)``."""
+            try:
+                out = np.asarray(terminal(x), dtype=float).reshape(-1)
+            except Exception as exc:  # a user callable: any exception is the user's
+                raise ProblemError(f"terminal raised {type(exc).__name__}: {exc}") from exc
+            if out.shape != (len(x),) or not np.all(np.isfinite(out)):
+                raise ProblemError(f"terminal must return {len(x)} finite costs for x of shape "
+                                   f"{x.shape}, got shape {out.shape}"
+                                   f"{'' if out.shape != (len(x),) else ' with NaN or inf'}")
+            return out
     hit = max(_constant_cost(pr, "obstacle"), _constant_cost(pr, "wall"))
     dom = field.rollout_domain
     R = field.control_cost

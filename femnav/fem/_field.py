@@ -412,7 +412,11 @@ class NavigationField(FieldMethods):
         gain = self._gain
         if gain is not None:
             return -g.dot(gain.T)
-        Gx = np.asarray(self.G(x), dtype=float)
+        try:
+            Gx = np.asarray(self.G(x), dtype=float)
+        except Exception as exc:  # a user callable: any exception is the user's
+            raise ProblemError(f"G raised {type(exc).__name__}: {exc} (G maps x (N, {self.dim}) "
+                               f"to (N, {self.dim}, m))") from exc
         if Gx.ndim != 3 or Gx.shape[:2] != g.shape or Gx.shape[2] != len(self._Rinv):
             raise ProblemError(f"G returned shape {Gx.shape}; expected ({len(x)}, {self.dim}, "
                                f"{len(self._Rinv)}) for {len(x)} points")

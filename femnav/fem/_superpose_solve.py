@@ -76,7 +76,8 @@ def solve_basis(problem: NavigationProblem, h: float | None = None, *,
     fitted, fit_kh, monotone = opts.fitted, opts.fit_kh, opts.monotone
     names = tuple(problem.world.part_names)
     parts = names if parts is None else parts
-    if isinstance(parts, str) or not all(isinstance(p, str) for p in parts):
+    if isinstance(parts, str) or not isinstance(parts, (list, tuple)) or \
+            not all(isinstance(p, str) for p in parts):
         raise ProblemError(f"parts={parts!r} must be a list of part names of the world; "
                            f"accepted: {list(names)}")
     parts = tuple(parts)

@@ -255,9 +255,9 @@ def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma
     backend = tetgen_backend
     if check_mesher(mesher, 3) == "gmsh":
         from ._gmsh import gmsh_backend_3d as backend
-    h = positive_number("h", real("h", h, MeshOptionError), MeshError)
+    h = positive_number("h", real("h", h, MeshOptionError), MeshOptionError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshOptionError), MeshError)
+        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshOptionError), MeshOptionError)
     auto = isinstance(refine, str) and refine == "auto"
     refine = 0 if auto else count("refine", refine, 0, MeshOptionError)
     max_elements = count("max_elements", max_elements, 1, MeshOptionError)

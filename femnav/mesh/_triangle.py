@@ -177,9 +177,9 @@ def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=Non
         package is not installed (the message says what to install).
     """
     backend = _backend(mesher)
-    h = positive_number("h", real("h", h, MeshOptionError), MeshError)
+    h = positive_number("h", real("h", h, MeshOptionError), MeshOptionError)
     if goal_h is not None:
-        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshOptionError), MeshError)
+        goal_h = positive_number("goal_h", real("goal_h", goal_h, MeshOptionError), MeshOptionError)
     goal_h = min(goal_h or h, h)
     min_angle = finite("min_angle", min_angle, 0.0, error=MeshOptionError)
     if min_angle > 33.0:

@@ -71,6 +71,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
+from .._validate import finite as _finite
 from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
@@ -206,6 +207,8 @@ def problem_from_dynamics(problem_class: type, world, f: Callable | None = None,
             "½(∇·Σ)·∇Ψ with a per-cell diffusion, which is not implemented)")
     ev = np.linalg.eigvalsh(Sig)
     singular = bool(ev[0] <= 1e-12 * ev[-1])
+    if q is not None and not callable(q):
+        q = _finite("q", q, 0.0)  # a constant state cost α ≥ 0 (a ProblemError naming q)
     kw = {"alpha": float(q)} if q is not None and not callable(q) else {"q": q}
     with warnings.catch_warnings():  # the mismatch was checked above against tol
         warnings.simplefilter("ignore", FemnavWarning)

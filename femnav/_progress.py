@@ -20,16 +20,19 @@ import contextvars
 import logging
 import sys
 import time
+from collections.abc import Iterator
+from typing import Any
 
 __all__ = ["advance", "logger", "progress", "progress_enabled", "stage"]
 
 logger = logging.getLogger("femnav")
-_SHOW = contextvars.ContextVar("femnav_progress", default=False)
-_CURRENT = contextvars.ContextVar("femnav_stage", default=None)
+_SHOW: contextvars.ContextVar[bool] = contextvars.ContextVar("femnav_progress", default=False)
+_CURRENT: contextvars.ContextVar[_Stage | None] = contextvars.ContextVar(
+    "femnav_stage", default=None)
 
 
 @contextlib.contextmanager
-def progress(enabled: bool = True):
+def progress(enabled: bool = True) -> Iterator[None]:
     """Show (or hide) progress bars on stderr inside the block.
 
     Parameters
@@ -51,17 +54,17 @@ def progress_enabled() -> bool:
 class _Stage:
     """What :func:`stage` yields: ``update(n)`` advances a counted stage."""
 
-    def __init__(self, bar):
+    def __init__(self, bar: Any) -> None:
         self._bar = bar
 
-    def update(self, n: int = 1, **postfix) -> None:
+    def update(self, n: int = 1, **postfix: Any) -> None:
         if self._bar is not None:
             self._bar.update(n)
             if postfix:
                 self._bar.set_postfix(postfix, refresh=False)
 
 
-def advance(n: int = 1, **postfix) -> None:
+def advance(n: int = 1, **postfix: Any) -> None:
     """Advance the innermost running :func:`stage` (a no-op outside one or with
     progress off): lets inner loops (sweeps, iterations) show they are alive."""
     st = _CURRENT.get()
@@ -70,7 +73,7 @@ def advance(n: int = 1, **postfix) -> None:
 
 
 @contextlib.contextmanager
-def stage(name: str, total: int | None = None, unit: str = "it"):
+def stage(name: str, total: int | None = None, unit: str = "it") -> Iterator[_Stage]:
     """Time a stage; log it and, when progress is on, show a bar.
 
     Parameters

@@ -7,8 +7,10 @@ bad input gives the same message everywhere. No femnav imports but :mod:`errors`
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import GeometryError, ProblemError, positive_number
 
@@ -16,7 +18,7 @@ __all__ = ["MATCHED_NOISE_TOL", "real_array", "finite", "spd", "psd", "points", 
            "matched_noise_residual", "vector", "real"]
 
 
-def real(name, value, error=ProblemError):
+def real(name: str, value: Any, error: type[Exception] = ProblemError) -> float:
     """``float(value)`` for a real number (Python or numpy; not str, bool or complex)."""
     if isinstance(value, (str, bytes, bool, np.bool_, complex, np.complexfloating)) \
             or (isinstance(value, np.ndarray) and value.ndim > 0):
@@ -27,7 +29,8 @@ def real(name, value, error=ProblemError):
         raise error(f"{name}={value!r} is not a number") from None
 
 
-def real_array(value, message, error=ProblemError):
+def real_array(value: Any, message: str, error: type[Exception] = ProblemError
+               ) -> NDArray[np.float64]:
     """``value`` as a float array of real numbers (no strings, ragged lists, complex or
     objects), else ``error(message)``."""
     try:
@@ -39,7 +42,8 @@ def real_array(value, message, error=ProblemError):
     return arr.astype(float)
 
 
-def vector(name, value, size, error=ProblemError):
+def vector(name: str, value: Any, size: int, error: type[Exception] = ProblemError
+           ) -> NDArray[np.float64]:
     """``value`` as a finite real float ``(size,)`` array, else ``error`` naming ``name``."""
     arr = real_array(value, f"{name}={value!r} is not a {size}-vector of real numbers",
                      error).reshape(-1)
@@ -50,7 +54,8 @@ def vector(name, value, size, error=ProblemError):
     return arr
 
 
-def finite(name, value, minimum=None, strict=False, error=ProblemError):
+def finite(name: str, value: Any, minimum: float | None = None, strict: bool = False,
+           error: type[Exception] = ProblemError) -> float:
     """``float(value)``, finite (and ≥ / > ``minimum``), else ``error`` naming ``name``."""
     v = real(name, value, error)
     if not math.isfinite(v):
@@ -60,7 +65,8 @@ def finite(name, value, minimum=None, strict=False, error=ProblemError):
     return v
 
 
-def spd(name, value, d, semidefinite=False, error=ProblemError):
+def spd(name: str, value: Any, d: int, semidefinite: bool = False,
+        error: type[Exception] = ProblemError) -> NDArray[np.float64]:
     """A symmetric (d, d) matrix from a scalar or matrix: positive definite, or with
     ``semidefinite`` positive semi-definite and nonzero."""
     S = real_array(value, f"{name}={value!r} is not a real number or matrix", error)
@@ -88,12 +94,14 @@ def spd(name, value, d, semidefinite=False, error=ProblemError):
     return S
 
 
-def psd(name, value, d, error=ProblemError):
+def psd(name: str, value: Any, d: int, error: type[Exception] = ProblemError
+        ) -> NDArray[np.float64]:
     """:func:`spd` accepting a singular (positive semi-definite) matrix ≠ 0."""
     return spd(name, value, d, semidefinite=True, error=error)
 
 
-def points(x, d, name="x", error=GeometryError):
+def points(x: Any, d: int, name: str = "x", error: type[Exception] = GeometryError
+           ) -> tuple[NDArray[np.float64], bool]:
     """``x`` as a float ``(N, d)`` array and whether it was one ``(d,)`` point."""
     try:
         x = np.asarray(x)
@@ -110,7 +118,7 @@ def points(x, d, name="x", error=GeometryError):
     return x, False
 
 
-def count(name, value, minimum=1, error=ProblemError):
+def count(name: str, value: Any, minimum: int = 1, error: type[Exception] = ProblemError) -> int:
     """``int(value)`` for a whole number ≥ ``minimum`` (numpy integers too; not bool)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise error(f"{name}={value!r} must be a whole number >= {minimum}")
@@ -119,7 +127,8 @@ def count(name, value, minimum=1, error=ProblemError):
     return int(value)
 
 
-def seed_sequence(seed, name="seed", error=ProblemError):
+def seed_sequence(seed: Any, name: str = "seed", error: type[Exception] = ProblemError
+                  ) -> np.random.SeedSequence:
     """``np.random.SeedSequence`` from ``None``, a whole number ≥ 0 or a SeedSequence.
 
     femnav's convention everywhere: ``seed=0`` by default (reproducible), ``None``
@@ -136,7 +145,7 @@ def seed_sequence(seed, name="seed", error=ProblemError):
 MATCHED_NOISE_TOL = 1e-6
 
 
-def matched_noise_residual(G, R, lam, sigma):
+def matched_noise_residual(G: ArrayLike, R: ArrayLike, lam: float, sigma: ArrayLike) -> float:
     """Relative mismatch ``‖λ G R⁻¹ Gᵀ − Σ‖_F / ‖Σ‖_F`` of the matched-noise condition.
 
     Parameters

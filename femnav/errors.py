@@ -5,6 +5,7 @@ message names the offending field, the value received and what is accepted.
 """
 
 import warnings
+from typing import Any
 
 __all__ = [
     "FemnavDeprecationWarning",
@@ -72,7 +73,7 @@ def warn_deprecated(old: str, new: str, stacklevel: int = 3) -> None:
                   FemnavDeprecationWarning, stacklevel=stacklevel)
 
 
-def positive_number(name, value, error=FemnavError):
+def positive_number(name: str, value: Any, error: type[Exception] = FemnavError) -> float:
     """``float(value)`` if it is a finite number > 0, else raise ``error`` naming ``name``."""
     # strings, booleans and complex numbers are not numbers here (the CLI converts its
     # text arguments with float() first)

@@ -6,10 +6,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from numpy.typing import ArrayLike
+
 from ..errors import ProblemError, warn_deprecated
 from ..fem import RolloutDomain
 from ..field import Field
-from ..paths import Certificate, FeynmanKac, Rollouts
+from ..paths import Certificate, FeynmanKac, PathDomain, Rollouts
 from ..paths import certify as paths_certify
 from ..paths import feynman_kac as paths_feynman_kac
 from ..paths import simulate as paths_simulate
@@ -25,11 +27,12 @@ def _field(field: Any, what: str) -> Field:
     return field
 
 
-def _problem_domain(problem: NavigationProblem, domain: Any, h: float | None) -> Any:
+def _problem_domain(problem: NavigationProblem, domain: PathDomain | None, h: float | None
+                    ) -> PathDomain:
     return RolloutDomain.for_problem(problem, h) if domain is None else domain
 
 
-def descend(field: Field, x0: Any, **kwargs: Any) -> Any:
+def descend(field: Field, x0: ArrayLike, **kwargs: Any) -> Any:
     """Gradient-flow paths of V from ``x0 : (K, d)`` or ``(d,)``: ``field.descend(x0, ...)``.
 
     Mesh and grid fields follow :func:`femnav.paths.descend` (adaptive Heun steps
@@ -43,8 +46,8 @@ def descend(field: Field, x0: Any, **kwargs: Any) -> Any:
     return _field(field, "descend").descend(x0, **kwargs)
 
 
-def simulate(field: Field | NavigationProblem, x0: Any, n_paths: int = 1000, **kwargs: Any
-             ) -> Rollouts:
+def simulate(field: Field | NavigationProblem, x0: ArrayLike, n_paths: int = 1000,
+             **kwargs: Any) -> Rollouts:
     """Closed-loop stochastic rollouts from ``x0 : (K, d)``: ``field.simulate(x0, ...)``.
 
     Parameters
@@ -72,8 +75,8 @@ def simulate(field: Field | NavigationProblem, x0: Any, n_paths: int = 1000, **k
     return _field(field, "simulate").simulate(x0, n_paths=n_paths, **kwargs)
 
 
-def feynman_kac(field_or_problem: Field | NavigationProblem, x0: Any, n_paths: int = 10_000,
-                **kwargs: Any) -> FeynmanKac:
+def feynman_kac(field_or_problem: Field | NavigationProblem, x0: ArrayLike,
+                n_paths: int = 10_000, **kwargs: Any) -> FeynmanKac:
     """Ψ(x0) from passive rollouts (see :func:`femnav.paths.feynman_kac`); a problem's
     world is meshed once (size ``h=``) unless ``domain=`` is given."""
     if isinstance(field_or_problem, NavigationProblem):
@@ -84,12 +87,12 @@ def feynman_kac(field_or_problem: Field | NavigationProblem, x0: Any, n_paths: i
     return paths_feynman_kac(field_or_problem, x0, n_paths, **kwargs)
 
 
-def certify(field: Field, x0: Any, n_paths: int = 2000, **kwargs: Any) -> Certificate:
+def certify(field: Field, x0: ArrayLike, n_paths: int = 2000, **kwargs: Any) -> Certificate:
     """The optimality certificate of any field (see :func:`femnav.paths.certify`)."""
     return paths_certify(_field(field, "certify"), x0, n_paths, **kwargs)
 
 
-def rollouts(field: Field, x0: Any, n_paths: int = 1000, **kwargs: Any) -> Rollouts:
+def rollouts(field: Field, x0: ArrayLike, n_paths: int = 1000, **kwargs: Any) -> Rollouts:
     """Deprecated: :func:`simulate` (``policy=None`` for passive paths, a callable for yours)."""
     warn_deprecated("fn.rollouts(field, x0, policy=...)", "fn.simulate(field, x0, policy=...)")
     policy = kwargs.pop("policy", "optimal")

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, cast, overload
 
 from ..cspace import CSpace, CSpaceMesh, solve_cspace_problem
 from ..errors import ProblemError
 from ..fem import DEFAULT_H_DIVISOR, NavigationField, solve_adaptive, solve_mesh
+from ..field import Field
 from ..geometry import ImplicitWorld
-from ..grid import solve_fdm, solve_implicit
+from ..grid import GridField, solve_fdm, solve_implicit
 from ..linalg import SOLVER_OPTION_NAMES, SolverOptions, options_from
 from ..mesh import WorldMesh
 from ..problem import NavigationProblem
@@ -37,9 +38,32 @@ def _kind(world: Any) -> str:
     return "mesh"
 
 
+# for type checkers: scheme="fdm" gives the baseline's GridField, any other scheme a Field
+# (``scheme`` is one of the discretisation keywords the implementation takes in **kwargs)
+@overload
 def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
           mesh: WorldMesh | CSpaceMesh | None = None, options: SolverOptions | None = None,
-          adapt: dict[str, Any] | None = None, **kwargs: Any) -> Any:
+          adapt: dict[str, Any] | None = None, scheme: Literal["fdm"],
+          **kwargs: Any) -> GridField: ...
+
+
+@overload
+def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
+          mesh: WorldMesh | CSpaceMesh | None = None, options: SolverOptions | None = None,
+          adapt: dict[str, Any] | None = None,
+          scheme: Literal["upwind", "semi-lagrangian"] = "upwind", **kwargs: Any) -> Field: ...
+
+
+@overload
+def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
+          mesh: WorldMesh | CSpaceMesh | None = None, options: SolverOptions | None = None,
+          adapt: dict[str, Any] | None = None, scheme: str = "upwind",
+          **kwargs: Any) -> Field | GridField: ...
+
+
+def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
+          mesh: WorldMesh | CSpaceMesh | None = None, options: SolverOptions | None = None,
+          adapt: dict[str, Any] | None = None, **kwargs: Any) -> Field | GridField:
     """Solve a navigation problem; return its field (see :class:`femnav.field.Field`).
 
     The problem's world chooses the discretisation:
@@ -157,7 +181,9 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
         return solve_fdm(problem, h, options=opts)
     if adapt is not None:
         return _adaptive(problem, h, mesh, order, opts, adapt, kwargs)
-    return solve_mesh(problem, h, order=order, mesh=mesh, options=opts, **kwargs)
+    # a CSpaceMesh is refused above only for C-spaces; here it is passed on unchecked
+    return solve_mesh(problem, h, order=order, mesh=cast("WorldMesh | None", mesh), options=opts,
+                      **kwargs)
 
 
 def _adaptive(problem: NavigationProblem, h: Any, mesh: Any, order: int, opts: SolverOptions,

@@ -71,6 +71,8 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -82,6 +84,10 @@ from ..geometry import World
 from ..mesh import mesh_world
 from ..linalg import SOLVER_OPTION_NAMES, SolverOptions
 from ._solve import solve_mesh
+
+if TYPE_CHECKING:
+    from ..problem import NavigationProblem
+    from ._field import NavigationField
 
 __all__ = ["solve_adaptive"]
 
@@ -173,11 +179,12 @@ def _curvature_size(world, curvature_tol):
     return size
 
 
-def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
+def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: str = "max",
                    max_unknowns: int = 200_000, max_steps: int = 10, theta: float = 0.5,
-                   curvature_tol: float | None = None, order: int = 1, callback=None,
+                   curvature_tol: float | None = None, order: int = 1,
+                   callback: Callable[[NavigationField, dict[str, Any]], Any] | None = None,
                    solve_tol: float | None = None, warm: bool = True, margin: float = 0.0,
-                   **solve_kwargs):
+                   **solve_kwargs: Any) -> NavigationField:
     """Solve on a sequence of meshes adapted to the error estimate of V.
 
     Parameters
@@ -205,7 +212,8 @@ def solve_adaptive(problem, h0: float, *, tol: float, norm: str = "max",
         P1 only (the estimator is for P1 fields).
     callback : callable, optional
         ``callback(field, estimate)`` after each solve (every mesh of the
-        sequence, the first uniform one included), e.g. to keep the meshes.
+        sequence, the first uniform one included), e.g. to keep the meshes;
+        ``estimate`` is the dict of :func:`~femnav.fem.error_estimate`.
     solve_tol : float, optional
         :func:`solve`'s ``tol`` (relative residual of the iterative solve; the
         name ``tol`` is this function's target).

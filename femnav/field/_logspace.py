@@ -27,8 +27,10 @@ in the README world).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["PSI_FLOOR", "P2_FLOOR", "log_p1", "log_p1_one", "log_p2", "psi_weights"]
 
@@ -39,7 +41,8 @@ P2_FLOOR = 1e-3  # P2: Ψ_h below this share of Σ|Nₖ|Ψₖ falls back to the 
 _EXP_MAX = 700.0  # exponent cap of the gradient weights (never overflows)
 
 
-def psi_weights(Vn, b, lam):
+def psi_weights(Vn: NDArray[np.float64], b: NDArray[np.float64], lam: float
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Log-space P1 value and the Ψ-weights of the nodes.
 
     Parameters
@@ -72,7 +75,9 @@ def psi_weights(Vn, b, lam):
     return V, w
 
 
-def log_p1(Vn, b, lam, grad_b=None):
+def log_p1(Vn: NDArray[np.float64], b: NDArray[np.float64], lam: float,
+           grad_b: NDArray[np.float64] | None = None
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """P1 ``V : (K,)`` and, with ``grad_b : (K, n, d)`` (∇ of the barycentrics),
     ``∇V = −λ ∇Ψ_h/Ψ_h : (K, d)`` (else None); see :func:`psi_weights`."""
     V, w = psi_weights(Vn, b, lam)
@@ -81,7 +86,7 @@ def log_p1(Vn, b, lam, grad_b=None):
     return V, -lam * np.einsum("nk,nkd->nd", w, grad_b)
 
 
-def log_p1_one(Vn, b, lam):
+def log_p1_one(Vn: Sequence[float], b: Sequence[float], lam: float) -> tuple[float, list[float]]:
     """:func:`psi_weights` for one point in Python floats: V and the weights (lists)."""
     m = min(Vn)
     s = sum(max(bk, 0.0) * math.exp(-(vk - m) / lam) for bk, vk in zip(b, Vn))
@@ -92,7 +97,9 @@ def log_p1_one(Vn, b, lam):
     return V, [math.exp(min((V - vk) / lam, _EXP_MAX)) for vk in Vn]
 
 
-def log_p2(Vd, N, dN, lam, want_grad=True):
+def log_p2(Vd: NDArray[np.float64], N: NDArray[np.float64], dN: NDArray[np.float64] | None,
+           lam: float, want_grad: bool = True
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.bool_]]:
     """P2 (or any Lagrange) ``V : (K,)`` and ``∇V : (K, d)`` from shape values.
 
     Parameters
@@ -122,4 +129,5 @@ def log_p2(Vd, N, dN, lam, want_grad=True):
     V = m - lam * np.log(sd)
     if not want_grad:
         return V, None, ok
+    assert dN is not None, "log_p2: want_grad needs the shape gradients dN"
     return V, -lam * np.einsum("nk,nkd->nd", e, dN) / sd[:, None], ok

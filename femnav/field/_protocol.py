@@ -32,12 +32,13 @@ every kind (Ψ from V, grid sampling, saving).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 if TYPE_CHECKING:  # the path layer is above this one: its types appear in annotations only
-    from ..paths import PathDomain
+    from ..paths import PathDomain, Rollouts
 
 __all__ = ["Field", "FieldMethods", "PROTOCOL_METHODS", "PROTOCOL_ATTRIBUTES"]
 
@@ -83,16 +84,16 @@ class Field(Protocol):
     def G(self) -> Any: ...
 
     @property
-    def control_cost(self) -> np.ndarray: ...
+    def control_cost(self) -> NDArray[np.float64]: ...
 
     @property
-    def bounds(self) -> np.ndarray: ...
+    def bounds(self) -> NDArray[np.float64]: ...
 
     # -- the user's calls ----------------------------------------------------
-    def value(self, x: Any) -> Any:
+    def value(self, x: ArrayLike) -> Any:
         """V at ``x : (N, d)`` → ``(N,)`` (a float for one ``(d,)`` point; NaN outside)."""
 
-    def gradient(self, x: Any, *, smooth: bool = True, scaled: bool = False) -> Any:
+    def gradient(self, x: ArrayLike, *, smooth: bool = True, scaled: bool = False) -> Any:
         """∇V at ``x : (N, d)`` → ``(N, d)``.
 
         ``smooth``: the recovered continuous gradient where the discretisation has
@@ -100,43 +101,45 @@ class Field(Protocol):
         coordinates the PDE was solved in (a C-space's ``(x, y, ℓ_θ θ)``; the
         same as False on other fields)."""
 
-    def value_and_gradient(self, x: Any, *, scaled: bool = False) -> tuple[Any, Any]:
+    def value_and_gradient(self, x: ArrayLike, *, scaled: bool = False) -> tuple[Any, Any]:
         """V ``(N,)`` and ∇V ``(N, d)`` at ``x : (N, d)``, locating the points once."""
 
-    def desirability(self, x: Any) -> Any:
+    def desirability(self, x: ArrayLike) -> Any:
         """Ψ = exp(−V/λ) at ``x : (N, d)`` → ``(N,)`` (NaN outside)."""
 
-    def control(self, x: Any, *, scaled: bool = False) -> Any:
+    def control(self, x: ArrayLike, *, scaled: bool = False) -> Any:
         """u* = −R⁻¹G(x)ᵀ∇V(x) at ``x : (N, d)`` → ``(N, m)`` (NaN rows outside)."""
 
-    def contains(self, x: Any) -> Any:
+    def contains(self, x: ArrayLike) -> Any:
         """Whether ``x : (N, d)`` is in the field's free space → ``(N,) bool``."""
 
-    def descend(self, x0: Any, **kwargs: Any) -> Any:
+    def descend(self, x0: ArrayLike, **kwargs: Any) -> Any:
         """Gradient-flow paths of V from ``x0 : (K, d)`` (see :func:`femnav.descend`)."""
 
-    def simulate(self, x0: Any, **kwargs: Any) -> Any:
+    def simulate(self, x0: ArrayLike, **kwargs: Any) -> Rollouts:
         """Closed-loop stochastic rollouts from ``x0 : (K, d)`` (see :func:`femnav.simulate`)."""
 
     def save(self, path: str | Path) -> Path:
         """Write the field atomically (``.npz`` reads back with :func:`femnav.load_field`)."""
 
-    def to_grid(self, resolution: float, bounds: Any = None) -> dict:
+    def to_grid(self, resolution: float, bounds: ArrayLike | None = None) -> dict[str, Any]:
         """V, ∇V and u* at the cell centres of a regular grid (see :func:`sample_grid`)."""
 
     # -- the hooks of the path layer ------------------------------------------
     def domain(self) -> PathDomain:
         """The free space as the rollout kernel and the path integrator see it."""
 
-    def evaluate_located(self, cells: np.ndarray, bary: np.ndarray, want_grad: bool = True,
-                         smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    def evaluate_located(self, cells: NDArray[np.intp], bary: NDArray[np.float64],
+                         want_grad: bool = True, smooth: bool = True
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
         """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located by :meth:`domain`
         (``cells : (K,) int`` all ≥ 0, ``bary : (K, c) float``), in its coordinates."""
 
-    def control_from_gradient(self, x: np.ndarray, g: np.ndarray) -> np.ndarray:
+    def control_from_gradient(self, x: NDArray[np.float64], g: NDArray[np.float64]
+                              ) -> NDArray[np.float64]:
         """``u = −R⁻¹G(x)ᵀ g`` for ``x, g : (K, d)`` in the domain's coordinates → ``(K, m)``."""
 
-    def compiled_tables(self) -> dict | None:
+    def compiled_tables(self) -> dict[str, Any] | None:
         """The arrays of a compiled evaluation for the rollout kernel, or None (the
         kernel then calls :meth:`evaluate_located`)."""
 
@@ -149,16 +152,16 @@ class FieldMethods:
 
     __slots__ = ()
 
-    def desirability(self, x: Any) -> Any:
+    def desirability(self, x: ArrayLike) -> Any:
         """Ψ = exp(−V/λ) at ``x : (N, d)`` → ``(N,)`` (a float for one point; NaN outside)."""
         return np.exp(-self.value(x) / self.lam)  # type: ignore[attr-defined]
 
-    def to_grid(self, resolution: float, bounds: Any = None) -> dict:
+    def to_grid(self, resolution: float, bounds: ArrayLike | None = None) -> dict[str, Any]:
         """V, ∇V and u* at the cell centres of a regular grid (NaN off the free space);
         see :func:`femnav.field.sample_grid` for the arrays."""
         from ._sample import sample_grid
 
-        return sample_grid(self, resolution, bounds)
+        return sample_grid(cast(Field, self), resolution, bounds)  # a concrete field is one
 
     def save(self, path: str | Path) -> Path:
         """Write the field atomically; returns the path.

@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import positive_number
 from ..errors import FemnavError, InputError
+
+if TYPE_CHECKING:
+    from ._protocol import Field
 
 __all__ = ["sample_grid", "MAX_GRID_POINTS"]
 
 MAX_GRID_POINTS = 50_000_000
 
 
-def sample_grid(field: Any, resolution: float, bounds: Any = None) -> dict[str, Any]:
+def sample_grid(field: Field, resolution: float, bounds: ArrayLike | None = None
+                ) -> dict[str, Any]:
     """Sample ``field`` at the cell centres of a regular grid.
 
     Parameters
@@ -53,7 +58,7 @@ def sample_grid(field: Any, resolution: float, bounds: Any = None) -> dict[str, 
     V, g = field.value_and_gradient(pts)  # one location pass for both
     free = np.isfinite(V)
     g[~free] = np.nan
-    u = np.full(pts.shape, np.nan)
+    u: NDArray[np.float64] = np.full(pts.shape, np.nan)
     if free.any():
         c = field.control(pts[free])
         u = np.full((len(pts), c.shape[1]), np.nan)

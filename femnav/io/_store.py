@@ -30,6 +30,7 @@ import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -418,7 +419,7 @@ def _load_cspace(path, meta, arrays):
     return CSpaceField.from_values(cm, problem, arrays["cs_V"], info, blend=arrays["theta"])
 
 
-def save_field(field, path):
+def save_field(field: Any, path: str | Path) -> Path:
     """Write ``field`` to ``path``, atomically: ``.vtu`` / ``.vtk`` / ``.xdmf`` for ParaView
     (Ψ, V, ∇V, part names), or ``.npz``, femnav's own file that
     :func:`~femnav.load_field` reads back."""

@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> type[Rollouts]:
     """Deprecated names (one release): ``RolloutResult`` is :class:`Rollouts`."""
     if name == "RolloutResult":
         from ..errors import warn_deprecated

@@ -6,19 +6,29 @@ under its own dynamics and noise (:func:`rollouts`, a thin wrapper of
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import count, points, seed_sequence
 from ..errors import FemnavWarning, GeometryError, ProblemError, warn_deprecated
 from ._results import Certificate, Rollouts
 from ._rollouts import WALL_NOISE, WALL_STEP, psi_estimate
 
+if TYPE_CHECKING:
+    from ..field import Field
+
 __all__ = ["rollouts", "certify"]
 
 
-def _closed_loop(field, X0, n_paths, dt, seed, t_max, policy="optimal", *, bridge=True,
-                 drift_step=0.5, wall_step=WALL_STEP, wall_noise=WALL_NOISE) -> Rollouts:
+def _closed_loop(field: Field, X0: NDArray[np.float64], n_paths: int, dt: float | None,
+                 seed: Any, t_max: float | None,
+                 policy: str | Callable[[NDArray[np.float64]], Any] | None = "optimal", *,
+                 bridge: bool = True, drift_step: float | None = 0.5,
+                 wall_step: float | None = WALL_STEP,
+                 wall_noise: float | None = WALL_NOISE) -> Rollouts:
     """``field.simulate`` under u* (``policy="optimal"``), none (None) or a callable."""
     if not (policy is None or callable(policy) or policy == "optimal"):
         raise ProblemError(f"policy={policy!r} must be 'optimal', None or a callable")
@@ -28,9 +38,11 @@ def _closed_loop(field, X0, n_paths, dt, seed, t_max, policy="optimal", *, bridg
                           drift_step=drift_step, wall_step=wall_step, wall_noise=wall_noise)
 
 
-def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
-             t_max: float | None = None, policy="optimal", bridge: bool = True,
-             drift_step: float | None = 0.5, wall_step: float | None = WALL_STEP,
+def rollouts(field: Field, x0: ArrayLike, n_paths: int = 1000, dt: float | None = None,
+             seed: int | np.random.SeedSequence | None = 0, t_max: float | None = None,
+             policy: str | Callable[[NDArray[np.float64]], Any] | None = "optimal",
+             bridge: bool = True, drift_step: float | None = 0.5,
+             wall_step: float | None = WALL_STEP,
              wall_noise: float | None = WALL_NOISE) -> Rollouts:
     """Deprecated: ``field.simulate(x0, policy=...)`` (:func:`femnav.simulate`).
 
@@ -70,7 +82,8 @@ def rollouts(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
                         drift_step=drift_step, wall_step=wall_step, wall_noise=wall_noise)
 
 
-def certify(field, x0, n_paths: int = 2000, seed=0, dt: float | None = None, *,
+def certify(field: Field, x0: ArrayLike, n_paths: int = 2000,
+            seed: int | np.random.SeedSequence | None = 0, dt: float | None = None, *,
             t_max: float | None = None, feynman_kac: bool = True,
             wall_step: float | None = WALL_STEP,
             wall_noise: float | None = WALL_NOISE) -> Certificate:

@@ -8,9 +8,10 @@ rounding); :func:`trajectory` follows the noise-free closed loop ``ẋ = f + G u
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import count, finite, points
 from ..field import Field
@@ -18,12 +19,17 @@ from ..errors import GeometryError, ProblemError
 from ._domain import apply_control_matrix as _apply_G
 from ._integrate import Descent, integrate
 
+if TYPE_CHECKING:
+    from ._domain import PathDomain
+
 __all__ = ["Descent", "descend", "Track", "trajectory"]
 
 _FLAT = 1e-12  # |∇V| h / (1 + |V|) below this: V is flat to rounding, the flow stalls
 
 
-def _velocity(field, x, cells, bary, flow, h):
+def _velocity(field: Field, x: NDArray[np.float64], cells: NDArray[np.intp],
+              bary: NDArray[np.float64], flow: str, h: float
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """V ``(K,)``, the flow's unnormalised velocity ``(K, d)`` and whether V is flat
     there ``(K,) bool``: |∇V| at the rounding level of V (no usable direction).
 
@@ -33,6 +39,7 @@ def _velocity(field, x, cells, bary, flow, h):
     """
     v, g = field.evaluate_located(cells, bary)
     g0 = field.evaluate_located(cells, bary, smooth=False)[1]  # P1: the element gradient
+    assert g is not None and g0 is not None  # want_grad=True: a gradient
     cos = np.einsum("nd,nd->n", g, g0)
     bad = ~(cos > 0.1 * np.linalg.norm(g, axis=1) * np.linalg.norm(g0, axis=1))
     g[bad] = g0[bad]
@@ -42,16 +49,17 @@ def _velocity(field, x, cells, bary, flow, h):
     return v, _apply_G(field.G, x, field.control_from_gradient(x, g)), flat
 
 
-def _domain_of(field):
+def _domain_of(field: object) -> PathDomain:
     if not isinstance(field, Field):
         raise ProblemError(f"field must be a femnav field (femnav.field.Field), got "
                            f"{type(field).__name__}")
     return field.domain()
 
 
-def descend(field, x0, *, step: float | None = None, t_max: float | None = None,
-            max_steps: int = 100_000, goal_tol: float = 0.0, speed: float = 1.0,
-            flow: str = "gradient", tol: float | None = None):
+def descend(field: Field, x0: ArrayLike, *, step: float | None = None,
+            t_max: float | None = None, max_steps: int = 100_000, goal_tol: float = 0.0,
+            speed: float = 1.0, flow: str = "gradient", tol: float | None = None
+            ) -> Descent | list[Descent]:
     """Follow the normalised gradient flow of V from one or many starts.
 
     ``ẋ = speed · v/|v|`` with ``v = −∇V`` (``flow="gradient"``) or ``v = G u*``
@@ -96,20 +104,21 @@ def descend(field, x0, *, step: float | None = None, t_max: float | None = None,
                     step=s_max, t_max=t_max * speed, max_steps=count("max_steps", max_steps),
                     tol=None if tol is None else finite("tol", tol, 0, strict=True),
                     goal_tol=finite("goal_tol", goal_tol, 0))
-    out = [replace(p, time=p.time / speed) for p in out]
+    out = [replace(p, time=cast("NDArray[np.float64]", p.time) / speed)  # integrate sets time
+           for p in out]
     return out[0] if single else out
 
 
 class Track(NamedTuple):
     """A noise-free closed-loop trajectory: points ``(k, d)``, times ``(k,)``, exit part."""
 
-    path: np.ndarray
-    time: np.ndarray
+    path: NDArray[np.float64]
+    time: NDArray[np.float64]
     part: str | None
 
 
-def trajectory(field, x0, dt: float | None = None, t_max: float | None = None,
-               max_steps: int = 20_000):
+def trajectory(field: Field, x0: ArrayLike, dt: float | None = None,
+               t_max: float | None = None, max_steps: int = 20_000) -> Track | list[Track]:
     """Noise-free closed loop ``ẋ = f(x) + G u*(x)`` (adaptive Heun steps) until the exit.
 
     Parameters
@@ -131,14 +140,17 @@ def trajectory(field, x0, dt: float | None = None, t_max: float | None = None,
     dt = dom.h / 4 if dt is None else finite("dt", dt, 0, strict=True)
     t_max = 10 * dom.scale if t_max is None else finite("t_max", t_max, 0, strict=True)
 
-    def flow(x, cells, bary, mode, s):
+    def flow(x: NDArray[np.float64], cells: NDArray[np.intp], bary: NDArray[np.float64],
+             mode: NDArray[np.intp], s: NDArray[np.float64]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         v, g = field.evaluate_located(cells, bary)
+        assert g is not None  # want_grad=True: a gradient
         vel = _apply_G(field.G, x, field.control_from_gradient(x, g))
         if prob.drift is not None:
             vel = vel + prob.drift_at(x)
-        return v, vel, ~np.isfinite(vel).all(axis=1)
+        return v, vel, cast("NDArray[np.bool_]", ~np.isfinite(vel).all(axis=1))
 
-    out = [Track(p.path, p.time, p.part) for p in integrate(
+    out = [Track(p.path, cast("NDArray[np.float64]", p.time), p.part) for p in integrate(
         dom, flow, X, step=dt, t_max=t_max, max_steps=count("max_steps", max_steps),
         normalise=False, stall_steps=None, arc_step=dom.h / 4)]
     return out[0] if single else out

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import NDArray
 
 
 __all__ = ["PathDomain", "boundary_crossing", "apply_control_matrix", "CROSSING_BISECTIONS"]
@@ -44,11 +45,21 @@ class PathDomain(Protocol):
         Brownian-bridge exit test (and :meth:`project` works).
     """
 
-    h: float
-    scale: float
-    part_names: tuple
-    outcomes: tuple
-    bridge: bool
+    # read-only properties, so that a frozen dataclass or a class with properties satisfies it
+    @property
+    def h(self) -> float: ...
+
+    @property
+    def scale(self) -> float: ...
+
+    @property
+    def part_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def outcomes(self) -> tuple[str, ...]: ...
+
+    @property
+    def bridge(self) -> bool: ...
 
     def wrap(self, x: np.ndarray) -> np.ndarray:
         """Field coordinates of ``x : (K, d)`` (e.g. θ modulo 2π)."""
@@ -88,8 +99,15 @@ class PathDomain(Protocol):
         :func:`femnav.fem.run_steps`)."""
 
 
-def boundary_crossing(locator, a: np.ndarray, b: np.ndarray,
-                      n: int = CROSSING_BISECTIONS) -> np.ndarray:
+class _Locator(Protocol):
+    """What :func:`boundary_crossing` asks of a locator (a :class:`PathDomain` is one)."""
+
+    def locate(self, x: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+        """``(cells, bary)`` of ``x : (K, d)``; cells −1 outside."""
+
+
+def boundary_crossing(locator: _Locator, a: NDArray[np.float64], b: NDArray[np.float64],
+                      n: int = CROSSING_BISECTIONS) -> NDArray[np.float64]:
     """Points ``(k, d)`` on the segments ``a → b`` (a inside, b outside) at the mesh
     boundary, by ``n`` bisections."""
     lo, hi = a.copy(), b.copy()
@@ -97,10 +115,12 @@ def boundary_crossing(locator, a: np.ndarray, b: np.ndarray,
         mid = 0.5 * (lo + hi)
         ins = locator.locate(mid)[0] >= 0
         lo[ins], hi[~ins] = mid[ins], mid[~ins]
-    return 0.5 * (lo + hi)
+    ends: NDArray[np.float64] = 0.5 * (lo + hi)
+    return ends
 
 
-def apply_control_matrix(G, x, u):
+def apply_control_matrix(G: Any, x: NDArray[np.float64], u: NDArray[np.float64]
+                         ) -> NDArray[np.float64]:
     """``G(x) u`` for ``u : (K, m)`` → ``(K, d)``; ``G = None`` is the identity."""
     if G is None:
         return u
@@ -110,5 +130,7 @@ def apply_control_matrix(G, x, u):
             from ..errors import ProblemError
 
             raise ProblemError("G returned non-finite values (NaN or inf)")
-        return np.einsum("ndm,nm->nd", Gx, u)
-    return u @ np.asarray(G).T
+        Gxu: NDArray[np.float64] = np.einsum("ndm,nm->nd", Gx, u)
+        return Gxu
+    Gu: NDArray[np.float64] = u @ np.asarray(G).T
+    return Gu

@@ -15,11 +15,22 @@ as ``step·1e-4``; otherwise s /= 4 (paths slow down towards obstacles).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from ._domain import PathDomain
 
 __all__ = ["Descent", "integrate"]
+
+#: ``flow(x, cells, bary, mode, s) -> (V or None, velocity, flat)`` (see :func:`integrate`)
+_Flow = Callable[[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp],
+                  NDArray[np.float64]],
+                 tuple[NDArray[np.float64] | None, NDArray[np.float64], NDArray[np.bool_]]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,24 +55,26 @@ class Descent:
         Flow parameter at the points (arc length for a normalised flow, else time).
     """
 
-    path: np.ndarray
+    path: NDArray[np.float64]
     reason: str
     part: str | None
     length: float
-    time: np.ndarray | None = None
+    time: NDArray[np.float64] | None = None
 
 
-def _unit(v, normalise):
+def _unit(v: NDArray[np.float64], normalise: bool) -> NDArray[np.float64]:
     if not normalise:
         return v
     with np.errstate(invalid="ignore", divide="ignore"):
-        return v / np.linalg.norm(v, axis=1, keepdims=True)
+        u: NDArray[np.float64] = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return u
 
 
-def integrate(domain, flow, x0: np.ndarray, *, step: float, t_max: float,
-              max_steps: int = 100_000, tol: float | None = None, normalise: bool = True,
-              monotone: bool = False, n_modes: int = 1, goal_tol: float = 0.0,
-              stall_steps: int | None = 50, value=None,
+def integrate(domain: PathDomain, flow: _Flow, x0: NDArray[np.float64], *, step: float,
+              t_max: float, max_steps: int = 100_000, tol: float | None = None,
+              normalise: bool = True, monotone: bool = False, n_modes: int = 1,
+              goal_tol: float = 0.0, stall_steps: int | None = 50,
+              value: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
               arc_step: float | None = None) -> list[Descent]:
     """Adaptive Heun–Euler paths of ``ẋ = v(x)`` (or ``v/|v|``) from every row of ``x0``.
 
@@ -122,7 +135,7 @@ def integrate(domain, flow, x0: np.ndarray, *, step: float, t_max: float,
     dgoal = domain.noise_table(np.eye(d))[:, 2] if goal_tol > 0 else None
     history = [(np.arange(N), X.copy(), tau.copy())]
 
-    def fall_back(j):
+    def fall_back(j: NDArray[np.intp]) -> None:
         """Paths ``j`` with no usable step: the next mode, or stall after the last."""
         last = mode[j] >= n_modes - 1
         reason[j[last]] = "stall"
@@ -193,6 +206,7 @@ def integrate(domain, flow, x0: np.ndarray, *, step: float, t_max: float,
             ja = A[acc]
             Vn, vel, flat = flow(xn[acc], cn[acc], bn[acc], mode[ja], sa[acc])
             if monotone:
+                assert Vn is not None, "integrate: monotone needs V from the flow"
                 down = Vn < Vc[ja] - 1e-13 * (1 + np.abs(Vc[ja]))
                 no = ja[~down]
                 s[no] = sa[acc][~down] / 2

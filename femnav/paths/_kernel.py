@@ -30,12 +30,20 @@ classification below are shared.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._progress import stage
 from ..errors import ProblemError
 from ._domain import apply_control_matrix as _apply_G
 from ._results import Rollouts
+
+if TYPE_CHECKING:
+    from ..field import Field
+    from ._domain import PathDomain
 
 __all__ = ["noise_factor", "run_rollouts"]
 
@@ -48,15 +56,33 @@ __all__ = ["noise_factor", "run_rollouts"]
 # rollouts ×1.4 (659 s against 470 s). A 2D disc, starts 1.25e−4 from it: 26 of 400 → 0.
 _WALL_FLOOR = 1e-10
 
+#: the running paths: ``(idx, X, cells, bary, tp, acc, info)`` (see :func:`_numpy_steps`)
+_State = tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp], NDArray[np.float64],
+               NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+#: the per-path results: ``(code, t_exit, run, length, clear, a_pt, b_pt)``
+_Out = tuple[NDArray[np.int8], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+             NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+#: recorded points: ``(path indices, points)`` per step
+_History = list[tuple[NDArray[np.intp], NDArray[np.float64]]]
 
-def noise_factor(sigma: np.ndarray) -> np.ndarray:
+
+class _Bar(Protocol):
+    """What the steps tell the progress stage: paths that left."""
+
+    def update(self, n: int = 1) -> None:
+        """``n`` more paths done."""
+
+
+def noise_factor(sigma: ArrayLike) -> NDArray[np.float64]:
     """``F : (d, r)`` with ``F Fᵀ = Σ`` for a positive semi-definite Σ of rank r."""
     w, Q = np.linalg.eigh(np.asarray(sigma, float))
     keep = w > 1e-12 * w[-1]
-    return Q[:, keep] * np.sqrt(w[keep])
+    F: NDArray[np.float64] = Q[:, keep] * np.sqrt(w[keep])
+    return F
 
 
-def _call_policy(policy, X, m, k):
+def _call_policy(policy: Callable[[NDArray[np.float64]], Any], X: NDArray[np.float64], m: int,
+                 k: int) -> NDArray[np.float64]:
     """``policy(X)`` checked: a finite real ``(m, k)`` array, else :class:`ProblemError`."""
     try:
         u = policy(X)
@@ -76,9 +102,12 @@ def _call_policy(policy, X, m, k):
     return u
 
 
-def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, controlled,
-                 policy, record, bridge, drift_step, max_steps, wall_step=None,
-                 wall_noise=None) -> Rollouts:
+def run_rollouts(dom: PathDomain, problem: Any, fld: Field | None, X0: NDArray[np.float64],
+                 single: bool, *, n_paths: int, dt: float, t_max: float,
+                 seed: np.random.SeedSequence, controlled: bool,
+                 policy: Callable[[NDArray[np.float64]], Any] | None, record: bool | int,
+                 bridge: bool, drift_step: float | None, max_steps: int,
+                 wall_step: float | None = None, wall_noise: float | None = None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` on ``dom``.
 
     Arguments are validated by the callers (:func:`~femnav.paths.simulate`, the
@@ -174,9 +203,14 @@ def run_rollouts(dom, problem, fld, X0, single, *, n_paths, dt, t_max, seed, con
                     clear, ex, paths, float(dt), float(t_max), bool(controlled), single)
 
 
-def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_star, bridge,
-                 has_q, moving, controlled, policy, drift_step, wall_step, wall_noise,
-                 max_steps, slot, state, out, history, bar):
+def _numpy_steps(dom: PathDomain, problem: Any, fld: Field | None, rng: np.random.Generator,
+                 T: NDArray[np.float64], L: NDArray[np.float64], R: NDArray[np.float64],
+                 G: Any, *, dt: float, t_max: float, s2: float | None, noisy: float,
+                 u_star: bool, bridge: bool, has_q: bool, moving: bool, controlled: bool,
+                 policy: Callable[[NDArray[np.float64]], Any] | None, drift_step: float | None,
+                 wall_step: float | None, wall_noise: float | None, max_steps: int,
+                 slot: NDArray[np.intp], state: _State, out: _Out, history: _History,
+                 bar: _Bar) -> _State:
     """The numpy steps of :func:`run_rollouts` (any domain, any callables): advances
     ``state`` = ``(idx, X, cells, bary, tp, acc, info)`` of the running paths and fills
     ``out`` = ``(code, t_exit, run, length, clear, a_pt, b_pt)``; returns the paths
@@ -184,7 +218,7 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
     idx, X, cells, bary, tp, acc, info = state
     code, t_exit, run, length, clear, a_pt, b_pt = out
 
-    def leave(j, rows):
+    def leave(j: NDArray[np.intp], rows: NDArray[np.bool_]) -> None:
         run[j], length[j], clear[j] = acc[rows].T
         bar.update(len(j))
 
@@ -198,8 +232,12 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
         rate = problem.state_cost(Xw) if has_q else 0.0
         if controlled:
             if u_star:  # the field's own ∇V (what field.control gives)
-                u = fld.control_from_gradient(Xw, fld.evaluate_located(cells, bary)[1])
+                assert fld is not None  # u* is a field's
+                g = fld.evaluate_located(cells, bary)[1]
+                assert g is not None  # want_grad=True: a gradient
+                u = fld.control_from_gradient(Xw, g)
             else:
+                assert policy is not None  # controlled, not by u*: by the policy
                 u = _call_policy(policy, Xw, m, len(R))
             vel = vel + _apply_G(G, Xw, u)
             rate = rate + 0.5 * np.einsum("nb,nb->n", u.dot(R), u)
@@ -235,8 +273,8 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
             j, o = idx[~ins], ~ins
             code[j], a_pt[j], b_pt[j], t_exit[j] = 1, X[o], Xn[o], tp[o]
             leave(j, o)
-            idx, Xn, cells, bary, d_prev, tp, step, acc = (
-                v[ins] for v in (idx, Xn, cells, bary, d_prev, tp, step, acc))
+            idx, Xn, cells, bary = idx[ins], Xn[ins], cells[ins], bary[ins]
+            d_prev, tp, step, acc = d_prev[ins], tp[ins], step[ins], acc[ins]
         X = Xn
         info = dom.interpolate(T, cells, bary)
         if hasattr(dom, "point_distances"):
@@ -256,8 +294,8 @@ def _numpy_steps(dom, problem, fld, rng, T, L, R, G, *, dt, t_max, s2, noisy, u_
                 keep[kill] = False
         if not keep.all():
             leave(idx[~keep], ~keep)
-            idx, X, cells, bary, info, tp, acc = (
-                v[keep] for v in (idx, X, cells, bary, info, tp, acc))
+            idx, X, cells, bary = idx[keep], X[keep], cells[keep], bary[keep]
+            info, tp, acc = info[keep], tp[keep], acc[keep]
         keep_rec = slot[idx] >= 0
         if keep_rec.any():
             history.append((idx[keep_rec], X[keep_rec].copy()))

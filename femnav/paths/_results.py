@@ -4,9 +4,10 @@ API, flat and C-space), :class:`FeynmanKac` and :class:`Certificate`."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["Rollouts", "FeynmanKac", "Certificate", "MIN_GOAL_PATHS",
            "MAX_TIMEOUT"]
@@ -46,36 +47,37 @@ class Rollouts:
         Recorded paths (``record``), in path order.
     """
 
-    x0: np.ndarray
-    start: np.ndarray
-    outcome: np.ndarray
-    part: np.ndarray
-    part_names: tuple
-    exit_time: np.ndarray
-    running_cost: np.ndarray
-    boundary_cost: np.ndarray
-    length: np.ndarray
-    min_clearance: np.ndarray
-    exit_point: np.ndarray
-    paths: list | None
+    x0: NDArray[np.float64]
+    start: NDArray[np.intp]
+    outcome: NDArray[np.str_]
+    part: NDArray[np.intp]
+    part_names: tuple[str, ...]
+    exit_time: NDArray[np.float64]
+    running_cost: NDArray[np.float64]
+    boundary_cost: NDArray[np.float64]
+    length: NDArray[np.float64]
+    min_clearance: NDArray[np.float64]
+    exit_point: NDArray[np.float64]
+    paths: list[NDArray[np.float64]] | None
     dt: float
     t_max: float
     controlled: bool
     single: bool
 
     @property
-    def cost(self) -> np.ndarray:
+    def cost(self) -> NDArray[np.float64]:
         """Total cost ``(n,)``."""
         return self.running_cost + self.boundary_cost
 
     @property
-    def part_name(self) -> np.ndarray:
+    def part_name(self) -> NDArray[np.object_]:
         """Exit part names ``(n,)`` object (None on timeout)."""
         return np.array(tuple(self.part_names) + (None,), dtype=object)[self.part]
 
-    def per_start(self, values: np.ndarray, mask: np.ndarray | None = None):
+    def per_start(self, values: NDArray[Any], mask: NDArray[np.bool_] | None = None
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Mean and standard error of ``values : (n,)`` (where ``mask``) per start: two ``(K,)``."""
-        mask = np.ones(len(values), bool) if mask is None else mask
+        mask = np.ones(len(values), np.bool_) if mask is None else mask
         K = len(self.x0)
         s, v = self.start[mask], np.asarray(values, float)[mask]
         cnt = np.bincount(s, minlength=K)
@@ -83,25 +85,26 @@ class Rollouts:
             mean = np.bincount(s, v, K) / cnt
             return mean, np.sqrt(np.bincount(s, (v - mean[s]) ** 2, K) / (cnt - 1) / cnt)
 
-    def _mean(self, values, mask=None):
+    def _mean(self, values: NDArray[np.float64], mask: NDArray[np.bool_] | None = None
+              ) -> tuple[float, float] | tuple[NDArray[np.float64], NDArray[np.float64]]:
         mean, se = self.per_start(values, mask)
         return (float(mean[0]), float(se[0])) if self.single else (mean, se)
 
-    def _fraction(self, name):
+    def _fraction(self, name: str) -> float | NDArray[np.float64]:
         return self._mean((self.outcome == name).astype(float))[0]
 
     @property
-    def success(self):
+    def success(self) -> float | NDArray[np.float64]:
         """Fraction of paths reaching a goal (a float, or ``(K,)`` per start)."""
         return self._fraction("goal")
 
     @property
-    def collision(self):
+    def collision(self) -> float | NDArray[np.float64]:
         """Fraction of paths hitting an obstacle (or the wall, outside a C-space)."""
         return self._fraction("collision")
 
     @property
-    def timeout(self):
+    def timeout(self) -> float | NDArray[np.float64]:
         """Fraction of paths still running at ``t_max``."""
         return self._fraction("timeout")
 
@@ -110,21 +113,21 @@ class Rollouts:
         return float(np.mean(self.outcome == outcome))
 
     @property
-    def mean_cost(self):
+    def mean_cost(self) -> float | NDArray[np.float64]:
         """Mean total cost over the paths that exited (timeouts excluded)."""
         return self._mean(self.cost, self.outcome != "timeout")[0]
 
     @property
-    def cost_stderr(self):
+    def cost_stderr(self) -> float | NDArray[np.float64]:
         """Standard error of :attr:`mean_cost`."""
         return self._mean(self.cost, self.outcome != "timeout")[1]
 
     @property
-    def mean_exit_time(self):
+    def mean_exit_time(self) -> float | NDArray[np.float64]:
         """Mean τ over the paths that exited."""
         return self._mean(self.exit_time, self.outcome != "timeout")[0]
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"Rollouts(n={len(self.start)}, starts={len(self.x0)}, dt={self.dt:g}, "
                 f"success={np.round(self.success, 4)}, collision={np.round(self.collision, 4)}, "
                 f"timeout={np.round(self.timeout, 4)}, mean_cost={np.round(self.mean_cost, 4)} "
@@ -139,8 +142,8 @@ MAX_TIMEOUT = 0.05
 
 
 class _PsiStderr(NamedTuple):
-    psi: object
-    stderr: object
+    psi: float | NDArray[np.float64]
+    stderr: float | NDArray[np.float64]
 
 
 class FeynmanKac(_PsiStderr):
@@ -157,12 +160,18 @@ class FeynmanKac(_PsiStderr):
     ``max(1, exp(−cost/λ))``).
     """
 
-    def __new__(cls, psi, stderr, n_goal=None, n_paths=None, meaningful=True):
+    n_goal: int | NDArray[np.intp] | None
+    n_paths: int | None
+    meaningful: bool | NDArray[np.bool_]
+
+    def __new__(cls, psi: float | NDArray[np.float64], stderr: float | NDArray[np.float64],
+                n_goal: int | NDArray[np.intp] | None = None, n_paths: int | None = None,
+                meaningful: bool | NDArray[np.bool_] = True) -> FeynmanKac:
         self = super().__new__(cls, psi, stderr)
         self.n_goal, self.n_paths, self.meaningful = n_goal, n_paths, meaningful
         return self
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"FeynmanKac(psi={self.psi!r}, stderr={self.stderr!r}, n_goal={self.n_goal!r}, " \
                f"n_paths={self.n_paths!r}, meaningful={self.meaningful!r})"
 
@@ -192,31 +201,31 @@ class Certificate:
         None without Feynman–Kac.
     """
 
-    x0: np.ndarray
-    value: np.ndarray
-    mean_cost: np.ndarray
-    cost_stderr: np.ndarray
-    success: np.ndarray
-    timeout: np.ndarray
-    psi: np.ndarray
-    psi_mc: np.ndarray
-    psi_stderr: np.ndarray
+    x0: NDArray[np.float64]
+    value: NDArray[np.float64]
+    mean_cost: NDArray[np.float64]
+    cost_stderr: NDArray[np.float64]
+    success: NDArray[np.float64]
+    timeout: NDArray[np.float64]
+    psi: NDArray[np.float64]
+    psi_mc: NDArray[np.float64]
+    psi_stderr: NDArray[np.float64]
     n_paths: int
     dt: float
-    goal_paths: np.ndarray | None = None
-    psi_goal_paths: np.ndarray | None = None
-    psi_meaningful: np.ndarray | None = None
+    goal_paths: NDArray[np.intp] | None = None
+    psi_goal_paths: NDArray[np.intp] | None = None
+    psi_meaningful: NDArray[np.bool_] | None = None
 
     @property
-    def gap(self) -> np.ndarray:
+    def gap(self) -> NDArray[np.float64]:
         """``mean_cost − V(x0)`` ``(K,)``."""
         return self.mean_cost - self.value
 
-    def holds(self, tol: float = 0.0) -> np.ndarray:
+    def holds(self, tol: float = 0.0) -> NDArray[np.bool_]:
         """``(K,) bool``: ``|mean_cost − V| ≤ 3 SE + tol`` (tol: the discretisation error)."""
         return np.abs(self.gap) <= 3 * self.cost_stderr + tol
 
-    def verdict(self, tol: float = 0.0) -> np.ndarray:
+    def verdict(self, tol: float = 0.0) -> NDArray[np.object_]:
         """``(K,) str``: ``"holds"``, ``"fails"`` or ``"inconclusive: <why>"`` per start.
 
         Inconclusive when the mean cost is not a valid estimate of the closed-loop cost:
@@ -237,7 +246,7 @@ class Certificate:
                 out.append("holds" if ok[k] else "fails")
         return np.array(out, dtype=object)
 
-    def __str__(self):
+    def __str__(self) -> str:
         head = f"{'x0':>16} {'V(x0)':>8} {'E[cost]':>8} {'±SE':>7} {'succ.':>6} " \
                f"{'Ψ_h':>9} {'Ψ_FK':>9} {'±SE':>8}  verdict"
         fk = np.ones(len(self.x0), bool) if self.psi_meaningful is None else self.psi_meaningful

@@ -60,8 +60,11 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import count, finite, points, seed_sequence
 from ..errors import FemnavWarning, GeometryError, ProblemError
@@ -70,13 +73,18 @@ from ..problem import NavigationProblem
 from ._kernel import run_rollouts
 from ._results import MIN_GOAL_PATHS, FeynmanKac, Rollouts
 
+if TYPE_CHECKING:
+    from ._domain import PathDomain
+
 __all__ = ["simulate", "feynman_kac", "WALL_STEP", "WALL_NOISE"]
 
 WALL_STEP = 0.05  # |f + G u| dt / distance to the boundary
 WALL_NOISE = 0.15  # √(nᵀΣn dt) / distance to the boundary
 
 
-def _resolve(field, controlled, policy, domain):
+def _resolve(field: Field | NavigationProblem, controlled: bool,
+             policy: Callable[[NDArray[np.float64]], Any] | None, domain: PathDomain | None
+             ) -> tuple[Field | None, Any, PathDomain]:
     if isinstance(field, NavigationProblem):
         if controlled and policy is None:
             raise ProblemError("field: a NavigationProblem has no u*; pass policy= or "
@@ -92,7 +100,8 @@ def _resolve(field, controlled, policy, domain):
                        f"got {type(field).__name__}")
 
 
-def _steps(dom, sigma, n_paths, dt, t_max, max_steps):
+def _steps(dom: PathDomain, sigma: NDArray[np.float64], n_paths: int, dt: float | None,
+           t_max: float | None, max_steps: int | None) -> tuple[int, float, float, int]:
     """Validated ``(n_paths, dt, t_max, max_steps)`` with the defaults of :func:`simulate`."""
     n_paths = count("n_paths", n_paths)
     dt = finite("dt", dom.h ** 2 / (4 * np.linalg.eigvalsh(sigma)[-1]) if dt is None else dt,
@@ -104,11 +113,14 @@ def _steps(dom, sigma, n_paths, dt, t_max, max_steps):
     return n_paths, dt, t_max, max_steps
 
 
-def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
-             t_max: float | None = None, controlled: bool = True, policy=None, record=False,
-             *, bridge: bool = True, drift_step: float | None = 0.5,
-             wall_step: float | None = WALL_STEP, wall_noise: float | None = WALL_NOISE,
-             max_steps: int | None = None, domain=None) -> Rollouts:
+def simulate(field: Field | NavigationProblem, x0: ArrayLike, n_paths: int = 1000,
+             dt: float | None = None, seed: int | np.random.SeedSequence | None = 0,
+             t_max: float | None = None, controlled: bool = True,
+             policy: Callable[[NDArray[np.float64]], Any] | None = None,
+             record: bool | int = False, *, bridge: bool = True,
+             drift_step: float | None = 0.5, wall_step: float | None = WALL_STEP,
+             wall_noise: float | None = WALL_NOISE, max_steps: int | None = None,
+             domain: PathDomain | None = None) -> Rollouts:
     """Euler–Maruyama rollouts of ``dx = (f + G u) dt + Σ^{1/2} dW`` until exit.
 
     All paths advance together (only the running ones); each stops at its
@@ -193,7 +205,9 @@ def simulate(field, x0, n_paths: int = 1000, dt: float | None = None, seed=0,
                         wall_step=wall_step, wall_noise=wall_noise)
 
 
-def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"):
+def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp],
+                            NDArray[np.bool_]]:
     """Feynman–Kac ``(mean, stderr, n_goal, meaningful)`` per start ``(K,)`` of
     ``exp(−cost/λ)`` over passive rollouts ``r``; paths still running at ``t_max`` count
     as 0 (with a warning). A start whose estimate is not meaningful (fewer than
@@ -227,8 +241,9 @@ def psi_estimate(r: Rollouts, lam: float, warn: str = "paths"):
     return mean, se, n_goal, ok
 
 
-def feynman_kac(field_or_problem, x0, n_paths: int = 10_000, dt: float | None = None, seed=0,
-                **kwargs) -> FeynmanKac:
+def feynman_kac(field_or_problem: Field | NavigationProblem, x0: ArrayLike,
+                n_paths: int = 10_000, dt: float | None = None,
+                seed: int | np.random.SeedSequence | None = 0, **kwargs: Any) -> FeynmanKac:
     """Estimate ``Ψ(x0) = E[exp(−∫₀^τ q/λ dt) exp(−φ(X_τ)/λ)]`` from passive rollouts.
 
     Parameters

@@ -39,9 +39,12 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import FemnavWarning, GeometryError, ProblemError
 from ..geometry import World
@@ -317,9 +320,12 @@ def _rk_setup(problem, fem, kappa, rk_lam, rk_speed, seed):
     return _safe(policy), level, seconds, note
 
 
-def compare(world_or_problem, methods=METHODS, *, x0=None, n_starts=8, n_paths=200, seed=0,
-            h=None, order=1, grid_h=None, kappa=None, rk_lam=1e6, rk_speed="match", dt=None,
-            t_max=None, record=12, **problem_kwargs) -> CompareResult:
+def compare(world_or_problem: World | NavigationProblem, methods: Sequence[str] = METHODS, *,
+            x0: ArrayLike | None = None, n_starts: int = 8, n_paths: int = 200, seed: int = 0,
+            h: float | None = None, order: int = 1, grid_h: float | None = None,
+            kappa: float | None = None, rk_lam: float = 1e6, rk_speed: str | float = "match",
+            dt: float | None = None, t_max: float | None = None, record: int = 12,
+            **problem_kwargs: Any) -> CompareResult:
     """Solve one world with several methods and roll each out in closed loop.
 
     Parameters

@@ -60,8 +60,9 @@ class CSpaceField(FieldMethods):
     info: dict
 
     @classmethod
-    def from_values(cls, mesh: CSpaceMesh, problem, V: np.ndarray, info: dict | None = None, *,
-                    basis=None, blend: np.ndarray | None = None) -> "CSpaceField":
+    def from_values(cls, mesh: CSpaceMesh, problem: Any, V: np.ndarray,
+                    info: dict[str, Any] | None = None, *, basis: Any = None,
+                    blend: np.ndarray | None = None) -> CSpaceField:
         """The field of reduced nodal values ``V : (n_red,)`` on ``mesh`` (no solve).
 
         Parameters
@@ -154,7 +155,7 @@ class CSpaceField(FieldMethods):
         out = (self.cspace.classify(p) < 0) & self.nav.contains(self.cspace.to_scaled(p))
         return bool(out[0]) if single else out
 
-    def label(self, poses, return_node=False):
+    def label(self, poses: ArrayLike, return_node: bool = False) -> Any:
         """Mesh classification of poses (see :meth:`CSpaceMesh.label_at`)."""
         return self.mesh.label_at(poses, return_node)
 

@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import GeometryError
 from ..geometry import Shape, contour_edges, cross2, is_convex, points_in_polygons
@@ -117,6 +118,6 @@ class RigidRobot:
         object.__setattr__(self, "edges", (ea, eb, np.cumsum([0] + [len(r.a) for r in body])))
 
     @property
-    def pieces(self):
+    def pieces(self) -> list[NDArray[np.float64]]:
         """Convex pieces of the body (robot frame), a list of CCW ``(m, 2)`` arrays."""
         return [p for r in self.body for p in r.pieces]

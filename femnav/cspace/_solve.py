@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import positive_number
 from ..errors import ProblemError, SolverError, warn_deprecated
@@ -53,11 +55,13 @@ def _problem(cspace, problem, given):
 
 
 def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
-                 sigma=None, lam: float | None = None, alpha: float | None = None,
-                 q: Callable | None = None, drift: Callable | None = None,
-                 costs: Mapping | None = None, R=None, G=None, degenerate: bool | None = None,
-                 dirichlet: str | None = None, h: float | None = None, n_theta: int = 18,
-                 mesh: CSpaceMesh | None = None, **legacy) -> CSpaceField:
+                 sigma: ArrayLike | None = None, lam: float | None = None,
+                 alpha: float | None = None, q: Callable[..., Any] | None = None,
+                 drift: Callable[..., Any] | None = None, costs: Mapping[str, Any] | None = None,
+                 R: ArrayLike | None = None, G: ArrayLike | Callable[..., Any] | None = None,
+                 degenerate: bool | None = None, dirichlet: str | None = None,
+                 h: float | None = None, n_theta: int = 18, mesh: CSpaceMesh | None = None,
+                 **legacy: Any) -> CSpaceField:
     """Deprecated: ``fn.solve(fn.NavigationProblem(cspace, ...), h, n_theta=...)``.
 
     Keeps working for one release (a :class:`~femnav.errors.FemnavDeprecationWarning`);

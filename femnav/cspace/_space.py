@@ -47,9 +47,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import positive_number
 from ..errors import GeometryError
@@ -175,7 +176,7 @@ class CSpace(_Slices):
             object.__setattr__(self, k, v)
 
     # -- names, units ----------------------------------------------------------
-    def part_class(self, name):
+    def part_class(self, name: str) -> str:
         """``"wall"``, ``"obstacle"`` or ``"goal"`` of a part name."""
         if name == "wall":
             return "wall"
@@ -186,22 +187,23 @@ class CSpace(_Slices):
         return "obstacle"
 
     @property
-    def scale(self):
+    def scale(self) -> float:
+        """Size: the largest side of :attr:`bounds`, or ``2π ℓ_θ`` if that is larger."""
         b = self.bounds
         return max(b[2] - b[0], b[3] - b[1], TWO_PI * self.ell)
 
-    def to_scaled(self, poses, wrap=True):
+    def to_scaled(self, poses: ArrayLike, wrap: bool = True) -> NDArray[np.float64]:
         """``z = (x, y, ℓ_θ θ)`` of ``poses : (N, 3)``, θ taken modulo 2π when ``wrap``."""
         p, _ = _poses(poses)
         th = np.mod(p[:, 2], TWO_PI) if wrap else p[:, 2]
         return np.column_stack([p[:, :2], self.ell * th])
 
-    def from_scaled(self, z):
+    def from_scaled(self, z: ArrayLike) -> NDArray[np.float64]:
         """Poses ``(N, 3)`` of scaled points ``z : (N, 3)``."""
         z = np.atleast_2d(np.asarray(z, float))
         return np.column_stack([z[:, :2], z[:, 2] / self.ell])
 
-    def motion_bound(self, a, b):
+    def motion_bound(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """Bound ``|Δ(x, y)| + r |Δθ|`` (Δθ wrapped to [−π, π], r the robot radius)
         on how far any robot point moves between poses ``a, b : (N, 3)`` → ``(N,)``."""
         a, b = np.atleast_2d(a), np.atleast_2d(b)
@@ -236,7 +238,7 @@ class CSpace(_Slices):
             out[c:c + _CHUNK] = hit
         return out
 
-    def collision_index(self, poses):
+    def collision_index(self, poses: ArrayLike) -> NDArray[np.intp]:
         """``(N,) int``: index into ``obstacles`` of the first obstacle the robot
         overlaps at each pose, −1 if none."""
         p, _ = _poses(poses)
@@ -247,7 +249,7 @@ class CSpace(_Slices):
             out[near[self._overlap(self.robot.body, reg, p[near])]] = k
         return out
 
-    def collides(self, poses):
+    def collides(self, poses: ArrayLike) -> bool | NDArray[np.bool_]:
         """Whether the robot overlaps an obstacle at ``poses : (N, 3)`` → ``(N,) bool``."""
         p, single = _poses(poses)
         out = self.collision_index(p) >= 0
@@ -262,7 +264,7 @@ class CSpace(_Slices):
             out[near] = self._overlap([G], T, p[near], contain=self.goal_rule == "contain")
         return out
 
-    def in_goal(self, poses):
+    def in_goal(self, poses: ArrayLike) -> bool | NDArray[np.bool_]:
         """Whether ``poses : (N, 3)`` are in the C-goal (grasp rule and collision-free,
         reference point in free space) or a θ-independent goal → ``(N,) bool``."""
         p, single = _poses(poses)
@@ -270,7 +272,7 @@ class CSpace(_Slices):
                         for i in self.classify(p)])
         return bool(out[0]) if single else out
 
-    def classify(self, poses, collision_free=False):
+    def classify(self, poses: ArrayLike, collision_free: bool = False) -> int | NDArray[np.intp]:
         """Part of each pose: index into :attr:`part_names`, −1 if free (exact).
 
         The reference point's part comes first (``wall`` outside the domain, a
@@ -295,7 +297,8 @@ class CSpace(_Slices):
             out[free[self._grasped(p[free])]] = self.part_names.index(self.goal_name)
         return int(out[0]) if single else out
 
-    def clearance(self, poses, per_obstacle=False, collision_free=False):
+    def clearance(self, poses: ArrayLike, per_obstacle: bool = False,
+                  collision_free: bool = False) -> Any:
         """Distance between the robot body and the obstacles, 0 where they overlap.
 
         Returns ``(N,)`` (smallest over obstacles) or ``(N, n_obstacles)``; inf
@@ -325,7 +328,9 @@ class CSpace(_Slices):
              for r in self._obs.values()]
         return np.maximum(np.min(d, axis=0), 0.0)
 
-    def segment_free(self, start, end, max_iter=200, start_free=False):
+    def segment_free(self, start: ArrayLike, end: ArrayLike, max_iter: int = 200,
+                     start_free: bool = False
+                     ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
         """Exact certificate that the straight motion ``start → end`` (both ``(N, 3)``,
         θ interpolated linearly, not wrapped) never overlaps an obstacle.
 

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Callable
 from functools import partial
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -14,6 +16,11 @@ from scipy.spatial import cKDTree
 from .._simplex import closest_on_segment, interpolate_p1, neighbours, safe_inv, volumes
 from ..paths import boundary_crossing
 from ._locate import PointLocator
+
+if TYPE_CHECKING:
+    from ..geometry import World, World3D
+    from ..mesh import WorldMesh
+    from ..problem import NavigationProblem
 
 __all__ = ["RolloutDomain"]
 
@@ -80,7 +87,8 @@ class RolloutDomain:
     nbr: np.ndarray
 
     @classmethod
-    def from_mesh(cls, wmesh, world, locator: PointLocator | None = None) -> RolloutDomain:
+    def from_mesh(cls, wmesh: WorldMesh, world: World | World3D,
+                  locator: PointLocator | None = None) -> RolloutDomain:
         """Build from a :class:`~femnav.mesh.WorldMesh` of ``world``."""
         m = wmesh.mesh
         nv, d = m.nvertices, m.dim()
@@ -113,7 +121,7 @@ class RolloutDomain:
                    tuple(classes), h, world, geo, neighbours(t))
 
     @classmethod
-    def for_problem(cls, problem, h: float | None = None) -> RolloutDomain:
+    def for_problem(cls, problem: NavigationProblem, h: float | None = None) -> RolloutDomain:
         """Mesh ``problem.world`` (mesh size ``h``, default domain size / 100)."""
         h = h or problem.world.scale / 100
         if problem.dim == 3:
@@ -213,7 +221,8 @@ class RolloutDomain:
             mn = np.minimum(mn, li)
         return cells.copy(), np.column_stack(lam), mn
 
-    def compiled_steps(self, problem, field, controlled: bool, policy):
+    def compiled_steps(self, problem: Any, field: Any, controlled: bool,
+                       policy: Callable[..., Any] | None) -> Callable[..., Any] | None:
         """The compiled steps of :mod:`._compiled` for this case, or None (see
         :meth:`femnav.paths.PathDomain.compiled_steps`)."""
         from ._compiled import run_steps, tables  # numba kernels: loaded on first rollout

@@ -40,6 +40,10 @@ from ..field import P2_FLOOR, log_p1_one, psi_weights
 from ._p2 import _SUB_MAPS, P2_EDGES, SUB_SIMPLICES, eval_p2
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    import skfem
+
     from ..problem import NavigationProblem
 
 __all__ = ["NavigationField"]
@@ -93,7 +97,8 @@ class NavigationField(FieldMethods):
 
     # -- basic properties -------------------------------------------------
     @property
-    def mesh(self):
+    def mesh(self) -> skfem.Mesh:
+        """The scikit-fem mesh (``wmesh.mesh``)."""
         return self.wmesh.mesh
 
     @property
@@ -451,7 +456,8 @@ class NavigationField(FieldMethods):
             u[ok] = self.control_from_gradient(np.asarray(x, float)[ok], g[ok])
         return u
 
-    def with_values(self, V: np.ndarray, problem=None, info: dict | None = None) -> NavigationField:
+    def with_values(self, V: np.ndarray, problem: NavigationProblem | None = None,
+                    info: dict[str, Any] | None = None) -> NavigationField:
         """The same mesh and basis with other DOF values (e.g. composed by superposition).
 
         Shares every cache that does not depend on V: the point locator, the rollout
@@ -475,7 +481,8 @@ class NavigationField(FieldMethods):
                 new.__dict__[key] = self.__dict__[key]
         return new
 
-    def with_control_matrix(self, G=None, R=None):
+    def with_control_matrix(self, G: ArrayLike | Callable[..., Any] | None = None,
+                            R: ArrayLike | None = None) -> NavigationField:
         """A new field with control matrix ``G`` and control cost ``R``.
 
         Parameters

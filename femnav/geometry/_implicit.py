@@ -154,7 +154,7 @@ class ImplicitWorld:
         out = self._call(name, X)
         return np.where(out, -1.0, 1.0) if out.dtype == bool else out
 
-    def distance(self, name: str, X: np.ndarray):
+    def distance(self, name: str, X: np.ndarray) -> np.ndarray | None:
         """The part's signed distance at ``X : (N, n)`` → ``(N,)``, or None when the
         part is given by a predicate (no distance known)."""
         out = self._call(name, X)

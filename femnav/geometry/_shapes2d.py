@@ -25,6 +25,7 @@ from typing import Mapping
 
 import manifold3d as m3d
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._compat import nonzero_section
 from .._validate import count, finite, real_array
@@ -93,32 +94,32 @@ class Shape:
     params: Mapping = field(default_factory=dict, repr=False)
 
     # -- operators -----------------------------------------------------
-    def __or__(self, other):
+    def __or__(self, other: Shape) -> Shape:
         return Shape("union", (self, _as_shape(other)))
 
-    def __sub__(self, other):
+    def __sub__(self, other: Shape) -> Shape:
         return Shape("difference", (self, _as_shape(other)))
 
-    def __and__(self, other):
+    def __and__(self, other: Shape) -> Shape:
         return Shape("intersection", (self, _as_shape(other)))
 
-    def translate(self, offset):
+    def translate(self, offset: ArrayLike) -> Shape:
         """Shift by ``offset : (2,)``."""
         return Shape("affine", (self, np.eye(2), _finite_vector("offset", offset)))
 
-    def rotate(self, degrees, about=(0.0, 0.0)):
+    def rotate(self, degrees: float, about: ArrayLike = (0.0, 0.0)) -> Shape:
         """Rotate counter-clockwise by ``degrees`` about the point ``about``."""
         a = math.radians(_angle("rotate degrees", degrees))
         R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         c = _finite_vector("about", about)
         return Shape("affine", (self, R, c - R @ c))
 
-    def scale(self, factor):
+    def scale(self, factor: float | ArrayLike) -> Shape:
         """Scale about the origin by a scalar or per-axis ``(sx, sy)`` factor."""
         f = _scale_factors(factor, 2)
         return Shape("affine", (self, np.diag(f), np.zeros(2)))
 
-    def offset(self, delta):
+    def offset(self, delta: float) -> Shape:
         """Grow (``delta > 0``) or shrink the region by ``delta`` (round joins).
 
         Use it to grow an obstacle by the robot's radius.
@@ -176,7 +177,7 @@ class Shape:
         """Area of the region (curves realised at ``segment_length``)."""
         return self.section(segment_length or self._default_segment()).area()
 
-    def bounds(self, segment_length: float | None = None):
+    def bounds(self, segment_length: float | None = None) -> tuple[float, float, float, float]:
         """``(xmin, ymin, xmax, ymax)`` of the realised region."""
         return tuple(self.section(segment_length or self._default_segment()).bounds())
 
@@ -206,7 +207,7 @@ def _as_shape(other):
     return other
 
 
-def rectangle(lower, upper) -> Shape:
+def rectangle(lower: ArrayLike, upper: ArrayLike) -> Shape:
     """Axis-aligned rectangle with corners ``lower : (2,)`` and ``upper : (2,)``."""
     lo, hi = _finite_vector("lower", lower), _finite_vector("upper", upper)
     if np.any(hi <= lo):
@@ -217,18 +218,18 @@ def rectangle(lower, upper) -> Shape:
     return Shape("polygon", (pts,), {"kind": "rectangle", "lower": lo, "upper": hi})
 
 
-def box(lower, upper) -> Shape:
+def box(lower: ArrayLike, upper: ArrayLike) -> Shape:
     """The domain box with corners ``lower`` and ``upper`` (same as :func:`rectangle`)."""
     return rectangle(lower, upper)
 
 
-def disc(center, radius) -> Shape:
+def disc(center: ArrayLike, radius: float) -> Shape:
     """Disc of ``radius > 0`` about ``center : (2,)``."""
     c, r = _finite_vector("center", center), _positive("radius", radius)
     return Shape("conic", (c, np.eye(2) * r), {"kind": "disc", "center": c, "radius": r})
 
 
-def ellipse(center, semi_axes, angle=0.0) -> Shape:
+def ellipse(center: ArrayLike, semi_axes: ArrayLike, angle: float = 0.0) -> Shape:
     """Ellipse with ``semi_axes = (a, b)`` rotated by ``angle`` degrees."""
     c = _finite_vector("center", center)
     ax = _finite_vector("semi_axes", semi_axes)
@@ -281,7 +282,7 @@ def _cross_pairs(p, i, j):
     return bool(np.any((o1 != o2) & (o3 != o4) & (o1 * o2 <= 0) & (o3 * o4 <= 0)))
 
 
-def polygon(vertices) -> Shape:
+def polygon(vertices: ArrayLike) -> Shape:
     """Simple polygon from ``vertices : (n, 2)`` (n ≥ 3, either orientation)."""
     p = real_array(vertices, f"polygon vertices={vertices!r} are not real numbers", GeometryError)
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
@@ -309,7 +310,8 @@ def polygon(vertices) -> Shape:
     return Shape("polygon", (p,), {"kind": "polygon", "vertices": p})
 
 
-def star(center, r_outer, r_inner, n_points, angle=0.0) -> Shape:
+def star(center: ArrayLike, r_outer: float, r_inner: float, n_points: int,
+         angle: float = 0.0) -> Shape:
     """Star polygon with ``n_points`` tips at ``r_outer`` and notches at ``r_inner``.
 
     The first tip points in direction ``angle`` (degrees).

@@ -27,6 +27,7 @@ from typing import Mapping
 
 import manifold3d as m3d
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import GeometryError
 from ._parts import _finite_vector, _positive, _tup
@@ -60,16 +61,16 @@ class Solid:
         object.__setattr__(self, "_cache", {})
 
     # -- operators -------------------------------------------------------
-    def __or__(self, other):
+    def __or__(self, other: Solid) -> Solid:
         return Solid("union", (self, _as_solid(other)))
 
-    def __sub__(self, other):
+    def __sub__(self, other: Solid) -> Solid:
         return Solid("difference", (self, _as_solid(other)))
 
-    def __and__(self, other):
+    def __and__(self, other: Solid) -> Solid:
         return Solid("intersection", (self, _as_solid(other)))
 
-    def affine(self, A, b):
+    def affine(self, A: ArrayLike, b: ArrayLike) -> Solid:
         """Image under ``x -> A x + b`` (``A : (3, 3)`` invertible, ``b : (3,)``)."""
         A, b = np.asarray(A, float), _finite_vector("offset", b, 3)
         if not abs(np.linalg.det(A)) > 0:
@@ -79,11 +80,12 @@ class Solid:
             return Solid(self.op, (s,), self.params)
         return Solid("affine", (self, A, b))
 
-    def translate(self, offset):
+    def translate(self, offset: ArrayLike) -> Solid:
         """Shift by ``offset : (3,)``."""
         return self.affine(np.eye(3), offset)
 
-    def rotate(self, degrees, axis=(0.0, 0.0, 1.0), about=(0.0, 0.0, 0.0)):
+    def rotate(self, degrees: float, axis: ArrayLike = (0.0, 0.0, 1.0),
+               about: ArrayLike = (0.0, 0.0, 0.0)) -> Solid:
         """Rotate by ``degrees`` (right-hand rule) about ``axis : (3,)`` through ``about``."""
         k = _finite_vector("axis", axis, 3)
         if not np.linalg.norm(k) > 0:
@@ -96,14 +98,14 @@ class Solid:
         c = _finite_vector("about", about, 3)
         return self.affine(R, c - R @ c)
 
-    def scale(self, factor):
+    def scale(self, factor: float | ArrayLike) -> Solid:
         """Scale about the origin by a scalar or per-axis ``(sx, sy, sz)`` factor."""
         f = np.broadcast_to(np.asarray(factor, dtype=float), (3,))
         for v in f:
             _positive("scale factor", v)
         return self.affine(np.diag(f), np.zeros(3))
 
-    def offset(self, delta):
+    def offset(self, delta: float) -> Solid:
         """Grow (``delta > 0``) or shrink the solid by ``delta``.
 
         Exact for balls and capsules (and their rigid motions / uniform
@@ -181,7 +183,7 @@ class Solid:
             self._cache[h] = out
         return out
 
-    def contains(self, x, h: float | None = None):
+    def contains(self, x: ArrayLike, h: float | None = None) -> NDArray[np.bool_]:
         """``(N,) bool``: exact point-in-solid test for ``x : (N, 3)``.
 
         Exact for primitives and file meshes (winding number); a general
@@ -212,7 +214,8 @@ class Solid:
         out[box] = winding_number(x[box], V, F) > 0.5
         return out
 
-    def bounds(self, h: float | None = None):
+    def bounds(self, h: float | None = None
+               ) -> tuple[float, float, float, float, float, float]:
         """``(xmin, ymin, zmin, xmax, ymax, zmax)`` of the realised solid."""
         return tuple(self.manifold(h or 1e9).bounding_box())
 
@@ -232,7 +235,7 @@ def _as_solid(other):
     return other
 
 
-def box3(lower, upper) -> Solid:
+def box3(lower: ArrayLike, upper: ArrayLike) -> Solid:
     """Axis-aligned box with corners ``lower : (3,)`` and ``upper : (3,)``."""
     lo, hi = _finite_vector("lower", lower, 3), _finite_vector("upper", upper, 3)
     if np.any(hi <= lo):
@@ -241,7 +244,7 @@ def box3(lower, upper) -> Solid:
     return Solid("box", (lo, hi), {"kind": "box"})
 
 
-def ball(center, radius) -> Solid:
+def ball(center: ArrayLike, radius: float) -> Solid:
     """Ball of ``radius > 0`` about ``center : (3,)``."""
     c, r = _finite_vector("center", center, 3), _positive("radius", radius)
     return Solid("ellipsoid", (Surface("sphere", _tup(c), _tup(r * np.eye(3))),), {"kind": "ball"})
@@ -256,7 +259,8 @@ def _frame(axis):
     return np.c_[u, np.cross(k, u), k]
 
 
-def cylinder(p0, p1=None, radius=None, height=None, axis=None) -> Solid:
+def cylinder(p0: ArrayLike, p1: ArrayLike | None = None, radius: float | None = None,
+             height: float | None = None, axis: ArrayLike | None = None) -> Solid:
     """Solid cylinder of ``radius`` whose axis runs from ``p0`` to ``p1`` (``(3,)``
     each: the centres of its caps), like :func:`capsule`.
 
@@ -294,7 +298,7 @@ def cylinder(p0, p1=None, radius=None, height=None, axis=None) -> Solid:
     return Solid("cylinder", (Surface("cylinder", _tup(c), _tup(M)),), {"kind": "cylinder"})
 
 
-def capsule(p0, p1, radius) -> Solid:
+def capsule(p0: ArrayLike, p1: ArrayLike, radius: float) -> Solid:
     """Capsule: the points within ``radius`` of the segment ``p0``–``p1`` (``(3,)``
     each), the convex hull of two balls."""
     a, b = _finite_vector("p0", p0, 3), _finite_vector("p1", p1, 3)
@@ -328,7 +332,7 @@ def _no_volume(p, vol, ext) -> str:
             "thickness; a solid needs a closed surface around a 3D region")
 
 
-def mesh_from_file(path) -> Solid:
+def mesh_from_file(path: str | Path) -> Solid:
     """A solid bounded by the closed triangle surface in an STL, OBJ or PLY file.
 
     Raises

@@ -4,9 +4,11 @@ and goals (``World`` with :class:`~femnav.Solid` parts makes a :class:`~femnav.W
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping
 
 import manifold3d as m3d
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import GeometryError
 from ._parts import WorldParts
@@ -47,7 +49,7 @@ class World(WorldParts):
     obstacles: Mapping = field(default_factory=dict)
     goals: Mapping = field(default_factory=dict)
 
-    def __new__(cls, *args, **kwargs):
+    def __new__(cls, *args: Any, **kwargs: Any) -> Any:
         """``World(domain=Solid, ...)`` builds a :class:`~femnav.World3D`."""
         domain = args[0] if args else kwargs.get("domain")
         if cls is World and isinstance(domain, Solid):
@@ -61,7 +63,7 @@ class World(WorldParts):
     dim = 2
 
     @property
-    def scale(self):
+    def scale(self) -> float:
         """Size of the domain (largest side of its bounding box)."""
         b = self.domain.section(1e9).bounds()
         return max(b[2] - b[0], b[3] - b[1])
@@ -73,7 +75,9 @@ class World(WorldParts):
         return m3d.CrossSection.batch_boolean(regions, m3d.OpType.Add) if regions \
             else m3d.CrossSection()
 
-    def sections(self, segment_length, goal_segment_length=None):
+    def sections(self, segment_length: float, goal_segment_length: float | None = None
+                 ) -> tuple[m3d.CrossSection, m3d.CrossSection, m3d.CrossSection,
+                            m3d.CrossSection]:
         """Old name of :meth:`regions`."""
         return self.regions(segment_length, goal_segment_length)
 
@@ -81,7 +85,8 @@ class World(WorldParts):
         seg = h or self.scale / 2000
         return inside_contours(x, shape.section(seg).to_polygons())
 
-    def part_at(self, x, h: float | None = None, segment_length: float | None = None):
+    def part_at(self, x: ArrayLike, h: float | None = None,
+                segment_length: float | None = None) -> NDArray[np.intp]:
         """Which part each point is in: index into :attr:`part_names`, or −1 if free.
 
         Goals take precedence over obstacles, obstacles over the wall (index 0,
@@ -98,12 +103,12 @@ class World(WorldParts):
         """
         return WorldParts.part_at(self, x, h if h is not None else segment_length)
 
-    def free_space(self, segment_length=None) -> m3d.CrossSection:
+    def free_space(self, segment_length: float | None = None) -> m3d.CrossSection:
         """The free space (domain − obstacles − goals) as a CrossSection."""
         return self.regions(segment_length or self.scale / 200)[3]
 
-    def validate(self, segment_length=None):
-        """Check the world; raise :class:`GeometryError` naming the bad part."""
+    def validate(self, segment_length: float | None = None) -> bool:
+        """Check the world; raise :class:`GeometryError` naming the bad part (else True)."""
         seg = segment_length or self.scale / 200
         dom = self.domain.section(seg)
         area = dom.area()

@@ -46,7 +46,7 @@ class World3D(WorldParts):
         self.validate()
 
     @property
-    def scale(self):
+    def scale(self) -> float:
         """Size of the domain (largest side of its bounding box)."""
         return self.domain.size()
 
@@ -57,19 +57,20 @@ class World3D(WorldParts):
         return m3d.Manifold.batch_boolean(regions, m3d.OpType.Add) if regions \
             else m3d.Manifold()
 
-    def solids(self, h, goal_h=None):
+    def solids(self, h: float, goal_h: float | None = None
+               ) -> tuple[m3d.Manifold, m3d.Manifold, m3d.Manifold, m3d.Manifold]:
         """Old name of :meth:`regions`."""
         return self.regions(h, goal_h)
 
-    def free_space(self, h=None) -> m3d.Manifold:
+    def free_space(self, h: float | None = None) -> m3d.Manifold:
         """The free space (domain − obstacles − goals) as a Manifold."""
         return self.regions(h or self.scale / 100)[3]
 
     def _contains(self, shape, x, h):
         return shape.contains(x, h)
 
-    def validate(self, h=None):
-        """Check the world; raise :class:`GeometryError` naming the bad part."""
+    def validate(self, h: float | None = None) -> bool:
+        """Check the world; raise :class:`GeometryError` naming the bad part (else True)."""
         h = h or self.scale / 100
         dom = self.domain.manifold(h)
         vol = dom.volume()

@@ -240,7 +240,7 @@ def _check_table(ctx, data, name, allowed):
     return tab
 
 
-def parse_scene(text: str, source: str = "<scene>", base=None) -> Scene:
+def parse_scene(text: str, source: str = "<scene>", base: str | Path | None = None) -> Scene:
     """Parse scene TOML ``text``; raise :class:`SceneError` naming key and line.
 
     ``base``: the folder relative ``mesh = { file = ... }`` paths are read from
@@ -290,7 +290,7 @@ def parse_scene(text: str, source: str = "<scene>", base=None) -> Scene:
                  mesh.get("max_elements"), mesher)
 
 
-def load_scene(path) -> Scene:
+def load_scene(path: str | Path) -> Scene:
     """Read a scene file; see the module docstring for the format and the limits."""
     if not isinstance(path, (str, Path)):
         raise SceneError(f"scene path {path!r} must be a file name (str or Path)")

@@ -30,7 +30,7 @@ import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from .._version import __version__
 from ..errors import FemnavError, FemnavWarning, InputError
 from ..cspace import CSpaceField, cspace_arrays, cspace_from_arrays, extruded_mesh
 from ._files import FIELD_FORMATS, atomic_path, check_output_path, field_to_meshio
+
+if TYPE_CHECKING:
+    from ..fem import NavigationField
 
 __all__ = ["save_field", "save_npz", "load_field", "StoredProblem", "StoredWorld", "FORMAT"]
 
@@ -311,7 +314,7 @@ def save_npz(fld, path) -> Path:
     return path
 
 
-def load_field(path):
+def load_field(path: str | Path) -> NavigationField | CSpaceField:
     """Read a field written by ``field.save("f.npz")`` or ``field.save("f.vtu")``; no
     World or callables needed.
 

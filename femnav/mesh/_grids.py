@@ -7,9 +7,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import MeshError, MeshOptionError
-from ..geometry import inside_contours
+from ..geometry import World, inside_contours
 from ._worldmesh import (
     WorldMesh,
     mesh_entities,
@@ -57,7 +58,7 @@ def structured_grid(gx, gy, cells=None, x_fastest: bool = False) -> tuple[np.nda
     return np.c_[X.ravel(), Y.ravel()], np.r_[np.c_[v00, v10, v11], np.c_[v00, v11, v01]]
 
 
-def grid_mesh(world, h) -> WorldMesh:
+def grid_mesh(world: World, h: float | ArrayLike) -> WorldMesh:
     """Structured right-triangle mesh of a rectilinear 2D world, boundaries named.
 
     Grid lines pass through every vertex coordinate of the free-space outline,

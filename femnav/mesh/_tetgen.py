@@ -45,6 +45,7 @@ from dataclasses import replace
 
 import manifold3d as m3d
 import numpy as np
+from numpy.typing import ArrayLike
 import skfem
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -193,7 +194,8 @@ def _match_facets(ent, faces):
     return bf, np.where(found, order[pos], -1)
 
 
-def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None, sigma=None,
+def mesh_world3d(world: World3D, h: float, *, goal_h: float | None = None,
+                 sigma: ArrayLike | None = None,
                  refine: int | str = "auto", min_ratio: float = 2.0, min_dihedral: float = 10.0,
                  max_elements: int = DEFAULT_MAX_ELEMENTS,
                  mesher: str = DEFAULT_MESHER_3D) -> WorldMesh:

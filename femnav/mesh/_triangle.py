@@ -18,8 +18,11 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 import skfem
 from scipy.spatial import cKDTree
 
@@ -125,9 +128,11 @@ def _split_at_vertices(v, seg, marks, tol):
     return np.asarray(out_s, int).reshape(-1, 2), np.asarray(out_m, int)
 
 
-def mesh_world(world: World, h: float, *, goal_h: float | None = None, sigma=None,
-               min_angle: float = 30.0, max_elements: int = DEFAULT_MAX_ELEMENTS,
-               size=None, mesher: str = DEFAULT_MESHER_2D) -> WorldMesh:
+def mesh_world(world: World, h: float, *, goal_h: float | None = None,
+               sigma: ArrayLike | None = None, min_angle: float = 30.0,
+               max_elements: int = DEFAULT_MAX_ELEMENTS,
+               size: Callable[[Any], Any] | None = None,
+               mesher: str = DEFAULT_MESHER_2D) -> WorldMesh:
     """Mesh the free space of ``world`` with quality triangles of size about ``h``.
 
     Parameters

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 import skfem
@@ -190,7 +191,8 @@ class WorldMesh:
     entities: tuple | None = field(default=None, repr=False)
 
     @property
-    def names(self):
+    def names(self) -> tuple[str, ...]:
+        """The boundary parts' names."""
         return tuple(self.mesh.boundaries)
 
     @cached_property
@@ -268,7 +270,7 @@ def with_named_boundaries(mesh, boundaries) -> skfem.Mesh:
     return mesh.with_boundaries(boundaries)
 
 
-def load_mesh(path) -> WorldMesh:
+def load_mesh(path: str | Path) -> WorldMesh:
     """Read a tagged triangle mesh (gmsh ``.msh`` with physical names, or ``.vtu``).
 
     Boundary parts are the line cells' physical groups; a name starting with

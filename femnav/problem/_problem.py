@@ -27,9 +27,10 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite as _finite
 from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
@@ -38,6 +39,10 @@ from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
 from ._dynamics import problem_from_dynamics
 from ..geometry import CLASS_NAMES, World
+
+if TYPE_CHECKING:  # the worlds of other layers, for annotations only
+    from ..cspace import CSpace
+    from ..geometry import ImplicitWorld, World3D
 
 __all__ = ["NavigationProblem", "DEFAULT_COSTS", "NO_CONDITION", "Condition", "from_dynamics"]
 
@@ -120,7 +125,7 @@ class NavigationProblem:
 
     Parameters
     ----------
-    world : World
+    world : World, World3D, ImplicitWorld or CSpace
     sigma : float or (d, d) float
         The noise covariance rate Σ (a scalar s means Σ = s·I). Symmetric
         positive definite, or positive semi-definite when ``degenerate``.
@@ -159,7 +164,7 @@ class NavigationProblem:
         Naming the offending parameter and value.
     """
 
-    world: World
+    world: World | World3D | ImplicitWorld | CSpace
     sigma: object = 1.0
     lam: float = 1.0
     alpha: float = 0.0
@@ -240,13 +245,20 @@ class NavigationProblem:
                           FemnavWarning, stacklevel=3)
 
     @classmethod
-    def from_dynamics(cls, world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None,
-                      costs=None, tol=MATCHED_NOISE_TOL, **kwargs):
+    def from_dynamics(cls, world: World | World3D | ImplicitWorld | CSpace,
+                      f: Callable[..., Any] | None = None,
+                      G: ArrayLike | Callable[..., Any] | None = None,
+                      B: ArrayLike | Callable[..., Any] | None = None,
+                      noise_cov: ArrayLike = 1.0, R: ArrayLike = 1.0,
+                      q: float | Callable[..., Any] | None = None,
+                      costs: Mapping[str, Any] | None = None, tol: float = MATCHED_NOISE_TOL,
+                      **kwargs: Any) -> NavigationProblem:
         """The problem of ``dx = (f + G u) dt + B L dω``; see :func:`femnav.from_dynamics`."""
         return problem_from_dynamics(cls, world, f, G, B, noise_cov, R, q=q, costs=costs,
                                      tol=tol, **kwargs)
 
-    def with_costs(self, costs: Mapping | None = None, **changes) -> "NavigationProblem":
+    def with_costs(self, costs: Mapping[str, Any] | None = None, **changes: Any
+                   ) -> NavigationProblem:
         """A copy with some boundary costs changed (the others kept), and optionally
         other fields (``lam=``, ``alpha=``, …), validated like a new problem.
 
@@ -309,7 +321,7 @@ class NavigationProblem:
             return "hjb"
         return "screened" if self.alpha > 0 else "laplace"
 
-    def cost_of(self, part: str):
+    def cost_of(self, part: str) -> float | Callable[..., Any] | Condition | _NoCondition:
         """Boundary cost φ of a part (a float or a callable): its own entry, else its
         class', else the default."""
         if part in self.costs:
@@ -318,7 +330,7 @@ class NavigationProblem:
             "goal" if part.startswith("goal") else "wall" if part == "wall" else "obstacle")
         return self.costs.get(cls, DEFAULT_COSTS[cls])
 
-    def state_cost(self, x):
+    def state_cost(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """q at points ``x : (N, d)`` → ``(N,)``, checked finite and ≥ 0."""
         if self.q is None:
             return np.full(len(x), self.alpha)
@@ -332,7 +344,7 @@ class NavigationProblem:
             raise ProblemError(f"q returned negative values (min {out.min():g}); q must be >= 0")
         return out
 
-    def drift_at(self, x):
+    def drift_at(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """f at points ``x : (N, d)`` → ``(N, d)``, checked finite."""
         if self.drift is None:
             return np.zeros_like(x)
@@ -342,7 +354,7 @@ class NavigationProblem:
             raise ProblemError(f"drift raised {type(exc).__name__}: {exc}") from exc
         return check_field_values("drift", out, x.shape)
 
-    def boundary_cost(self, part: str, x):
+    def boundary_cost(self, part: str, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """φ of ``part`` at points ``x : (N, d)`` → ``(N,)``, checked finite.
 
         The exit cost: a :class:`Condition`'s value everywhere on the part (its
@@ -361,7 +373,7 @@ class NavigationProblem:
             raise ProblemError(f"costs[{part!r}] raised {type(exc).__name__}: {exc}") from exc
         return check_field_values(f"costs[{part!r}]", out, (len(x),))
 
-    def dirichlet_cost(self, part: str, x):
+    def dirichlet_cost(self, part: str, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """φ of ``part`` where it is imposed as a Dirichlet value, NaN where it is not.
 
         Parameters
@@ -390,8 +402,14 @@ class NavigationProblem:
         return out
 
 
-def from_dynamics(world, f=None, G=None, B=None, noise_cov=1.0, R=1.0, q=None, costs=None,
-                  tol: float = MATCHED_NOISE_TOL, **kwargs) -> NavigationProblem:
+def from_dynamics(world: World | World3D | ImplicitWorld | CSpace,
+                  f: Callable[..., Any] | None = None,
+                  G: ArrayLike | Callable[..., Any] | None = None,
+                  B: ArrayLike | Callable[..., Any] | None = None,
+                  noise_cov: ArrayLike = 1.0, R: ArrayLike = 1.0,
+                  q: float | Callable[..., Any] | None = None,
+                  costs: Mapping[str, Any] | None = None, tol: float = MATCHED_NOISE_TOL,
+                  **kwargs: Any) -> NavigationProblem:
     return problem_from_dynamics(NavigationProblem, world, f, G, B, noise_cov, R, q=q,
                                  costs=costs, tol=tol, **kwargs)
 

@@ -12,13 +12,16 @@ from __future__ import annotations
 import inspect
 import itertools
 import time
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
 
 from .._progress import stage
 from .._validate import count, seed_sequence
 from ..errors import FemnavError, InputError
+
+if TYPE_CHECKING:  # pandas comes with the dask extra; sweep imports it when it runs
+    import pandas as pd
 
 __all__ = ["sweep"]
 
@@ -54,7 +57,7 @@ def _task(make_problem, measure, combo, solve_kwargs, seed, index):
 def sweep(make_problem: Callable[..., Any], params: Mapping[str, list], *,
           solve: Mapping[str, Any] | None = None,
           measure: Callable[[Any, np.random.Generator], Any] | None = None,
-          replicates: int = 1, client: Any = None, seed: int = 0):
+          replicates: int = 1, client: Any = None, seed: int = 0) -> pd.DataFrame:
     """Solve and measure every combination of ``params``; return one table row each.
 
     Parameters

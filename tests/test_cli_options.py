@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+import femnav as fn
 from femnav.cli import main
 from femnav.cli._main import build_parser
 
@@ -50,3 +51,49 @@ def test_no_progress_after_the_scene_hides_the_stages(tmp_path, capsys):
     assert main(["solve", str(SCENE), "-o", str(tmp_path / "out.vtu"), "--h", "0.4",
                  "--no-progress"]) == 0
     assert "solve: mesh" not in capsys.readouterr().err
+
+
+def test_seed_below_zero_is_bad_input_not_an_internal_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:  # argparse's own exit for a bad argument
+        main(["compare", str(SCENE), "-o", str(tmp_path / "c.md"), "--seed", "-1"])
+    assert info.value.code == 2
+    assert "--seed: -1 must be >= 0" in capsys.readouterr().err
+
+
+def test_monotone_option_and_one_line_warnings(tmp_path, capsys):
+    """A 3D scene: the M-matrix warning comes once, on one line, and --monotone on
+    enforces the maximum principle (no warning at all)."""
+    room = SCENE.parent / "room.toml"
+    out = str(tmp_path / "r.vtu")
+    assert main(["solve", str(room), "-o", out, "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if "warning" in ln]
+    assert len(lines) <= 1 and all(ln.startswith("femnav: warning: ") for ln in lines), err
+    assert "warnings.warn" not in err and ".py:" not in err
+    assert main(["solve", str(room), "-o", out, "--no-progress", "--monotone", "on"]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_export_of_a_cspace_field(tmp_path, capsys):
+    from femnav.cspace import CSpace, RigidRobot
+
+    robot = RigidRobot([fn.rectangle((-0.3, -1.05), (0.0, 1.05)),
+                        fn.rectangle((0.0, 0.75), (1.2, 1.05)),
+                        fn.rectangle((0.0, -1.05), (1.2, -0.75))],
+                       grasp=fn.rectangle((0.0, -0.75), (1.2, 0.75)))
+    space = CSpace(robot, ((-3.1, -3.03), (3.07, 3.1)),
+                   obstacles={"nut": fn.rectangle((-0.55, -0.55), (0.55, 0.55))},
+                   target="nut", ell=2.0)
+    f = fn.solve(fn.NavigationProblem(space, sigma=5.0, lam=0.1, alpha=0.02,
+                                      costs={"goal": 0.0, "obstacle": 1.0, "wall": 1.0}),
+                 0.4, n_theta=8)
+    f.save(tmp_path / "cs.npz")
+    assert main(["export", str(tmp_path / "cs.npz"), "-o", str(tmp_path / "g.npz"),
+                 "--grid", "0.6"]) == 0
+    import numpy as np
+
+    g = np.load(tmp_path / "g.npz")
+    assert g["V"].ndim == 3 and np.isfinite(g["V"]).any()
+    assert main(["export", str(tmp_path / "cs.npz"), "--costmap", str(tmp_path / "c.yaml"),
+                 "--grid", "0.6"]) == 2
+    assert "2D" in capsys.readouterr().err

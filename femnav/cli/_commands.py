@@ -22,14 +22,17 @@ def _report(field, stages, out=sys.stdout):
     print("  seconds   " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()), file=out)
 
 
-def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None, mesher=None):
-    from ..io import plot_field, save_figure
+def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=None, mesher=None,
+                     monotone="auto"):
     from ..facade import solve
+    from ..io import plot_field, save_figure
+    from ..linalg import SolverOptions
 
     stages = {}
     t = time.perf_counter()
+    opts = SolverOptions(monotone={"auto": "auto", "on": True, "off": False}[monotone])
     field = solve(problem, h=h, order=order, goal_h=goal_h, max_elements=max_elements,
-                  mesher=mesher)
+                  mesher=mesher, options=opts)
     stages.update(field.info["seconds"])
     t0 = time.perf_counter()
     field.save(vtu)
@@ -91,7 +94,7 @@ def _cmd_solve(args):
           f"parts {', '.join(scene.problem.world.part_names)}")
     _solve_and_write(scene.problem, h, order, scene.goal_h, Path(args.output),
                      Path(args.plot) if args.plot else None, f"V for {Path(args.scene).name}",
-                     scene.max_elements, args.mesher or scene.mesher)
+                     scene.max_elements, args.mesher or scene.mesher, args.monotone)
     return 0
 
 
@@ -293,7 +296,7 @@ def _cmd_export(args):
     if args.costmap is not None:
         check_output_path(args.costmap, (".yaml", ".yml"), "costmap")
     field = load_field(args.field)
-    print(f"femnav export {args.field}: {field.dim}D P{field.order}, {field.basis.N} DOFs, "
+    print(f"femnav export {args.field}: a {field.dim}D {type(field).__name__}, "
           f"grid {args.grid:g}")
     if args.output is not None:
         write_grid(field, args.output, args.grid)

@@ -65,7 +65,18 @@ def _int_arg(text):
     return count("value", value, 1)
 
 
+def _seed_arg(text):
+    from .._validate import count
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = text
+    return count("value", value, 0)
+
+
 _positive_float, _positive_int = _argument(_float_arg), _argument(_int_arg)
+_seed = _argument(_seed_arg)
 
 
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -89,6 +100,13 @@ def _global_options(p, default):
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=default,
                    help="progress bars and stage times on stderr (default: when stderr is "
                    "a terminal)")
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning as one line on stderr: ``femnav: warning: …`` (no source text, which would
+    land inside the progress bars)."""
+    text = " ".join(str(message).split())
+    print(f"femnav: warning: {text}", file=sys.stderr if file is None else file)
 
 
 def build_parser():
@@ -132,6 +150,10 @@ def build_parser():
     s.add_argument("--mesher", choices=tuple(dict.fromkeys(MESHERS_2D + MESHERS_3D)),
                    help="mesher: triangle, cdt, gmsh (2D), tetgen, gmsh (3D) (default: the "
                    "scene's, else triangle / tetgen)")
+    s.add_argument("--monotone", choices=("auto", "on", "off"), default="auto",
+                   help="P1 maximum principle: 'on' enforces it on every cell (first order "
+                   "where the mesh is not an M-matrix, as 3D meshes often are), 'auto' repairs "
+                   "only where a solve lost positivity, 'off' reports that as an error")
     c = sub.add_parser("compare", formatter_class=fmt,
                        help="compare femnav, the paper's grid method and Rimon-Koditschek",
                        description="Compare femnav, the paper's grid method and "
@@ -141,7 +163,7 @@ def build_parser():
     c.add_argument("--plot", help="also write the side-by-side figure (.png, .pdf, .svg)")
     c.add_argument("--paths", type=_positive_int, default=200,
                    help="rollouts per start and method")
-    c.add_argument("--seed", type=int, default=0, help="random seed")
+    c.add_argument("--seed", type=_seed, default=0, help="random seed (a whole number >= 0)")
     c.add_argument("--h", type=_positive_float,
                    help="mesh size / grid spacing (default: the scene's)")
     c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: random free points)")
@@ -159,7 +181,8 @@ def build_parser():
     w.add_argument("--scheduler", help="dask scheduler address, or 'serial' to run here "
                    "(default: a local cluster, one worker per core)")
     w.add_argument("--starts", help="also record V at these points 'x,y;x,y;...'")
-    w.add_argument("--seed", type=int, default=0, help="root of the tasks' random streams")
+    w.add_argument("--seed", type=_seed, default=0, help="root of the tasks' random streams "
+                   "(a whole number >= 0)")
     e = sub.add_parser("export", formatter_class=fmt, help="sample a saved field (.npz) on "
                        "a grid, or write it as a ROS costmap", description="Sample a field "
                        "saved with field.save('f.npz') on a regular grid (V, grad V, u*) and/or "
@@ -211,9 +234,12 @@ def main(argv=None):
         pass
     show = sys.stderr.isatty() if args.progress is None else args.progress
     try:
+        import warnings
+
         from .._progress import progress
 
-        with progress(show):
+        with progress(show), warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
             return cmd(args)
     except KeyboardInterrupt:
         _cleanup()

@@ -183,8 +183,9 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
         bdofs, phi = dirichlet_data(problem, mesh, basis)
         if len(bdofs) == 0:
             raise SolverError("the mesh has no boundary DOFs; nothing fixes the solution")
-        if p1:
-            info_m = _check_m_matrix(A, bdofs, singular=problem.singular)
+        if p1:  # under "auto" the repair's own warning (if any) says it, once
+            info_m = _check_m_matrix(A, bdofs, singular=problem.singular,
+                                     warn=monotone is False or problem.singular)
         timing["assemble"] = time.perf_counter() - t0
 
     with stage("solve: linear solves"):
@@ -207,7 +208,8 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
 
         hint = ("use order=1 (maximum principle) or refine the mesh" if order == 2 else
                 "the matrix is not an M-matrix on this mesh (3D or loaded meshes); pass "
-                "monotone=True to enforce the maximum principle, or refine the mesh")
+                "options=fn.SolverOptions(monotone=True) (CLI: --monotone on) to enforce the "
+                "maximum principle")
         V, info = sweep_solve(A, interior, bdofs, phi, W, problem.lam,
                               max_sweeps=max_sweeps, refit=refit if fit else None,
                               fit_rtol=fit_rtol, repair=monotone == "auto" and p1,
@@ -218,7 +220,9 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
         if "monotone_repaired" in info:
             warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
                           f"positivity; repaired the maximum principle at {info['monotone_repaired']} "
-                          f"of {n} DOFs (first-order there); refine the mesh or pass monotone=True",
+                          f"of {n} DOFs (first-order there); to enforce it everywhere pass "
+                          "options=fn.SolverOptions(monotone=True) (CLI: --monotone on); on "
+                          "tetrahedral meshes refining does not remove it",
                           FemnavWarning, stacklevel=2)
         timing["solve"] = time.perf_counter() - t0
     info["seconds"] = timing
@@ -302,18 +306,21 @@ def _singular_mesh(problem, h):
         return None
 
 
-def _check_m_matrix(A, bdofs, singular=False) -> bool:
+def _check_m_matrix(A, bdofs, singular=False, warn=True) -> bool:
     """Whether the interior rows of ``A`` have off-diagonals ≤ 0 and row sums ≥ 0;
-    warn (:class:`FemnavWarning`) when not: the maximum principle is not guaranteed."""
+    warn (:class:`FemnavWarning`, when ``warn``) when not: the maximum principle is not
+    guaranteed."""
     interior = np.ones(A.shape[0], bool)
     interior[bdofs] = False
     n_pos, n_neg, worst = row_signs(A, interior)
     if not (n_pos or n_neg):
         return True
+    if not warn:
+        return False
     why = ("with a singular sigma use a mesh aligned with its eigenvectors "
            "(femnav.mesh.grid_mesh for rectilinear worlds)" if singular else
-           "monotone='auto' repairs it where a solve loses positivity; pass monotone=True to "
-           "enforce it everywhere, or refine the mesh")
+           "SolverOptions(monotone='auto') repairs it where a solve loses positivity; "
+           "SolverOptions(monotone=True) (CLI: --monotone on) enforces it everywhere")
     warnings.warn(f"the P1 matrix is not an M-matrix: {n_pos} positive off-diagonal "
                   f"entries (up to {worst:.3g} of the diagonal) and {n_neg} "
                   f"negative row sums on interior rows; the maximum principle is not guaranteed; "

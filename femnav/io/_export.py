@@ -33,7 +33,8 @@ def write_grid(field, path, resolution: float, bounds=None) -> Path:
     grid = grid_of(field, resolution, bounds)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **{k: np.asarray(v) for k, v in grid.items()})
+            np.savez_compressed(fh, **{k: np.asarray(v) for k, v in grid.items() if k != "axes"},
+                                **{f"axis_{k}": a for k, a in enumerate(grid["axes"])})
     return path
 
 

@@ -64,7 +64,8 @@ def off_diagonals_nonpositive(wm, sigma):
 
 def test_adaptive_beats_uniform_with_the_same_unknowns():
     steps = []
-    f = solve_adaptive(problem(), 0.3, tol=0.004, callback=lambda fld, e: steps.append(fld))
+    f = solve_adaptive(problem(), 0.3, tol=0.004, margin=0.0,  # the max error up to the walls
+                       callback=lambda fld, e: steps.append(fld))
     assert f.info["adapt"]["stopped"] == "tol"
     assert len(steps) >= 2 and steps[-1] is f
     r, x = sample()
@@ -239,3 +240,21 @@ def test_margin_lets_the_loop_past_the_corners_of_a_costly_wall():
     assert e["estimate"] <= 0.1 and e["excluded"].any()
     with pytest.raises(fn.ProblemError, match="margin"):
         solve_adaptive(p, 0.3, tol=0.1, margin=-0.5)
+
+
+def test_the_readme_world_converges_with_the_default_margin():
+    """The README's world at tol = 0.1 (the issue's case): ≤ 6 rounds with the default
+    margin (h0); with margin = 0 the corners of its costly walls keep the estimate up,
+    and the loop says so and stops instead of re-meshing 10 times."""
+    world = fn.World(domain=fn.box((0, 0), (10, 10)),
+                     obstacles={"pillar": fn.disc((3, 4), 1.0), "wall_a": fn.rectangle((5, 0), (6, 6))},
+                     goals={"dock": fn.disc((9, 9), 0.3)})
+    pr = fn.NavigationProblem(world, sigma=2.0, lam=1.0,
+                              costs={"dock": 0.0, "obstacle": 20.0, "wall": 20.0})
+    f = fn.solve(pr, adapt={"tol": 0.1})
+    a = f.info["adapt"]
+    assert a["stopped"] == "tol" and len(a["history"]) <= 6, a["history"]
+    with pytest.warns(fn.FemnavWarning, match="stopped falling"):
+        g = fn.solve(pr, adapt={"tol": 0.1, "margin": 0.0})
+    assert g.info["adapt"]["stopped"] == "stalled"
+    assert len(g.info["adapt"]["history"]) < 10

@@ -183,7 +183,7 @@ def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: s
                    max_unknowns: int = 200_000, max_steps: int = 10, theta: float = 0.5,
                    curvature_tol: float | None = None, order: int = 1,
                    callback: Callable[[NavigationField, dict[str, Any]], Any] | None = None,
-                   solve_tol: float | None = None, warm: bool = True, margin: float = 0.0,
+                   solve_tol: float | None = None, warm: bool = True, margin: float | None = None,
                    **solve_kwargs: Any) -> NavigationField:
     """Solve on a sequence of meshes adapted to the error estimate of V.
 
@@ -220,8 +220,12 @@ def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: s
     warm : bool
         Solve each mesh after the first from the previous field's V
         (:func:`solve`'s ``initial``); False: from the graph estimate of V.
-    margin : float
-        :func:`~femnav.fem.error_estimate`'s ``margin``: the target is V's
+    margin : float, optional
+        Default ``h0``: cells within one first-mesh cell of a wall are left out of
+        the estimate (measured on the README world, ``tol=0.1``: with ``margin=0``
+        the estimate bounced between 0.34 and 0.79 over 10 re-meshings, 26 s; with
+        ``h0`` it converged in 2 re-meshings, 1.1 s). :func:`~femnav.fem.error_estimate`'s
+        ``margin``: the target is V's
         error at least this far from the walls (the cells closer keep their size).
         Next to a corner of a costly wall V's error per cell does not fall with h
         (see there), so with ``margin=0`` a max-norm ``tol`` below ≈ 0.5 λ is
@@ -237,7 +241,8 @@ def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: s
         The last field; ``field.info["adapt"]`` holds ``history`` (per mesh: the
         unknowns, cells, the estimate, the seconds to mesh and to solve, the
         sweeps, the iterations of the last linear solve and whether it was warm),
-        ``stopped`` ("tol", "max_unknowns" or "max_steps"), ``tol``, ``norm``.
+        ``stopped`` ("tol", "max_unknowns", "max_steps" or "stalled": two re-meshings
+        without a 10 % gain), ``tol``, ``norm``.
 
     Raises
     ------
@@ -274,7 +279,7 @@ def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: s
         raise ProblemError(f"theta={theta:g} must be in (0, 1]")
     max_unknowns = count("max_unknowns", max_unknowns)
     max_steps = count("max_steps", max_steps, 0)
-    margin = finite("margin", margin, 0)
+    margin = h0 if margin is None else finite("margin", margin, 0)
     curv = None
     if curvature_tol is not None:
         curv = _curvature_size(problem.world,
@@ -316,6 +321,10 @@ def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: s
             break
         if step == max_steps:
             break
+        best = [h["estimate"] for h in history]
+        if len(best) >= 4 and min(best[-2:]) > 0.9 * min(best[:-2]):
+            reason = "stalled"  # two re-meshings without a 10 % gain: more will not help
+            break
         size = target_sizes(field, e["cells"], norm, tol, theta, e["excluded"])
         area = volumes(field.mesh.p.T, field.mesh.t.T)
         predicted = float(np.sum(area / (_EQ_AREA * np.minimum(size, h0) ** 2)) / 2)
@@ -335,7 +344,12 @@ def solve_adaptive(problem: NavigationProblem, h0: float, *, tol: float, norm: s
             raise MeshError(f"solve_adaptive step {step + 1}: {exc}") from exc
     field.info["adapt"] = {"history": history, "stopped": reason, "tol": tol, "norm": norm,
                            "margin": margin}
-    if reason != "tol":
+    if reason == "stalled":
+        warnings.warn(f"solve_adaptive: the estimate stopped falling ({', '.join(f'{b:.3g}' for b in best[-4:])} "
+                      f"over the last re-meshings, tol={tol:g}); what is left is next to walls "
+                      f"or corners (margin={margin:g}): raise margin, loosen tol, or refine "
+                      "those walls with goal_h / a size field", FemnavWarning, stacklevel=2)
+    elif reason != "tol":
         warnings.warn(f"solve_adaptive: estimate {history[-1]['estimate']:.3g} > tol={tol:g} "
                       f"after {len(history) - 1} re-meshings ({reason}); raise max_steps or "
                       "max_unknowns, or loosen tol", FemnavWarning, stacklevel=2)

@@ -164,7 +164,10 @@ class FieldMethods:
         """Write the field atomically; returns the path.
 
         ``.npz`` is femnav's own file, read back whole by :func:`femnav.load_field`;
-        mesh fields also write ``.vtu`` / ``.vtk`` / ``.xdmf`` for ParaView (Ψ, V, ∇V)."""
+        mesh fields also write ``.vtu`` / ``.vtk`` / ``.xdmf`` for ParaView (Ψ, V, ∇V),
+        a C-space field as its extruded field (the tetrahedral mesh in scaled
+        coordinates ``(x, y, ℓ_θ θ)``); a grid field writes ``.npz`` only (another
+        ending is a :class:`~femnav.ProblemError`)."""
         from ..io import save_field  # the file layer is above the fields: imported on use
 
         return save_field(self, path)

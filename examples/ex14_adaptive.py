@@ -66,7 +66,8 @@ def true_error(field):
 
 
 FIELDS = []
-final = solve_adaptive(PROBLEM, 0.2, tol=TOL, callback=lambda f, e: FIELDS.append(f))
+# margin=0: the target is the max error up to the walls (the exact solution is smooth there)
+final = solve_adaptive(PROBLEM, 0.2, tol=TOL, margin=0.0, callback=lambda f, e: FIELDS.append(f))
 UNIFORM = [fn.solve(PROBLEM, h=h) for h in HS]
 
 

@@ -104,7 +104,7 @@ def test_validators(base):
     f = solve_cspace(SPACE, **PARAMS, h=np.float32(0.3), n_theta=6)  # numpy scalars are numbers
     g = solve_cspace(SPACE, **PARAMS, h=float(np.float32(0.3)), n_theta=6)
     np.testing.assert_array_equal(f.V, g.V)
-    with pytest.raises(fn.MeshError, match="h="):
+    with pytest.raises(fn.ProblemError, match="h="):
         solve_cspace(SPACE, **PARAMS, h=0.0, n_theta=6)
     with pytest.raises(fn.ProblemError, match="max_sweeps"):
         solve_cspace(SPACE, **PARAMS, mesh=base.mesh, max_sweeps=0)

@@ -99,9 +99,9 @@ def test_unreadable_scene(tmp_path):
 
 def test_order_and_solver_errors():
     p = fn.NavigationProblem(world())
-    with pytest.raises(fn.SolverError, match="order"):
+    with pytest.raises(fn.ProblemError, match="order"):
         fn.solve(p, h=0.5, order=3)
-    with pytest.raises(fn.SolverError, match="solver"):
+    with pytest.raises(fn.ProblemError, match="solver"):
         fn.solve(p, h=0.5, solver="magic")
 
 

@@ -16,7 +16,9 @@ from femnav.grid._stencil import grid_axes
 sys.path.insert(0, str(Path(__file__).parent))
 from test_implicit_boundary import _front_problem  # noqa: E402
 
-FAR = {"far": lambda X: np.hypot(X[:, 0] - 5, X[:, 1] - 5) - 0.1}  # a goal never reached
+# a goal at a corner node (a world needs one, and a declared goal must hold a node), with
+# the exact solution as its cost: the walls carry the exact solution
+FAR = {"corner": lambda X: np.hypot(X[:, 0], X[:, 1]) - 0.01}
 
 
 def _exponential(lam=0.5, s2=0.5, c=1.0, a=(1.0, 1.0)):
@@ -28,7 +30,8 @@ def _exponential(lam=0.5, s2=0.5, c=1.0, a=(1.0, 1.0)):
     phi = lambda X: lam * (2 - X @ a)  # noqa: E731
     prob = fn.NavigationProblem(
         world, sigma=np.diag([0.0, s2]), lam=lam, alpha=q, degenerate=True,
-        drift=lambda X: np.c_[np.full(len(X), c), np.zeros(len(X))], costs={"wall": phi})
+        drift=lambda X: np.c_[np.full(len(X), c), np.zeros(len(X))],
+        costs={"wall": phi, "corner": phi})
     return prob, phi
 
 

@@ -202,13 +202,13 @@ def test_numpy_scalars_and_bad_numbers():
                       ({"tol": float("nan")}, "tol"), ({"fit_rtol": -1.0}, "fit_rtol")]:
         with pytest.raises(fn.ProblemError, match=match):
             fn.solve(problem, h=0.3, **kw)
-    with pytest.raises(fn.MeshError, match="h="):
+    with pytest.raises(fn.ProblemError, match="h="):
         fn.solve(problem, h=np.float64("nan"))
-    with pytest.raises(fn.MeshError, match="goal_h="):
+    with pytest.raises(fn.ProblemError, match="goal_h="):
         fn.solve(problem, h=0.3, goal_h=0)
-    with pytest.raises(fn.SolverError, match="amg="):
+    with pytest.raises(fn.ProblemError, match="amg="):
         fn.solve(problem, h=0.3, amg="gmres")
-    with pytest.raises(fn.SolverError, match="monotone="):
+    with pytest.raises(fn.ProblemError, match="monotone="):
         fn.solve(problem, h=0.3, monotone="yes")
 
 

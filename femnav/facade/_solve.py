@@ -154,9 +154,11 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
         raise ProblemError(f"order={order!r} must be 1 or 2")
     scheme = kwargs.pop("scheme", "upwind")
     if kind in _SCHEMES and scheme not in _SCHEMES[kind]:
+        where = ("; only an ImplicitWorld's grid has a semi-Lagrangian scheme"
+                 if scheme == "semi-lagrangian" else "")
         raise ProblemError(f"scheme={scheme!r} is not one of "
                            f"{', '.join(map(repr, _SCHEMES[kind]))} on a "
-                           f"{type(problem.world).__name__}")
+                           f"{type(problem.world).__name__}{where}")
     if adapt is not None and (kind != "mesh" or scheme != "upwind"):
         raise ProblemError(f"adapt= refines meshes of 2D Worlds; a {type(problem.world).__name__}"
                            f"{' with scheme=' + repr(scheme) if kind == 'mesh' else ''} "

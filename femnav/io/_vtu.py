@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import FemnavError
+from ..errors import FemnavError, InputError
 from ._files import atomic_path, field_to_meshio
 from ._store_mesh import mesh_meta
 
@@ -111,7 +111,7 @@ def read_vtu(path: Path) -> tuple[dict, dict]:
                           "written by femnav's field.save, or was re-saved by another "
                           "program") from None
     except Exception as exc:
-        raise FemnavError(f"{str(path)!r} is not a readable femnav .vtu ({exc})") from None
+        raise InputError(f"{str(path)!r} is not a readable femnav .vtu ({exc})") from None
     try:
         d = int(meta["dim"])
         cell, facet = {2: ("triangle", "line"), 3: ("tetra", "triangle")}[d]

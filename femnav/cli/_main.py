@@ -55,28 +55,22 @@ def _float_arg(text):
     return positive_number("value", value)
 
 
-def _int_arg(text):
-    from .._validate import count
+def _whole_arg(minimum):
+    """A validator of whole numbers ≥ ``minimum`` (its message names the value)."""
+    def whole(text):
+        from .._validate import count
 
-    try:
-        value = int(text)
-    except ValueError:
-        value = text
-    return count("value", value, 1)
+        try:
+            value = int(text)
+        except ValueError:
+            value = text
+        return count("value", value, minimum)
 
-
-def _seed_arg(text):
-    from .._validate import count
-
-    try:
-        value = int(text)
-    except ValueError:
-        value = text
-    return count("value", value, 0)
+    return whole
 
 
-_positive_float, _positive_int = _argument(_float_arg), _argument(_int_arg)
-_seed = _argument(_seed_arg)
+_positive_float, _positive_int = _argument(_float_arg), _argument(_whole_arg(1))
+_seed = _argument(_whole_arg(0))
 
 
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ProblemError, warn_deprecated
-from ..field import FieldMethods
+from ..field import FieldMethods, ProblemControls
 from ..fem import NavigationField
 from ..problem import NavigationProblem
 from ..fem import make_basis
@@ -37,7 +37,7 @@ class _PeriodicField(NavigationField):
 
 
 @dataclass(frozen=True, eq=False)
-class CSpaceField(FieldMethods):
+class CSpaceField(ProblemControls, FieldMethods):
     """V, ∇V and u* at poses ``(x, y, θ)`` (θ taken modulo 2π).
 
     Attributes
@@ -102,19 +102,6 @@ class CSpaceField(FieldMethods):
     def dim(self) -> int:
         """3: a pose ``(x, y, θ)`` is a point."""
         return 3
-
-    @property
-    def lam(self) -> float:
-        return self.problem.lam
-
-    @property
-    def G(self) -> Any:
-        """The control matrix in scaled coordinates (the problem's)."""
-        return self.problem.G
-
-    @property
-    def control_cost(self) -> np.ndarray:
-        return self.problem.control_cost
 
     @property
     def bounds(self) -> np.ndarray:

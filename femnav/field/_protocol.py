@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 if TYPE_CHECKING:  # the path layer is above this one: its types appear in annotations only
     from ..paths import PathDomain, Rollouts
 
-__all__ = ["Field", "FieldMethods", "PROTOCOL_METHODS", "PROTOCOL_ATTRIBUTES"]
+__all__ = ["Field", "FieldMethods", "ProblemControls", "PROTOCOL_METHODS", "PROTOCOL_ATTRIBUTES"]
 
 #: the methods of :class:`Field` (the protocol test compares their signatures on every field)
 PROTOCOL_METHODS = ("value", "gradient", "value_and_gradient", "desirability", "control",
@@ -173,4 +173,26 @@ class FieldMethods:
         ending is a :class:`~femnav.ProblemError`)."""
         from ..io import save_field  # the file layer is above the fields: imported on use
 
-        return save_field(self, path)
+        return save_field(self, path)  # type: ignore[arg-type]  # a concrete field is a Field
+
+
+class ProblemControls:
+    """``lam``, ``G`` and ``control_cost`` read from ``self.problem`` (fields whose control
+    matrix and cost are the problem's own: grids, C-spaces)."""
+
+    __slots__ = ()
+
+    @property
+    def lam(self) -> float:
+        """λ of ``V = −λ log Ψ`` (the problem's)."""
+        return float(self.problem.lam)  # type: ignore[attr-defined]
+
+    @property
+    def G(self) -> Any:
+        """The problem's control matrix (None: the identity)."""
+        return self.problem.G  # type: ignore[attr-defined]
+
+    @property
+    def control_cost(self) -> np.ndarray:
+        """R, the problem's control cost ``(m, m)``."""
+        return np.asarray(self.problem.control_cost)  # type: ignore[attr-defined]

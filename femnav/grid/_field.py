@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import GeometryError, ProblemError
-from ..field import FieldMethods
+from ..field import FieldMethods, ProblemControls
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._domain import GridDomain
@@ -31,7 +31,7 @@ __all__ = ["GridFieldND"]
 
 
 @dataclass(frozen=True, eq=False)
-class GridFieldND(FieldMethods):
+class GridFieldND(ProblemControls, FieldMethods):
     """V on a Cartesian grid with the query interface of a NavigationField.
 
     Attributes
@@ -67,10 +67,6 @@ class GridFieldND(FieldMethods):
     @property
     def dim(self) -> int:
         return self.V.ndim
-
-    @property
-    def lam(self) -> float:
-        return self.problem.lam
 
     @property
     def periodic(self) -> tuple:
@@ -174,15 +170,6 @@ class GridFieldND(FieldMethods):
 
     # -- the hooks of the path layer (femnav.field.Field) ----------------------
     order = 1
-
-    @property
-    def G(self) -> Any:
-        """The problem's control matrix (constant or None: grid fields take no callable G)."""
-        return self.problem.G
-
-    @property
-    def control_cost(self) -> np.ndarray:
-        return self.problem.control_cost
 
     @property
     def bounds(self) -> np.ndarray:

@@ -402,16 +402,6 @@ class NavigationProblem:
         return out
 
 
-def from_dynamics(world: World | World3D | ImplicitWorld | CSpace,
-                  f: Callable[..., Any] | None = None,
-                  G: ArrayLike | Callable[..., Any] | None = None,
-                  B: ArrayLike | Callable[..., Any] | None = None,
-                  noise_cov: ArrayLike = 1.0, R: ArrayLike = 1.0,
-                  q: float | Callable[..., Any] | None = None,
-                  costs: Mapping[str, Any] | None = None, tol: float = MATCHED_NOISE_TOL,
-                  **kwargs: Any) -> NavigationProblem:
-    return problem_from_dynamics(NavigationProblem, world, f, G, B, noise_cov, R, q=q,
-                                 costs=costs, tol=tol, **kwargs)
-
-
-from_dynamics.__doc__ = problem_from_dynamics.__doc__
+#: :meth:`NavigationProblem.from_dynamics` as a function
+from_dynamics = NavigationProblem.from_dynamics
+NavigationProblem.from_dynamics.__func__.__doc__ = problem_from_dynamics.__doc__

@@ -125,10 +125,17 @@ def apply_control_matrix(G: Any, x: NDArray[np.float64], u: NDArray[np.float64]
     if G is None:
         return u
     if callable(G):
-        Gx = np.asarray(G(x), dtype=float)
-        if not np.all(np.isfinite(Gx)):
-            from ..errors import ProblemError
+        from ..errors import ProblemError
 
+        try:
+            Gx = np.asarray(G(x), dtype=float)
+        except Exception as exc:  # a user callable: any exception is the user's
+            raise ProblemError(f"G raised {type(exc).__name__}: {exc} (G maps x (N, d) to "
+                               "(N, d, m))") from exc
+        if Gx.ndim != 3 or Gx.shape[0] != len(x) or Gx.shape[2] != u.shape[1]:
+            raise ProblemError(f"G returned shape {Gx.shape}; expected ({len(x)}, d, "
+                               f"{u.shape[1]})")
+        if not np.all(np.isfinite(Gx)):
             raise ProblemError("G returned non-finite values (NaN or inf)")
         Gxu: NDArray[np.float64] = np.einsum("ndm,nm->nd", Gx, u)
         return Gxu

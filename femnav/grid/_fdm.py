@@ -175,7 +175,13 @@ def _stencil(S, h, cross):
 
 @dataclass(frozen=True, eq=False)
 class GridField:
-    """Solution of the grid method with the query interface of NavigationField.
+    """Solution of the paper's grid method: a baseline-only view of V.
+
+    It answers the queries of the :class:`~femnav.field.Field` protocol that a
+    comparison needs — ``value``, ``gradient``, ``desirability``, ``control``,
+    ``contains`` — and nothing else: no ``descend``, ``simulate``, ``save`` or path
+    hooks (:func:`femnav.compare` rolls it out through its own policy on the mesh
+    of the same world). For navigation use a field of :func:`femnav.solve`.
 
     Attributes
     ----------

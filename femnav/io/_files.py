@@ -11,12 +11,13 @@ import os
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
+from urllib.parse import quote
 
 import numpy as np
 
-from ..errors import FemnavError
+from ..errors import FemnavError, InputError
 
-__all__ = ["atomic_path", "field_to_meshio", "check_output_path", "FIELD_FORMATS",
+__all__ = ["part_array_name", "atomic_path", "field_to_meshio", "check_output_path", "FIELD_FORMATS",
            "remove_live_temporaries", "figure_dir",
            "FIGURE_FORMATS"]
 
@@ -49,6 +50,12 @@ def figure_dir(argv=None, default: str = "femnav_figures") -> Path:
     return out
 
 
+def part_array_name(name: str) -> str:
+    """The VTK array of a part, ``part:<name>``: percent-encoded where XML would need
+    escaping (meshio writes array names into attributes unescaped)."""
+    return f"part:{quote(str(name), safe=' _.:-')}"
+
+
 def check_output_path(path, formats, what="output"):
     """Check before any work that ``path`` can be written: known ending, existing
     writable folder, not a directory. Returns the ``Path``; raises :class:`FemnavError`.
@@ -56,15 +63,18 @@ def check_output_path(path, formats, what="output"):
     The folder is tested by creating (and removing) a temporary file in it, which is
     the only test that also catches read-only and pseudo file systems (``/proc``).
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"{what} {path!r} must be a file name (str or Path) ending in one of "
+                         f"{', '.join(formats)}")
     path = Path(path)
     if path.is_dir():
-        raise FemnavError(f"{what} {str(path)!r} is an existing directory; give a file name")
+        raise InputError(f"{what} {str(path)!r} is an existing directory; give a file name")
     if path.suffix.lower() not in formats:
-        raise FemnavError(f"{what} {str(path)!r}: unknown file ending {path.suffix!r}; "
-                          f"use one of {', '.join(formats)}")
+        raise InputError(f"{what} {str(path)!r}: unknown file ending {path.suffix!r}; "
+                         f"use one of {', '.join(formats)}")
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise FemnavError(f"{what} {str(path)!r}: folder {str(folder)!r} does not exist")
+        raise InputError(f"{what} {str(path)!r}: folder {str(folder)!r} does not exist")
     try:
         fd, tmp = tempfile.mkstemp(prefix=".femnav-check.", dir=folder)
         os.close(fd)
@@ -122,7 +132,8 @@ def field_to_meshio(field):
 
     Point data: ``Psi``, ``V``, ``grad_V`` (3 components); cell data ``part``
     (−1 on cells, the part index on boundary facets) and, for each part name,
-    ``part:<name>`` (1 on that part's facets).
+    ``part:<name>`` (1 on that part's facets; the name percent-encoded where XML would
+    need escaping).
     """
     import meshio
 
@@ -150,7 +161,9 @@ def field_to_meshio(field):
     # VTU keeps no field data, so each name also gets a 0/1 cell array "part:<name>"
     cell_data = {"part": cdata}
     for k, n in enumerate(names):
-        cell_data[f"part:{n}"] = [(c == k).astype(np.int8) for c in cdata]
+        # an XML attribute: meshio writes names unescaped, so ", <, & and the like are
+        # percent-encoded (the names themselves travel in the JSON field data)
+        cell_data[part_array_name(n)] = [(c == k).astype(np.int8) for c in cdata]
     return meshio.Mesh(
         pts, cells,
         point_data={"Psi": np.exp(-V / field.lam), "V": V, "grad_V": g3},

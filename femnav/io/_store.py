@@ -90,6 +90,37 @@ def save_npz(fld: Field, path: str | Path) -> Path:
     return path
 
 
+#: an archive may inflate to at most this many times its size on disk, plus 64 MiB: a field
+#: file's arrays (coordinates, cells, values) compress a few times at most; the 1.6 MB zip
+#: bomb of the hostile-input catalogue inflates 1100× (to 1.75 GiB)
+MAX_INFLATION = 200
+MAX_ARCHIVE_BYTES = 16 << 30  # and never more than 16 GiB whatever the file's size
+
+
+def check_archive(path: Path) -> None:
+    """Refuse an ``.npz`` whose members would inflate past the budget, before reading any.
+
+    Raises
+    ------
+    InputError
+        Not a zip archive, or members whose sizes exceed ``MAX_INFLATION`` × the file
+        size + 64 MiB (or ``MAX_ARCHIVE_BYTES``).
+    """
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            total = sum(i.file_size for i in z.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise InputError(f"{str(path)!r} is not a femnav field file (not a readable .npz "
+                         f"archive: {exc})") from None
+    budget = min(MAX_ARCHIVE_BYTES, MAX_INFLATION * path.stat().st_size + (64 << 20))
+    if total > budget:
+        raise InputError(f"{str(path)!r}: its arrays would inflate to {total / 2**20:.0f} MiB, "
+                         f"more than {budget / 2**20:.0f} MiB for a {path.stat().st_size} byte "
+                         "file; refused unread (a corrupt or hostile archive)")
+
+
 def load_field(path: str | Path) -> Field:
     """Read a field written by ``field.save("f.npz")`` or ``field.save("f.vtu")``; no
     World or callables needed.
@@ -124,6 +155,7 @@ def load_field(path: str | Path) -> Field:
     if path.suffix.lower() == ".vtu":
         arrays, meta = read_vtu(path)
     else:
+        check_archive(path)  # sizes before inflating (a zip bomb is refused unread)
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}

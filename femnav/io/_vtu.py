@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import FemnavError, InputError
-from ._files import atomic_path, field_to_meshio
+from ._files import part_array_name, atomic_path, field_to_meshio
 from ._store_mesh import mesh_meta
 
 if TYPE_CHECKING:
@@ -81,6 +81,20 @@ def _add_field_data(path, payload: bytes):
     Path(path).write_text(text[:i] + arr + text[i:])
 
 
+def _refuse_hostile_xml(path: Path, chunk: int = 1 << 20) -> None:
+    """A femnav ``.vtu`` (meshio's XML) declares no document type and no entity: refuse
+    one that does (entity expansion, external entities) before any XML parser sees it."""
+    tail = b""
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            window = (tail + block).upper()
+            if b"<!DOCTYPE" in window or b"<!ENTITY" in window:
+                raise InputError(f"{str(path)!r} declares XML entities or a document type, "
+                                 "which a .vtu femnav wrote never does; refused unread "
+                                 "(entity expansion or external entities)")
+            tail = block[-16:]
+
+
 def read_vtu(path: Path) -> tuple[dict, dict]:
     """``(arrays, meta)`` of a ``.vtu`` written by :func:`write_paraview`, in the
     layout of the ``.npz`` file.
@@ -103,6 +117,7 @@ def read_vtu(path: Path) -> tuple[dict, dict]:
     """
     import meshio
 
+    _refuse_hostile_xml(path)
     try:
         m = meshio.read(path)
         meta = json.loads(bytes(np.asarray(m.field_data[VTU_META], np.uint8)).decode())
@@ -110,8 +125,9 @@ def read_vtu(path: Path) -> tuple[dict, dict]:
         raise FemnavError(f"{str(path)!r} has no femnav field data ({VTU_META}); it was not "
                           "written by femnav's field.save, or was re-saved by another "
                           "program") from None
-    except Exception as exc:
-        raise InputError(f"{str(path)!r} is not a readable femnav .vtu ({exc})") from None
+    except (Exception, SystemExit) as exc:  # meshio calls sys.exit(1) on some broken files
+        raise InputError(f"{str(path)!r} is not a readable femnav .vtu "
+                         f"({type(exc).__name__}: {exc})") from None
     try:
         d = int(meta["dim"])
         cell, facet = {2: ("triangle", "line"), 3: ("tetra", "triangle")}[d]
@@ -123,8 +139,12 @@ def read_vtu(path: Path) -> tuple[dict, dict]:
         for k in ("sigma", "R", "G"):
             if k in meta:
                 arrays[k] = np.asarray(meta.pop(k), float)
-        for k, name in enumerate(meta["names"]):
-            col = m.cell_data[f"part:{name}"]
+        names = meta["names"]
+        if not isinstance(names, list) or not all(
+                isinstance(n, str) and n and n.isprintable() for n in names):
+            raise ValueError(f"part names {names!r} are not printable strings")
+        for k, name in enumerate(names):
+            col = m.cell_data[part_array_name(name)]
             arrays[f"facets_{k}"] = np.ascontiguousarray(np.vstack(
                 [data[np.asarray(col[i]) == 1] for typ, data, i in blocks if typ == facet]).T)
     except (KeyError, ValueError, TypeError) as exc:

@@ -63,7 +63,7 @@ def test_seed_below_zero_is_bad_input_not_an_internal_error(tmp_path, capsys):
 def test_monotone_option_and_one_line_warnings(tmp_path, capsys):
     """A 3D scene: the M-matrix warning comes once, on one line, and --monotone on
     enforces the maximum principle (no warning at all)."""
-    room = SCENE.parent / "room.toml"
+    room = SCENE.parents[1] / "meshes" / "room.toml"
     out = str(tmp_path / "r.vtu")
     assert main(["solve", str(room), "-o", out, "--no-progress"]) == 0
     err = capsys.readouterr().err

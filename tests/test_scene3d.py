@@ -12,7 +12,7 @@ import femnav as fn
 from femnav.io import load_scene, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
-ROOM = ROOT / "examples" / "room.toml"
+ROOM = ROOT / "meshes" / "room.toml"
 
 
 def test_room_scene_builds_a_3d_world_from_solids_and_an_stl():
@@ -49,3 +49,44 @@ def test_3d_scene_errors_name_the_key():
         parse_scene(base + goal + '[obstacles.o]\nmesh = { file = "no_such.stl" }\n')
     with pytest.raises(fn.SceneError):  # a 2D obstacle in a 3D domain
         parse_scene(base + goal + "[obstacles.o]\ndisc = { center = [1, 1], radius = 0.1 }\n")
+
+
+def test_scene_mesh_files_stay_inside_the_scene_folder(tmp_path):
+    """A scene handed to a service must not read the machine's files: ``..`` and absolute
+    paths are refused unless the caller allows them."""
+    import shutil
+
+    stl = ROOT / "meshes" / "table.stl"
+    inner = tmp_path / "scene"
+    inner.mkdir()
+    shutil.copy(stl, tmp_path / "outside.stl")
+    shutil.copy(stl, inner / "inside.stl")
+    head = "[domain]\nbox3 = { lower = [0, 0, 0], upper = [5, 4, 3] }\n[goals.g]\nball = { center = [4, 3, 2], radius = 0.3 }\n"
+    for name, file in (("up", "../outside.stl"), ("abs", str(tmp_path / "outside.stl")),
+                       ("passwd", "/etc/passwd")):
+        scene = inner / f"{name}.toml"
+        scene.write_text(head + f'[obstacles.t]\nmesh = {{ file = "{file}" }}\n')
+        with pytest.raises(fn.SceneError, match="outside the scene's folder.*allow_outside"):
+            fn.load_scene(scene)
+    ok = inner / "ok.toml"
+    ok.write_text(head + '[obstacles.t]\nmesh = { file = "inside.stl" }\ntranslate = [1, 1, 0]\n')
+    assert fn.load_scene(ok).problem.world.part_names
+    up = inner / "up.toml"
+    up.write_text(head + '[obstacles.t]\nmesh = { file = "../outside.stl" }\ntranslate = [1, 1, 0]\n')
+    assert fn.load_scene(up, allow_outside=True).problem.world.part_names
+
+
+def test_mesh_from_file_says_how_to_pass_a_trimesh_and_why_it_is_not_watertight(tmp_path):
+    import trimesh
+
+    box = trimesh.creation.box((1, 1, 1))
+    with pytest.raises(fn.GeometryError, match="manifold3d.Mesh"):
+        fn.mesh_from_file(box)
+    # two boxes that share a face, written as one STL: no open edge, yet not one surface
+    two = trimesh.util.concatenate([box, box.copy().apply_translation((1.0, 0, 0))])
+    path = tmp_path / "two.stl"
+    two.export(path)
+    with pytest.raises(fn.GeometryError) as info:
+        fn.mesh_from_file(path)
+    msg = str(info.value)
+    assert "0 open edges" not in msg and "touch or overlap" in msg, msg

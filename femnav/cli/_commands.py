@@ -87,7 +87,7 @@ def _cmd_solve(args):
     from ..io import load_scene
 
     _check_outputs(args.output, args.plot)
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, allow_outside=getattr(args, "allow_outside", False))
     h = args.h if args.h is not None else scene.h
     order = args.order if args.order is not None else scene.order
     print(f"femnav solve {args.scene}: {scene.problem.level} problem, "
@@ -212,7 +212,7 @@ def _cmd_sweep(args):
 
     check_output_path(args.output, (".csv",), "table")
     params = dict(_parse_param(t) for t in args.param)
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, allow_outside=getattr(args, "allow_outside", False))
     solve_kw = {"order": scene.order}
     if scene.h is not None:
         solve_kw["h"] = scene.h

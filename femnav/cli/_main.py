@@ -144,6 +144,8 @@ def build_parser():
     s.add_argument("--mesher", choices=tuple(dict.fromkeys(MESHERS_2D + MESHERS_3D)),
                    help="mesher: triangle, cdt, gmsh (2D), tetgen, gmsh (3D) (default: the "
                    "scene's, else triangle / tetgen)")
+    s.add_argument("--allow-outside", action="store_true",
+                   help="let the scene read mesh files outside its own folder")
     s.add_argument("--monotone", choices=("auto", "on", "off"), default="auto",
                    help="P1 maximum principle: 'on' enforces it on every cell (first order "
                    "where the mesh is not an M-matrix, as 3D meshes often are), 'auto' repairs "

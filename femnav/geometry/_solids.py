@@ -344,6 +344,10 @@ def mesh_from_file(path: str | Path) -> Solid:
     """
     import trimesh
 
+    if isinstance(path, trimesh.Trimesh):
+        raise GeometryError("mesh_from_file takes a file name; for a trimesh.Trimesh `tm` use "
+                            "fn.Solid(manifold3d.Manifold(manifold3d.Mesh(tm.vertices, "
+                            "tm.faces))), or tm.export('part.stl') and mesh_from_file('part.stl')")
     if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
         raise GeometryError(f"mesh_from_file path={path!r} must be a file name (str or Path)")
     p = Path(path)
@@ -360,8 +364,15 @@ def mesh_from_file(path: str | Path) -> Solid:
     tm.update_faces(tm.nondegenerate_faces())
     if not tm.is_watertight:
         edges = trimesh.grouping.group_rows(tm.edges_sorted, require_count=1)
-        raise GeometryError(f"mesh file {str(p)!r} is not watertight: {len(edges)} open "
-                            "edges (holes in the surface); close the surface before use")
+        if len(edges):
+            why = f"{len(edges)} open edges (holes in the surface); close the surface"
+        else:  # every edge has a partner, but some have more: touching or overlapping parts
+            over = len(tm.edges_sorted) - 2 * len(trimesh.grouping.group_rows(
+                tm.edges_sorted, require_count=2))
+            why = (f"no open edge, but {over} edge uses beyond two faces (bodies that "
+                   "touch or overlap, e.g. two boxes exported as one STL); union them into "
+                   "one closed surface, or give each body its own file")
+        raise GeometryError(f"mesh file {str(p)!r} is not watertight: {why} before use")
     if not tm.is_winding_consistent:
         raise GeometryError(f"mesh file {str(p)!r} has inconsistent triangle winding "
                             "(some faces point inwards); fix the normals")

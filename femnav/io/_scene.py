@@ -46,7 +46,7 @@ Shapes: ``box`` / ``rectangle`` {lower, upper}; ``disc`` {center, radius};
 ``rotate``, ``scale``, ``offset``.
 
 3D scenes (a solid ``[domain]`` makes a :class:`~femnav.geometry.World3D`; see
-``examples/room.toml``): ``box3`` {lower, upper}; ``ball`` {center, radius};
+``meshes/room.toml``): ``box3`` {lower, upper}; ``ball`` {center, radius};
 ``cylinder`` {p0, p1, radius} (or {p0, radius, height, axis}); ``capsule`` {p0,
 p1, radius}; ``mesh`` {file} (STL / OBJ / PLY, relative to the scene file);
 transforms ``translate`` [dx, dy, dz], ``rotate`` {degrees, axis, about},
@@ -76,10 +76,20 @@ MAX_SCENE_BYTES = 1 << 20
 #: deepest nesting of boolean shapes
 MAX_DEPTH = 32
 
-def _mesh_file(file, _base=None):
+def _mesh_file(file, _base=None, _allow_outside=False):
+    """A scene's mesh file: relative to the scene's folder, and inside it unless the
+    caller allows more (a scene handed to a service must not read the machine's files)."""
     path = Path(file)
     if not path.is_absolute() and _base is not None:
         path = Path(_base) / path
+    if not _allow_outside:
+        root = Path(_base if _base is not None else ".").resolve()
+        real = path.resolve()
+        if real != root and root not in real.parents:
+            raise SceneError(f"mesh file {str(file)!r} is outside the scene's folder "
+                             f"{str(root)!r}; scene paths resolve inside it unless the caller "
+                             "allows more (load_scene(..., allow_outside=True), CLI "
+                             "--allow-outside)")
     return geo.mesh_from_file(path)
 
 
@@ -117,10 +127,11 @@ class Scene:
 
 
 class _Ctx:
-    def __init__(self, text, source, base=None):
+    def __init__(self, text, source, base=None, allow_outside=False):
         self.lines = text.splitlines()
         self.source = source
         self.base = base  # folder that relative mesh files are read from
+        self.allow_outside = allow_outside  # mesh files outside that folder too
 
     def line_of(self, where):
         """Line number of the key ``where`` (dotted, with ``[i]`` list indices): its
@@ -203,7 +214,8 @@ def shape_from_spec(spec, where="shape", ctx=None, depth=0):
             if bad:
                 raise ctx.error(f"{w}.{bad[0]}", f"unknown key; accepted: {list(keys)}")
             _no_bools(args, w, ctx)
-            out = fn(**args, _base=ctx.base) if kind == "mesh" else fn(**args)
+            out = (fn(**args, _base=ctx.base, _allow_outside=ctx.allow_outside)
+                   if kind == "mesh" else fn(**args))
     except SceneError:
         raise
     except FemnavError as exc:
@@ -240,12 +252,15 @@ def _check_table(ctx, data, name, allowed):
     return tab
 
 
-def parse_scene(text: str, source: str = "<scene>", base: str | Path | None = None) -> Scene:
+def parse_scene(text: str, source: str = "<scene>", base: str | Path | None = None, *,
+                allow_outside: bool = False) -> Scene:
     """Parse scene TOML ``text``; raise :class:`SceneError` naming key and line.
 
     ``base``: the folder relative ``mesh = { file = ... }`` paths are read from
-    (default: the current folder; :func:`load_scene` passes the scene's own)."""
-    ctx = _Ctx(text, source, base)
+    (default: the current folder; :func:`load_scene` passes the scene's own).
+    ``allow_outside``: also read mesh files outside that folder (absolute paths, ``..``);
+    by default such a path is a :class:`SceneError`."""
+    ctx = _Ctx(text, source, base, allow_outside)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -290,8 +305,11 @@ def parse_scene(text: str, source: str = "<scene>", base: str | Path | None = No
                  mesh.get("max_elements"), mesher)
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read a scene file; see the module docstring for the format and the limits."""
+def load_scene(path: str | Path, *, allow_outside: bool = False) -> Scene:
+    """Read a scene file; see the module docstring for the format and the limits.
+
+    Mesh files resolve inside the scene's folder; ``allow_outside=True`` lets a scene
+    read any file the process can (absolute paths, ``..``)."""
     if not isinstance(path, (str, Path)):
         raise SceneError(f"scene path {path!r} must be a file name (str or Path)")
     path = Path(path)
@@ -310,4 +328,4 @@ def load_scene(path: str | Path) -> Scene:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise SceneError(f"scene file {str(path)!r} is not UTF-8 text: {exc}") from None
-    return parse_scene(text, str(path), path.parent)
+    return parse_scene(text, str(path), path.parent, allow_outside=allow_outside)

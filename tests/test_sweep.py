@@ -93,3 +93,32 @@ h = 0.3
     lo, hi = table[table["cost.wall"] == 5.0], table[table["cost.wall"] == 20.0]
     assert np.all(hi["V(1,1)"].to_numpy() >= lo["V(1,1)"].to_numpy())
     assert main(["sweep", str(scene), "--param", "bogus=1", "-o", str(out)]) == 2
+
+
+def test_user_functions_that_raise_and_a_scheduler_that_does_not_answer():
+    import time
+
+    world = fn.corridor_world(1.5)
+
+    def make(lam):
+        if lam > 0.7:
+            raise RuntimeError("no problem for you")
+        return fn.NavigationProblem(world, sigma=2.0, lam=lam)
+
+    with pytest.raises(fn.FemnavError, match=r"make_problem raised RuntimeError.*lam"):
+        fn.sweep(make, {"lam": [0.5, 1.0], "h": [0.4]}, client="serial")
+    with pytest.raises(fn.FemnavError, match="measure raised ZeroDivisionError"):
+        fn.sweep(make, {"lam": [0.5], "h": [0.4]}, client="serial",
+                 measure=lambda f, rng: 1 / 0)
+    t0 = time.perf_counter()
+    with pytest.raises(fn.FemnavError, match="no dask scheduler answered"):
+        fn.sweep(make, {"lam": [0.5], "h": [0.4]}, client="tcp://127.0.0.1:9")
+    assert time.perf_counter() - t0 < 30
+
+
+def test_solver_options_as_sweep_parameters_go_into_options():
+    world = fn.corridor_world(1.5)
+    t = fn.sweep(lambda lam: fn.NavigationProblem(world, sigma=2.0, lam=lam),
+                 {"lam": [1.0], "h": [0.4], "tol": [1e-8, 1e-12]}, client="serial",
+                 measure=lambda f, rng: {"V0": float(f.value([1.0, 1.0]))})
+    assert len(t) == 2 and abs(t["V0"][0] - t["V0"][1]) < 1e-5

@@ -27,9 +27,31 @@ __all__ = ["sweep"]
 
 
 def _solve_keywords() -> frozenset:
-    from ..facade import solve
+    """The keywords of :func:`femnav.solve`: its own, every discretisation's, and the solver
+    options (gathered into one ``options=SolverOptions(...)`` per task)."""
+    from ..facade import DISCRETISATION_KEYWORDS, solve
+    from ..linalg import SOLVER_OPTION_NAMES
 
-    return frozenset(p for p in inspect.signature(solve).parameters if p != "problem")
+    own = {p for p, v in inspect.signature(solve).parameters.items()
+           if p != "problem" and v.kind is not inspect.Parameter.VAR_KEYWORD}
+    return frozenset(own | set(SOLVER_OPTION_NAMES)
+                     | {k for ks in DISCRETISATION_KEYWORDS.values() for k in ks})
+
+
+def _user_call(what, fn, combo, *args):
+    """``fn(*args)``, a user's function: any exception becomes a FemnavError naming it and
+    the task's parameters."""
+    try:
+        return fn(*args)
+    except FemnavError:
+        raise
+    except Exception as exc:  # the user's code: any exception is the user's
+        raise InputError(f"sweep: {what} raised {type(exc).__name__}: {exc} (for "
+                         f"{combo})") from exc
+
+
+#: seconds to wait for a dask scheduler given by address
+CONNECT_TIMEOUT = 10.0
 
 
 def _task(make_problem, measure, combo, solve_kwargs, seed, index):
@@ -39,16 +61,22 @@ def _task(make_problem, measure, combo, solve_kwargs, seed, index):
     solve_keys = _solve_keywords()
     kw_problem = {k: v for k, v in combo.items() if k not in solve_keys}
     kw_solve = {**solve_kwargs, **{k: v for k, v in combo.items() if k in solve_keys}}
+    from ..linalg import SOLVER_OPTION_NAMES, SolverOptions
+
+    opts = {k: kw_solve.pop(k) for k in SOLVER_OPTION_NAMES if k in kw_solve}
+    if opts:
+        kw_solve["options"] = (kw_solve.get("options") or SolverOptions()).replace(**opts)
     t0 = time.perf_counter()
-    problem = make_problem(**kw_problem)
+    problem = _user_call("make_problem", lambda: make_problem(**kw_problem), combo)
     field = solve(problem, **kw_solve)
     t1 = time.perf_counter()
     rng = np.random.default_rng(seed_sequence(seed).spawn(index + 1)[index])
-    out = measure(field, rng) if measure is not None else {}
+    out = _user_call("measure", measure, combo, field, rng) if measure is not None else {}
     if not isinstance(out, Mapping):
         out = {"value": out}
     row = {**combo, **{str(k): v for k, v in out.items()}}
-    row.setdefault("n_dofs", int(field.basis.N))
+    basis = getattr(field, "basis", None)
+    row.setdefault("n_dofs", int(basis.N) if basis is not None else int(np.size(field.V)))
     row["solve_seconds"] = t1 - t0
     row["measure_seconds"] = time.perf_counter() - t1
     return row
@@ -158,7 +186,12 @@ def _run_distributed(client, task_args):
                            threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(own)
     elif isinstance(client, str):
-        client = Client(client)
+        try:
+            client = Client(client, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"client={client!r}: no dask scheduler answered there within "
+                             f"{CONNECT_TIMEOUT:g} s ({type(exc).__name__}); start one, or "
+                             "pass client=None (a local cluster) or 'serial'") from None
         own = client
     try:
         from distributed import as_completed

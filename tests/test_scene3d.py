@@ -90,3 +90,11 @@ def test_mesh_from_file_says_how_to_pass_a_trimesh_and_why_it_is_not_watertight(
         fn.mesh_from_file(path)
     msg = str(info.value)
     assert "0 open edges" not in msg and "touch or overlap" in msg, msg
+
+
+def test_a_huge_mesh_file_is_refused_unread(tmp_path):
+    big = tmp_path / "sparse.stl"
+    with open(big, "wb") as fh:
+        fh.truncate(4 << 30)  # 4 GiB, sparse: no disk used
+    with pytest.raises(fn.GeometryError, match="refused unread"):
+        fn.mesh_from_file(big)

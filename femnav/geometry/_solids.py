@@ -332,6 +332,10 @@ def _no_volume(p, vol, ext) -> str:
             "thickness; a solid needs a closed surface around a 3D region")
 
 
+#: largest surface file read (a furniture STL is kilobytes; 1 GiB is ~20M triangles)
+MAX_MESH_FILE_BYTES = 1 << 30
+
+
 def mesh_from_file(path: str | Path) -> Solid:
     """A solid bounded by the closed triangle surface in an STL, OBJ or PLY file.
 
@@ -353,6 +357,11 @@ def mesh_from_file(path: str | Path) -> Solid:
     p = Path(path)
     if not p.is_file():
         raise GeometryError(f"mesh file {str(p)!r} does not exist")
+    size = p.stat().st_size
+    if size > MAX_MESH_FILE_BYTES:
+        raise GeometryError(f"mesh file {str(p)!r} is {size / 2**30:.3g} GiB, more than "
+                            f"{MAX_MESH_FILE_BYTES / 2**30:g} GiB (an obstacle's surface; "
+                            "decimate it first); refused unread")
     try:
         with np.errstate(all="ignore"):  # degenerate files: the checks below report them
             tm = trimesh.load(p, force="mesh", process=True)

@@ -113,3 +113,22 @@ def test_random_crowded_worlds_keep_the_maximum_principle(sc):
     assert not any("maximum principle" in str(w.message) for w in caught)
     lo, hi = min(costs.values()), max(costs.values())
     assert field.V.min() >= lo - 1e-9 and field.V.max() <= hi + 1e-9, (field.V.min(), field.V.max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("angle", [0.0, 30.0, 45.0, 60.0])
+def test_extreme_anisotropy_keeps_v_between_the_costs(angle):
+    """Σ eigenvalue ratio 1e6 at h = 0.3 (the issue's case: a node got V = −0.538 and the
+    direct solve failed "Factor is exactly singular" — a vertex of the mesher's list that
+    no triangle used, a DOF with an empty row). Every node between the least and the
+    largest boundary cost, by LU and by multigrid (to its tolerance)."""
+    a = np.radians(angle)
+    Q = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    world = fn.World(domain=fn.box((0, 0), (4, 4)), obstacles={"d": fn.disc((2, 2), 0.5)},
+                     goals={"g": fn.disc((3.3, 3.3), 0.3)})
+    pr = fn.NavigationProblem(world, sigma=Q @ np.diag([1.0, 1e-6]) @ Q.T, lam=1.0,
+                              costs={"g": 0.0, "obstacle": 5.0, "wall": 5.0})
+    cases = (("direct", 1e-9), ("amg", 1e-6)) if angle == 45.0 else (("direct", 1e-9),)
+    for solver, tol in cases:
+        f = fn.solve(pr, 0.3, options=fn.SolverOptions(solver=solver))
+        assert f.V.min() >= -tol and f.V.max() <= 5.0 + tol, (solver, f.V.min(), f.V.max())

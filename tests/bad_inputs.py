@@ -78,7 +78,8 @@ BAD_INPUTS = [
     ("scheme='semi-lagrangian' on a mesh (ImplicitWorld grids only)",
      lambda: fn.solve(_problem(), h=0.5, scheme="semi-lagrangian"), fn.ProblemError),
     ("an AMG solve that does not converge",
-     lambda: fn.solve(_problem(alpha=1.0), h=0.2, solver="amg", maxiter=1), fn.SolverError),
+     lambda: fn.solve(_problem(alpha=1.0), h=0.2,
+                     options=fn.SolverOptions(solver="amg", maxiter=1)), fn.SolverError),
     ("a mesh file that does not exist", lambda: fn.load_mesh("missing.msh"), fn.MeshError),
     ("a scene with an unknown key",
      lambda: fn.parse_scene(SCENE.format(extra="[problem]\nlam = 1.0\nsgima = 2.0\n"),
@@ -217,10 +218,10 @@ def _gripper(k=1.0):
 
 
 def _cspace(robot, domain, target, **kw):
-    from femnav.cspace import CSpace, solve_cspace
+    from femnav.cspace import CSpace
     nut = fn.rectangle((-0.55, -0.55), (0.55, 0.55))
     space = CSpace(robot, domain, obstacles={"nut": nut}, target=target)
-    return solve_cspace(space, h=0.3, n_theta=12, **kw)
+    return fn.solve(fn.NavigationProblem(space, **kw), 0.3, n_theta=12)
 
 
 #: issue 17, second pass: Monte Carlo without meaning, empty C-goals, misleading messages
@@ -269,6 +270,59 @@ def markdown_table():
         msg = outcome(thunk, exc).replace("|", "\\|").replace("\n", " ")
         rows.append(f"| {what} | `{exc.__name__}` | {msg} |")
     return "\n".join(rows)
+
+
+
+def _zip_bomb():
+    import zipfile
+
+    path = _tmp_file("bomb.npz", b"")
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("V.npy", b"\0" * (300 << 20))
+    return fn.load_field(path)
+
+
+def _grid_world_goal_far():
+    world = fn.ImplicitWorld(bounds=[(-1, 1)] * 2, obstacles={},
+                             goals={"goal": lambda X: np.linalg.norm(X - 5.0, axis=1) - 0.3})
+    return fn.solve(fn.NavigationProblem(world, costs={"goal": 0.0, "wall": 3.0}), 0.2)
+
+
+def _scene_outside():
+    path = _tmp_file("outside.toml", ("[domain]\nbox3 = { lower = [0, 0, 0], upper = [2, 2, 2] }\n"
+                                      "[goals.g]\nball = { center = [1, 1, 1], radius = 0.2 }\n"
+                                      "[obstacles.o]\nmesh = { file = \"/etc/passwd\" }\n").encode())
+    return fn.load_scene(path)
+
+
+# this round's additions: the readers and front doors an independent check tried
+BAD_INPUTS += [
+    ("fn.solve(world) instead of a problem", lambda: fn.solve(WORLD, 0.5), fn.ProblemError),
+    ("a C-space keyword on a World", lambda: fn.solve(_problem(), 0.5, n_theta=4),
+     fn.ProblemError),
+    ("adapt= with an unknown key", lambda: fn.solve(_problem(), 0.5, adapt={"tol": 0.1, "x": 1}),
+     fn.ProblemError),
+    ("a SolverOptions tolerance ≤ 0", lambda: fn.SolverOptions(tol=0.0), fn.ProblemError),
+    ("solve_basis(parts=5)", lambda: fn.solve_basis(_problem(), 0.5, parts=5), fn.ProblemError),
+    ("from_dynamics(q='abc')", lambda: fn.from_dynamics(WORLD, q="abc"), fn.ProblemError),
+    ("a control matrix callable that raises",
+     lambda: _field().with_control_matrix(lambda x: 1 / 0).control([2.0, 3.0]), fn.ProblemError),
+    ("an ImplicitWorld goal that holds no grid node", _grid_world_goal_far, fn.ProblemError),
+    ("field.save(None)", lambda: _field().save(None), fn.FemnavError),
+    ("to_grid at a resolution whose arrays exceed the memory budget",
+     lambda: _field().to_grid(1e-5), fn.FemnavError),
+    ("a .vtu of random bytes (meshio would exit Python)",
+     lambda: fn.load_field(_tmp_file("r.vtu", np.random.default_rng(0).bytes(2000))),
+     fn.FemnavError),
+    ("a .vtu that declares XML entities",
+     lambda: fn.load_field(_tmp_file("e.vtu", b'<?xml version="1.0"?><!DOCTYPE l [<!ENTITY a "a">]>'
+                                              b"<VTKFile>&a;</VTKFile>")), fn.FemnavError),
+    ("a 300 MiB zip bomb as a field file", _zip_bomb, fn.FemnavError),
+    ("a scene mesh file outside the scene's folder", _scene_outside, fn.SceneError),
+    ("mppi_rollouts(control_dt=1e-7)",
+     lambda: __import__("femnav.baselines", fromlist=["x"]).mppi_rollouts(
+         _field(), [1.0, 1.0], n_episodes=1, control_dt=1e-7), fn.ProblemError),
+]
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """solve(problem, mesh=m) with a mesh of another world is an error that names the difference."""
 
+import numpy as np
 import pytest
 
 import femnav as fn
@@ -12,7 +13,21 @@ MESH = fn.mesh_world(WORLD, 0.2)
 
 
 def test_same_world_solves():
-    fn.solve(fn.NavigationProblem(WORLD), mesh=MESH)
+    """The mesh of this world, or of an equal world built anew, is accepted and solved on as
+    given: the field lives on that very mesh and each named part's nodes carry its cost."""
+    twin = fn.World(fn.box((0, 0), (6, 4)),
+                    obstacles={"pillar": fn.disc((3, 2), 0.8), "r": fn.rectangle((4, 0), (4.5, 1.5))},
+                    goals={"dock": fn.disc((5.3, 3.3), 0.3)})
+    costs = {"dock": 1.5, "pillar": 30.0, "r": 25.0, "wall": 20.0}
+    for world in (WORLD, twin):
+        field = fn.solve(fn.NavigationProblem(world, costs=costs), mesh=MESH)
+        assert field.wmesh is MESH
+        assert np.all(np.isfinite(field.V))
+        for part in ("dock", "pillar"):  # (r touches the wall: their shared nodes are either's)
+            nodes = np.unique(MESH.facets[:, MESH.mesh.boundaries[part]])
+            assert len(nodes) > 5
+            np.testing.assert_allclose(field.V[nodes], costs[part], err_msg=part)
+        assert costs["dock"] <= field.V.min() and field.V.max() <= costs["pillar"]
 
 
 @pytest.mark.parametrize("world, match", [

@@ -41,14 +41,19 @@ def no_interior_local_minimum(field):
     return not np.any(bad), int(np.sum(bad))
 
 
-def m_matrix(problem, field):
-    A = S.assemble(problem, field.basis)
+def interior_rows(problem, field, **kw):
+    """The assembled matrix, its interior rows, and their off-diagonal entries among interior DOFs."""
+    A = S.assemble(problem, field.basis, **kw)
     bd, _ = S.dirichlet_data(problem, field.wmesh, field.basis)
     inner = np.setdiff1d(np.arange(field.basis.N), bd)
     Aii = A[inner][:, inner].tocoo()
-    off = Aii.row != Aii.col
+    return A, inner, Aii.data[Aii.row != Aii.col]
+
+
+def m_matrix(problem, field):
+    A, inner, off = interior_rows(problem, field)
     rowsum = np.asarray(A[inner].sum(axis=1)).ravel()
-    return Aii.data[off].max() <= 0 and rowsum.min() >= -1e-10 * abs(A).max()
+    return off.max() <= 0 and rowsum.min() >= -1e-10 * abs(A).max()
 
 
 CASES = {
@@ -69,7 +74,17 @@ def test_maximum_principle(name):
         e = field.mesh.p[:, field.mesh.facets]
         assert kappa * np.median(np.linalg.norm(e[:, 0] - e[:, 1], axis=0)) >= 4
     if name == "peclet_100":
-        assert 2.5 * 4.0 / 0.1 >= 100  # |f| L / σ²
+        # Péclet number |f| L / σ² of the problem as solved: the drift evaluated at the
+        # mesh nodes (median speed, as the median edge above), L the domain's extent,
+        # σ² the largest eigenvalue of Σ (measured: 2.67 · 4 / 0.1 ≈ 107)
+        x = field.mesh.p.T
+        speed = np.median(np.linalg.norm(problem.drift_at(x), axis=1))
+        assert speed * np.ptp(x, axis=0).max() / np.linalg.eigvalsh(problem.sigma).max() >= 100
+        # and the drift dominates at the mesh scale: on this very mesh plain Galerkin has
+        # positive interior off-diagonals (measured: 3122 of 9868), so the M-matrix
+        # asserted below is the upwinding's doing, not the mesh's
+        _, _, off = interior_rows(problem, field, upwind=False)
+        assert np.mean(off > 0) > 0.1
     assert m_matrix(problem, field)
     assert np.all(np.isfinite(field.V)) and np.all(field.psi > 0)
     ok, bad = no_interior_local_minimum(field)

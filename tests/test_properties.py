@@ -4,7 +4,7 @@ Random discs, rectangles, stars and polygons in a 10 × 10 box, a random goal,
 random Σ (eigenvalues 0.2–3, any orientation), λ ∈ [0.1, 5], α ∈ [0, 20]:
 
 * ``solve`` either returns a field or raises a ``FemnavError`` — never another
-  exception;
+  exception — and at least :data:`MIN_SOLVED` of the worlds return a field;
 * V is finite on every node and ≥ the smallest boundary cost; Ψ = e^{−V/λ} is
   in (0, 1] wherever it is representable (all costs ≥ 0);
 * for the Navigation PDE (α = 0, obstacle and wall costs ≥ 40λ, goal cost ≤ 2)
@@ -76,9 +76,29 @@ def scenario(draw):
     return obs, goal, sigma, lam, alpha, costs, seed
 
 
+#: share of the generated worlds that must solve (the rest raise a FemnavError: a
+#: self-intersecting polygon, a goal inside an obstacle or partly outside the box).
+#: Measured with the ``ci`` profile: 174 of 200 worlds solved (87 %); without this
+#: floor the test would pass if every world raised.
+MIN_SOLVED = 0.75
+
+
 @pytest.mark.slow
-@given(scenario())
-def test_random_worlds(sc):
+def test_random_worlds():
+    outcomes = []  # per generated world: did it solve?
+
+    @given(scenario())
+    def one_world(sc):
+        outcomes.append(check_world(sc))
+
+    one_world()
+    tried, solved = len(outcomes), sum(outcomes)
+    assert tried >= settings.default.max_examples // 2, tried
+    assert solved >= MIN_SOLVED * tried, f"only {solved} of {tried} worlds solved"
+
+
+def check_world(sc):
+    """Solve one generated world and check its field; False when it raised a FemnavError."""
     obs, goal, sigma, lam, alpha, costs, seed = sc
     try:
         world = fn.World(fn.box((0, 0), (10, 10)),
@@ -89,7 +109,7 @@ def test_random_worlds(sc):
             warnings.simplefilter("ignore", fn.FemnavWarning)
             field = fn.solve(problem, h=0.6)
     except fn.FemnavError:
-        return
+        return False
     V = field.V
     assert np.all(np.isfinite(V))
     assert V.min() >= min(costs.values()) - 1e-9 * max(1.0, np.abs(V).max())
@@ -107,3 +127,4 @@ def test_random_worlds(sc):
         x0 = x0[field.value(x0) < min(costs["obstacle"], costs["wall"]) - lam][:5]
         for d in (field.descend(x0) if len(x0) else []):
             assert d.reason != "collision", (d.reason, d.part, d.path[0])
+    return True

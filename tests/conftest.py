@@ -60,6 +60,12 @@ SLOW_TESTS = {
     "test_adapt_mesh.py::test_a_p1_solve_on_the_fine_mesh_keeps_the_maximum_principle",  # 5.2
     "test_manufactured.py::test_manufactured_rate",  # 4.5 + 0.7
     "test_implicit_sl.py::test_a_double_integrator_on_a_disc_moving_in_has_the_cost_of_the_disc",  # 5.1
+    # this round's new tests (seconds measured beside other jobs)
+    "test_field_protocol.py::test_descend_simulate_and_certify_through_the_facade",  # 30
+    "test_field_protocol.py::test_save_and_load_give_the_same_field",  # 8
+    "test_cli_options.py::test_monotone_option_and_one_line_warnings",  # 12 (3D, twice)
+    "test_adapt.py::test_the_readme_world_converges_with_the_default_margin",  # 15
+    "test_mesh_valid.py::test_outlines_that_touch_mesh_validly",  # 30 (21 meshes × 2)
     # failing since the re-slicing (so fast now); seconds measured at 47f602e, before it
     "test_adapt.py::test_adaptive_beats_uniform_with_the_same_unknowns",  # 33.3
     "test_adapt.py::test_mean_norm_reaches_its_tolerance_against_the_exact_mean_error",  # 16.1

@@ -18,6 +18,7 @@ from ..linalg import estimate_value, max_plus_bound, sweep_solve
 from ..linalg import DIRECT_LIMIT_3D, SOLVER_OPTION_NAMES, SolverOptions
 from ..problem import NavigationProblem
 from ._field import CSpaceField
+from ._layer import check_wall_layer, wall_layer
 from ._mesh import CSpaceMesh, mesh_cspace
 from ._space import TWO_PI, CSpace
 
@@ -85,7 +86,8 @@ def solve_cspace(cspace: CSpace, *, problem: NavigationProblem | None = None,
 
 def solve_cspace_problem(problem: NavigationProblem, h: float | None = None, *,
                          n_theta: int = 18, mesh: CSpaceMesh | None = None,
-                         options: SolverOptions | None = None) -> CSpaceField:
+                         options: SolverOptions | None = None,
+                         check_layer: bool = True) -> CSpaceField:
     """Solve the navigation PDE on the periodic C-space; return a :class:`CSpaceField`.
 
     The C-space route of :func:`femnav.solve`.
@@ -105,6 +107,11 @@ def solve_cspace_problem(problem: NavigationProblem, h: float | None = None, *,
         limit of :func:`~femnav.linalg.scaled_solve`), else AMG; ``max_sweeps``
         re-scalings of the unknowns (:func:`~femnav.linalg.sweep_solve`);
         ``fitted``, ``fit_rtol``, ``fit_kh`` and ``monotone`` do not apply.
+    check_layer : bool
+        Warn (:class:`~femnav.FemnavWarning`) when the wall layer next to the
+        C-obstacles is thinner than the labelling resolution ρ, so that closed-loop
+        rollouts cost more than V (:func:`~femnav.cspace._layer.wall_layer`; the
+        numbers are in ``info["wall_layer"]`` either way).
 
     Returns
     -------
@@ -166,5 +173,8 @@ def solve_cspace_problem(problem: NavigationProblem, h: float | None = None, *,
                           hint="refine the mesh (h, n_theta)", solver=solver, tol=tol,
                           maxiter=maxiter, amg=amg, dim3=True)
     timing["solve"] = time.perf_counter() - t0
-    info.update(seconds=timing, mesh=dict(cmesh.stats))
+    layer = wall_layer(cmesh, W, problem.lam, h)
+    info.update(seconds=timing, mesh=dict(cmesh.stats), wall_layer=layer)
+    if check_layer:
+        check_wall_layer(layer)
     return CSpaceField.from_values(cmesh, problem, W, info, basis=basis)

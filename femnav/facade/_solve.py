@@ -25,7 +25,7 @@ ADAPT_KEYS = ("tol", "norm", "max_unknowns", "max_steps", "theta", "curvature_to
 DISCRETISATION_KEYWORDS = {
     "mesh": ("goal_h", "max_elements", "mesher", "initial", "scheme"),
     "grid": ("scheme", "max_nodes", "shortley_weller", "ghost_nodes"),
-    "cspace": ("n_theta",),
+    "cspace": ("n_theta", "check_layer"),
 }
 _SCHEMES = {"mesh": ("upwind", "fdm"), "grid": ("upwind", "semi-lagrangian")}
 

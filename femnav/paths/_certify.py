@@ -121,6 +121,9 @@ def certify(field: Field, x0: ArrayLike, n_paths: int = 2000,
                      wall_noise=wall_noise)
     done = r.outcome != "timeout"
     mean, se = r.per_start(r.cost, done)
+    floor = min(0.0, float(np.min(r.boundary_cost[done]))) if done.any() else 0.0
+    lower = np.where(done, r.cost, r.running_cost + floor)  # a timeout costs at least this
+    low, low_se = r.per_start(lower, np.isfinite(lower))
     pm = ps = np.full(len(X0), np.nan)
     pg = pok = None
     if feynman_kac:
@@ -130,8 +133,18 @@ def certify(field: Field, x0: ArrayLike, n_paths: int = 2000,
                        r.per_start((r.outcome == "goal").astype(float))[0],
                        r.per_start((~done).astype(float))[0],
                        np.asarray(field.desirability(X0)), pm, ps, n_paths, r.dt,
-                       np.bincount(r.start[r.outcome == "goal"], minlength=len(X0)), pg, pok)
+                       np.bincount(r.start[r.outcome == "goal"], minlength=len(X0)), pg, pok,
+                       np.atleast_1d(low), np.atleast_1d(low_se))
     verdict = cert.verdict()
+    layer = getattr(field, "info", {}).get("wall_layer") if isinstance(
+        getattr(field, "info", None), dict) else None
+    fails = [k for k, v in enumerate(verdict) if v == "fails"]
+    if fails and layer is not None and not layer.get("resolved", True):
+        warnings.warn(f"certify: fails at {len(fails)} of {len(X0)} starts, and the C-space "
+                      f"mesh does not resolve the wall layer next to the C-obstacles (width "
+                      f"{layer['width']:.3g} < ρ = {layer['resolution']:.3g}; see "
+                      "field.info['wall_layer']): refine h and n_theta or lower the "
+                      "collision cost", FemnavWarning, stacklevel=2)
     bad = [k for k, v in enumerate(verdict) if v.startswith("inconclusive")]
     if bad:
         warnings.warn(f"certify: no verdict at {len(bad)} of {len(X0)} starts (first x0="

@@ -199,6 +199,11 @@ class Certificate:
     psi_meaningful : (K,) bool or None
         Whether the Feynman–Kac estimate means something (:class:`FeynmanKac`);
         None without Feynman–Kac.
+    cost_lower, cost_lower_stderr : (K,) float or None
+        Mean over all paths (and its standard error) of a lower bound of each
+        path's cost: its cost when it exited, its running cost so far plus the
+        smallest boundary cost seen (at most 0) when it timed out. Decides
+        "fails" even when timeouts leave the mean cost unknown.
     """
 
     x0: NDArray[np.float64]
@@ -215,6 +220,8 @@ class Certificate:
     goal_paths: NDArray[np.intp] | None = None
     psi_goal_paths: NDArray[np.intp] | None = None
     psi_meaningful: NDArray[np.bool_] | None = None
+    cost_lower: NDArray[np.float64] | None = None
+    cost_lower_stderr: NDArray[np.float64] | None = None
 
     @property
     def gap(self) -> NDArray[np.float64]:
@@ -231,13 +238,21 @@ class Certificate:
         Inconclusive when the mean cost is not a valid estimate of the closed-loop cost:
         fewer than :data:`MIN_GOAL_PATHS` paths exited, or more than
         :data:`MAX_TIMEOUT` of them were still running at ``t_max`` (their cost is
-        unknown). Otherwise :meth:`holds` decides.
+        unknown). Otherwise :meth:`holds` decides. Either way "fails" when the
+        lower bound of the cost (:attr:`cost_lower`) exceeds V by more than
+        3 SE + tol: timeouts cannot make a path cheaper than its cost so far.
         """
         ok = self.holds(tol)
         exited = np.rint((1 - np.asarray(self.timeout)) * self.n_paths).astype(int)
+        above = np.zeros(len(self.x0), bool)
+        if self.cost_lower is not None:
+            lse = np.nan_to_num(np.asarray(self.cost_lower_stderr, float))
+            above = np.asarray(self.cost_lower) - 3 * lse > self.value + tol
         out = []
         for k in range(len(self.x0)):
-            if exited[k] < MIN_GOAL_PATHS:
+            if above[k]:
+                out.append("fails")
+            elif exited[k] < MIN_GOAL_PATHS:
                 out.append(f"inconclusive: {exited[k]} of {self.n_paths} paths exited")
             elif self.timeout[k] > MAX_TIMEOUT:
                 out.append(f"inconclusive: {self.timeout[k]:.1%} of the paths timed out "

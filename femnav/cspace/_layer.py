@@ -13,8 +13,10 @@ gripper-and-nut world at φ = 10, λ = 0.1, h = 0.25, n_θ = 18: 48 % collisions
 Measured on that world: the median of ``w/ρ`` over the obstacle–free edges is ≥ 1
 where :func:`femnav.certify` holds (φ = 0.15, 0.3 at h = 0.5, n_θ = 8) and ≤ 0.2 where
 it fails (φ = 1, 10 at h = 0.5, n_θ = 8 and at h = 0.25, n_θ = 18; also ex06's own
-world at φ = 1: cost 0.82 ± 0.06 against V = 0.26). The width is measured on the
-mesh, so it shrinks with it: ``h_needed`` is a necessary mesh, not a promise.
+world at φ = 1: cost 0.82 ± 0.06 against V = 0.26). The measured width hardly moves
+with the mesh (φ = 1: 0.178 at h = 0.25, 0.196 at h = 0.1; φ = 10: 0.0076, 0.0074, both
+n_θ = 18), so ``h_needed`` and ``n_theta_needed`` (ρ scaled down to the width) are a
+fair estimate of the mesh that resolves it — a necessary one, not a promise.
 """
 
 from __future__ import annotations

@@ -82,13 +82,17 @@ def test_degenerate_transport_has_no_inflow_condition():
     def psi(X):
         return np.exp(mu * (X[:, 0] - 1.0)) * (1.0 + X[:, 1])
 
-    world = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)], goals={"none": lambda X: np.ones(len(X))})
+    # a goal at the outflow corner node, costing the exact solution (a world needs a goal,
+    # and a declared goal must hold a node)
+    world = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)],
+                             goals={"corner": lambda X: np.hypot(X[:, 0] - 1, X[:, 1] - 1) - 0.01})
 
     def problem(inflow):
         return fn.NavigationProblem(
             world, sigma=np.diag([0.0, s]), lam=lam, alpha=alpha, degenerate=True,
             dirichlet="exit", drift=lambda X: np.c_[np.full(len(X), c), np.zeros(len(X))],
-            costs={"wall": lambda X: np.where(X[:, 0] <= 1e-12, inflow, -lam * np.log(psi(X)))})
+            costs={"wall": lambda X: np.where(X[:, 0] <= 1e-12, inflow, -lam * np.log(psi(X))),
+                   "corner": lambda X: -lam * np.log(psi(X))})
 
     X = np.random.default_rng(0).uniform(0.05, 0.95, (2000, 2))
     err = []

@@ -29,15 +29,24 @@ def test_two_hundred_overlapping_discs():
 
 
 def test_warning_where_the_matrix_is_not_an_m_matrix():
-    """3D tetrahedra are not Delaunay-monotone: the record says so and a warning is given."""
+    """3D tetrahedra are not Delaunay-monotone: the record says so. With monotone=False (a
+    loss of positivity would be an error) a warning says it at assembly; under the default
+    "auto" it is said at most once, by the repair if one was needed."""
     import femnav.geometry as g3
 
     world = g3.World3D(g3.box3((0, 0, 0), (2, 2, 2)), goals={"g": g3.ball((1.5, 1.5, 1.5), 0.2)})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        field = fn.solve(fn.NavigationProblem(world), h=0.3)
+        field = fn.solve(fn.NavigationProblem(world), h=0.3,
+                         options=fn.SolverOptions(monotone=False))
     assert field.info["m_matrix"] is False
     assert any("maximum principle is not guaranteed" in str(w.message) for w in caught)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        field = fn.solve(fn.NavigationProblem(world), h=0.3)
+    assert field.info["m_matrix"] is False
+    said = [w for w in caught if "M-matrix" in str(w.message)]
+    assert len(said) <= 1, [str(w.message) for w in said]
 
 
 # -- over random worlds ----------------------------------------------------------------

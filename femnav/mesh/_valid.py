@@ -174,13 +174,17 @@ def guarded_moves(p0: np.ndarray, p1: np.ndarray, t: np.ndarray, rounds: int = 4
     tc = t[cand]
     p = p1.copy()
     held = np.zeros(len(p0), bool)
-    for k in range(rounds + 1):
+    for k in range(rounds + len(p0) + 1):  # halvings, then back to p0 (each pass one more)
         v = signed_volumes(p, tc)
         bad = ~(v * np.sign(v0[cand]) > 0.1 * np.abs(v0[cand]))
         if not bad.any():
             break
         verts = np.unique(tc[bad])
-        verts = verts[moved[verts]]
+        verts = verts[moved[verts] & np.any(p[verts] != p0[verts], axis=1)]
+        if verts.size == 0:  # every bad cell is back at the mesher's own (valid) shape
+            break
         held[verts] = True
-        p[verts] = p0[verts] if k == rounds else 0.5 * (p[verts] + p0[verts])
+        # halve the moves; past ``rounds`` halvings put the vertices back (a vertex held
+        # back can turn over another cell that was fine: hence the loop, not one pass)
+        p[verts] = p0[verts] if k >= rounds else 0.5 * (p[verts] + p0[verts])
     return p, int(held.sum())

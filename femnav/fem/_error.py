@@ -54,6 +54,7 @@ import numpy as np
 from .._simplex import longest_edges, volumes
 from .._validate import finite
 from ..errors import ProblemError
+from ..field import psi_weights
 
 __all__ = ["error_estimate"]
 
@@ -230,6 +231,16 @@ def error_estimate(field, norm: str = "max", margin: float = 0.0) -> dict:
     g_h = field.evaluate_located(cells, bary, smooth=False)[1]
     with np.errstate(over="ignore", invalid="ignore"):
         g_r = field.evaluate_located(cells, bary, smooth=True)[1]
+    rule = field._layer
+    if rule is not None:  # layer-rule cells: the Ψ-weighted recovery alone (θ's blend of the
+        # recovered V-interpolant gradient misses the wall layer, which the rule resolves)
+        sel = np.flatnonzero(rule.use[cells] & (field.vertex_blend[t[cells]].min(axis=1) < 1.0))
+        if sel.size:
+            nodes = t[cells[sel]]
+            _, w = psi_weights(field.V[nodes], bary[sel], field.lam)
+            with np.errstate(over="ignore", invalid="ignore"):
+                g_r[sel] = np.einsum("nk,nkd->nd", w * np.maximum(bary[sel], 0.0),
+                                     field.psi_gradient[nodes])
     bad = ~np.all(np.isfinite(g_r), axis=1)
     if bad.any():  # psi_gradient overflowed (see the notes): the recovery of V instead
         nodes = t[cells[bad]]

@@ -12,7 +12,8 @@ small gather) so that ``control(x)`` costs about 10–20 µs (P1 and P2).
 The module is over 450 lines on purpose: it is the one query object of the
 package (value, gradient, control, contains, goals, control matrices and the
 cached tables they share); its kernels live beside it (``_logspace``: Ψ_h in log
-space; ``_p2``: isoparametric P2 evaluation; ``_locate``; ``_recover``).
+space; ``_layer_eval``: P1 between nodes on screened / drifted problems and at
+curved walls; ``_p2``: isoparametric P2 evaluation; ``_locate``; ``_recover``).
 """
 
 from __future__ import annotations
@@ -30,13 +31,13 @@ from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
-from ..field import FieldMethods
+from ..field import P2_FLOOR, FieldMethods, log_p1_one, psi_weights
 from ..mesh import WorldMesh
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._domain import RolloutDomain
+from ._layer_eval import layer_values
 from ._locate import PointLocator
-from ..field import P2_FLOOR, log_p1_one, psi_weights
 from ._p2 import _SUB_MAPS, P2_EDGES, SUB_SIMPLICES, eval_p2
 
 if TYPE_CHECKING:
@@ -56,10 +57,11 @@ _Z_CAP = 600.0
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad",
-           "_curved", "rollout_domain")
+           "_curved", "rollout_domain", "_layer", "_walls")
 
 # caches that do not depend on V (nor on the boundary costs): shared by with_values
-_V_FREE = ("locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain")
+_V_FREE = ("locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain",
+           "_walls")
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,6 +226,26 @@ class NavigationField(FieldMethods):
         return np.abs(nodes[:, nv:] - mids).max(axis=(1, 2)) > 1e-12 * size
 
     @cached_property
+    def _layer(self):
+        """P1: the per-cell layer rule of V between nodes (:mod:`._layer_eval`), or None."""
+        from ._layer_eval import layer_rule
+
+        return layer_rule(self) if self._own_rules else None
+
+    @cached_property
+    def _walls(self):
+        """P1: the cells on curved walls and the shift of points in them, or None."""
+        from ._layer_eval import curved_walls
+
+        return curved_walls(self) if self._own_rules else None
+
+    @property
+    def _own_rules(self):
+        """P1 with this class's nodal gradient (a subclass's own, e.g. periodic, keeps
+        the log-space linear Ψ blended into the V interpolant)."""
+        return self.order == 1 and type(self).nodal_gradient is NavigationField.nodal_gradient
+
+    @cached_property
     def _Rinv(self):
         return np.linalg.inv(self.control_cost)
 
@@ -274,12 +296,18 @@ class NavigationField(FieldMethods):
                          smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0).
 
-        V is −λ log Ψ_h in log space (:mod:`._logspace`), blended by θ into the
-        linear interpolant of V. P1 ∇V: ``smooth`` the Ψ-weighted interpolant
+        V is −λ log Ψ_h in log space (:mod:`._logspace`). P1 on a screened or
+        drifted problem: Ψ between the nodes by the cell's 1-D layer rule (exact for
+        ``a e^{μ₁s} + b e^{μ₂s}`` along ∇Ψ_h; :mod:`._layer_eval`), not the V
+        interpolant (θ's blend stays only where the rule does not apply: a loaded
+        field, singular noise, a subclass's own recovery); points in a cell on a
+        curved wall are moved to their distance from the curve first. P1 ∇V:
+        ``smooth`` the Ψ-weighted interpolant
         ``Σₖ bₖ wₖ gₖ`` of :attr:`psi_gradient` (continuous; exact where Ψ is
         linear and gₖ is) blended by θ into the plain interpolant of
         :attr:`nodal_gradient` (the two weighted apart: gₖ at a costly wall is
-        ~λ/w, and only the Ψ-weights make it finite), else ``−λ∇Ψ_h/Ψ_h``.
+        ~λ/w, and only the Ψ-weights make it finite), else ``−λ∇Ψ_h/Ψ_h`` (the
+        layer rule's own gradient where it applies).
         """
         if self.order == 2:
             return self._eval_p2(cells, bary, want_grad)
@@ -288,7 +316,10 @@ class NavigationField(FieldMethods):
         V, w = psi_weights(Vn, bary, self.lam)
         theta = np.take(self.vertex_blend, nodes).mean(axis=1)
         lin = np.flatnonzero(theta > 0)  # κh not small: blend in the interpolant of V
-        if lin.size:
+        rgrad = None
+        if self._layer is not None or self._walls is not None:  # V by the layer rule
+            rgrad = layer_values(self, cells, bary, Vn, V, theta, lin, want_grad and not smooth)
+        elif lin.size:
             V[lin] += theta[lin] * (np.einsum("nk,nk->n", bary[lin], Vn[lin]) - V[lin])
         if not want_grad:
             return V, None
@@ -307,6 +338,8 @@ class NavigationField(FieldMethods):
         g = -self.lam * np.einsum("nk,nkd->nd", w, lg)
         if lin.size:
             g[lin] += theta[lin, None] * (np.einsum("nk,nkd->nd", Vn[lin], lg[lin]) - g[lin])
+        if rgrad is not None:  # the layer rule's own gradient
+            g[rgrad[0]] = rgrad[1]
         return V, g
 
     def _eval_p2(self, cells, bary, want_grad):
@@ -321,7 +354,8 @@ class NavigationField(FieldMethods):
         """:meth:`evaluate_located` for one P1 point, in Python floats (b a list)."""
         nodes = self._t[c]
         theta = self.vertex_blend[nodes]
-        if theta.any() or not (want_grad and smooth):
+        if (theta.any() or not (want_grad and smooth) or self._layer is not None
+                or self._walls is not None):
             v, g = self.evaluate_located(np.array([c]), np.array([b]), want_grad, smooth)
             return v[0], (g[0] if want_grad else None)
         V, w = log_p1_one(self.V[nodes].tolist(), b, self.lam)

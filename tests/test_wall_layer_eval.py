@@ -36,7 +36,7 @@ def points(seed=0):
 def test_wall_layer_values(phi, alpha, order):
     problem = fn.NavigationProblem(WORLD, sigma=S2 * np.eye(2), lam=LAM, alpha=alpha,
                                    costs={"goal": 0.0, "wall": phi})
-    field = fn.solve(problem, h=H, order=order)
+    field = fn.solve(problem, h=H, order=order).with_wall_layer_eval()
     X = field.basis.doflocs
     rn = np.hypot(*X)
     inner = (rn > A + 1e-9) & (rn < B - 1e-9)  # boundary nodes carry their cost exactly
@@ -48,6 +48,9 @@ def test_wall_layer_values(phi, alpha, order):
     assert inside.mean() > 0.995 and np.all(r[~inside] > B - H)
     err = np.abs(v - exact_v(r, phi, alpha))[inside]
     assert err.max() <= 20 * nodal, (err.max(), nodal)
+    if order == 1:  # off (the default) it missed by 380–9000× the nodal error at walls 30, 100
+        off = np.abs(field.with_wall_layer_eval(False).value(x) - exact_v(r, phi, alpha))[inside]
+        assert phi == 5 or off.max() > 100 * nodal
     # the nodes keep their values
     assert np.allclose(field.value(X.T[inner]), field.V[inner], rtol=0, atol=1e-9)
 
@@ -62,7 +65,7 @@ def test_error_estimate_effectivity(phi, alpha):
                                    costs={"goal": 0.0, "wall": phi})
     x, r = points(1)
     for h in (0.16, 0.08, 0.04):
-        field = fn.solve(problem, h=h, order=1)
+        field = fn.solve(problem, h=h, order=1).with_wall_layer_eval()
         v = field.value(x)
         ok = np.isfinite(v)
         true = np.max(np.abs(v - exact_v(r, phi, alpha))[ok])

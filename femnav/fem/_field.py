@@ -86,6 +86,11 @@ class NavigationField(FieldMethods):
     blend : None or (n_vertices,) float
         The per-vertex blend of :attr:`vertex_blend` when it cannot be computed
         from the problem (a loaded field, whose drift and q are not stored).
+    wall_layer_eval : bool
+        P1: evaluate V between the nodes by the per-cell layer rule and the
+        curved-wall shift (:mod:`._layer_eval`; see :meth:`with_wall_layer_eval`).
+        Off by default: a saved field does not store what the rule needs (the
+        curves, q and the drift), so a loaded one would answer differently.
     """
 
     problem: NavigationProblem
@@ -96,6 +101,7 @@ class NavigationField(FieldMethods):
     G: object = None
     R: object = None
     blend: np.ndarray | None = field(default=None, repr=False)
+    wall_layer_eval: bool = field(default=False, repr=False)
 
     # -- basic properties -------------------------------------------------
     @property
@@ -230,14 +236,14 @@ class NavigationField(FieldMethods):
         """P1: the per-cell layer rule of V between nodes (:mod:`._layer_eval`), or None."""
         from ._layer_eval import layer_rule
 
-        return layer_rule(self) if self._own_rules else None
+        return layer_rule(self) if self._own_rules and self.wall_layer_eval else None
 
     @cached_property
     def _walls(self):
         """P1: the cells on curved walls and the shift of points in them, or None."""
         from ._layer_eval import curved_walls
 
-        return curved_walls(self) if self._own_rules else None
+        return curved_walls(self) if self._own_rules and self.wall_layer_eval else None
 
     @property
     def _own_rules(self):
@@ -296,12 +302,12 @@ class NavigationField(FieldMethods):
                          smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """V ``(K,)`` and ∇V ``(K, d)`` (or None) at points located in ``cells`` (all ≥ 0).
 
-        V is −λ log Ψ_h in log space (:mod:`._logspace`). P1 on a screened or
-        drifted problem: Ψ between the nodes by the cell's 1-D layer rule (exact for
-        ``a e^{μ₁s} + b e^{μ₂s}`` along ∇Ψ_h; :mod:`._layer_eval`), not the V
-        interpolant (θ's blend stays only where the rule does not apply: a loaded
-        field, singular noise, a subclass's own recovery); points in a cell on a
-        curved wall are moved to their distance from the curve first. P1 ∇V:
+        V is −λ log Ψ_h in log space (:mod:`._logspace`), blended by θ into the
+        linear interpolant of V; with :attr:`wall_layer_eval` (P1, a screened or
+        drifted problem, θ < 1) Ψ between the nodes by the cell's 1-D layer rule
+        instead (exact for ``a e^{μ₁s} + b e^{μ₂s}`` along ∇Ψ_h;
+        :mod:`._layer_eval`), and points in a cell on a curved wall moved to their
+        distance from the curve first. P1 ∇V:
         ``smooth`` the Ψ-weighted interpolant
         ``Σₖ bₖ wₖ gₖ`` of :attr:`psi_gradient` (continuous; exact where Ψ is
         linear and gₖ is) blended by θ into the plain interpolant of
@@ -516,6 +522,32 @@ class NavigationField(FieldMethods):
                       info={} if info is None else info)
         for key in _V_FREE:
             if key in self.__dict__:
+                new.__dict__[key] = self.__dict__[key]
+        return new
+
+    def with_wall_layer_eval(self, on: bool = True) -> NavigationField:
+        """The same field with :attr:`wall_layer_eval` set (sharing V and the caches).
+
+        P1 with it on: V between the nodes of a screened or drifted problem by the
+        cell's 1-D layer rule instead of θ's blend into the V interpolant, and
+        points in cells on curved walls moved to their distance from the curve
+        (:mod:`._layer_eval`); the element gradient (``smooth=False``) is the
+        rule's where θ < 1. The smooth gradient, the compiled rollout kernel and
+        V at the nodes are unchanged. On the annulus with a costly wall (cost 30,
+        h = 0.16) the error between nodes falls from 380× (Laplace) and 2300×
+        (α = 2) the nodal error to 3–5×.
+
+        Parameters
+        ----------
+        on : bool
+
+        Returns
+        -------
+        NavigationField
+        """
+        new = replace(self, wall_layer_eval=bool(on))
+        for key in _V_FREE:
+            if key in self.__dict__ and key != "_walls":
                 new.__dict__[key] = self.__dict__[key]
         return new
 

@@ -24,7 +24,8 @@ primitive is straight, so a point at distance ``d`` from the true wall is at
 relative error ``(d − d_h)/d_h`` of Ψ, unbounded at the chord (1.45 in V on the
 annulus at h = 0.16, 400× the nodal error). The point is moved along the
 chord's inward normal ``ν`` before evaluating, ``x' = x + (1 − b_k)(d⁺ − d_h)ν``
-(``b_k`` the barycentric of the vertex off the facet, ``d⁺ = max(d, 0)``):
+(``b_k`` the barycentric of the vertex off the facet, ``d`` the distance from
+``x`` to the curve along ``−ν``, ``d⁺ = max(d, 0)``):
 the distance to the chord becomes the distance to the curve near the facet,
 and the vertices do not move (V at the nodes is unchanged).
 
@@ -65,7 +66,8 @@ class LayerRule:
     Attributes
     ----------
     use : (n_cells,) bool
-        Cells evaluated by the rule (the rest: log-space linear Ψ).
+        Cells evaluated by the rule: θ < 1 (the rest keep θ's blend of log-space
+    linear Ψ into the V interpolant; θ = 1 is the V interpolant).
     origin : (n_cells, d) float
     frame : (n_cells, d, d) float
         Rows ``n, t₁, …``.
@@ -111,6 +113,9 @@ class LayerRule:
         if ok.any():
             cond[ok] = np.linalg.cond(M[ok])
         ok &= cond < 1e10
+        # θ = 1 (κh ≥ 0.5 at every vertex: plane waves, V linear): the V interpolant stays;
+        # there the rule, along the P1 ∇Ψ_h direction, missed by 17× more at κh = 5 (channel)
+        ok &= field.vertex_blend[t].mean(axis=1) < 1.0
         coef = np.zeros((nc, nv, nv))
         if ok.any():
             coef[ok] = np.linalg.inv(M[ok])
@@ -249,10 +254,13 @@ class CurvedWalls:
         dh = np.einsum("nd,nd->n", x - self.anchor[row], nu)
         dist = np.zeros(len(x))
         for c in np.unique(self.curve[row]):
-            sel = self.curve[row] == c
-            y = self.curves[c].project(x[sel])
-            dist[sel] = np.where(np.einsum("nd,nd->n", x[sel] - y, nu[sel]) > 0,
-                                 np.linalg.norm(x[sel] - y, axis=1), 0.0)
+            sel = np.flatnonzero(self.curve[row] == c)
+            xs, ns = x[sel], nu[sel]
+            dn = np.zeros(sel.size)  # the distance from x to the curve along −ν
+            for _ in range(4):  # the point x − dn ν onto the curve (radial projection)
+                z = xs - dn[:, None] * ns
+                dn += np.einsum("nd,nd->n", z - self.curves[c].project(z), ns)
+            dist[sel] = np.maximum(dn, 0.0)
         boff = bary[np.arange(len(x)), self.off[row]]
         shift = ((1.0 - boff) * (dist - dh))[:, None] * nu
         return bary + np.einsum("nkd,nd->nk", self._lg[cells], shift)
@@ -294,7 +302,9 @@ def layer_values(field: Any, cells: np.ndarray, bary: np.ndarray, Vn: np.ndarray
     Returns
     -------
     None, or ``(points, grad)``: indices into the K points and their ∇V ``(k, d)``
-    by the rule (``want_grad`` only).
+    by the rule (``want_grad`` only; points with θ < 1: where θ = 1 the element
+    gradient stays the V interpolant's, which the error estimator's recovery of
+    V at κh ≥ 0.5 is compared with).
     """
     rule, walls, lam = field._layer, field._walls, field.lam
     out = None
@@ -307,8 +317,9 @@ def layer_values(field: Any, cells: np.ndarray, bary: np.ndarray, Vn: np.ndarray
             res = rule.values(cells[idx], bary[idx], Vn[idx], lam, want_grad=want_grad)
             ok = res[1]
             V[idx[ok]] = res[0][ok]
+            keep = ok & (theta[idx] < 1.0)  # θ = 1 (κh ≥ 0.5): the V interpolant's gradient
             if want_grad:
-                out = (idx[ok], res[2][ok])
+                out = (idx[keep], res[2][keep])
     if vlin.size:
         V[vlin] += theta[vlin] * (np.einsum("nk,nk->n", bary[vlin], Vn[vlin]) - V[vlin])
     if walls is not None:  # cells on a curved wall: the point moved to its distance from the curve

@@ -75,18 +75,9 @@ def test_monotone_option_and_one_line_warnings(tmp_path, capsys):
 
 
 def test_export_of_a_cspace_field(tmp_path, capsys):
-    from femnav.cspace import CSpace, RigidRobot
+    from gripper import gripper_problem
 
-    robot = RigidRobot([fn.rectangle((-0.3, -1.05), (0.0, 1.05)),
-                        fn.rectangle((0.0, 0.75), (1.2, 1.05)),
-                        fn.rectangle((0.0, -1.05), (1.2, -0.75))],
-                       grasp=fn.rectangle((0.0, -0.75), (1.2, 0.75)))
-    space = CSpace(robot, ((-3.1, -3.03), (3.07, 3.1)),
-                   obstacles={"nut": fn.rectangle((-0.55, -0.55), (0.55, 0.55))},
-                   target="nut", ell=2.0)
-    f = fn.solve(fn.NavigationProblem(space, sigma=5.0, lam=0.1, alpha=0.02,
-                                      costs={"goal": 0.0, "obstacle": 1.0, "wall": 1.0}),
-                 0.4, n_theta=8)
+    f = fn.solve(gripper_problem(1.0), 0.4, n_theta=8)
     f.save(tmp_path / "cs.npz")
     assert main(["export", str(tmp_path / "cs.npz"), "-o", str(tmp_path / "g.npz"),
                  "--grid", "0.6"]) == 0

@@ -14,21 +14,13 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.cspace import CSpace, RigidRobot
+from gripper import gripper_problem
 
 X0 = np.array([[-2.0, -2.0, 0.0]])
 
 
 def problem(cost):
-    robot = RigidRobot([fn.rectangle((-0.3, -1.05), (0.0, 1.05)),
-                        fn.rectangle((0.0, 0.75), (1.2, 1.05)),
-                        fn.rectangle((0.0, -1.05), (1.2, -0.75))],
-                       grasp=fn.rectangle((0.0, -0.75), (1.2, 0.75)))
-    space = CSpace(robot, ((-3.1, -3.03), (3.07, 3.1)),
-                   obstacles={"nut": fn.rectangle((-0.55, -0.55), (0.55, 0.55))},
-                   target="nut", ell=2.0)
-    return fn.NavigationProblem(space, sigma=5.0, lam=0.1, alpha=0.02,
-                                costs={"goal": 0.0, "obstacle": cost, "wall": cost})
+    return gripper_problem(cost)
 
 
 def certify(field, **kw):

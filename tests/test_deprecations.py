@@ -42,15 +42,9 @@ def test_solve_grid(mesh_problem):
 
 
 def test_solve_cspace_and_its_aliases():
-    from femnav.cspace import CSpace, RigidRobot
+    from gripper import gripper_space
 
-    robot = RigidRobot([fn.rectangle((-0.3, -1.05), (0.0, 1.05)),
-                        fn.rectangle((0.0, 0.75), (1.2, 1.05)),
-                        fn.rectangle((0.0, -1.05), (1.2, -0.75))],
-                       grasp=fn.rectangle((0.0, -0.75), (1.2, 0.75)))
-    space = CSpace(robot, ((-3.1, -3.03), (3.07, 3.1)),
-                   obstacles={"nut": fn.rectangle((-0.55, -0.55), (0.55, 0.55))},
-                   target="nut", ell=2.0)
+    space = gripper_space()
     params = dict(sigma=5.0, lam=0.1, alpha=0.02, costs={"goal": 0.0, "obstacle": 1.0, "wall": 1.0})
     with pytest.warns(fn.FemnavDeprecationWarning, match=r"fn\.NavigationProblem\(cspace"):
         old = fn.solve_cspace(space, h=0.4, n_theta=8, **params)

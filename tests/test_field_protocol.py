@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import femnav as fn
-from femnav.cspace import CSpace, RigidRobot
+from gripper import gripper_problem
 from femnav.field import PROTOCOL_ATTRIBUTES, PROTOCOL_METHODS, Field
 
 KINDS = ("p1_2d", "p2_2d", "p1_3d", "grid_4d", "cspace")
@@ -47,15 +47,7 @@ def make(kind):
         pr = fn.NavigationProblem(world, sigma=1.0, lam=1.0,
                                   costs={"goal": 0.0, "ball": 3.0, "wall": 3.0})
         return fn.solve(pr, h=0.25), np.array([[-0.6, -0.6, 0.0, 0.0], [0.5, -0.5, 0.3, 0.2]])
-    robot = RigidRobot([fn.rectangle((-0.3, -1.05), (0.0, 1.05)),
-                        fn.rectangle((0.0, 0.75), (1.2, 1.05)),
-                        fn.rectangle((0.0, -1.05), (1.2, -0.75))],
-                       grasp=fn.rectangle((0.0, -0.75), (1.2, 0.75)))
-    space = CSpace(robot, ((-3.1, -3.03), (3.07, 3.1)),
-                   obstacles={"nut": fn.rectangle((-0.55, -0.55), (0.55, 0.55))},
-                   target="nut", ell=2.0)
-    pr = fn.NavigationProblem(space, sigma=5.0, lam=0.1, alpha=0.02,
-                              costs={"goal": 0.0, "obstacle": 1.0, "wall": 1.0})
+    pr = gripper_problem(1.0)
     return fn.solve(pr, h=0.3, n_theta=12), np.array([[-2.0, -2.0, 0.0], [2.0, 2.0, 1.0]])
 
 

@@ -156,9 +156,10 @@ class GridFieldND(ProblemControls, FieldMethods):
             inner = ci[:, rows ^ (1 << (n - 1 - k))]  # the corner across the cell on axis k
             out = i[:, None, :] + C[None]  # the neighbour outside: i_k − 1 or i_k + 2
             out[..., k] += np.where(C[:, k] == 1, 1, -1)[None]
-            if self.periodic[k]:
-                out[..., k] %= shape[k]
-            else:
+            for j, per in enumerate(self.periodic):  # the corners themselves wrap too
+                if per:
+                    out[..., j] %= shape[j]
+            if not self.periodic[k]:
                 avail &= (out[..., k] >= 0) & (out[..., k] < shape[k])
                 out[..., k] = np.clip(out[..., k], 0, shape[k] - 1)
             outer = np.ravel_multi_index(tuple(np.moveaxis(out, -1, 0)), self.V.shape)

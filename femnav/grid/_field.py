@@ -5,14 +5,6 @@ Between nodes it is evaluated like the finite-element fields: the multilinear
 interpolant of Ψ, in log space (``V = m − λ log Σₖ wₖ e^{−(Vₖ − m)/λ}`` over the
 cell's 2ⁿ corners, ``m = minₖ Vₖ``), and ``∇V = −λ ∇Ψ_h / Ψ_h`` of the same
 interpolant: no underflow, and exact where Ψ is linear (wall layers).
-That gradient is one-sided at a node (the cell floor(s) locates has t = 0):
-the smooth gradient (the default) instead interpolates a nodal recovered
-``gₖ = −λ ∇Ψ(xₖ)/Ψₖ``, ∇Ψ by central differences (the mean of the 2ⁿ cells'
-gradients at the node), with the P1 fields' Ψ-weights ``wₖΨₖ/Σ wⱼΨⱼ``
-(continuous, gₖ at the nodes) where every corner is free; a non-free corner's
-share is ``−λ∇Ψ_h/Ψ_h``. Cells an obstacle or the box cuts keep their wall
-layer (:mod:`._layer`; ``−λ∇Ψ_h/Ψ_h`` beyond the surface), those a goal cuts
-get the smooth gradient where no layer applies. V is the same either way.
 Nodes just beyond a surface hold ghost values (extrapolated Ψ, possibly
 negative: :attr:`GridFieldND.sign`) so that the interpolant meets the
 boundary value at the surface itself rather than at the node; V there is
@@ -115,66 +107,9 @@ class GridFieldND(ProblemControls, FieldMethods):
                 idx[..., k] %= shape[k]
         return np.ravel_multi_index(tuple(np.moveaxis(idx, -1, 0)), self.V.shape)
 
-    def _recovered(self, i, ci, w, e, g0):
-        """∇V blended from the nodal central-difference gradients of the cell's corners.
-
-        ``g = g0 + Σₖ ωₖ (gₖ − g0)`` over the corners with a nodal gradient (free,
-        every axis neighbour on the grid), ``ωₖ = wₖ|Ψₖ| / Σⱼ wⱼ|Ψⱼ|``: the P1
-        fields' Ψ-weighted interpolant where every corner has one (continuous, gₖ
-        at the nodes), ``g0`` standing in for the others.
-
-        Parameters
-        ----------
-        i : (K, n) int
-            Lower corners.
-        ci : (K, 2ⁿ) int
-            Corner nodes (flat).
-        w, e : (K, 2ⁿ) float
-            Multilinear weights and the corners' signed scaled Ψ ``±e^{−(Vₖ − m)/λ}``.
-        g0 : (K, n) float
-            ``−λ∇Ψ_h/Ψ_h`` of the multilinear Ψ.
-
-        Returns
-        -------
-        (K, n) float
-            With ``gₖ = −λ(Ψ₊ − Ψ₋)/(2hΨₖ)`` per axis (the mean of the 2ⁿ cells'
-            gradients at the node).
-        """
-        n, shape, C = self.dim, np.array(self.V.shape), self._corners
-        Vf, lam = self.V.ravel(), self.lam
-        sg = None if self.sign is None else self.sign.ravel()
-        Vc = Vf[ci]
-        rows = np.arange(len(C))
-        avail = self.free.ravel()[ci]  # (K, 2ⁿ)
-        gc = np.empty(ci.shape + (n,))  # (K, 2ⁿ, n) nodal ∇V at the corners
-
-        def psi(j):  # Ψ_j / Ψ_corner, signed at ghosts
-            r = np.exp(np.minimum(-(Vf[j] - Vc) / lam, 700.0))
-            return r if sg is None else np.where(sg[j] < 0, -r, r)
-
-        for k in range(n):
-            inner = ci[:, rows ^ (1 << (n - 1 - k))]  # the corner across the cell on axis k
-            out = i[:, None, :] + C[None]  # the neighbour outside: i_k − 1 or i_k + 2
-            out[..., k] += np.where(C[:, k] == 1, 1, -1)[None]
-            for j, per in enumerate(self.periodic):  # the corners themselves wrap too
-                if per:
-                    out[..., j] %= shape[j]
-            if not self.periodic[k]:
-                avail &= (out[..., k] >= 0) & (out[..., k] < shape[k])
-                out[..., k] = np.clip(out[..., k], 0, shape[k] - 1)
-            outer = np.ravel_multi_index(tuple(np.moveaxis(out, -1, 0)), self.V.shape)
-            up = C[None, :, k] == 1
-            po, pi = psi(outer), psi(inner)
-            gc[..., k] = -lam * (np.where(up, po, pi) - np.where(up, pi, po)) / (2 * self.h[k])
-        om = w * np.abs(e) * avail
-        om /= np.maximum((w * np.abs(e)).sum(axis=1), 1e-300)[:, None]
-        gc = np.where(avail[..., None], gc, 0.0)  # unused values (clipped, overflowing)
-        return g0 + np.einsum("kc,kcd->kd", om, gc - g0[:, None, :])
-
-    def _eval_cells(self, i, t, want_grad=True, smooth=True):
+    def _eval_cells(self, i, t, want_grad=True):
         """V ``(K,)`` and ∇V ``(K, n)`` in the cells with lower corners ``i : (K, n)``
-        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner.
-        ``smooth``: the recovered gradient where :meth:`_recovered` applies."""
+        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner."""
         n = len(t)
         val = np.full(n, np.nan)
         grad = np.full((n, self.dim), np.nan) if want_grad else None
@@ -209,17 +144,6 @@ class GridFieldND(ProblemControls, FieldMethods):
                     dw = sign[None, :, k] * others / self.h[k]
                     dws.append(dw)
                     grad[idx, k] = -self.lam * np.einsum("kc,kc->k", dw, e) / s
-                if smooth:  # not where an obstacle cuts: its wall layer, or beyond it
-                    r = np.arange(idx.size)
-                    if self.layer is not None:
-                        from ._layer import cut_cells
-
-                        cut, part = cut_cells(self, ci)
-                        world = self.problem.world
-                        goal = np.array([world.part_class(p) == "goal" for p in world.part_names]
-                                        + [False])
-                        r = np.flatnonzero(~cut | goal[np.where(cut, part, -1)])
-                    grad[idx[r]] = self._recovered(i[idx[r]], ci[r], w[r], e[r], grad[idx[r]])
             if self.layer is not None:  # cut cells: Ψ_b + d(x) S(x) (see ._grid_layer)
                 from ._layer import layer_values
 
@@ -231,12 +155,12 @@ class GridFieldND(ProblemControls, FieldMethods):
                     grad[idx[j]] = g
         return val, grad
 
-    def _eval(self, x, want_grad=True, smooth=True):
+    def _eval(self, x, want_grad=True):
         single, ok, i, t = self._locate(x)
         val = np.full(len(t), np.nan)
         grad = np.full((len(t), self.dim), np.nan) if want_grad else None
         idx = np.flatnonzero(ok)
-        v, g = self._eval_cells(i[idx], t[idx], want_grad, smooth)
+        v, g = self._eval_cells(i[idx], t[idx], want_grad)
         val[idx] = v
         if want_grad:
             grad[idx] = g
@@ -266,10 +190,9 @@ class GridFieldND(ProblemControls, FieldMethods):
     def evaluate_located(self, cells: np.ndarray, bary: np.ndarray, want_grad: bool = True,
                          smooth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """V and ∇V in grid cells ``cells : (K,)`` (flat lower-corner index) at fractional
-        coordinates ``bary : (K, n)``, as :meth:`GridDomain.locate` gives them;
-        ``smooth`` as in :meth:`gradient`."""
+        coordinates ``bary : (K, n)``, as :meth:`GridDomain.locate` gives them."""
         i = np.array(np.unravel_index(cells, self.V.shape)).T
-        return self._eval_cells(i, bary, want_grad, smooth)
+        return self._eval_cells(i, bary, want_grad)
 
     def compiled_tables(self) -> dict | None:
         """None: grid rollouts take the kernel's numpy steps."""
@@ -303,11 +226,9 @@ class GridFieldND(ProblemControls, FieldMethods):
         return self._eval(x, want_grad=False)[0]
 
     def gradient(self, x: ArrayLike, *, smooth: bool = True, scaled: bool = False) -> Any:
-        """∇V at ``x : (N, n)`` → ``(N, n)``, in the grid's coordinates (``scaled`` has no
-        effect). ``smooth``: the Ψ-weighted interpolant of the nodal central-difference
-        gradient where the cell and its axis neighbours are free (see the module
-        notes), else ``−λ∇Ψ_h/Ψ_h`` of the multilinear Ψ (one-sided at nodes)."""
-        return self._eval(x, smooth=smooth)[1]
+        """∇V at ``x : (N, n)`` → ``(N, n)`` (``smooth`` and ``scaled`` have no effect:
+        the multilinear Ψ's gradient, in the grid's coordinates)."""
+        return self._eval(x)[1]
 
     def value_and_gradient(self, x: ArrayLike, *, scaled: bool = False) -> tuple[Any, Any]:
         """V ``(N,)`` and ∇V ``(N, n)`` at ``x : (N, n)``, locating the points once."""

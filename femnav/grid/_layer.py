@@ -29,31 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["cut_cells", "layer_values"]
-
-
-def cut_cells(fld, ci):
-    """The cells the wall layer takes: a corner inside a part given by a distance,
-    every non-free corner inside that one part.
-
-    Parameters
-    ----------
-    fld : GridFieldND
-        With ``layer = (d, part, phi)`` per node.
-    ci : (K, 2ⁿ) int
-        Corner nodes.
-
-    Returns
-    -------
-    cut : (K,) bool
-    part : (K,) int
-        The part (index into ``part_names``) of a cut cell.
-    """
-    pc = fld.layer[1][ci]  # (K, 2ⁿ) the distance part a corner is inside, −1 free / none
-    inside = pc >= 0
-    p0 = np.where(inside, pc, np.iinfo(pc.dtype).max).min(axis=1)
-    cut = inside.any(axis=1) & np.all(fld.free.ravel()[ci] | (pc == p0[:, None]), axis=1)
-    return cut, p0
+__all__ = ["layer_values"]
 
 
 def layer_values(fld, i, t, ci, w, dws, e, m):
@@ -85,8 +61,11 @@ def layer_values(fld, i, t, ci, w, dws, e, m):
     pc = pn[ci]  # (K, 2ⁿ) the distance part a corner is inside, −1 free / none
     free = fld.free.ravel()[ci]
     inside = pc >= 0
+    cut = inside.any(axis=1)
+    # one part per cell, every non-free corner inside it
     p0 = np.where(inside, pc, np.iinfo(pc.dtype).max).min(axis=1)
-    sel = np.flatnonzero(cut_cells(fld, ci)[0])  # one part per cell
+    cut &= np.all(free | (pc == p0[:, None]), axis=1)
+    sel = np.flatnonzero(cut)
     if sel.size == 0:
         return sel, np.zeros(0), None
     ci, w, e, m, p0 = ci[sel], w[sel], e[sel], m[sel], p0[sel]

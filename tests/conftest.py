@@ -24,6 +24,18 @@ import warnings
 import pytest
 
 sys.path.insert(0, os.path.dirname(__file__))
+
+
+def require(module: str):
+    """Import ``module`` or fail the test saying why (a component the test extra installs
+    must not be skipped in silence)."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        pytest.fail(f"{module} cannot be imported ({exc}); it comes with the test extra: "
+                    'pip install -e ".[test]"', pytrace=False)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 #: whole modules in the slow lane: module total, tests, the slowest

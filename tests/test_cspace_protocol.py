@@ -16,6 +16,7 @@ import femnav.cspace
 from femnav.cspace import TWO_PI, CSpace, RigidRobot, solve_cspace
 from femnav.fem import NavigationField
 from femnav.paths import Descent, PathDomain, Rollouts
+from conftest import require
 
 NUT = fn.rectangle((-0.55, -0.55), (0.55, 0.55))
 DOMAIN = ((-3.1, -3.03), (3.07, 3.1))
@@ -162,7 +163,7 @@ def test_rollouts_follow_the_drift():
 
 
 def test_save_writes_the_scaled_extruded_mesh(field, tmp_path):
-    meshio = pytest.importorskip("meshio")
+    meshio = require("meshio")
     out = tmp_path / "cspace.vtu"
     field.save(out)
     m = meshio.read(out)

@@ -160,7 +160,8 @@ def test_fuzz_readers(path):
 def test_fuzz_counts():
     """Runs last in this file: every fuzz target was tried and all passed."""
     if not COUNTS:
-        pytest.skip("run with the fuzz tests")
+        pytest.fail("no fuzz target ran: run test_fuzz_counts together with the fuzz tests "
+                    "of this file")
     print("\nfuzz tried / passing:", {k: f"{t}/{p}" for k, (t, p) in sorted(COUNTS.items())},
           "total", sum(t for t, _ in COUNTS.values()), "/", sum(p for _, p in COUNTS.values()))
     assert all(t == p for t, p in COUNTS.values())

@@ -18,8 +18,9 @@ from femnav.geometry import MAZE_COSTS, maze_world
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "benchmarks"))
 from min_time import geodesic, node_wall_distance  # noqa: E402
+from conftest import require
 
-pytest.importorskip("skfmm")
+require("skfmm")
 
 ALPHA, SIGMA2, LAM = 100.0, 2.0, 0.04  # the paper's maze run: κ = 50
 

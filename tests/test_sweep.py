@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import femnav as fn
+from conftest import require
 
 WORLD = fn.World(fn.box((0, 0), (4, 4)), obstacles={"o": fn.disc((2, 2), 0.6)},
                  goals={"g": fn.disc((3.4, 3.4), 0.3)})
@@ -21,7 +22,7 @@ def measure(field, rng):
 
 
 def test_sweep_on_local_cluster_equals_serial_loop():
-    pytest.importorskip("distributed")
+    require("distributed")
     from distributed import Client, LocalCluster
 
     params = {"lam": [0.5, 1.0], "sigma": [1.0, 2.0]}

@@ -60,7 +60,7 @@ _SHARED = ("locator", "nodal_gradient", "psi_gradient", "vertex_blend", "_t", "_
            "_curved", "rollout_domain", "_layer", "_walls")
 
 # caches that do not depend on V (nor on the boundary costs): shared by with_values
-_V_FREE = ("locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain",
+_V_FREE = ("bounds", "locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain",
            "_walls")
 
 
@@ -603,9 +603,10 @@ class NavigationField(FieldMethods):
         """The meshed free space as the rollout kernel sees it (:attr:`rollout_domain`)."""
         return self.rollout_domain
 
-    @property
+    @cached_property
     def bounds(self) -> np.ndarray:
-        """``(d, 2)``: the mesh's bounding box ``[(lo, hi), ...]``."""
+        """``(d, 2)``: the mesh's bounding box ``[(lo, hi), ...]`` (once: the runtime
+        protocol check of every ``fn.simulate`` reads it)."""
         return np.column_stack([self.mesh.p.min(axis=1), self.mesh.p.max(axis=1)])
 
     def descend(self, x0: ArrayLike, **kwargs: Any) -> Any:

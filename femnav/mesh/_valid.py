@@ -38,9 +38,11 @@ ANGLE_SUM_TOL = 1e-6
 def signed_volumes(p: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Signed area (2D) or volume (3D) of each cell, ``p : (n, d)``, ``t : (m, d+1)`` → ``(m,)``."""
     v0 = p[t[:, 0]]
-    J = np.stack([p[t[:, k]] - v0 for k in range(1, t.shape[1])], axis=2)  # (m, d, d)
-    fact = 2.0 if p.shape[1] == 2 else 6.0
-    return np.linalg.det(J) / fact
+    a, b = p[t[:, 1]] - v0, p[t[:, 2]] - v0
+    if p.shape[1] == 2:  # the 2 × 2 determinant written out (np.linalg.det is 5× slower)
+        out: np.ndarray = 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+        return out
+    return np.einsum("kd,kd->k", np.cross(a, b), p[t[:, 3]] - v0) / 6.0
 
 
 def _side(p: np.ndarray, face: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -106,7 +108,7 @@ def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> 
             o, u, v = t[:, i], t[:, (i + 1) % 3], t[:, (i + 2) % 3]
             e1, e2 = p[u] - p[o], p[v] - p[o]
             cross = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-            np.add.at(ang, o, np.arctan2(cross, np.einsum("ij,ij->i", e1, e2)))
+            ang += np.bincount(o, np.arctan2(cross, np.einsum("ij,ij->i", e1, e2)), len(p))
         interior = np.zeros(len(p), bool)
         interior[t.ravel()] = True
         bface = np.asarray(facets)[:, np.asarray(f2t)[1] < 0]

@@ -23,7 +23,7 @@ _LAZY = {
                      "MeshError", "ProblemError", "SceneError", "SolverError"], ".errors"),
     **dict.fromkeys(["Shape", "World", "box", "disc", "ellipse", "polygon", "rectangle", "star",
                      "Solid", "World3D", "ImplicitWorld", "ball", "box3", "capsule", "cylinder",
-                     "mesh_from_file",
+                     "mesh_from_file", "MapFrame",
                      "corridor_world", "maze_world", "two_corridor_world"], ".geometry"),
     **dict.fromkeys(["WorldMesh", "load_mesh", "mesh_world", "mesh_world3d", "grid_mesh"],
                     ".mesh"),
@@ -71,7 +71,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .facade import certify, descend, feynman_kac, simulate, solve, solve_implicit
     from .fem import NavigationField, RolloutDomain, SuperpositionBasis, solve_basis
     from .field import Field
-    from .geometry import (ImplicitWorld, Shape, Solid, World, World3D, ball, box, box3, capsule,
+    from .geometry import (ImplicitWorld, MapFrame, Shape, Solid, World, World3D, ball, box, box3, capsule,
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
                            polygon, rectangle, star, two_corridor_world)
     from .grid import GridFieldND

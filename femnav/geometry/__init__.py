@@ -24,6 +24,7 @@ from ._shapes2d import (
     polygon,
     star,
 )
+from ._frame import MapFrame
 from ._world2d import World
 from ._world3d import World3D
 from ._implicit import ImplicitWorld
@@ -50,6 +51,7 @@ __all__ = [
     "Shape",
     "Conic",
     "World",
+    "MapFrame",
     "WorldParts",
     "box",
     "rectangle",

@@ -141,3 +141,35 @@ def test_extreme_anisotropy_keeps_v_between_the_costs(angle):
     for solver, tol in cases:
         f = fn.solve(pr, 0.3, options=fn.SolverOptions(solver=solver))
         assert f.V.min() >= -tol and f.V.max() <= 5.0 + tol, (solver, f.V.min(), f.V.max())
+
+
+def _shell_error(h, monotone):
+    """Max nodal |V − V_exact| (interior nodes) on the 3D shell 0.5 < r < 2, goal inside
+    (φ = 0), wall φ = 5, Laplace, λ = 0.5: Ψ = A + B/r exactly."""
+    world = fn.World(fn.ball((0, 0, 0), 2.0), {}, {"goal": fn.ball((0, 0, 0), 0.5)})
+    lam, cost = 0.5, 5.0
+    prob = fn.NavigationProblem(world, sigma=1.0, lam=lam, costs={"goal": 0.0, "wall": cost})
+    mesh = fn.mesh_world3d(world, h)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fn.FemnavWarning)
+        field = fn.solve(prob, mesh=mesh, options=fn.SolverOptions(monotone=monotone))
+    p = mesh.mesh.p.T
+    inner = np.setdiff1d(np.arange(len(p)), mesh.mesh.boundary_nodes())
+    r = np.linalg.norm(p[inner], axis=1)
+    w = np.exp(-cost / lam)
+    B = (1 - w) / (1 / 0.5 - 1 / 2.0)
+    exact = -lam * np.log((w - B / 2.0) + B / r)
+    V = field.V[inner] if len(field.V) == len(p) else field.value(p[inner])
+    assert V.min() >= -1e-9 and V.max() <= cost + 1e-9  # the maximum principle, either way
+    return np.abs(V - exact).max()
+
+
+def test_3d_default_keeps_galerkin_accuracy_where_enforcing_everywhere_does_not():
+    """Why 3D's default is ``monotone="auto"`` (tests/benchmarks/monotone_3d.py measures
+    more h, α and costs): on TetGen meshes (≈3.3 positive off-diagonals per row) the local
+    repair is never needed on the shell and the error falls with h, while removing every
+    positive entry (``monotone=True``) leaves an O(1) inconsistency that does not."""
+    auto = [_shell_error(h, "auto") for h in (0.4, 0.2)]
+    forced = [_shell_error(h, True) for h in (0.4, 0.2)]
+    assert auto[1] < 0.7 * auto[0] and auto[1] < 0.05, auto
+    assert min(forced) > 5 * max(auto), (forced, auto)

@@ -52,7 +52,13 @@ class SolverOptions:
         P1 only. ``True``: remove every positive off-diagonal entry (the maximum
         principle on any mesh, first order where entries were removed); ``"auto"``:
         repair only where a solve lost positivity (with a warning); ``False``:
-        raise a :class:`~femnav.SolverError` instead.
+        raise a :class:`~femnav.SolverError` instead. ``"auto"`` is the default in
+        2D and 3D because it costs nothing where positivity holds: on the 3D shell
+        (``tests/benchmarks/monotone_3d.py``, h = 0.4–0.1, α = 0 and 2, wall costs 5
+        and 30) it needed no repair, kept every V within the costs and the Galerkin
+        accuracy (max nodal error 4.4e-2 → 2.0e-2), while ``True`` left an error of
+        0.30–0.48 that does not fall with h (an inconsistent diffusion on every
+        tetrahedral row with positive entries, ≈ 3.3 a row).
 
     Examples
     --------

@@ -27,12 +27,13 @@ _LAZY = {
                      "corridor_world", "maze_world", "two_corridor_world"], ".geometry"),
     **dict.fromkeys(["WorldMesh", "load_mesh", "mesh_world", "mesh_world3d", "grid_mesh"],
                     ".mesh"),
-    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics"],
+    **dict.fromkeys(["NO_CONDITION", "Condition", "NavigationProblem", "from_dynamics", "moving"],
                     ".problem"),
     "SolverOptions": ".linalg",
     "Field": ".field",
     **dict.fromkeys(["Descent", "FeynmanKac", "Rollouts", "Certificate"], ".paths"),
-    **dict.fromkeys(["NavigationField", "RolloutDomain", "solve_basis", "SuperpositionBasis"],
+    **dict.fromkeys(["NavigationField", "RolloutDomain", "solve_basis", "SuperpositionBasis",
+                     "TimeField"],
                     ".fem"),
     "GridFieldND": ".grid",
     **dict.fromkeys(["CSpace", "CSpaceField", "RigidRobot", "solve_cspace"], ".cspace"),
@@ -69,7 +70,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .errors import (FemnavDeprecationWarning, FemnavError, FemnavWarning, GeometryError,
                          MeshError, ProblemError, SceneError, SolverError)
     from .facade import certify, descend, feynman_kac, simulate, solve, solve_implicit
-    from .fem import NavigationField, RolloutDomain, SuperpositionBasis, solve_basis
+    from .fem import NavigationField, RolloutDomain, SuperpositionBasis, TimeField, solve_basis
     from .field import Field
     from .geometry import (ImplicitWorld, MapFrame, Shape, Solid, World, World3D, ball, box, box3, capsule,
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
@@ -79,5 +80,5 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .linalg import SolverOptions
     from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d
     from .paths import Certificate, Descent, FeynmanKac, Rollouts
-    from .problem import NO_CONDITION, Condition, NavigationProblem, from_dynamics
+    from .problem import NO_CONDITION, Condition, NavigationProblem, from_dynamics, moving
     from .studies import sweep

@@ -6,7 +6,7 @@ from typing import Any, Literal, cast, overload
 
 from ..cspace import CSpace, CSpaceMesh, solve_cspace_problem
 from ..errors import ProblemError
-from ..fem import DEFAULT_H_DIVISOR, NavigationField, solve_adaptive, solve_mesh
+from ..fem import DEFAULT_H_DIVISOR, NavigationField, TimeField, solve_adaptive, solve_horizon, solve_mesh
 from ..field import Field
 from ..geometry import ImplicitWorld
 from ..grid import GridField, solve_fdm, solve_implicit
@@ -27,6 +27,7 @@ DISCRETISATION_KEYWORDS = {
     "grid": ("scheme", "max_nodes", "shortley_weller", "ghost_nodes"),
     "cspace": ("n_theta", "check_layer"),
 }
+HORIZON_KEYWORDS = ("dt", "time_scheme", "goal_h", "max_bytes")
 _SCHEMES = {"mesh": ("upwind", "fdm"), "grid": ("upwind", "semi-lagrangian")}
 
 
@@ -142,6 +143,11 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
     legacy = {k: kwargs.pop(k) for k in SOLVER_OPTION_NAMES if k in kwargs}
     opts = options_from(options, legacy, "fn.solve")
     kind = _kind(problem.world)
+    if problem.horizon is not None:
+        return _horizon(problem, h, kind, order, mesh, opts, adapt, kwargs)
+    if "dt" in kwargs or "time_scheme" in kwargs:
+        raise ProblemError("dt= and time_scheme= are for problems with a horizon: build the "
+                           "problem with horizon=T and terminal_cost=...")
     unknown = sorted(set(kwargs) - set(DISCRETISATION_KEYWORDS[kind]))
     if unknown:
         other = [k for k, v in DISCRETISATION_KEYWORDS.items() if unknown[0] in v]
@@ -186,6 +192,22 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
     # a CSpaceMesh is refused above only for C-spaces; here it is passed on unchecked
     return solve_mesh(problem, h, order=order, mesh=cast("WorldMesh | None", mesh), options=opts,
                       **kwargs)
+
+
+def _horizon(problem: NavigationProblem, h: Any, kind: str, order: int, mesh: Any,
+             opts: SolverOptions, adapt: Any, kwargs: dict[str, Any]) -> TimeField:
+    """``solve`` of a problem with a horizon: :func:`~femnav.fem.solve_horizon`."""
+    if kind != "mesh":
+        raise ProblemError(f"a horizon is solved on meshes of 2D and 3D Worlds; a "
+                           f"{type(problem.world).__name__} has no finite-horizon solve yet")
+    if order != 1 or adapt is not None:
+        raise ProblemError("a finite-horizon solve is P1 on a fixed mesh: order=1, no adapt=")
+    bad = sorted(set(kwargs) - set(HORIZON_KEYWORDS))
+    if bad:
+        raise ProblemError(f"solve got the keyword {bad[0]!r}; a problem with a horizon accepts "
+                           f"h, mesh, options, {', '.join(HORIZON_KEYWORDS)}")
+    scheme = kwargs.pop("time_scheme", "euler")
+    return solve_horizon(problem, h, mesh=mesh, options=opts, scheme=scheme, **kwargs)
 
 
 def _adaptive(problem: NavigationProblem, h: Any, mesh: Any, order: int, opts: SolverOptions,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,12 +28,34 @@ from ..problem import NavigationProblem
 if TYPE_CHECKING:
     from ._field import NavigationField
 
-__all__ = ["solve_mesh", "KH_LIMIT", "DEFAULT_H_DIVISOR"]
+__all__ = ["solve_mesh", "mesh_for", "KH_LIMIT", "DEFAULT_H_DIVISOR"]
 
 #: h when none is given: the world's size (its bounding-box diagonal) over this —
 #: a first solve that takes seconds in 2D and shows the layout of V
 DEFAULT_H_DIVISOR = 50
 KH_LIMIT = 300.0  # largest κh (longest edge) a solve accepts: the scaled entries reach e^{±2κh}
+
+
+def mesh_for(problem: NavigationProblem, h: float | None = None, *, goal_h: float | None = None,
+             mesher: str | None = None, max_elements: int | None = None) -> WorldMesh:
+    """The mesh :func:`solve_mesh` makes for a problem: of its world at ``h`` (default the
+    world's size / :data:`DEFAULT_H_DIVISOR`), stretched by an anisotropic Σ (Delaunay
+    in the Σ⁻¹ metric), aligned with a singular Σ's eigenvectors where it has one."""
+    if h is None:
+        h = problem.world.scale / DEFAULT_H_DIVISOR
+    kw: dict[str, Any] = {} if max_elements is None else {"max_elements": max_elements}
+    if mesher is not None:
+        kw["mesher"] = mesher
+    S = problem.sigma
+    # a singular Σ has no metric to stretch the mesh by (see _singular_mesh)
+    aniso = not np.allclose(S, S[0, 0] * np.eye(len(S))) and not problem.singular
+    make = mesh_world
+    if problem.dim == 3:
+        from ..mesh import mesh_world3d as make
+    mesh = _singular_mesh(problem, h) if problem.singular else None
+    if mesh is None:
+        mesh = make(problem.world, h, goal_h=goal_h, sigma=S if aniso else None, **kw)
+    return mesh
 
 
 def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int = 1,
@@ -151,20 +173,7 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
         if mesh is not None:
             check_mesh_matches(mesh, problem.world)
         if mesh is None:
-            if h is None:
-                h = problem.world.scale / DEFAULT_H_DIVISOR
-            kw = {} if max_elements is None else {"max_elements": max_elements}
-            if mesher is not None:
-                kw["mesher"] = mesher
-            S = problem.sigma
-            # a singular Σ has no metric to stretch the mesh by (see _singular_mesh)
-            aniso = not np.allclose(S, S[0, 0] * np.eye(len(S))) and not problem.singular
-            make = mesh_world
-            if problem.dim == 3:
-                from ..mesh import mesh_world3d as make
-            mesh = _singular_mesh(problem, h) if problem.singular else None
-            if mesh is None:
-                mesh = make(problem.world, h, goal_h=goal_h, sigma=S if aniso else None, **kw)
+            mesh = mesh_for(problem, h, goal_h=goal_h, mesher=mesher, max_elements=max_elements)
         timing["mesh"] = time.perf_counter() - t0
     for piece in components_without_goal(mesh):
         costs = {n: problem.cost_of(n) for n in piece["parts"]}

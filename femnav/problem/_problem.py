@@ -38,6 +38,7 @@ from .._validate import psd as _psd
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
 from ._dynamics import problem_from_dynamics
+from ._horizon import check_horizon
 from ..geometry import CLASS_NAMES, World
 
 if TYPE_CHECKING:  # the worlds of other layers, for annotations only
@@ -157,6 +158,16 @@ class NavigationProblem:
     dirichlet : {"all", "exit"}
         Where φ is imposed: on every boundary DOF, or only where the process can
         exit (``nᵀΣn > 0`` or ``f·n ≥ 0``; identical to "all" for SPD Σ).
+    horizon : float, optional
+        T > 0: the finite-horizon problem (V(x, t) for 0 ≤ t ≤ T, see
+        :mod:`femnav.problem._horizon`); None is the first-exit problem. With a
+        horizon ``q`` may take ``(x, t)``.
+    terminal_cost : float or callable, optional
+        φ_T, the cost of not having exited by T (required with a horizon):
+        a number or ``φ_T(x : (N, d)) -> (N,)``.
+    moving : dict of str to Moving, optional
+        Parts that move over the horizon (:func:`femnav.moving`); their costs
+        are given in ``costs`` by name or by their kind.
 
     Raises
     ------
@@ -175,6 +186,9 @@ class NavigationProblem:
     G: object = None
     degenerate: bool = False
     dirichlet: str = "all"
+    horizon: float | None = None
+    terminal_cost: object = None
+    moving: Mapping = field(default_factory=dict)
 
     def __post_init__(self):
         if not (isinstance(self.world, World) or hasattr(self.world, "part_names")):
@@ -197,7 +211,13 @@ class NavigationProblem:
             raise ProblemError(f"drift must be a callable (N, d) -> (N, d), got {self.drift!r}")
         if not isinstance(self.costs, Mapping):
             raise ProblemError(f"costs must be a mapping name -> cost, got {self.costs!r}")
-        parts = set(self.world.part_names)
+        if not isinstance(self.moving, Mapping):
+            raise ProblemError(f"moving must be a mapping name -> femnav.moving(...), got {self.moving!r}")
+        T, phiT, mov = check_horizon(self)
+        object.__setattr__(self, "horizon", T)
+        object.__setattr__(self, "terminal_cost", phiT)
+        object.__setattr__(self, "moving", mov)
+        parts = set(self.world.part_names) | set(mov)
         costs = {}
         for k, v in self.costs.items():
             if k not in parts and k not in CLASS_NAMES:
@@ -326,6 +346,8 @@ class NavigationProblem:
         class', else the default."""
         if part in self.costs:
             return self.costs[part]
+        if part in self.moving:
+            return self.costs.get(self.moving[part].kind, DEFAULT_COSTS[self.moving[part].kind])
         cls = self.world.part_class(part) if part in self.world.part_names else (
             "goal" if part.startswith("goal") else "wall" if part == "wall" else "obstacle")
         return self.costs.get(cls, DEFAULT_COSTS[cls])

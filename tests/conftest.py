@@ -49,6 +49,7 @@ SLOW_MODULES = {
     "test_mppi.py",  # 20 s, 3 tests: 13.2 s, 6.7 s
     "test_min_time.py",  # 13 s, 3 tests: the maze fixture 9.1 s, shared by two of them
     "test_compare.py",  # 21 s at 47f602e, 5 tests: the sphere_run fixture 16.9 s, used by 3
+    "test_horizon.py",  # 68 s, 9 tests: Feynman-Kac 12 s, closed loop ~30 s, rates 5 s each
 }
 
 #: single tests in the slow lane (``module::function``, every parameter): seconds
@@ -78,6 +79,7 @@ SLOW_TESTS = {
     "test_cli_options.py::test_monotone_option_and_one_line_warnings",  # 12 (3D, twice)
     "test_adapt.py::test_the_readme_world_converges_with_the_default_margin",  # 15
     "test_mesh_valid.py::test_outlines_that_touch_mesh_validly",  # 30 (21 meshes × 2)
+    "test_maximum_principle.py::test_3d_default_keeps_galerkin_accuracy_where_enforcing_everywhere_does_not",  # 18
     # failing since the re-slicing (so fast now); seconds measured at 47f602e, before it
     "test_adapt.py::test_adaptive_beats_uniform_with_the_same_unknowns",  # 33.3
     "test_adapt.py::test_mean_norm_reaches_its_tolerance_against_the_exact_mean_error",  # 16.1

@@ -39,7 +39,7 @@ from ._assemble import assemble, dirichlet_data, p1_diffusion_and_mass
 from ._basis import make_basis
 from ._solve import mesh_for
 
-__all__ = ["solve_horizon", "SCHEMES", "MAX_LEVEL_BYTES", "default_dt"]
+__all__ = ["MAX_LEVEL_BYTES", "SCHEMES", "default_dt", "solve_horizon"]
 
 SCHEMES = ("euler", "bdf2")
 MAX_LEVEL_BYTES = 4 * 2**30  # V at every level and node, float64: refused above this

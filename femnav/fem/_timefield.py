@@ -199,7 +199,7 @@ class TimeField:
         TimeRollouts
         """
         pr = self.problem
-        n_paths = count("n_paths", n_paths, ProblemError)
+        n_paths = count("n_paths", n_paths)
         x0 = np.asarray(x0, dtype=float).ravel()
         if x0.shape != (self.basis.doflocs.shape[0],) or not np.all(np.isfinite(x0)):
             raise ProblemError(f"x0={x0.tolist()} must be a finite point of the world's dimension")

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import inspect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,8 +26,15 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ProblemError
 from ..geometry import Shape, inside_contours
 
-__all__ = ["Moving", "moving", "check_horizon", "terminal_values", "takes_time",
-           "state_cost_at", "covered_parts"]
+__all__ = [
+    "Moving",
+    "check_horizon",
+    "covered_parts",
+    "moving",
+    "state_cost_at",
+    "takes_time",
+    "terminal_values",
+]
 
 
 @dataclass(frozen=True, eq=False)

@@ -175,10 +175,14 @@ def solve_horizon(problem: NavigationProblem, h: float | None = None, *, dt: flo
     info: dict[str, Any] = {"scheme": scheme, "dt": dt, "steps": steps, "unknowns": n,
                             "sweeps": 0, "bdf2_rows_as_euler": 0, "bytes": need}
     _check_goal_reachable(problem, wm, x, times)
+    per_step: list[float] = []
+    store: dict = {}  # factorization / multigrid kept across steps while the matrix is the same
+    key = None
     t0 = time.perf_counter()
     with stage("solve: time steps", total=steps, unit="step"):
         prev = None  # V two levels up (BDF2)
         for k in range(steps, 0, -1):
+            t_step = time.perf_counter()
             t = times[k - 1]
             if not q_const:
                 qv = state_cost_at(problem, x, t) / lam
@@ -186,33 +190,45 @@ def solve_horizon(problem: NavigationProblem, h: float | None = None, *, dt: flo
             if problem.moving:
                 mask, cost, _ = covered_parts(problem, x, t)
                 if mask.any():
-                    extra = np.flatnonzero(mask & ~np.isin(np.arange(n), bd_static))
+                    fixed = np.zeros(n, bool)
+                    fixed[bd_static] = True
+                    extra = np.flatnonzero(mask & ~fixed)
                     bd = np.concatenate([bd_static, extra])
                     phi = np.concatenate([phi_static, cost[extra]])
             bdf2 = scheme == "bdf2" and prev is not None
+            rows = np.zeros(n, bool)
             if bdf2:
                 rows = V - prev <= lam * math.log(2.0)  # Ψᵏ⁻¹ ≤ 2Ψᵏ: the rhs stays ≥ Ψᵏ
                 info["bdf2_rows_as_euler"] += int(n - rows.sum())
-                A = _step_matrix(K, m, qv, dt, (1.5, 2.0, 0.5), rows)
                 ghosts = np.concatenate([V, prev])
             else:
-                A = _step_matrix(K, m, qv, dt, (1.0, 1.0), np.zeros(n, bool))
                 ghosts = V
+            free = np.ones(n, bool)
+            free[bd] = False
+            interior = np.flatnonzero(free)
+            # the same matrix as the last step: the same key (then its LU / multigrid is reused)
+            now = (bdf2, rows.tobytes() if bdf2 and not rows.all() else rows.all(),
+                   hash(free.tobytes()), None if q_const else k)
+            if now != key:
+                store.clear()
+                key = now
+                A = (_step_matrix(K, m, qv, dt, (1.5, 2.0, 0.5), rows) if bdf2 else
+                     _step_matrix(K, m, qv, dt, (1.0, 1.0), rows))
             N = A.shape[0]
-            gidx = np.arange(n, N)
-            bdofs = np.concatenate([bd, gidx])
+            bdofs = np.concatenate([bd, np.arange(n, N)])
             phis = np.concatenate([phi, ghosts])
-            interior = np.setdiff1d(np.arange(n), bd)
             W = np.concatenate([V, ghosts])
             W[bd] = phi
             Vn, sinfo = sweep_solve(A, interior, bdofs, phis, W, lam,
                                     max_sweeps=opts.max_sweeps, what="the time step",
                                     hint="take a smaller dt or scheme='euler'",
                                     solver=opts.solver, tol=opts.tol, maxiter=opts.maxiter,
-                                    amg=opts.amg, dim3=problem.dim == 3)
+                                    amg=opts.amg, dim3=problem.dim == 3, reuse=store)
+            info["reused"] = info.get("reused", 0) + int(bool(sinfo.get("reused")))
             info["sweeps"] += int(sinfo.get("sweeps", 1))
             prev, V = V, Vn[:n]
             levels[k - 1] = V
+            per_step.append(time.perf_counter() - t_step)
             advance()
-    info["seconds"] = {"steps": time.perf_counter() - t0}
+    info["seconds"] = {"steps": time.perf_counter() - t0, "per_step": per_step}
     return TimeField(problem=problem, wmesh=wm, basis=basis, times=times, levels=levels, info=info)

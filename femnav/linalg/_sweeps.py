@@ -68,7 +68,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
                 repair: bool = False, repair_limit: float = REPAIR_LIMIT,
                 what: str = "the solve", unit: str = "DOFs", hint: str = "",
                 solver: str = "auto", tol: float = 1e-10, maxiter: int = 500, amg: str = "auto",
-                dim3: bool = False, coarse=None, warm: bool = False) -> tuple[np.ndarray, dict]:
+                dim3: bool = False, coarse=None, warm: bool = False,
+                reuse: dict | None = None) -> tuple[np.ndarray, dict]:
     """V from ``A Ψ = 0``, ``Ψ = exp(−φ/λ)`` on ``bdofs``, by scaled solves in sweeps.
 
     Each sweep solves in the unknowns ``Ψ = exp(−W/λ) Φ`` and sets
@@ -125,6 +126,11 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         Passed to :func:`~._linear.scaled_solve`, with one ``reuse`` store for
         all sweeps (its LU or multigrid, conjugated to the new scaling,
         preconditions the later sweeps).
+    reuse : dict, optional
+        The store of the last fresh factorization / multigrid (see
+        :func:`~._linear.scaled_solve`); pass the same dict to later calls on the
+        same matrix in other scales (the time steps of a horizon solve) to reuse it
+        across calls. Default: a new store for this call's sweeps.
     warm : bool
         ``W`` is a good estimate of V (a previous field's V, solve's
         ``initial=``): passed to every :func:`~._linear.scaled_solve`, whose
@@ -154,7 +160,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     x[bdofs] = phi
     mask = np.zeros(n, bool) if repair else None
     info, history, anderson = {}, [], []
-    reuse = {}  # the last fresh factorization / multigrid, reused across sweeps
+    if reuse is None:
+        reuse = {}  # the last fresh factorization / multigrid, reused across sweeps
     stalled = False
     for sweep in range(max_sweeps):
         scale = x

@@ -210,6 +210,31 @@ def check_ex14(r, ns):
     assert all(0.5 <= e / t <= 8 for e, t in zip(a["estimate"][1:], a["error"][1:]))
 
 
+def check_ex16(r, ns):
+    """A person crossing: the time-varying field's collisions within the Markov bound
+    V/φ (+ 3 SE) and below both stationary guesses (frozen, ignored)."""
+    tv = r["time-varying"]
+    n = 200  # coarse mode's paths
+    se = lambda p: (p * (1 - p) / n) ** 0.5 + 1 / n  # noqa: E731
+    assert tv["collisions"] <= r["bound"] + 3 * se(r["bound"])
+    for other in ("frozen", "ignored"):
+        assert tv["collisions"] + 3 * se(tv["collisions"]) < r[other]["collisions"], (other, r)
+        assert tv["cost"] < r[other]["cost"]
+    assert tv["docked"] >= 0.9
+
+
+def check_ex17(r, ns):
+    """A deadline: V rises as the horizon falls, tends to the stationary V, the passive
+    docking probability is what Ψ says (within 3 SE + 0.01), and the controlled success
+    is at least 1 − V/φ (within 3 SE)."""
+    V = r["V"]
+    assert all(a > b for a, b in zip(V, V[1:])), V  # horizons increase along the list
+    assert V[-1] >= r["V_inf"] - 0.05 and V[-1] - r["V_inf"] < 0.5 * (V[0] - r["V_inf"])
+    for i in range(len(V)):
+        assert abs(r["p_passive"][i] - r["p_from_psi"][i]) <= 3 * r["p_passive_se"][i] + 0.01
+        assert r["success"][i] >= r["success_bound"][i] - 3 * r["success_se"][i] - 0.01
+
+
 #: Examples not yet binding RESULTS; remove a name once its example does.
 LEGACY = set()
 
@@ -219,7 +244,8 @@ CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
           "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08,
           "ex09_mppi_terminal_cost.py": check_ex09, "ex10_superposition.py": check_ex10,
           "ex11_double_integrator_4d.py": check_ex11, "ex12_arm.py": check_ex12,
-          "ex13_five_d.py": check_ex13, "ex14_adaptive.py": check_ex14}
+          "ex13_five_d.py": check_ex13, "ex14_adaptive.py": check_ex14,
+          "ex16_crossing.py": check_ex16, "ex17_deadline.py": check_ex17}
 #: the slowest examples (seconds in coarse mode, measured): marked ``slow``
 SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py",
         "ex09_mppi_terminal_cost.py"}

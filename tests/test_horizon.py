@@ -132,7 +132,7 @@ def test_closed_loop_certificate_and_the_person_avoided():
     replay = fn.fem.TimeField(problem=prob, wmesh=blind.wmesh, basis=blind.basis,
                               times=blind.times, levels=blind.levels, info=blind.info)
     rb = replay.simulate(x0, 0.0, n_paths=400, dt=0.0025, seed=5)
-    assert rb.rate("obstacle") > r.rate("obstacle") + 0.05, (rb, r)
+    assert rb.share("person") > r.share("person") + 0.05, (rb, r)
 
 
 # -- bad input -----------------------------------------------------------------------

@@ -22,6 +22,8 @@ from ._field import NavigationField
 
 __all__ = ["TimeField", "TimeRollouts"]
 
+_BISECT = 12  # bisection steps for the exit point of a step (2⁻¹² of the step)
+
 
 @dataclass(frozen=True, eq=False)
 class TimeRollouts:
@@ -32,7 +34,8 @@ class TimeRollouts:
     cost : (P,) float
         Running cost plus the exit cost (φ of the part hit, or φ_T at T).
     outcome : (P,) str
-        ``"goal"``, ``"obstacle"``, ``"wall"`` or ``"horizon"`` (still free at T).
+        ``"goal"``, ``"collision"`` (an obstacle, static or moving, or the wall) or
+        ``"timeout"`` (still free at T), as :class:`~femnav.paths.Rollouts`.
     part : (P,) str
         The part each path exited through (``""`` at the horizon).
     exit_time : (P,) float
@@ -53,13 +56,17 @@ class TimeRollouts:
         return float(self.cost.std(ddof=1) / math.sqrt(len(self.cost))) if len(self.cost) > 1 else math.nan
 
     def rate(self, outcome: str) -> float:
-        """Share of the paths with this outcome."""
+        """Share of the paths with this outcome (``"goal"``, ``"collision"``, ``"timeout"``)."""
         return float(np.mean(self.outcome == outcome))
+
+    def share(self, part: str) -> float:
+        """Share of the paths that exited through ``part`` (a part's name)."""
+        return float(np.mean(self.part == part))
 
     def __repr__(self) -> str:
         return (f"TimeRollouts({len(self.cost)} paths: cost {self.mean_cost:.4g} ± {self.se:.2g}, "
-                f"goal {self.rate('goal'):.1%}, obstacle {self.rate('obstacle'):.1%}, "
-                f"wall {self.rate('wall'):.1%}, horizon {self.rate('horizon'):.1%})")
+                f"goal {self.rate('goal'):.1%}, collision {self.rate('collision'):.1%}, "
+                f"timeout {self.rate('timeout'):.1%})")
 
 
 def _stationary(problem: NavigationProblem) -> NavigationProblem:
@@ -110,8 +117,33 @@ class TimeField:
                                              basis=self.basis, V=self.levels[0],
                                              G=self.problem.G)
         if k not in fields:
-            fields[k] = fields["base"].with_values(self.levels[k])
+            base = fields["base"]
+            f = base.with_values(self.levels[k])
+            if self.problem.moving:
+                # next to the nodes a moving part covers at this level V jumps to the part's
+                # cost within a cell, where log-space interpolation (exact only for the
+                # layer a wall carries) gives unbounded gradients: V-linear there
+                theta = np.array(base.vertex_blend, dtype=float)
+                near = self._moving_ring(k)
+                if near.any():
+                    theta[near[:len(theta)]] = 1.0
+                    f = replace(f, blend=theta)
+            fields[k] = f
         return fields[k]
+
+    def _moving_ring(self, k: int) -> NDArray[np.bool_]:
+        """``(n,)`` the nodes covered by a moving part at level ``k`` and their 1-ring."""
+        from ..problem import covered_parts
+
+        x = self.basis.doflocs.T
+        mask = covered_parts(self.problem, x, float(self.times[k]))[0]
+        if not mask.any():
+            return mask
+        t = self.wmesh.mesh.t.T
+        hit = mask[t].any(axis=1)
+        ring = np.zeros(len(x), bool)
+        ring[t[hit].ravel()] = True
+        return ring
 
     def _bracket(self, t: float) -> tuple[int, float]:
         try:
@@ -186,7 +218,9 @@ class TimeField:
         t0 : float
         n_paths : int
         dt : float, optional
-            Step; default a quarter of the solve's Δt.
+            Step; default ``h²/(4σ_max)`` as the stationary rollouts (h of the mesh),
+            at most a quarter of the solve's Δt. The Euler–Maruyama bias next to
+            costly walls is O(dt): a coarser step over-charges the walls.
         seed : int, optional
         noise : bool
             False: deterministic descent (one path suffices).
@@ -208,7 +242,12 @@ class TimeField:
         if out[0]:
             raise ProblemError(f"x0={x0.tolist()} is not in the free space at t0={float(t0):g} "
                                f"(inside {part[0]!r})")
-        step = self.info.get("dt", self.horizon / 100) / 4 if dt is None else float(dt)
+        if dt is None:  # as the stationary rollouts (h²/4σ_max), and at most a quarter solve step
+            hd = float(self.level(0).domain().h)
+            step = min(hd * hd / (4 * float(np.linalg.eigvalsh(pr.sigma)[-1])),
+                       self.info.get("dt", self.horizon) / 4)
+        else:
+            step = float(dt)
         if not (math.isfinite(step) and step > 0):
             raise ProblemError(f"dt={dt!r} must be a number > 0")
         rng = np.random.default_rng(seed)
@@ -227,30 +266,43 @@ class TimeField:
             idx = np.flatnonzero(alive)
             xa = X[idx]
             drift = pr.drift_at(xa)
+            rate = state_cost_at(pr, xa, t)
             if control:
                 u = np.atleast_2d(self.control(xa, t))
                 u = np.nan_to_num(u)
                 Gu = u if G is None else (u @ np.asarray(G).T if not callable(G)
                                           else np.einsum("ndm,nm->nd", np.asarray(G(xa)), u))
-                cost[idx] += 0.5 * np.einsum("ni,ij,nj->n", u, R, u) * h
+                rate = rate + 0.5 * np.einsum("ni,ij,nj->n", u, R, u)
             else:
                 Gu = 0.0
-            cost[idx] += state_cost_at(pr, xa, t) * h
-            xa = xa + (drift + Gu) * h
+            move = (drift + Gu) * h
             if noise:
-                xa = xa + math.sqrt(h) * rng.standard_normal(xa.shape) @ L.T
-            t += h
-            X[idx] = xa
-            gone, names = self._exits(xa, t)
+                move = move + math.sqrt(h) * rng.standard_normal(xa.shape) @ L.T
+            new = xa + move
+            gone, names = self._exits(new, t + h)
+            frac = np.ones(len(idx))
+            if gone.any():  # the share of the step before the exit, by bisection on the segment
+                j = np.flatnonzero(gone)
+                lo, hi = np.zeros(len(j)), np.ones(len(j))
+                for _ in range(_BISECT):
+                    mid = 0.5 * (lo + hi)
+                    out = self._exits(xa[j] + mid[:, None] * move[j], t + h)[0]
+                    hi = np.where(out, mid, hi)
+                    lo = np.where(out, lo, mid)
+                frac[j] = hi
+            cost[idx] += rate * h * frac
+            X[idx] = new
             for j in np.flatnonzero(gone):
                 i = idx[j]
                 alive[i] = False
                 part_out[i] = names[j]
-                t_exit[i] = t
-                cost[i] += float(pr.boundary_cost(names[j], xa[j:j + 1])[0])
+                t_exit[i] = t + frac[j] * h
+                cost[i] += float(pr.boundary_cost(names[j], new[j:j + 1])[0])
+            t += h
         if alive.any():
             cost[alive] += terminal_values(pr, X[alive])
-        outcome = np.array(["horizon" if p == "" else self._class(p) for p in part_out])
+        outcome = np.array(["timeout" if p == "" else "goal" if self._class(p) == "goal"
+                            else "collision" for p in part_out])
         return TimeRollouts(cost=cost, outcome=outcome, part=part_out.astype(str), exit_time=t_exit)
 
     def descend(self, x0: ArrayLike, t0: float = 0.0, *, dt: float | None = None) -> TimeRollouts:

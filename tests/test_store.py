@@ -108,12 +108,13 @@ def test_grid_and_costmap_exports_read_back(tmp_path, capsys):
     assert float(meta["resolution"]) == 0.1 and meta["origin"].startswith("[0, 0")
     img = _read_pgm(tmp_path / "map.pgm")[::-1]  # back to row = y upward
     free = g["free"]
-    assert np.all(img[~free] == LETHAL) and np.all(img[free] < LETHAL)
+    assert np.all(np.isin(img[~free], [LETHAL, 255])) and np.all(img[free] < LETHAL)
+    assert np.all(img.ravel()[inside] == LETHAL)
     v = g["V"][free]
     order = np.argsort(v)
     assert np.all(np.diff(img[free][order].astype(int)) >= 0)  # monotone in V
-    vmin, span = v.min(), f.V.max() - v.min()  # the documented scaling, from the grid and V
-    assert np.array_equal(img[free], np.clip(np.rint(253 * (v - vmin) / span), 0, 253))
+    vmin, span = v.min(), v.max() - v.min()  # the documented scaling, from the grid's V
+    assert np.array_equal(img[free], np.clip(np.rint(99 * (v - vmin) / span), 0, 99))
 
 
 # -- .vtu loads back ----------------------------------------------------------------------

@@ -296,14 +296,16 @@ def _cmd_export(args):
     if args.costmap is not None:
         check_output_path(args.costmap, (".yaml", ".yml"), "costmap")
     field = load_field(args.field)
+    framed = getattr(getattr(field.problem, "world", None), "frame", None) is not None
+    grid = args.grid if args.grid is not None or framed else 0.05
     print(f"femnav export {args.field}: a {field.dim}D {type(field).__name__}, "
-          f"grid {args.grid:g}")
+          + (f"grid {grid:g}" if grid is not None else "the map's cells"))
     if args.output is not None:
-        write_grid(field, args.output, args.grid)
+        write_grid(field, args.output, grid if grid is not None else field.problem.world.frame.resolution)
         print(f"  wrote     {args.output}")
     if args.costmap is not None:
-        y, p = write_costmap(field, args.costmap, args.grid, v_max=args.v_max)
-        print(f"  wrote     {y}, {p}")
+        y, p = write_costmap(field, args.costmap, grid, mode=args.mode, v_max=args.v_max)
+        print(f"  wrote     {y}, {p} (mode {args.mode})")
     return 0
 
 

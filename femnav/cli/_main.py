@@ -182,12 +182,18 @@ def build_parser():
     e = sub.add_parser("export", formatter_class=fmt, help="sample a saved field (.npz) on "
                        "a grid, or write it as a ROS costmap", description="Sample a field "
                        "saved with field.save('f.npz') on a regular grid (V, grad V, u*) and/or "
-                       "write it as a costmap (PGM + YAML, V scaled to 0-253, obstacles 254).")
+                       "write it as a map-server map (PGM + YAML): --mode raw, V graded onto "
+                       "0-99, obstacles 100, unknown 255, as Nav2 reads it with "
+                       "trinary_costmap: false and lethal_cost_threshold: 100; --mode "
+                       "trinary, the free space alone (ROS 1 map_server).")
     e.add_argument("field", help="field file (.npz) written by field.save")
     e.add_argument("-o", "--output", help="grid file (.npz)")
-    e.add_argument("--grid", type=_positive_float, default=0.05, help="cell size")
+    e.add_argument("--grid", type=_positive_float, default=None, help="cell size (default: "
+                   "a field solved on a map: that map's cells; else 0.05)")
     e.add_argument("--costmap", help="costmap YAML (.yaml); the .pgm is written beside it")
-    e.add_argument("--v-max", type=_positive_float, help="V mapped to cost 253 "
+    e.add_argument("--mode", choices=("raw", "trinary"), default="raw",
+                   help="costmap encoding: raw (V costmap) or trinary (free space)")
+    e.add_argument("--v-max", type=_positive_float, help="V given the top free level 99 "
                    "(default: the largest V)")
     sub.add_parser("info", formatter_class=fmt,
                        help="print femnav's version, Python and each backend's version and "

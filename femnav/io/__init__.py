@@ -6,7 +6,8 @@ from ._files import (FIELD_FORMATS, FIGURE_FORMATS, atomic_path, check_output_pa
                      field_to_meshio, figure_dir, remove_live_temporaries)
 from ._scene import Scene, load_scene, parse_scene, shape_from_spec
 from ._report import run_compare_cli
-from ._export import LETHAL, grid_of, write_costmap, write_grid
+from ._export import (COSTMAP_MODES, FREE_LEVELS, LETHAL, UNKNOWN, costmap_frame, decode_costmap, grid_of,
+                      read_costmap_scale, value_costmap, write_costmap, write_grid)
 from ._store import FORMAT, StoredProblem, StoredWorld, load_field, save_field, save_npz
 from ._plots import (
     plot_field,
@@ -25,6 +26,13 @@ __all__ = [
     "write_grid",
     "write_costmap",
     "LETHAL",
+    "UNKNOWN",
+    "FREE_LEVELS",
+    "COSTMAP_MODES",
+    "value_costmap",
+    "costmap_frame",
+    "decode_costmap",
+    "read_costmap_scale",
     "load_field",
     "save_npz",
     "StoredProblem",

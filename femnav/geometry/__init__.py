@@ -25,6 +25,7 @@ from ._shapes2d import (
     star,
 )
 from ._frame import MapFrame
+from ._occupancy import FREE, OCCUPIED, UNKNOWN, occupancy_classes, occupancy_world, region_shape
 from ._world2d import World
 from ._world3d import World3D
 from ._implicit import ImplicitWorld
@@ -52,6 +53,12 @@ __all__ = [
     "Conic",
     "World",
     "MapFrame",
+    "FREE",
+    "OCCUPIED",
+    "UNKNOWN",
+    "occupancy_classes",
+    "occupancy_world",
+    "region_shape",
     "WorldParts",
     "box",
     "rectangle",

@@ -134,6 +134,8 @@ class Shape:
         op, a = self.op, self.args
         if op == "polygon":
             return nonzero_section([np.asarray(a[0], dtype=float)])
+        if op == "contours":  # a realised region: outer contours CCW, holes CW
+            return nonzero_section([np.asarray(c, dtype=float) for c in a[0]])
         if op == "conic":
             c, M = np.asarray(a[0]), np.asarray(a[1])
             rmax = np.linalg.svd(M, compute_uv=False)[0]

@@ -11,6 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import GeometryError
+from ._frame import MapFrame
+from ._occupancy import occupancy_classes, occupancy_world
 from ._parts import WorldParts
 from ._polyops import inside_contours
 from ._shapes2d import Shape
@@ -18,6 +20,16 @@ from ._solids import Solid
 from ._world3d import World3D
 
 __all__ = ["World"]
+
+
+def _origin(origin):
+    try:
+        o = tuple(float(v) for v in np.asarray(origin, float).reshape(-1))
+    except (TypeError, ValueError):
+        o = ()
+    if len(o) not in (2, 3):
+        raise GeometryError(f"origin={origin!r} must be (x, y) or (x, y, yaw)")
+    return o
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +49,13 @@ class World(WorldParts):
         outside the domain are clipped.
     goals : dict of str to Shape
         At least one; each must lie inside the domain and not inside an obstacle.
+    frame : MapFrame, optional
+        The raster map the world was built from (:meth:`from_occupancy`,
+        :func:`femnav.load_map`), so that exports can align with it cell for cell.
+    costs : dict of str to float, optional
+        Boundary costs the world suggests for some of its parts (a map's
+        ``"unknown"`` space); a :class:`~femnav.NavigationProblem` uses them for
+        the parts its own ``costs`` do not name.
 
     Raises
     ------
@@ -48,6 +67,8 @@ class World(WorldParts):
     domain: Shape
     obstacles: Mapping = field(default_factory=dict)
     goals: Mapping = field(default_factory=dict)
+    frame: MapFrame | None = None
+    costs: Mapping = field(default_factory=dict)
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Any:
         """``World(domain=Solid, ...)`` builds a :class:`~femnav.World3D`."""
@@ -58,7 +79,78 @@ class World(WorldParts):
 
     def __post_init__(self):
         self._init_parts(Shape)
+        if self.frame is not None and not isinstance(self.frame, MapFrame):
+            raise GeometryError(f"frame must be a femnav MapFrame or None, got "
+                                f"{type(self.frame).__name__}")
+        if not isinstance(self.costs, Mapping):
+            raise GeometryError(f"costs must be a mapping part name -> cost, got {self.costs!r}")
+        bad = [k for k in self.costs if k not in self.part_names]
+        if bad:
+            raise GeometryError(f"costs names {bad[0]!r}, which is no part of the world; "
+                                f"accepted: {self.part_names}")
+        object.__setattr__(self, "costs", dict(self.costs))
         self.validate()
+
+    @classmethod
+    def from_occupancy(cls, grid: ArrayLike, resolution: float,
+                       origin: ArrayLike = (0.0, 0.0, 0.0), *, rows: str = "bottom-up",
+                       occupied: float = 0.65, free: float = 0.196,
+                       unknown: str | float = "obstacle", inflate: float = 0.0,
+                       simplify: float | None = None, min_area: float | None = None,
+                       goals: Mapping | None = None) -> "World":
+        """A world from an occupancy grid, in the map's frame.
+
+        Parameters
+        ----------
+        grid : (rows, cols) array
+            ``OccupancyGrid.data`` reshaped (int8: −1 unknown, 0–100), probabilities
+            in [0, 1] (NaN unknown) or booleans (True occupied).
+        resolution : float
+            Metres per cell, > 0.
+        origin : (x, y) or (x, y, yaw)
+            The corner of cell (0, 0) of the origin row, as ``info.origin``.
+        rows : {"bottom-up", "top-down"}
+            ``"bottom-up"``: row 0 is the origin row (the message's order);
+            ``"top-down"``: row 0 is the top row (an image's order).
+        occupied, free : float
+            Occupied when the probability is ≥ ``occupied``, free when ≤ ``free``,
+            unknown in between (map_saver's rule).
+        unknown : "obstacle", "free" or float
+            Unknown cells as an obstacle part ``"unknown"`` (cost: the obstacles'
+            unless the problem names it), as free space, or as the part
+            ``"unknown"`` with this exit cost (kept in :attr:`costs`).
+        inflate : float
+            Grow every obstacle (not the map's edge) by this radius (metres).
+        simplify : float, optional
+            Douglas–Peucker tolerance of the outlines in metres; default a quarter
+            cell, at most 0.35 cell (then no outline reaches a cell's centre).
+        min_area : float, optional
+            Obstacles (and holes in them) smaller than this (m²) are dropped, with a
+            :class:`~femnav.FemnavWarning`; default one cell's area.
+        goals : dict of str to (x, y, radius) or Shape
+            At least one; each centre must lie in a free cell.
+
+        Returns
+        -------
+        World
+            With :attr:`frame` the map's :class:`~femnav.MapFrame`; obstacles named
+            ``"obstacle_<row>_<col>"`` after their first cell.
+
+        Raises
+        ------
+        InputError, GeometryError
+            Naming the argument, or the cell of a bad value or a bad goal.
+        """
+        if rows not in ("bottom-up", "top-down"):
+            raise GeometryError(f"rows={rows!r} must be 'bottom-up' (row 0 = origin row) or "
+                                "'top-down' (row 0 = top row, as in an image)")
+        classes = occupancy_classes(grid, occupied, free)
+        if rows == "top-down":
+            classes = classes[::-1]
+        frame = MapFrame(resolution, classes.shape, _origin(origin))
+        return occupancy_world(cls, np.ascontiguousarray(classes), frame, unknown=unknown,
+                               inflate=inflate, simplify=simplify, min_area=min_area,
+                               goals=goals)
 
     dim = 2
 

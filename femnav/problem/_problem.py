@@ -199,7 +199,9 @@ class NavigationProblem:
             raise ProblemError(f"costs must be a mapping name -> cost, got {self.costs!r}")
         parts = set(self.world.part_names)
         costs = {}
-        for k, v in self.costs.items():
+        suggested = getattr(self.world, "costs", None)  # a map world's unknown-space cost
+        given = {**(dict(suggested) if isinstance(suggested, Mapping) else {}), **self.costs}
+        for k, v in given.items():
             if k not in parts and k not in CLASS_NAMES:
                 raise ProblemError(
                     f"costs names {k!r}, which is no part of the world; accepted: "

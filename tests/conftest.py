@@ -78,6 +78,7 @@ SLOW_TESTS = {
     "test_cli_options.py::test_monotone_option_and_one_line_warnings",  # 12 (3D, twice)
     "test_adapt.py::test_the_readme_world_converges_with_the_default_margin",  # 15
     "test_mesh_valid.py::test_outlines_that_touch_mesh_validly",  # 30 (21 meshes × 2)
+    "test_ros_node.py::test_node_over_dds",  # ~60 over DDS (+ ~8 min to build the ROS venv once)
     # failing since the re-slicing (so fast now); seconds measured at 47f602e, before it
     "test_adapt.py::test_adaptive_beats_uniform_with_the_same_unknowns",  # 33.3
     "test_adapt.py::test_mean_norm_reaches_its_tolerance_against_the_exact_mean_error",  # 16.1

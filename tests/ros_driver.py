@@ -112,7 +112,9 @@ def main(scenario_path, out_path):
         return until is None
 
     t0 = time.monotonic()
-    spin_for(sc["discovery_s"])  # let the node's subscriptions match
+    # the goal topic is not latched (as RViz's): wait until the node listens
+    spin_for(sc["discovery_s"], lambda: goal_pub.get_subscription_count() > 0)
+    rec["events"]["node_found_s"] = time.monotonic() - t0
     map_pub.publish(grid_msg(sc["map_a"], sc["resolution"], sc["origin"]))
     t_map = time.monotonic()
     goal_pub.publish(goal_msg(sc["goal"]))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import signal
+from dataclasses import replace
 import threading
 import time
 from typing import Any
@@ -27,6 +28,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import Float64MultiArray
 
 from ..errors import FemnavError
+from ..geometry import MapFrame
 from ._control import (DRIVES, check_map, descent_points, parse_goal, quaternion_from_yaw,
                        velocity_command, yaw_from_quaternion)
 from ._solve import SolveSettings, Solved, goal_on_map, solve_on_map
@@ -41,6 +43,7 @@ PARAMETERS = {  # name: default (documented in docs/howto/ros2.md)
     "plan_topic": "/femnav/plan", "cmd_vel_topic": "/cmd_vel", "frame_id": "map",
     "field": "", "rate": 10.0, "plan_rate": 1.0, "pose_timeout": 0.5, "drive": "holonomic",
     "max_speed": 0.5, "heading_gain": 1.5, "max_turn": 1.5, "solve_timeout": 120.0,
+    "warm_up": True,
     **{k: v for k, v in SolveSettings().__dict__.items()},
 }
 
@@ -156,8 +159,23 @@ class FemnavNode(Node):
             self._request += 1
             self._wake.notify()
 
+    def _warm_up(self) -> None:
+        """Solve a 12 x 12-cell map once, so that compiling femnav's kernels (numba, on first
+        use) happens before the first real map, not after it."""
+        t0 = time.perf_counter()
+        grid = np.zeros((12, 12), dtype=np.int8)
+        try:
+            solve_on_map(grid, MapFrame(0.1, grid.shape), (0.6, 0.6),
+                         SolveSettings(h=0.2, goal_radius=0.2))
+        except Exception as exc:  # reported, not fatal: real maps are solved all the same
+            self.log.warn(f"warm-up solve failed: {type(exc).__name__}: {exc}")
+            return
+        self.log.info(f"warmed up in {time.perf_counter() - t0:.2f} s")
+
     def _solver(self) -> None:
-        done = 0
+        if self.p["warm_up"]:
+            self._warm_up()
+        done, last = 0, None
         while True:
             with self._wake:
                 while not self._stop and (self._request == done or self.map is None
@@ -167,6 +185,11 @@ class FemnavNode(Node):
                     return
                 version, (grid, frame), goal = self._request, self.map, self.goal
             done = version
+            s = self.state
+            if s is not None and last == (id(grid), goal) and s.goal == goal:
+                self.state = replace(s, version=version)  # the same map and goal: no solve
+                self._done.set()
+                continue
             try:
                 solved = solve_on_map(grid, frame, goal, self.settings, version)
             except Exception as exc:  # a bad map must not end the node
@@ -174,7 +197,7 @@ class FemnavNode(Node):
                                f"{type(exc).__name__}: {exc}")
                 self._done.set()
                 continue
-            self.state = solved
+            self.state, last = solved, (id(grid), goal)
             self._publish_costmap(solved)
             self.log.info(f"solved in {solved.seconds:.2f} s: V {solved.scale['v_min']:.3g}.."
                           f"{solved.scale['v_max']:.3g} (map version {version})")

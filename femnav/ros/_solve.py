@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,8 +25,11 @@ class SolveSettings:
     ``sigma``, ``lam``: noise and temperature of :class:`~femnav.NavigationProblem`;
     ``obstacle_cost``, ``goal_cost``: φ on obstacles (and the map's edge) and on the goal;
     ``goal_radius``: the goal disc (m); ``h``: mesh size (0: two map cells);
-    ``occupied_threshold``: map cells ≥ this are obstacles; ``unknown_is_obstacle``:
-    cells −1 too; ``v_max``: V of the top costmap level (0: the largest V).
+    ``occupied``, ``free``: map cells with value / 100 ≥ ``occupied`` are obstacles, ≤
+    ``free`` free, unknown between (and −1), as in :meth:`~femnav.World.from_occupancy`;
+    ``unknown_is_obstacle``: unknown cells an obstacle (else free space);
+    ``inflate``: grow the obstacles by this radius (m); ``v_max``: V of the top costmap
+    level (0: the largest V).
     """
 
     sigma: float = 0.5
@@ -34,8 +38,10 @@ class SolveSettings:
     goal_cost: float = 0.0
     goal_radius: float = 0.25
     h: float = 0.0
-    occupied_threshold: int = 65
+    occupied: float = 0.65
+    free: float = 0.196
     unknown_is_obstacle: bool = True
+    inflate: float = 0.0
     v_max: float = 0.0
 
 
@@ -60,9 +66,11 @@ def goal_on_map(grid: NDArray[np.int8], frame: MapFrame, goal: tuple[float, floa
         raise InputError(f"goal ({goal[0]:.3f}, {goal[1]:.3f}) is off the map "
                          f"(corners {np.round(frame.corners(), 3).tolist()})")
     v = int(grid[r, c])
-    if v >= settings.occupied_threshold or (v < 0 and settings.unknown_is_obstacle):
+    unknown = v < 0 or settings.free < v / 100 < settings.occupied
+    if v / 100 >= settings.occupied or (unknown and settings.unknown_is_obstacle):
         raise InputError(f"goal ({goal[0]:.3f}, {goal[1]:.3f}) is in an obstacle: map cell "
-                         f"({r}, {c}) is {v} (free: 0..{settings.occupied_threshold - 1})")
+                         f"({r}, {c}) is {v} ({'unknown' if unknown else 'occupied'}; free: 0.."
+                         f"{math.floor(100 * settings.free + 1e-9)})")
 
 
 def solve_on_map(grid: NDArray[np.int8], frame: MapFrame, goal: tuple[float, float],
@@ -72,9 +80,11 @@ def solve_on_map(grid: NDArray[np.int8], frame: MapFrame, goal: tuple[float, flo
 
     t0 = time.perf_counter()
     goal_on_map(grid, frame, goal, settings)
-    world = World.from_occupancy(grid, frame, goals={"goal": disc(goal, settings.goal_radius)},
-                                 occupied=settings.occupied_threshold,
-                                 unknown="obstacle" if settings.unknown_is_obstacle else "free")
+    world = World.from_occupancy(grid, frame.resolution, frame.origin,
+                                 goals={"goal": disc(goal, settings.goal_radius)},
+                                 occupied=settings.occupied, free=settings.free,
+                                 unknown="obstacle" if settings.unknown_is_obstacle else "free",
+                                 inflate=settings.inflate)
     problem = NavigationProblem(world, sigma=settings.sigma, lam=settings.lam,
                                 costs={"goal": settings.goal_cost,
                                        "obstacle": settings.obstacle_cost,

@@ -106,9 +106,17 @@ def _requirements():
 
 
 def _python312():
-    found = [shutil.which("python3.12")] + sorted(glob.glob(os.path.expanduser(
-        "~/.pyenv/versions/3.12*/bin/python")) + glob.glob("/root/.pyenv/versions/3.12*/bin/python"))
-    return next((p for p in found if p and os.access(p, os.X_OK)), None)
+    """A working Python 3.12: pyenv's versions, then python3.12 on the PATH (a pyenv shim
+    there may name a version that is not selected, so each is tried)."""
+    found = sorted(glob.glob(os.path.expanduser("~/.pyenv/versions/3.12*/bin/python"))
+                   + glob.glob("/root/.pyenv/versions/3.12*/bin/python")) + [shutil.which("python3.12")]
+    for p in found:
+        if p and os.access(p, os.X_OK):
+            r = subprocess.run([p, "-c", "import sys, venv; print(sys.version_info[:2])"],
+                               capture_output=True, text=True, timeout=60)
+            if r.returncode == 0 and r.stdout.strip() == "(3, 12)":
+                return p
+    return None
 
 
 @pytest.fixture(scope="session")

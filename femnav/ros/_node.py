@@ -80,7 +80,11 @@ class FemnavNode(Node):
                                                LATCHED)
         self.plan_pub = self.create_publisher(Path, p["plan_topic"], 10)
         self.cmd_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
-        fast, slow = MutuallyExclusiveCallbackGroup(), ReentrantCallbackGroup()
+        # control, plans and inputs each in their own group: a long descent (a plan on a large
+        # map takes seconds) must not hold back cmd_vel or the next map (rclpy serves ready
+        # timers before subscriptions, so one shared group starves the inputs)
+        fast, control = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
+        plan, slow = MutuallyExclusiveCallbackGroup(), ReentrantCallbackGroup()
         self.create_subscription(OccupancyGrid, p["map_topic"], self.on_map, LATCHED,
                                  callback_group=fast)
         self.create_subscription(PoseStamped, p["goal_topic"], self.on_goal, 10,
@@ -91,8 +95,8 @@ class FemnavNode(Node):
         else:
             self.create_subscription(Odometry, p["odom_topic"], lambda m: self.on_pose(m.pose.pose),
                                      10, callback_group=fast)
-        self.create_timer(1.0 / float(p["rate"]), self.on_control, callback_group=fast)
-        self.create_timer(1.0 / float(p["plan_rate"]), self.on_plan, callback_group=fast)
+        self.create_timer(1.0 / float(p["rate"]), self.on_control, callback_group=control)
+        self.create_timer(1.0 / float(p["plan_rate"]), self.on_plan, callback_group=plan)
         self.create_service(GetPlan, "~/solve", self.on_solve, callback_group=slow)
         self._worker = threading.Thread(target=self._solver, name="femnav-solver", daemon=True)
         self._worker.start()
@@ -308,7 +312,7 @@ def run(args: list[str] | None = None) -> int:
         print(f"femnav-ros: {exc}")
         rclpy.shutdown()
         return 2
-    ex = MultiThreadedExecutor(num_threads=3)
+    ex = MultiThreadedExecutor(num_threads=4)
     ex.add_node(node)
     try:
         while not stop.is_set() and rclpy.ok():

@@ -176,3 +176,24 @@ def test_bad_trajectories_and_starts():
         f.simulate([0.5, 0.5], 0.0, 10)
     with pytest.raises(fn.ProblemError, match=r"t=.* must be in"):
         f.value([0.2, 0.2], 1.5)
+
+
+def test_save_and_load(tmp_path):
+    """A saved horizon field answers the same V, ∇V and u* at any (x, t); what was a
+    callable (the moving part, a callable terminal cost) is named when needed."""
+    prob = crossing()
+    f = fn.solve(prob, h=0.1, dt=0.05)
+    path = f.save(tmp_path / "crossing.npz")
+    with pytest.warns(fn.FemnavWarning, match="moving parts person"):
+        f.save(tmp_path / "again.npz")
+    g = fn.load_field(path)
+    assert isinstance(g, fn.fem.TimeField)
+    for t in (0.0, 0.37, 1.5):
+        np.testing.assert_array_equal(g.value(X * [3, 1], t), f.value(X * [3, 1], t))
+        np.testing.assert_array_equal(g.control(X * [3, 1], t), f.control(X * [3, 1], t))
+    sq = fn.solve(square_problem(), h=0.2, dt=0.1)
+    h = fn.load_field(sq.save(tmp_path / "square.npz"))
+    with pytest.raises(fn.FemnavError, match="terminal cost"):
+        h.simulate([0.5, 0.5], 0.45, 5)
+    with pytest.raises(fn.ProblemError, match="npz"):
+        f.save(tmp_path / "crossing.vtu")

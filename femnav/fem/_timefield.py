@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import count
 from ..errors import ProblemError
+from ..field import FieldMethods
 from ..problem import NavigationProblem, state_cost_at, takes_time, terminal_values
 from ._field import NavigationField
 
@@ -77,7 +78,7 @@ def _stationary(problem: NavigationProblem) -> NavigationProblem:
 
 
 @dataclass(frozen=True, eq=False)
-class TimeField:
+class TimeField(FieldMethods):
     """V(x, t) of a problem with a horizon (from :func:`femnav.solve` with ``dt=``).
 
     Attributes
@@ -91,6 +92,11 @@ class TimeField:
         V at every node and level.
     info : dict
         ``scheme``, ``dt``, ``steps``, ``unknowns``, ``sweeps``, ``bytes`` (of the levels).
+    base : NavigationField, optional
+        The spatial field of level 0 (a loaded field's); default built from ``problem``.
+    rings : (L, n) bool, optional
+        :meth:`moving_ring` of every level (a loaded field's, whose moving parts
+        are not stored); default computed from ``problem.moving``.
     """
 
     problem: NavigationProblem
@@ -99,6 +105,8 @@ class TimeField:
     times: NDArray[np.float64]
     levels: NDArray[np.float64]
     info: dict = field(default_factory=dict)
+    base: Any = field(default=None, repr=False)
+    rings: Any = field(default=None, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
@@ -106,12 +114,34 @@ class TimeField:
         return float(self.times[-1])
 
     @property
+    def bounds(self) -> NDArray[np.float64]:
+        """``(2, d)`` the bounding box of the mesh."""
+        return self.level(0).bounds
+
+    @property
+    def lam(self) -> float:
+        return float(self.problem.lam)
+
+    def contains(self, x: ArrayLike) -> Any:
+        """Whether points ``x : (N, d)`` lie in the meshed (static) free space."""
+        return self.level(0).contains(x)
+
+    @property
     def dim(self) -> int:
         return int(self.basis.doflocs.shape[0])
+
+    @property
+    def base_field(self) -> NavigationField:
+        """The spatial field of level 0 without the moving parts' blend (what each level's
+        field is made from, :meth:`level`)."""
+        self.level(0)
+        return self._cache["base"]
 
     def level(self, k: int) -> NavigationField:
         """The spatial field of time level ``k`` (``times[k]``)."""
         fields = self._cache
+        if "base" not in fields and self.base is not None:
+            fields["base"] = self.base  # a loaded field's level 0 (its problem is stored)
         if "base" not in fields:
             fields["base"] = NavigationField(problem=_stationary(self.problem), wmesh=self.wmesh,
                                              basis=self.basis, V=self.levels[0],
@@ -119,22 +149,27 @@ class TimeField:
         if k not in fields:
             base = fields["base"]
             f = base.with_values(self.levels[k])
-            if self.problem.moving:
+            if getattr(self.problem, "moving", None) or self.rings is not None:
                 # next to the nodes a moving part covers at this level V jumps to the part's
                 # cost within a cell, where log-space interpolation (exact only for the
                 # layer a wall carries) gives unbounded gradients: V-linear there
                 theta = np.array(base.vertex_blend, dtype=float)
-                near = self._moving_ring(k)
+                near = self.moving_ring(k)
                 if near.any():
                     theta[near[:len(theta)]] = 1.0
                     f = replace(f, blend=theta)
             fields[k] = f
         return fields[k]
 
-    def _moving_ring(self, k: int) -> NDArray[np.bool_]:
-        """``(n,)`` the nodes covered by a moving part at level ``k`` and their 1-ring."""
+    def moving_ring(self, k: int) -> NDArray[np.bool_]:
+        """``(n,)`` the nodes covered by a moving part at level ``k`` and their 1-ring
+        (evaluated V-linear there: V jumps to the part's cost within a cell)."""
         from ..problem import covered_parts
 
+        if self.rings is not None:
+            return np.asarray(self.rings[k], bool)
+        if not getattr(self.problem, "moving", None):
+            return np.zeros(self.levels.shape[1], bool)
         x = self.basis.doflocs.T
         mask = covered_parts(self.problem, x, float(self.times[k]))[0]
         if not mask.any():
@@ -194,7 +229,7 @@ class TimeField:
             idx = self.problem.world.part_at(x[out])
             for j, i in zip(np.flatnonzero(out), idx):
                 part[j] = names[i] if i >= 0 else "wall"
-        for name, mv in self.problem.moving.items():
+        for name, mv in (getattr(self.problem, "moving", None) or {}).items():
             hit = mv.contains(x, t) & ~out
             for j in np.flatnonzero(hit):
                 part[j] = name
@@ -202,8 +237,9 @@ class TimeField:
         return out, part
 
     def _class(self, name: str) -> str:
-        if name in self.problem.moving:
-            return self.problem.moving[name].kind
+        moving = getattr(self.problem, "moving", None) or {}
+        if name in moving:
+            return moving[name].kind
         return self.problem.world.part_class(name)
 
     def simulate(self, x0: ArrayLike, t0: float = 0.0, n_paths: int = 100, *,

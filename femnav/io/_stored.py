@@ -118,6 +118,9 @@ class StoredProblem:
     missing: tuple = ()
     source: str = ""
     degenerate: bool = False
+    horizon: object = None  # a finite-horizon field's T (see ._store_horizon)
+    terminal_cost: object = None
+    moving: dict = field(default_factory=dict)  # moving parts are never stored
     q: object = field(default=None, init=False)
     drift: object = field(default=None, init=False)
 

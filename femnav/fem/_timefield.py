@@ -130,6 +130,12 @@ class TimeField(FieldMethods):
     def dim(self) -> int:
         return int(self.basis.doflocs.shape[0])
 
+    def __repr__(self) -> str:
+        moving = sorted(getattr(self.problem, "moving", None) or {})
+        return (f"TimeField(T={self.horizon:g}, {len(self.times) - 1} steps of "
+                f"{self.info.get('dt', float('nan')):g} ({self.info.get('scheme', '?')}), "
+                f"{self.levels.shape[1]} nodes, moving={moving})")
+
     @property
     def base_field(self) -> NavigationField:
         """The spatial field of level 0 without the moving parts' blend (what each level's

@@ -9,6 +9,7 @@ cost, so every edge carries Ψ = A), Laplace with Σ = σI,
 solves −∂Ψ/∂t = ½σΔΨ with Ψ = A on the boundary and Ψ(·, T) = A + B sin sin.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -98,14 +99,20 @@ def crossing(cost=6.0, horizon=1.5):
                                 horizon=horizon, terminal_cost=cost)
 
 
+@functools.lru_cache(maxsize=1)
+def crossing_fields():
+    """The crossing problem solved at (h, Δt) = (0.05, 0.01) and (0.1, 0.02): shared by
+    the Feynman–Kac and certificate tests."""
+    prob = crossing()
+    return prob, fn.solve(prob, h=0.05, dt=0.01), fn.solve(prob, h=0.1, dt=0.02)
+
+
 def test_feynman_kac_with_a_moving_obstacle():
     """Ψ(x0, 0) of the solve against the Monte Carlo mean of exp(−φ_exit/λ) over the
     passive process, which meets the person where it is at each time: within 3 SE plus
     the discretisation's own change |Ψ_h − Ψ_2h| (and a step-monitoring bias allowance)."""
-    prob = crossing()
+    _, fine, coarse = crossing_fields()
     x0 = [1.2, 0.5]
-    fine = fn.solve(prob, h=0.05, dt=0.01)
-    coarse = fn.solve(prob, h=0.1, dt=0.02)
     psi = float(fine.desirability(x0, 0.0))
     disc = abs(psi - float(coarse.desirability(x0, 0.0)))
     mc, se = fine.feynman_kac(x0, 0.0, n_paths=3000, dt=0.002, seed=3)
@@ -116,10 +123,8 @@ def test_closed_loop_certificate_and_the_person_avoided():
     """The time-varying field's closed loop: mean cost within 3 SE + |V_h − V_2h| of
     V(x0, 0) (the certificate), and a stationary field that ignores the person
     collides with it more often."""
-    prob = crossing()
+    prob, fine, coarse = crossing_fields()
     x0 = [0.8, 0.5]
-    fine = fn.solve(prob, h=0.05, dt=0.01)
-    coarse = fn.solve(prob, h=0.1, dt=0.02)
     V = float(fine.value(x0, 0.0))
     tol = abs(V - float(coarse.value(x0, 0.0)))
     r = fine.simulate(x0, 0.0, n_paths=400, dt=0.0025, seed=5)

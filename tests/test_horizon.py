@@ -91,32 +91,38 @@ def test_long_horizon_meets_the_stationary_solve():
 
 
 # -- a moving obstacle ---------------------------------------------------------------
-def crossing(cost=6.0, horizon=1.5):
+def crossing(cost=6.0, horizon=1.5, at=1.5):
     world = fn.World(fn.box((0, 0), (3, 1)), {}, {"dock": fn.box((2.8, 0.0), (3.0, 1.0))})
-    person = fn.moving(fn.disc((0, 0), 0.25), path=lambda t: (1.5, -0.3 + 1.2 * t))
+    person = fn.moving(fn.disc((0, 0), 0.25), path=lambda t: (at, -0.3 + 1.2 * t))
     return fn.NavigationProblem(world, sigma=0.3, lam=0.6, moving={"person": person},
                                 costs={"dock": 0.0, "person": cost, "wall": cost},
                                 horizon=horizon, terminal_cost=cost)
 
 
-@functools.lru_cache(maxsize=1)
-def crossing_fields():
-    """The crossing problem solved at (h, Δt) = (0.05, 0.01) and (0.1, 0.02): shared by
-    the Feynman–Kac and certificate tests."""
-    prob = crossing()
+@functools.lru_cache(maxsize=2)
+def crossing_fields(at=1.5):
+    """The crossing problem (the person at x = ``at``) solved at (h, Δt) = (0.05, 0.01)
+    and (0.1, 0.02)."""
+    prob = crossing(at=at)
     return prob, fn.solve(prob, h=0.05, dt=0.01), fn.solve(prob, h=0.1, dt=0.02)
 
 
 def test_feynman_kac_with_a_moving_obstacle():
     """Ψ(x0, 0) of the solve against the Monte Carlo mean of exp(−φ_exit/λ) over the
-    passive process, which meets the person where it is at each time: within 3 SE plus
-    the discretisation's own change |Ψ_h − Ψ_2h| (and a step-monitoring bias allowance)."""
-    _, fine, coarse = crossing_fields()
-    x0 = [1.2, 0.5]
+    passive process, which meets the person where it is at each time (crossing between
+    the start and the dock): within 3 SE plus the discretisation's own change
+    |Ψ_h − Ψ_2h|. The same check fails for a solve that leaves the person out (its Ψ is
+    more than twice as large)."""
+    prob, fine, coarse = crossing_fields(at=2.3)
+    x0 = [2.1, 0.5]
     psi = float(fine.desirability(x0, 0.0))
     disc = abs(psi - float(coarse.desirability(x0, 0.0)))
     mc, se = fine.feynman_kac(x0, 0.0, n_paths=3000, dt=0.002, seed=3)
-    assert abs(mc - psi) <= 3 * se + disc + 0.01, (mc, se, psi, disc)
+    assert abs(mc - psi) <= 3 * se + disc, (mc, se, psi, disc)
+    blind = fn.solve(fn.NavigationProblem(prob.world, sigma=0.3, lam=0.6, horizon=1.5,
+                                          terminal_cost=6.0, costs={"dock": 0.0, "wall": 6.0}),
+                     h=0.05, dt=0.01)
+    assert abs(mc - float(blind.desirability(x0, 0.0))) > 3 * se + disc
 
 
 def test_closed_loop_certificate_and_the_person_avoided():

@@ -10,6 +10,7 @@ from typing import Any
 __all__ = [
     "FemnavDeprecationWarning",
     "warn_deprecated",
+    "install_hint",
     "FemnavError",
     "GeometryError",
     "MeshError",
@@ -71,6 +72,13 @@ def warn_deprecated(old: str, new: str, stacklevel: int = 3) -> None:
     the function that calls this, by default)."""
     warnings.warn(f"{old} is deprecated and will be removed in femnav 0.4; use {new}",
                   FemnavDeprecationWarning, stacklevel=stacklevel)
+
+
+def install_hint(extra: str) -> str:
+    """How to install femnav's optional ``extra``, in both spellings: from an index
+    (``pip install 'femnav[X]'``) and in a checkout of the source (``pip install -e ".[X]"``,
+    where the first spelling fails)."""
+    return f"pip install 'femnav[{extra}]' (in a checkout of femnav: pip install -e \".[{extra}]\")"
 
 
 def positive_number(name: str, value: Any, error: type[Exception] = FemnavError) -> float:

@@ -215,8 +215,11 @@ def test_missing_package_says_what_to_install(monkeypatch, mesher, pip, licence)
         return real(name, *a, **k)
 
     monkeypatch.setattr(backends.importlib, "import_module", fake)
-    with pytest.raises(MeshError, match=f"pip install {pip} \\(licence: [^)]*{licence}"):
+    with pytest.raises(MeshError, match=f"pip install {pip} \\(licence: [^)]*{licence}") as err:
         mesh_world(WORLD, 0.5, mesher=mesher)
+    if mesher != "triangle":  # an extra: both spellings (an index, and a checkout)
+        assert f"pip install 'femnav[{mesher}]'" in str(err.value)
+        assert f'pip install -e ".[{mesher}]"' in str(err.value)
     if mesher == "gmsh":
         with pytest.raises(MeshError, match="pip install gmsh"):
             mesh_world3d(SHELL, 0.3, mesher="gmsh")

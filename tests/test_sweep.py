@@ -123,3 +123,24 @@ def test_solver_options_as_sweep_parameters_go_into_options():
                  {"lam": [1.0], "h": [0.4], "tol": [1e-8, 1e-12]}, client="serial",
                  measure=lambda f, rng: {"V0": float(f.value([1.0, 1.0]))})
     assert len(t) == 2 and abs(t["V0"][0] - t["V0"][1]) < 1e-5
+
+
+def test_missing_dask_names_both_install_spellings(monkeypatch):
+    """Without dask.distributed the message says how to install it from an index and in a
+    checkout (where ``pip install 'femnav[dask]'`` fails)."""
+    import builtins
+
+    real = builtins.__import__
+
+    def no_distributed(name, *args, **kwargs):
+        if name == "distributed" or name.startswith("distributed."):
+            raise ImportError(f"No module named {name!r}")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_distributed)
+    world = fn.corridor_world(1.5)
+    with pytest.raises(fn.FemnavError) as err:
+        fn.sweep(lambda lam: fn.NavigationProblem(world, lam=lam), {"lam": [1.0], "h": [1.0]},
+                 measure=lambda field, rng: {})
+    assert "pip install 'femnav[dask]'" in str(err.value)
+    assert 'pip install -e ".[dask]"' in str(err.value)

@@ -1,6 +1,7 @@
 """Closed-loop comparison of navigation methods on one world and noise Σ.
 
-(A little over ~400 lines: the three methods' set-up and one table/figure type.)
+(A little over 450 lines on purpose: the three methods' set-up, the starts and one
+table/figure type belong together.)
 
 Methods
 -------
@@ -46,7 +47,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import FemnavWarning, GeometryError, ProblemError
+from ..errors import FemnavWarning, GeometryError, ProblemError, warn_deprecated
 from ..geometry import World
 from ..problem import NavigationProblem
 
@@ -69,6 +70,14 @@ class MethodResult:
     note: str = ""
 
 
+class _Table(str):
+    """The Markdown table; calling it (the 0.2 method ``table()``) is deprecated."""
+
+    def __call__(self) -> str:
+        warn_deprecated("CompareResult.table()", "CompareResult.table (a property)")
+        return str(self)
+
+
 @dataclass(frozen=True, eq=False)
 class CompareResult:
     """Outcome of :func:`compare`: ``methods`` (list of MethodResult), ``x0`` (K, 2),
@@ -85,8 +94,20 @@ class CompareResult:
                 return m
         raise KeyError(name)
 
+    def __repr__(self) -> str:
+        """One line per method: success, collision and mean cost (the full table is
+        :attr:`table`)."""
+        rows = [f"  {m.name}: success {m.row.get('success', np.nan):.3f}, collision "
+                f"{m.row.get('collision', np.nan):.3f}, mean J {m.row.get('mean J', np.nan):.3f}"
+                for m in self.methods]
+        return (f"CompareResult({len(self.x0)} starts × {self.settings.get('n_paths')} paths, "
+                f"seed {self.settings.get('seed')}; .table for the Markdown table)\n"
+                + "\n".join(rows))
+
+    @property
     def table(self) -> str:
-        """The Markdown table (one row per method, columns :data:`COLUMNS`)."""
+        """The Markdown table (one row per method, columns :data:`COLUMNS`), a ``str``.
+        Calling it, ``res.table()``, still works in 0.3 with a deprecation warning."""
         fmt = dict.fromkeys(COLUMNS[1:], "{:.3f}")
         fmt.update({"time to goal": "{:.2f}", "path length": "{:.2f}", "solve s": "{:.2f}",
                     "rollout s": "{:.1f}"})
@@ -102,7 +123,8 @@ class CompareResult:
         s = self.settings
         head = (f"{s.get('n_paths')} paths from each of {len(self.x0)} starts, "
                 f"dt = {s.get('dt', float('nan')):.3g}, seed {s.get('seed')}")
-        return "\n\n".join([head, "\n".join(lines)] + (["\n".join(notes)] if notes else [])) + "\n"
+        return _Table("\n\n".join([head, "\n".join(lines)]
+                             + (["\n".join(notes)] if notes else [])) + "\n")
 
     def figure(self, path=None, n_show=6, resolution=160):
         """Level sets of each method side by side (a colorbar each) with ``n_show``
@@ -242,6 +264,22 @@ def _free_samples(dom, n, seed, margin):
     return np.vstack(out)[:n]
 
 
+def _spread_starts(dom, problem, n, seed):
+    """``n`` starts spread over the free space: from 400 seeded free candidates (5% of the
+    domain size from every boundary), greedily the one farthest from the goals' centres and
+    the starts already taken (farthest-point sampling)."""
+    cand = _free_samples(dom, max(400, n), seed, 0.05 * problem.world.scale)
+    b = np.array([g.bounds() for g in problem.world.goals.values()]).reshape(-1, 4)
+    goals = 0.5 * (b[:, :2] + b[:, 2:])  # the goals' centres
+    dist = np.min(np.linalg.norm(cand[:, None] - goals[None], axis=2), axis=1)
+    picked = []
+    for _ in range(n):
+        i = int(np.argmax(dist))
+        picked.append(cand[i])
+        dist = np.minimum(dist, np.linalg.norm(cand - cand[i], axis=1))
+    return np.array(picked)
+
+
 def _summary(r, solve_s, roll_s):
     ok, ex = r.outcome == "goal", r.outcome != "timeout"
     cost = r.cost[ex]
@@ -336,8 +374,9 @@ def compare(world_or_problem: World | NavigationProblem, methods: Sequence[str] 
         From :data:`METHODS`.  A method that does not apply (Rimon–Koditschek on a
         world that is not a sphere/star world) gives a row of n/a and a warning.
     x0 : (K, 2) float, optional
-        Starts; default ``n_starts`` seeded free points at least 5% of the domain
-        size from every boundary.
+        Starts; default ``n_starts`` free points at least 5% of the domain size from
+        every boundary, spread over the free space: each the seeded candidate farthest
+        from the goals and the starts before it.
     n_paths : int
         Paths per start (per method).
     seed : int
@@ -385,7 +424,7 @@ def compare(world_or_problem: World | NavigationProblem, methods: Sequence[str] 
     fem_s = time.perf_counter() - t0
     dom = fem.rollout_domain
     if x0 is None:
-        x0 = _free_samples(dom, int(n_starts), seed, 0.05 * problem.world.scale)
+        x0 = _spread_starts(dom, problem, int(n_starts), seed)
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     probe = _free_samples(dom, 2000, seed + 7, 0.0)
     speed = np.linalg.norm(fem.control(probe), axis=1)

@@ -45,16 +45,17 @@ def _solve_and_write(problem, h, order, goal_h, vtu, png, title, max_elements=No
 
         t0 = time.perf_counter()
         fig, ax = plt.subplots(figsize=(6.4, 5.6))
-        plot_field(field, ax)
         if field.mesh.dim() == 2:
             from ..io import plot_paths
 
+            plot_field(field, ax)
             starts = _sample_starts(field, 5)
             if len(starts):
                 plot_paths(field.descend(starts), ax, color="w", lw=1.2)
-        if field.mesh.dim() == 3:  # plot_field draws the middle horizontal slice
-            lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
-            title = f"{title} (slice z = {0.5 * (lo[2] + hi[2]):.3g})"
+        else:  # the horizontal slice through the goal, with gradient paths from it
+            zk = _goal_height(field)
+            _plot_slice_with_paths(field, ax, zk)
+            title = f"{title} (slice z = {zk:.3g}, through the goal)"
         ax.set_title(title)
         save_figure(fig, png, dpi=120, bbox_inches="tight")
         plt.close(fig)
@@ -234,6 +235,37 @@ def _cmd_sweep(args):
     print(table.to_string(index=False))
     print(f"  wrote     {args.output}")
     return 0
+
+
+def _goal_height(field):
+    """The height of the first goal's centre (its bounding box's)."""
+    goal = next(iter(field.problem.world.goals.values()))
+    b = goal.bounds()
+    return 0.5 * (float(b[2]) + float(b[5]))
+
+
+def _plot_slice_with_paths(field, ax, zk):
+    """The slice ``z = zk`` of a 3D field with gradient paths from up to 5 free starts on it
+    (spread over the slice, the costliest first); the paths' points near the slice shown."""
+    import numpy as np
+
+    from ..io import plot_slices
+
+    lo, hi = field.mesh.p.min(axis=1), field.mesh.p.max(axis=1)
+    g = np.linspace(0.1, 0.9, 7)
+    cand = np.array([[lo[0] + a * (hi[0] - lo[0]), lo[1] + b * (hi[1] - lo[1]), zk]
+                     for a in g for b in g])
+    v = field.value(cand)
+    ok = np.isfinite(v) & (v < 0.9 * np.nanmax(field.V))
+    cand, v = cand[ok], v[ok]
+    picked = []
+    for i in np.argsort(-v):
+        if len(picked) == 5:
+            break
+        if all(np.linalg.norm(cand[i] - q) > 0.25 * np.linalg.norm(hi - lo) for q in picked):
+            picked.append(cand[i])
+    paths = field.descend(np.array(picked)) if picked else None
+    plot_slices(field, z=[zk], axes=[ax], paths=paths, band=0.25 * (hi[2] - lo[2]))
 
 
 def _sample_starts(field, k):

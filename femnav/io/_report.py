@@ -40,7 +40,7 @@ def run_compare_cli(scene_path, out_md, out_png=None, n_paths=200, seed=0, *,
     scene = load_scene(scene_path)
     res = compare(scene.problem, methods, n_paths=n_paths, seed=seed,
                   h=h if h is not None else scene.h, order=scene.order, **compare_kwargs)
-    text = f"# femnav compare {scene_path}\n\n" + res.table()
+    text = f"# femnav compare {scene_path}\n\n" + res.table
     with atomic_path(out_md) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)

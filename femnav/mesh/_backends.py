@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._simplex import orient, volumes
-from ..errors import MeshError, MeshOptionError
+from ..errors import MeshError, MeshOptionError, install_hint
 from ..geometry import inside_contours
 
 __all__ = ["PSLG", "MESHERS_2D", "MESHERS_3D", "LICENCES", "DEFAULT_MESHER_2D",
@@ -86,8 +86,9 @@ def require(mesher: str):
     try:
         return importlib.import_module(mod)
     except ImportError:
+        extra = f"{install_hint(mesher)}, or " if mesher in ("cdt", "gmsh") else ""
         raise MeshOptionError(f"mesher={mesher!r} needs the package {pip!r}, which is not installed: "
-                        f"pip install {pip} (licence: {lic})") from None
+                              f"{extra}pip install {pip} (licence: {lic})") from None
 
 
 def check_mesher(mesher, dim: int) -> str:

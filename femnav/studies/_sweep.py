@@ -18,7 +18,7 @@ import numpy as np
 
 from .._progress import stage
 from .._validate import count, seed_sequence
-from ..errors import FemnavError, InputError
+from ..errors import FemnavError, InputError, install_hint
 
 if TYPE_CHECKING:  # pandas comes with the dask extra; sweep imports it when it runs
     import pandas as pd
@@ -149,8 +149,8 @@ def sweep(make_problem: Callable[..., Any], params: Mapping[str, list], *,
     try:
         import pandas as pd
     except ImportError:  # pragma: no cover - pandas comes with the dask extra
-        raise FemnavError("femnav.sweep returns a pandas DataFrame: pip install "
-                          "'femnav[dask]'") from None
+        raise FemnavError("femnav.sweep returns a pandas DataFrame: "
+                          + install_hint("dask")) from None
 
     names = list(params)
     combos = [dict(zip(names, vals)) | {"replicate": r}
@@ -176,8 +176,8 @@ def _run_distributed(client, task_args):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise FemnavError("femnav.sweep runs its tasks on dask.distributed: pip install "
-                          "'femnav[dask]', or pass client='serial'") from None
+        raise FemnavError("femnav.sweep runs its tasks on dask.distributed: "
+                          + install_hint("dask") + ", or pass client='serial'") from None
     own = None
     if client is None:
         import os

@@ -1,11 +1,11 @@
 """The catalogue of bad inputs and the errors they get.
 
-``test_errors.py`` checks every row; the README table "What happens when…" is
-generated from it::
+``test_errors.py`` checks every row; the table "What happens when…" of
+``docs/reference/bad_inputs.md`` is generated from it::
 
     python tests/bad_inputs.py        # prints the Markdown table
 
-and ``test_readme_table_is_current`` fails when the README's copy is stale.
+and ``test_docs_table_is_current`` fails when the page's copy is stale.
 """
 
 import warnings
@@ -188,7 +188,7 @@ def _tmp_file(name, data):
     written there)."""
     import tempfile
     from pathlib import Path
-    folder = Path(tempfile.gettempdir()) / "femnav-bad-inputs"  # a fixed name: the README
+    folder = Path(tempfile.gettempdir()) / "femnav-bad-inputs"  # a fixed name: the docs page
     folder.mkdir(exist_ok=True)                                   # table quotes the path
     path = folder / name
     path.write_bytes(data)

@@ -105,7 +105,7 @@ def test_order_and_solver_errors():
         fn.solve(p, h=0.5, solver="magic")
 
 
-# -- the catalogue behind the README table "What happens when…" -----------------
+# -- the catalogue behind the table "What happens when…" (docs/reference/bad_inputs.md)
 import re  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -120,12 +120,12 @@ def test_bad_input_catalogue(what, thunk, exc, tmp_path, monkeypatch):
     assert not list(tmp_path.iterdir())  # nothing written
 
 
-def test_readme_table_is_current():
+def test_docs_table_is_current():
     def norm(s):
         return re.sub(r"[-+]?\d[\d.e+-]*", "#", s)
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    m = re.search(r"<!-- bad-inputs:start -->\n(.*?)\n<!-- bad-inputs:end -->", readme, re.S)
-    assert m, "README lacks the bad-inputs table markers"
+    page = Path(__file__).resolve().parents[1] / "docs" / "reference" / "bad_inputs.md"
+    m = re.search(r"<!-- bad-inputs:start -->\n(.*?)\n<!-- bad-inputs:end -->", page.read_text(), re.S)
+    assert m, f"{page} lacks the bad-inputs table markers"
     assert norm(m.group(1).strip()) == norm(markdown_table().strip()), \
-        "README table is stale: regenerate with `python tests/bad_inputs.py`"
+        f"the table in {page} is stale: regenerate with `python tests/bad_inputs.py`"

@@ -98,22 +98,23 @@ def test_bad_scene_exit_code(tmp_path, capsys):
 
 
 def test_readme_python_example_runs(tmp_path, monkeypatch):
-    """The README's five-line example matches the real API (run at a coarser h)."""
+    """The README's example matches the real API (run at a coarser h; every block of the
+    README and docs/ also runs as is in tests/test_docs_snippets.py)."""
     import re
 
     text = (ROOT / "README.md").read_text()
-    code = re.search(r"## In Python\n\n```python\n(.*?)```", text, re.S).group(1)
+    code = re.search(r"## Example\n.*?```python\n(.*?)```", text, re.S).group(1)
     monkeypatch.chdir(tmp_path)
     exec(code.replace("h=0.1", "h=0.5"), {})
     assert (tmp_path / "out.vtu").exists()
 
 
-def test_readme_scene_example_parses():
+def test_docs_scene_example_parses():
     import re
 
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "reference" / "scene_files.md").read_text()
     toml = re.search(r"this one shows every feature:\n\n```toml\n(.*?)```", text, re.S).group(1)
-    scene = fn.parse_scene(toml, "README.md")
+    scene = fn.parse_scene(toml, "scene_files.md")
     assert set(scene.problem.world.obstacles) == {"west", "post", "ring"}
     assert scene.goal_h == 0.05 and scene.order == 1
 

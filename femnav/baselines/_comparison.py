@@ -390,8 +390,8 @@ def compare(world_or_problem: World | NavigationProblem, methods: Sequence[str] 
         speed rule (module docstring).
     dt, t_max : float, optional
         Rollout step, default ``min(h²/(4σ²_max), h / (2 u₉₅))`` (h the mean mesh
-        edge, u₉₅ the 95th percentile of femnav's |u*| over the free space), and
-        time limit, default 10 · domain size / median |u*|.
+        edge, u₉₅ the 95th percentile of femnav's ``|u*|`` over the free space), and
+        time limit, default 10 · domain size / median ``|u*|``.
     record : int
         Paths kept per method for the figure.
 

@@ -68,13 +68,12 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
 
     The problem's world chooses the discretisation:
 
-    ========================================  =========================  ==================
-    world                                     discretisation             field
-    ========================================  =========================  ==================
-    :class:`~femnav.World`, :class:`~femnav.World3D`  body-fitted P1/P2 mesh     :class:`~femnav.fem.NavigationField`
-    :class:`~femnav.ImplicitWorld` (2–6D)     Cartesian grid             :class:`~femnav.grid.GridFieldND`
-    :class:`~femnav.CSpace` (SE(2) robot)     periodic (x, y, θ) mesh    :class:`~femnav.cspace.CSpaceField`
-    ========================================  =========================  ==================
+    * :class:`~femnav.World`, :class:`~femnav.World3D`: a body-fitted P1/P2 mesh, a
+      :class:`~femnav.fem.NavigationField`;
+    * :class:`~femnav.ImplicitWorld` (2–6D): a Cartesian grid, a
+      :class:`~femnav.grid.GridFieldND`;
+    * :class:`~femnav.CSpace` (an SE(2) robot): a periodic (x, y, θ) mesh, a
+      :class:`~femnav.cspace.CSpaceField`.
 
     Parameters
     ----------

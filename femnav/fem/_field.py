@@ -180,7 +180,7 @@ class NavigationField(FieldMethods):
         """``(n_vertices,)`` in [0, 1]: how far V, rather than Ψ, is linear near a vertex
         (:attr:`blend` when given, as by a loaded field).
 
-        From the local κh + |f|h/σ²_min (κ = √(2q/(λσ²_min)), h the vertex's
+        From the local ``κh + |f|h/σ²_min`` (κ = √(2q/(λσ²_min)), h the vertex's
         mean cell size): 0 below 0.1 (Ψ smooth on the mesh: wall layers,
         Laplace), 1 above 0.5 (Ψ far from linear across a cell, the plane waves the
         fitted reaction is exact for: V is linear).

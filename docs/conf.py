@@ -6,7 +6,8 @@ Build (offline, warnings are errors)::
     sphinx-build -W --keep-going docs docs/_build/html
 
 Pages are MyST Markdown; the API reference is generated from ``femnav.__all__``
-(``reference/api.md`` is written here, at configuration time); the gallery runs
+(``reference/api.md`` is rewritten here when a name was added or removed;
+``tests/test_docs_snippets.py`` checks the tracked copy is current); the gallery runs
 ``examples/ex*.py`` with ``FEMNAV_EXAMPLES_COARSE=1`` (the tests' coarse mode) and shows
 the figures each example writes to its ``--figures`` folder.
 """
@@ -92,14 +93,20 @@ def _write_api_page() -> None:
 _write_api_page()
 
 # -- gallery: examples/ex*.py in coarse mode --------------------------------------------
-#: the two slowest examples in coarse mode (ex11 133 s, ex12 97 s measured) are shown
-#: with their code but not executed here; tests/test_examples.py runs them
-NOT_EXECUTED = ("ex11_double_integrator_4d.py", "ex12_arm.py")
+#: the slowest examples in coarse mode are shown with their code and their tracked figure
+#: (examples/figures/) but not executed here; tests/test_examples.py runs every example.
+#: Seconds in coarse mode (tests) / in this build beside other jobs (load 6 on 2 cores):
+#: ex11 133 / –, ex12 97 / –, ex13 33 / 169, ex08 – / 74, ex09 24 / 72. The rest take
+#: 4–34 s each, about 2 minutes in all on that loaded machine.
+NOT_EXECUTED = ("ex08", "ex09", "ex11", "ex12", "ex13")
 _FIGS = Path(tempfile.mkdtemp(prefix="femnav-gallery-"))
 
 
 def _reset_argv(gallery_conf, script_vars):
-    """Each example writes its figures to its own folder (picked up by the scraper)."""
+    """Each example writes its figures to its own folder (picked up by the scraper), and
+    finds its data beside itself: ``__file__`` is set as ``python examples/exNN.py`` sets it
+    (sphinx-gallery leaves it out; this hook runs once the example's globals exist)."""
+    script_vars["example_globals"]["__file__"] = str(script_vars["src_file"])
     out = _FIGS / Path(script_vars["src_file"]).stem
     out.mkdir(parents=True, exist_ok=True)
     return ["--figures", str(out)]
@@ -121,13 +128,19 @@ def _figure_scraper(block, block_vars, gallery_conf):
     return rst + matplotlib_scraper(block, block_vars, gallery_conf)
 
 
-def _rst_docstring(text: str) -> str:
+def _rst_docstring(text: str, name: str) -> str:
     """An example's docstring as reStructuredText: its first line becomes the page title
     (the examples' docstrings are plain prose for ``help()`` and the terminal), and a ``|``
     outside double back-quotes is literal (``|x|`` is a norm, not a substitution)."""
     import re
 
     head, _, rest = text.strip("\n").partition("\n")
+    figures = sorted((ROOT / "examples" / "figures").glob(f"{name[:4]}_*.png"))
+    if name[:4] in NOT_EXECUTED and figures:  # not run here: its tracked figures
+        rest += ("\n\nNot run in the documentation build (too slow); the figures below are the "
+                 "tracked ones of ``examples/figures/``, made at full size.\n\n")
+        rest += "\n\n".join(f".. image:: /../examples/figures/{f.name}\n   :alt: {f.stem}\n"
+                             for f in figures)
     parts = re.split(r"(``.*?``)", rest, flags=re.S)
     rest = "".join(q if q.startswith("``") else q.replace("|", "\\|") for q in parts)
     return f"{head}\n{'=' * (2 * len(head))}\n{rest}\n"
@@ -145,7 +158,8 @@ def _patch_gallery_parser() -> None:
         out = list(original(source_file, return_node=return_node))
         blocks = out[1]
         if blocks and blocks[0].type == "text" and Path(source_file).name.startswith("ex"):
-            blocks[0] = blocks[0]._replace(content=_rst_docstring(blocks[0].content))
+            blocks[0] = blocks[0]._replace(content=_rst_docstring(blocks[0].content,
+                                                                   Path(source_file).name))
         return tuple(out)
 
     split.femnav = True
@@ -157,7 +171,7 @@ _patch_gallery_parser()
 sphinx_gallery_conf = {
     "examples_dirs": str(ROOT / "examples"),
     "gallery_dirs": "auto_examples",
-    "filename_pattern": r"/ex(?!11_|12_)\d\d_.*\.py$",
+    "filename_pattern": r"/ex(?!%s)\d\d_.*\.py$" % "|".join(n[2:] + "_" for n in NOT_EXECUTED),
     "ignore_pattern": r"make_gallery\.py",
     "example_extensions": {".py"},
     "reset_argv": _reset_argv,

@@ -49,6 +49,11 @@ SLOW_MODULES = {
     "test_mppi.py",  # 20 s, 3 tests: 13.2 s, 6.7 s
     "test_min_time.py",  # 13 s, 3 tests: the maze fixture 9.1 s, shared by two of them
     "test_compare.py",  # 21 s at 47f602e, 5 tests: the sphere_run fixture 16.9 s, used by 3
+    # the documentation: every python block of README.md and docs/ in its own process
+    # (about 35 blocks, 3–40 s each beside other jobs), and the Sphinx build with part of
+    # the gallery plus headless Chromium (3–6 min)
+    "test_docs_snippets.py",
+    "test_docs_build.py",
 }
 
 #: single tests in the slow lane (``module::function``, every parameter): seconds

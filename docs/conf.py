@@ -51,7 +51,8 @@ suppress_warnings = ["myst.header", "config.cache"]
 
 html_theme = "furo"
 html_title = f"femnav {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_favicon = "_static/femnav.svg"
 
 # -- API: every public name of femnav.__all__ ------------------------------------------
 autosummary_generate = True

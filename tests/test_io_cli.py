@@ -106,7 +106,7 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     code = re.search(r"## Example\n.*?```python\n(.*?)```", text, re.S).group(1)
     monkeypatch.chdir(tmp_path)
     exec(code.replace("h=0.1", "h=0.5"), {})
-    assert (tmp_path / "out.vtu").exists()
+    assert (tmp_path / "room.vtu").exists()
 
 
 def test_docs_scene_example_parses():

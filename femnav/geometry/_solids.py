@@ -311,13 +311,21 @@ def capsule(p0: ArrayLike, p1: ArrayLike, radius: float) -> Solid:
                  {"kind": "capsule"})
 
 
-def _unreadable(p, exc) -> str:
-    """The message for a mesh file trimesh cannot parse (``exc`` its exception)."""
+def _not_an_stl(p) -> str | None:
+    """Why a ``.stl`` file can be no STL at all (None if it could be one)."""
     size = p.stat().st_size
     head = p.read_bytes()[:5] if size else b""
     if p.suffix.lower() == ".stl" and head.lower() != b"solid" and (size - 84) % 50:
-        why = (f"it is neither an ASCII STL (which starts with 'solid') nor a binary STL "
-               f"(84 + 50·n bytes; this file has {size})")
+        return (f"it is neither an ASCII STL (which starts with 'solid') nor a binary STL "
+                f"(84 + 50·n bytes; this file has {size})")
+    return None
+
+
+def _unreadable(p, exc) -> str:
+    """The message for a mesh file trimesh cannot parse (``exc`` its exception)."""
+    why = _not_an_stl(p)
+    if why:
+        pass
     elif isinstance(exc, ImportError) or isinstance(exc, UnicodeError):
         why = "its contents are not text or binary data of a known mesh format"
     else:
@@ -368,6 +376,8 @@ def mesh_from_file(path: str | Path) -> Solid:
     except Exception as exc:
         raise GeometryError(_unreadable(p, exc)) from None
     if not isinstance(tm, trimesh.Trimesh) or len(tm.faces) == 0:
+        if _not_an_stl(p):  # trimesh ≥ 5 returns an empty mesh for such bytes, not an error
+            raise GeometryError(_unreadable(p, None))
         raise GeometryError(f"mesh file {str(p)!r} holds no triangles")
     tm.merge_vertices()
     tm.update_faces(tm.nondegenerate_faces())

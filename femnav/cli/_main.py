@@ -162,7 +162,8 @@ def build_parser():
     c.add_argument("--seed", type=_seed, default=0, help="random seed (a whole number >= 0)")
     c.add_argument("--h", type=_positive_float,
                    help="mesh size / grid spacing (default: the scene's)")
-    c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: random free points)")
+    c.add_argument("--starts", help="start points 'x,y;x,y;...' (default: free points spread "
+                   "over the free space, away from the goals)")
     c.add_argument("--methods", default=",".join(METHODS_DEFAULT),
                    help="comma-separated subset of the methods")
     w = sub.add_parser("sweep", formatter_class=fmt, help="solve a scene for every "

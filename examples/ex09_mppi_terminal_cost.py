@@ -13,7 +13,7 @@ an obstacle. Three controllers drive the same noisy robot
   ``w·|x − goal|`` (w = V(x0)/|x0 − goal|, so both guesses agree at the start).
 
 Each MPPI runs with a short and a long horizon. What the numbers show (see the
-README's table): with V as its terminal cost MPPI reaches the goal at every
+table in docs/validation/mppi.md): with V as its terminal cost MPPI reaches the goal at every
 horizon more often than with the straight-line guess, which makes MPPI press
 into the obstacle between robot and goal (the case MPPI users report for goals
 behind the robot in a corridor); u* needs ~30–500× less compute per step. Held

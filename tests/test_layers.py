@@ -1,6 +1,6 @@
 """The package's architecture, checked from its source: layers, no cycles, private modules.
 
-femnav's subpackages follow the data flow (README, "Package layout")::
+femnav's subpackages follow the data flow (docs/explanation/package_layout.md)::
 
     errors, _validate, _simplex, _compat, _version, _progress
       < geometry < mesh < problem < linalg < field < paths

@@ -19,7 +19,7 @@ every field. In a wall layer, where Ψ is linear across a cell, both gradients
 are the exact one and η_T is small, as is the true error of the log-space
 evaluation; where V is curved on the mesh scale (goals, corners, κh ≳ 1) η_T
 is large. Effectivity (estimate / true error) is measured in
-``tests/test_error_estimate.py`` and the README. P1 only: the patch recovery of
+``tests/test_error_estimate.py`` and docs/validation/error_estimates.md. P1 only: the patch recovery of
 a P2 field is not of higher order than its own gradient.
 
 Excluded cells (η_T = 0, returned as ``excluded``), where V_h's error is that

@@ -14,6 +14,7 @@ the figures each example writes to its ``--figures`` folder.
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import sys
@@ -101,6 +102,7 @@ _write_api_page()
 #: 4–34 s each, about 2 minutes in all on that loaded machine.
 NOT_EXECUTED = ("ex08", "ex09", "ex11", "ex12", "ex13")
 _FIGS = Path(tempfile.mkdtemp(prefix="femnav-gallery-"))
+atexit.register(shutil.rmtree, _FIGS, ignore_errors=True)
 
 
 def _reset_argv(gallery_conf, script_vars):

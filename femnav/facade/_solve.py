@@ -64,7 +64,7 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
 
 def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
           mesh: WorldMesh | CSpaceMesh | None = None, options: SolverOptions | None = None,
-          adapt: dict[str, Any] | None = None, **kwargs: Any) -> Field | GridField:
+          adapt: dict[str, Any] | None = None, **kwargs: Any) -> Field | GridField | TimeField:
     """Solve a navigation problem; return its field (see :class:`femnav.field.Field`).
 
     The problem's world chooses the discretisation:
@@ -206,7 +206,8 @@ def _horizon(problem: NavigationProblem, h: Any, kind: str, order: int, mesh: An
         raise ProblemError(f"solve got the keyword {bad[0]!r}; a problem with a horizon accepts "
                            f"h, mesh, options, {', '.join(HORIZON_KEYWORDS)}")
     scheme = kwargs.pop("time_scheme", "euler")
-    return solve_horizon(problem, h, mesh=mesh, options=opts, scheme=scheme, **kwargs)
+    field: TimeField = solve_horizon(problem, h, mesh=mesh, options=opts, scheme=scheme, **kwargs)
+    return field
 
 
 def _adaptive(problem: NavigationProblem, h: Any, mesh: Any, order: int, opts: SolverOptions,

@@ -40,7 +40,8 @@ _LAZY = {
                      "solve_implicit"], ".facade"),
     "compare": ".baselines",
     "progress": "._progress",
-    **dict.fromkeys(["load_scene", "parse_scene", "load_field"], ".io"),
+    **dict.fromkeys(["load_scene", "parse_scene", "load_field", "load_map", "read_map",
+                     "read_places", "write_map"], ".io"),
     "sweep": ".studies",
 }
 
@@ -75,7 +76,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
                            polygon, rectangle, star, two_corridor_world)
     from .grid import GridFieldND
-    from .io import load_field, load_scene, parse_scene
+    from .io import load_field, load_map, load_scene, parse_scene, read_map, read_places, write_map
     from .linalg import SolverOptions
     from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d
     from .paths import Certificate, Descent, FeynmanKac, Rollouts

@@ -29,6 +29,7 @@ from ._occupancy import FREE, OCCUPIED, UNKNOWN, occupancy_classes, occupancy_wo
 from ._world2d import World
 from ._world3d import World3D
 from ._implicit import ImplicitWorld
+from ._outline import OutlineDistance, implicit_twin
 from ._solids import (
     Solid,
     Surface,
@@ -70,6 +71,8 @@ __all__ = [
     "Surface",
     "World3D",
     "ImplicitWorld",
+    "OutlineDistance",
+    "implicit_twin",
     "box3",
     "ball",
     "cylinder",

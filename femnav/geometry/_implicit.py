@@ -16,6 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..errors import GeometryError
+from ._frame import MapFrame
 from ._parts import set_parts
 
 __all__ = ["ImplicitWorld", "MAX_DIM"]
@@ -60,6 +61,11 @@ class ImplicitWorld:
         (default) with the first-order distance ``f/|∇f|``, which a strongly curved
         surface can make larger than the true one. Exits, the Brownian bridge
         and the field use ``f/|∇f|`` either way.
+    frame : MapFrame, optional
+        The raster map the world was built from (``fn.load_map(..., route="grid")``).
+    costs : dict of str to float, optional
+        Boundary costs the world suggests for some parts (a map's ``"unknown"``);
+        a :class:`~femnav.NavigationProblem` uses them where its own do not name the part.
 
     Raises
     ------
@@ -72,6 +78,8 @@ class ImplicitWorld:
     obstacles: Mapping = field(default_factory=dict)
     goals: Mapping = field(default_factory=dict)
     lower_bounds: tuple = ()
+    frame: object = None
+    costs: Mapping = field(default_factory=dict)
 
     def __post_init__(self):
         try:
@@ -101,6 +109,14 @@ class ImplicitWorld:
             raise GeometryError(f"lower_bounds: {bad[0]!r} is not an obstacle; accepted: "
                                 f"{tuple(self.obstacles)}")
         object.__setattr__(self, "lower_bounds", lb)
+        if self.frame is not None and not isinstance(self.frame, MapFrame):
+            raise GeometryError(f"frame must be a femnav MapFrame or None, got "
+                                f"{type(self.frame).__name__}")
+        if not isinstance(self.costs, Mapping) or any(k not in self.part_names
+                                                      for k in self.costs):
+            raise GeometryError(f"costs={self.costs!r} must map part names of this world "
+                                "to costs")
+        object.__setattr__(self, "costs", dict(self.costs))
 
     @property
     def dim(self) -> int:

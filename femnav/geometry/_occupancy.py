@@ -274,6 +274,9 @@ def occupancy_world(world_cls, classes, frame: MapFrame, *, unknown="obstacle", 
                          f"{MAX_SIMPLIFY_CELLS} cells ({MAX_SIMPLIFY_CELLS * r:.6g} in map "
                          "units), so that no outline reaches a cell centre")
     min_cells = 1.0 if min_area is None else _cells("min_area", min_area, r * r)
+    if not np.any((classes == FREE) | ((classes == UNKNOWN) & (policy == "free"))):
+        raise GeometryError(f"the map has no free cell ({frame.shape[0]} x {frame.shape[1]} "
+                            "cells, all occupied or unknown)")
     goal_shapes = _goal_shapes(goals, frame, classes, policy == "free")
     from scipy import ndimage
 

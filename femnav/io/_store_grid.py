@@ -34,7 +34,8 @@ from .._version import __version__
 from ..errors import FemnavError
 from ..geometry import ImplicitWorld
 from ..grid import GridFieldND
-from ._stored import FORMAT, FileKeys, file_array, missing_callables, plain_costs, stored_problem
+from ._stored import (FORMAT, FileKeys, file_array, frame_meta, missing_callables, plain_costs,
+                      stored_frame, stored_problem)
 
 __all__ = ["NodeFunction", "StoredImplicitWorld", "grid_meta", "load_grid_field"]
 
@@ -182,6 +183,9 @@ def grid_meta(fld: GridFieldND, chunk: int = 1 << 18) -> tuple[dict, dict]:
             "missing": sorted(set(missing)),
             "degenerate": bool(getattr(problem, "degenerate", False)),
             "info": _info(fld.info)}
+    frame = frame_meta(world)
+    if frame is not None:
+        meta["frame"] = frame
     return meta, arrays
 
 
@@ -244,7 +248,8 @@ def load_grid_field(meta: FileKeys, arrays: FileKeys) -> GridFieldND:
         world = StoredImplicitWorld(bounds=bounds, periodic=tuple(periodic),
                                     obstacles={k: funcs[k] for k in obstacles},
                                     goals={k: funcs[k] for k in goals},
-                                    lower_bounds=tuple(meta["lower_bounds"]), source=src)
+                                    lower_bounds=tuple(meta["lower_bounds"]),
+                                    frame=stored_frame(meta), source=src)
     except FemnavError as exc:
         raise bad("obstacles", f"the stored parts make no world ({exc})") from None
     names = list(world.part_names)

@@ -18,7 +18,8 @@ import numpy as np
 from .._version import __version__
 from ..cspace import CSpaceField, cspace_arrays, cspace_from_arrays, extruded_mesh
 from ..errors import FemnavError
-from ._stored import FORMAT, FileKeys, missing_callables, plain_costs, stored_problem
+from ._stored import (FORMAT, FileKeys, frame_meta, missing_callables, plain_costs,
+                      stored_frame, stored_problem)
 
 if TYPE_CHECKING:  # annotations only (the loader imports the mesh slice on use)
     from ..fem import NavigationField
@@ -44,6 +45,8 @@ class StoredWorld:
         Vertices of every boundary facet ...
     facet_part : (k,) int
         ... and the index of its part.
+    frame : MapFrame or None
+        The raster map the original world was built from.
     """
 
     part_names: tuple
@@ -53,6 +56,7 @@ class StoredWorld:
     locator: object = None
     facet_points: np.ndarray = None
     facet_part: np.ndarray = None
+    frame: object = None
 
     def part_class(self, name: str) -> str:
         return self.classes[name]
@@ -142,6 +146,9 @@ def mesh_meta(fld: NavigationField) -> tuple[dict, dict]:
             "names": names, "classes": {n: wm.part_class.get(n, "obstacle") for n in names},
             "costs": costs, "missing": sorted(set(missing)),
             "degenerate": bool(getattr(problem, "degenerate", False))}
+    frame = frame_meta(problem.world)
+    if frame is not None:
+        meta["frame"] = frame
     return meta, arrays
 
 
@@ -222,7 +229,8 @@ def load_mesh_field(meta: FileKeys, arrays: FileKeys) -> NavigationField:
         np.zeros(0, int)
     world = StoredWorld(tuple(meta["names"]), dict(meta["classes"]),
                         float(np.linalg.norm(hi - lo)), int(meta["dim"]),
-                        PointLocator(p.T, t.T), np.concatenate(fpts), fpart)
+                        PointLocator(p.T, t.T), np.concatenate(fpts), fpart,
+                        stored_frame(meta))
     problem = stored_problem(world, meta, arrays)
     info = {"loaded_from": src, "femnav_version": meta["femnav"], "mesh": wm.stats}
     if meta.get("stored_order", meta["order"]) != meta["order"]:

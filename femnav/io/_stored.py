@@ -18,7 +18,7 @@ from .._validate import finite, psd, spd
 from ..errors import FemnavError
 
 __all__ = ["FORMAT", "StoredProblem", "NotStored", "FileKeys", "plain_costs",
-           "missing_callables", "stored_problem", "file_array"]
+           "missing_callables", "stored_problem", "file_array", "frame_meta", "stored_frame"]
 
 FORMAT = "femnav-field/1"
 
@@ -244,3 +244,26 @@ def stored_problem(world, meta: FileKeys, arrays: FileKeys) -> StoredProblem:
     costs = {str(k): finite(f"costs[{k!r}]", v, error=err("costs")) for k, v in costs.items()}
     return StoredProblem(world, sigma, lam, alpha, costs, R, G, tuple(meta["missing"]), src,
                          degenerate)
+
+
+def frame_meta(world) -> dict | None:
+    """The JSON description of a map world's :class:`~femnav.MapFrame` (None without one)."""
+    frame = getattr(world, "frame", None)
+    if frame is None:
+        return None
+    return {"resolution": float(frame.resolution), "shape": [int(v) for v in frame.shape],
+            "origin": [float(v) for v in frame.origin]}
+
+
+def stored_frame(meta: FileKeys):
+    """The :class:`~femnav.MapFrame` a field file keeps (None when it has none)."""
+    from ..geometry import MapFrame
+
+    spec = meta.get("frame")
+    if spec is None:
+        return None
+    try:
+        return MapFrame(spec["resolution"], tuple(spec["shape"]), tuple(spec["origin"]))
+    except (FemnavError, KeyError, TypeError, ValueError) as exc:
+        raise FemnavError(f"{meta.source!r}: key 'frame' = {spec!r} is no map frame ({exc}); "
+                          "the file was edited or damaged") from None

@@ -325,5 +325,64 @@ BAD_INPUTS += [
 ]
 
 
+_MAP_YAML = dict(image="m.pgm", resolution="0.1", origin="[0.0, 0.0, 0.0]", negate="0",
+                 occupied_thresh="0.65", free_thresh="0.196")
+
+
+def _load_map(pgm=None, goal=(0.15, 0.15, 0.05), data=None, **over):
+    """fn.load_map on a map written beside the catalogue (the map: 6 x 6 free cells unless
+    ``pgm`` is given as rows of pixel values, or ``data`` as the image file's bytes)."""
+    keys = {**_MAP_YAML, **over}
+    if data is None:
+        rows = np.full((6, 6), 254) if pgm is None else np.asarray(pgm)
+        data = f"P5\n{rows.shape[1]} {rows.shape[0]}\n255\n".encode() + \
+            rows.astype(np.uint8).tobytes()
+    _tmp_file("m.pgm", data)
+    text = "".join(f"{k}: {v}\n" for k, v in keys.items() if v is not None)
+    return fn.load_map(_tmp_file("m.yaml", text.encode()), goals={"g": goal})
+
+
+def _cut_off():
+    rows = np.full((6, 6), 254)
+    rows[:, 3] = 0
+    return rows
+
+
+def _non_utf8_yaml():
+    return fn.load_map(_tmp_file("m.yaml", b"image: m\xe9.pgm\n"), goals={"g": (0, 0, 1)})
+
+
+#: issue 33: ROS map files
+BAD_INPUTS += [
+    ("a map YAML without `resolution`", lambda: _load_map(resolution=None), fn.FemnavError),
+    ("a map YAML whose image is missing", lambda: _load_map(image="gone.pgm"),
+     fn.FemnavError),
+    ("a map YAML with mode: fancy", lambda: _load_map(mode="fancy"), fn.FemnavError),
+    ("a map YAML with occupied_thresh: 1.5", lambda: _load_map(occupied_thresh="1.5"),
+     fn.FemnavError),
+    ("a map YAML with free_thresh ≥ occupied_thresh", lambda: _load_map(free_thresh="0.7"),
+     fn.FemnavError),
+    ("a map YAML with resolution: 0", lambda: _load_map(resolution="0"), fn.FemnavError),
+    ("a map YAML with resolution: .nan", lambda: _load_map(resolution=".nan"), fn.FemnavError),
+    ("an all-occupied map", lambda: _load_map(np.zeros((6, 6))), fn.GeometryError),
+    ("a map whose free space is cut off from the goal", lambda: _load_map(_cut_off()),
+     fn.GeometryError),
+    ("a map goal outside the map", lambda: _load_map(goal=(2.0, 0.2, 0.05)), fn.GeometryError),
+    ("a map goal in an occupied cell", lambda: _load_map(_cut_off(), goal=(0.35, 0.2, 0.05)),
+     fn.GeometryError),
+    ("a map goal in an unknown cell",
+     lambda: _load_map(np.where(np.arange(6) >= 3, 205, 254)[None].repeat(6, 0),
+                       goal=(0.35, 0.2, 0.05)), fn.GeometryError),
+    ("a map image over the size budget (checked before decoding)",
+     lambda: _load_map(data=b"P5\n20000 10000\n255\n"), fn.FemnavError),
+    ("a truncated PGM", lambda: _load_map(data=b"P5\n6 6\n255\n\x00\x00"), fn.FemnavError),
+    ("a corrupt PNG", lambda: _load_map(data=b"\x89PNG\r\n\x1a\n" + bytes(40)),
+     fn.FemnavError),
+    ("a 16-bit PGM with maxval 65536",
+     lambda: _load_map(data=b"P5\n2 2\n65536\n" + bytes(8)), fn.FemnavError),
+    ("a map YAML that is not UTF-8", _non_utf8_yaml, fn.FemnavError),
+]
+
+
 if __name__ == "__main__":
     print(markdown_table())

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -152,14 +153,41 @@ def read_map_yaml(path: str | os.PathLike) -> MapFile:
     return MapFile(path, img, res, tuple(float(v) for v in origin), bool(neg), occ, free, mode)
 
 
+def _header_size(path):
+    """``(width, height)`` from a PNG's IHDR or a PGM's header, None if neither."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(512)
+    except OSError:
+        return None
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and len(head) >= 24 and head[12:16] == b"IHDR":
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if head[:2] in (b"P2", b"P5"):
+        text = b"\n".join(line.split(b"#")[0] for line in head[2:].split(b"\n"))
+        tokens = text.split()
+        if len(tokens) >= 2 and tokens[0].isdigit() and tokens[1].isdigit():
+            return int(tokens[0]), int(tokens[1])
+    return None
+
+
 def _pixels(meta: MapFile):
     """``shade (rows, cols)`` in [0, 1] of the image rows as stored (top first), and
     ``opaque (rows, cols) bool``, checked against the size budget before decoding."""
     from PIL import Image, UnidentifiedImageError
 
     src = str(meta.image)
+    size = _header_size(meta.image)
+    if size is not None and size[0] * size[1] > MAX_MAP_CELLS:
+        w, h = size
+        raise FemnavError(f"image {src!r} has {w} x {h} = {w * h} cells, more than the "
+                          f"budget of {MAX_MAP_CELLS:.0e}; crop or downsample the map")
     try:
-        im = Image.open(meta.image)
+        with warnings.catch_warnings():  # the budget above stands for Pillow's bomb check
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            im = Image.open(meta.image)
+    except Image.DecompressionBombError as exc:
+        raise FemnavError(f"image {src!r} has more cells than the budget of "
+                          f"{MAX_MAP_CELLS:.0e} ({exc})") from None
     except (UnidentifiedImageError, ValueError, SyntaxError, OSError) as exc:
         raise FemnavError(f"image {src!r} is not a readable PGM/PNG ({exc})") from None
     with im:

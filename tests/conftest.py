@@ -54,6 +54,8 @@ SLOW_MODULES = {
 #: single tests in the slow lane (``module::function``, every parameter): seconds
 SLOW_TESTS = {
     "test_cli_robust.py::test_signals_one_line_and_no_temporary_files",  # 12.6 + 8.7
+    "test_voxels.py::test_voxelised_box_keeps_its_faces_and_matches_the_exact_box_world",  # 26
+    "test_voxels.py::test_voxelised_sphere_matches_the_exact_shell_within_a_voxel",  # 13.6
     "test_progress.py::test_cli_forced_progress",  # 14.3
     "test_implicit.py::test_closed_loop_in_four_dimensions_checks_the_users_functions",  # 11.8
     "test_simulate.py::test_optimality_certificate",  # 11.6

@@ -45,6 +45,34 @@ class World3D(WorldParts):
         self._init_parts(Solid)
         self.validate()
 
+    @classmethod
+    def from_voxels(cls, voxels, resolution: float, origin=(0.0, 0.0, 0.0), *,
+                    inflate: float = 0.0, goals: Mapping | None = None) -> "World3D":
+        """A world from occupancy voxels: marching cubes to manifold3d solids.
+
+        Parameters
+        ----------
+        voxels : (nx, ny, nz) bool or float
+            Occupied voxels (True, or a probability ≥ ½); ``voxels[i, j, k]`` covers
+            ``origin + resolution · ([i, i+1] × [j, j+1] × [k, k+1])``.
+        resolution : float
+            Voxel size, > 0.
+        origin : (x, y, z)
+            Corner of voxel (0, 0, 0).
+        inflate : float
+            Grow every obstacle by this radius (not the grid's box, which is the wall).
+        goals : dict of str to (x, y, z, radius) or Solid
+            At least one; each centre in a free voxel.
+
+        Returns
+        -------
+        World3D
+            Obstacles named ``"obstacle_<i>_<j>_<k>"`` after their first voxel.
+        """
+        from ._voxels import voxel_world
+
+        return voxel_world(cls, voxels, resolution, origin, inflate=inflate, goals=goals)
+
     @property
     def scale(self) -> float:
         """Size of the domain (largest side of its bounding box)."""

@@ -84,8 +84,18 @@ def _cmd_demo(args):
 
 
 def _cmd_solve(args):
+    from ..errors import InputError
     from ..io import load_scene
+    from ._mapcmd import MAP_ONLY_OPTIONS, cmd_solve_map, is_map_file
 
+    if is_map_file(args.scene):
+        return cmd_solve_map(args, _check_outputs, _sample_starts, _report)
+    given = [f"--{k}" for k in MAP_ONLY_OPTIONS if getattr(args, k, None) is not None]
+    if given:
+        raise InputError(f"{', '.join(given)} apply to a map file (.yaml), not to the scene "
+                         f"{args.scene!r}")
+    if args.output is None:
+        raise InputError("femnav solve SCENE.toml needs -o OUTPUT (.vtu, .vtk)")
     _check_outputs(args.output, args.plot)
     scene = load_scene(args.scene, allow_outside=getattr(args, "allow_outside", False))
     h = args.h if args.h is not None else scene.h

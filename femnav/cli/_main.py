@@ -16,6 +16,7 @@ import traceback
 
 from ._commands import (BACKENDS, METHODS_DEFAULT, cmd_compare, cmd_demo, cmd_export, cmd_info,
                         cmd_solve, cmd_sweep)
+from ._mapcmd import MAP_DEFAULTS
 
 __all__ = ["main", "build_parser", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
            "EXIT_TERMINATED", "BACKENDS"]
@@ -69,7 +70,18 @@ def _whole_arg(minimum):
     return whole
 
 
+def _non_negative_arg(text):
+    from .._validate import finite
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = text
+    return finite("value", value, 0.0)
+
+
 _positive_float, _positive_int = _argument(_float_arg), _argument(_whole_arg(1))
+_non_negative_float = _argument(_non_negative_arg)
 _seed = _argument(_whole_arg(0))
 
 
@@ -132,11 +144,14 @@ def build_parser():
     d.add_argument("--order", type=int, choices=(1, 2), default=1, help="element order")
     d.add_argument("--mesher", choices=MESHERS_2D, help="2D mesher (default: triangle; "
                    "cdt is the permissively licensed one)")
-    s = sub.add_parser("solve", help="solve a scene file", formatter_class=fmt,
+    s = sub.add_parser("solve", help="solve a scene file or a ROS map", formatter_class=fmt,
                        description="Solve the navigation problem of a TOML scene file and "
-                       "write V, Psi and grad V for ParaView.")
-    s.add_argument("scene", help="scene file (.toml)")
-    s.add_argument("-o", "--output", required=True, help="output field file (.vtu, .vtk)")
+                       "write V, Psi and grad V for ParaView; or of a ROS map (map.yaml + "
+                       "PGM/PNG) for --goal X,Y[,R] or --place NAME (minimum-time defaults: "
+                       "lam 0.05, sigma 0.3, alpha 1, obstacle cost 50).")
+    s.add_argument("scene", help="scene file (.toml) or map file (.yaml)")
+    s.add_argument("-o", "--output", help="output field file (.vtu, .vtk, .npz; required for "
+                   "a scene)")
     s.add_argument("--plot", help="also write a figure (.png, .pdf, .svg)")
     s.add_argument("--h", type=_positive_float, help="mesh size (default: the scene's)")
     s.add_argument("--order", type=int, choices=(1, 2), help="element order "
@@ -150,6 +165,19 @@ def build_parser():
                    help="P1 maximum principle: 'on' enforces it on every cell (first order "
                    "where the mesh is not an M-matrix, as 3D meshes often are), 'auto' repairs "
                    "only where a solve lost positivity, 'off' reports that as an error")
+    s.add_argument("--goal", help="map: the goal disc X,Y[,R] in map metres (R default "
+                   "max(2 cells, 0.1))")
+    s.add_argument("--place", help="map: the goal is this place of the places file")
+    s.add_argument("--places", help="map: places file (YAML/TOML name: {x, y, radius}); "
+                   "default <map>.places.yaml or places.yaml beside the map")
+    s.add_argument("--inflate", type=_non_negative_float,
+                   help="map: robot radius, grows every obstacle (m)")
+    s.add_argument("--unknown", help="map: unknown cells as 'obstacle' (default), 'free' or "
+                   "an exit cost COST")
+    for name in ("lam", "sigma", "alpha", "cost"):
+        s.add_argument(f"--{name}", type=_positive_float if name != "alpha" else
+                       _non_negative_float, help=f"map: {name} (default "
+                       f"{MAP_DEFAULTS[name]:g}; cost is the obstacles' and the wall's)")
     c = sub.add_parser("compare", formatter_class=fmt,
                        help="compare femnav, the paper's grid method and Rimon-Koditschek",
                        description="Compare femnav, the paper's grid method and "
@@ -195,7 +223,7 @@ def build_parser():
     return p
 
 
-_POINT_OPTIONS = ("--starts",)  # values that may begin with a minus sign ("-7,0;-2,6")
+_POINT_OPTIONS = ("--starts", "--goal")  # values that may begin with a minus sign ("-7,0;-2,6")
 _NUMBER = re.compile(r"^-\.?\d")
 
 

@@ -7,6 +7,7 @@ from ._files import (FIELD_FORMATS, FIGURE_FORMATS, atomic_path, check_output_pa
 from ._scene import Scene, load_scene, parse_scene, shape_from_spec
 from ._report import run_compare_cli
 from ._export import LETHAL, grid_of, write_costmap, write_grid
+from ._mapplot import map_corners, plot_map, plot_map_field
 from ._map import (MAP_MODES, MAX_MAP_CELLS, MapFile, load_map, read_map, read_map_image,
                    read_map_yaml, read_places, write_map)
 from ._store import FORMAT, StoredProblem, StoredWorld, load_field, save_field, save_npz
@@ -24,6 +25,9 @@ from ._plots import (
 
 __all__ = [
     "MAP_MODES",
+    "map_corners",
+    "plot_map",
+    "plot_map_field",
     "MAX_MAP_CELLS",
     "MapFile",
     "load_map",

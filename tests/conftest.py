@@ -49,6 +49,7 @@ SLOW_MODULES = {
     "test_mppi.py",  # 20 s, 3 tests: 13.2 s, 6.7 s
     "test_min_time.py",  # 13 s, 3 tests: the maze fixture 9.1 s, shared by two of them
     "test_compare.py",  # 21 s at 47f602e, 5 tests: the sphere_run fixture 16.9 s, used by 3
+    "test_floor_plan.py",  # 124 s, 5 tests: descent vs geodesic 44 s, certificate 36 s, CLI 34 s
 }
 
 #: single tests in the slow lane (``module::function``, every parameter): seconds

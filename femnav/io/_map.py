@@ -262,7 +262,8 @@ def read_map(path: str | os.PathLike) -> tuple[np.ndarray, MapFrame, MapFile]:
 def read_places(places) -> dict:
     """Named places ``{name: (x, y, radius[, yaw])}`` from a YAML/TOML file or a mapping.
 
-    A file holds ``name: {x: …, y: …, radius: …, yaw: …}`` (yaw optional, radians).
+    A file holds ``name: {x: …, y: …, radius: …, yaw: …}`` (yaw optional, radians); a
+    mapping may also give ``(x, y, radius[, yaw])`` tuples.
     """
     if isinstance(places, Mapping):
         doc, src = places, "places"
@@ -283,6 +284,8 @@ def read_places(places) -> dict:
         src = repr(str(p))
     out = {}
     for name, spec in doc.items():
+        if isinstance(spec, (tuple, list)) and len(spec) in (3, 4):  # already (x, y, r[, yaw])
+            spec = dict(zip(("x", "y", "radius", "yaw"), spec))
         if not isinstance(spec, Mapping):
             raise FemnavError(f"{src}: place {name!r} must be a mapping {{x, y, radius[, yaw]}}, "
                               f"got {spec!r}")

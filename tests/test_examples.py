@@ -211,6 +211,23 @@ def check_ex14(r, ns):
 
 
 #: Examples not yet binding RESULTS; remove a name once its example does.
+def check_ex15(r, ns):
+    """Floor-plan map, both routes: descents follow the fast-marching geodesic (rounded at
+    corners by about 1/κ), V ≈ √(2αλ/Σ)·d, and no path touches an obstacle."""
+    for route in ("mesh", "grid"):
+        q = r[route]
+        assert all(q["reached"].values()), q["reached"]
+        for name, ratio in q["ratio"].items():
+            # never shorter than the geodesic (up to the raster's error), at most
+            # a few corner roundings of 1/κ ≈ 4.5 cm longer (coarse mode: κ ≈ 22)
+            assert 0.98 <= ratio <= 1.06, (route, name, ratio)
+            assert 0.97 <= q["v_ratio"][name] <= 1.15, (route, name, q["v_ratio"][name])
+            assert q["clearance"][name] > 0.0, (route, name)
+    # the longest trips are the closest to the geodesic (the corners matter less)
+    m = r["mesh"]["ratio"]
+    assert m["store"] < m["office_a"] and m["lab"] < m["office_a"]
+
+
 LEGACY = set()
 
 CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
@@ -219,7 +236,8 @@ CHECKS = {"ex01_free_space.py": check_ex01, "ex02_corridors.py": check_ex02,
           "ex07_river.py": check_ex07_module, "ex08_double_integrator.py": check_ex08,
           "ex09_mppi_terminal_cost.py": check_ex09, "ex10_superposition.py": check_ex10,
           "ex11_double_integrator_4d.py": check_ex11, "ex12_arm.py": check_ex12,
-          "ex13_five_d.py": check_ex13, "ex14_adaptive.py": check_ex14}
+          "ex13_five_d.py": check_ex13, "ex14_adaptive.py": check_ex14,
+          "ex15_floor_plan.py": check_ex15}
 #: the slowest examples (seconds in coarse mode, measured): marked ``slow``
 SLOW = {"ex02_corridors.py", "ex06_grasping.py", "ex08_double_integrator.py",
         "ex09_mppi_terminal_cost.py"}

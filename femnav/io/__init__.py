@@ -9,7 +9,8 @@ from ._report import run_compare_cli
 from ._export import LETHAL, grid_of, write_costmap, write_grid
 from ._mapplot import map_corners, plot_map, plot_map_field
 from ._map import (MAP_MODES, MAX_MAP_CELLS, MapFile, load_map, read_map, read_map_image,
-                   read_map_yaml, read_places, write_map)
+                   read_map_yaml, read_places)
+from ._mapwrite import write_map
 from ._store import FORMAT, StoredProblem, StoredWorld, load_field, save_field, save_npz
 from ._plots import (
     plot_field,

@@ -69,6 +69,8 @@ def _fmm_distance(blocked, dx, origin, goal):
     phi0 = np.hypot(X - goal[0], Y - goal[1]) - goal[2]
     D = np.ma.filled(skfmm.distance(np.ma.MaskedArray(phi0, blocked), dx=dx).astype(float),
                      np.nan)
+    # blocked (and unreachable) cells far above every distance: descents turn away from them
+    D = np.where(np.isfinite(D), D, 2 * np.nanmax(D) + 1.0)
     return D, RegularGridInterpolator((cx, cy), D, bounds_error=False, fill_value=np.nan)
 
 
@@ -135,7 +137,8 @@ def run(n_paths=200, seed=0):
     nx, ny = int(round(12 / dx)), int(round(8 / dx))
     cx, cy = (np.arange(nx) + 0.5) * dx, (np.arange(ny) + 0.5) * dx
     X = np.stack(np.meshgrid(cx, cy, indexing="ij"), -1).reshape(-1, 2)
-    _, ref = _fmm_distance(_blocked(twin, X).reshape(nx, ny), dx, (0, 0), goal)
+    blocked = _blocked(twin, X).reshape(nx, ny)
+    _, ref = _fmm_distance(blocked, dx, (0, 0), goal)
     d_ref = ref(x0)
     rows = {}
     kappa = np.sqrt(2 * ALPHA / (LAM * SIGMA))

@@ -22,6 +22,10 @@ Named results: ``RESULTS["mesh"]`` and ``RESULTS["grid"]``, each with, per place
 route's ``seconds`` (world → field); ``RESULTS["geodesic"]`` (d per place) and
 ``RESULTS["kappa"]``.
 
+Measured (full mode, a loaded machine): mesh route 7.0 s, descents 1.0002–1.014× d,
+V/(√(2αλ/Σ) d) 1.005–1.034, clearance ≥ 0.019 m; grid route 1.2 s, descents
+1.02–1.06× d, V/(…) 0.71–0.82: at κh ≈ 4.5 on the map's cells the grid's V is low.
+
 Coarse mode (``FEMNAV_EXAMPLES_COARSE=1``, used by the tests): λ = 0.02,
 Σ = 0.2 (κ ≈ 22), mesh h = 0.05, fast marching on a 2× finer raster.
 

@@ -8,6 +8,10 @@ from ._scene import Scene, load_scene, parse_scene, shape_from_spec
 from ._report import run_compare_cli
 from ._export import (COSTMAP_MODES, FREE_LEVELS, LETHAL, UNKNOWN, costmap_frame, decode_costmap, grid_of,
                       read_costmap_scale, value_costmap, write_costmap, write_grid)
+from ._mapplot import map_corners, plot_map, plot_map_field
+from ._map import (MAP_MODES, MAX_MAP_CELLS, MapFile, load_map, read_map, read_map_image,
+                   read_map_yaml, read_places)
+from ._mapwrite import write_map
 from ._store import FORMAT, StoredProblem, StoredWorld, load_field, save_field, save_npz
 from ._plots import (
     plot_field,
@@ -22,6 +26,18 @@ from ._plots import (
 )
 
 __all__ = [
+    "MAP_MODES",
+    "map_corners",
+    "plot_map",
+    "plot_map_field",
+    "MAX_MAP_CELLS",
+    "MapFile",
+    "load_map",
+    "read_map",
+    "read_map_image",
+    "read_map_yaml",
+    "read_places",
+    "write_map",
     "grid_of",
     "write_grid",
     "write_costmap",

@@ -29,6 +29,9 @@ from ._domain import GridDomain
 
 __all__ = ["GridFieldND"]
 
+#: a point within this fraction of a cell from a grid line is on it (central differences)
+NODE_TOL = 1e-9
+
 
 @dataclass(frozen=True, eq=False)
 class GridFieldND(ProblemControls, FieldMethods):
@@ -109,7 +112,34 @@ class GridFieldND(ProblemControls, FieldMethods):
 
     def _eval_cells(self, i, t, want_grad=True):
         """V ``(K,)`` and ∇V ``(K, n)`` in the cells with lower corners ``i : (K, n)``
-        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner."""
+        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner.
+
+        On an axis where the point lies on a grid line (``t`` within ``NODE_TOL`` of
+        0 or 1) that component of ∇V is the central difference: the average of the
+        two adjacent cells' one-sided derivatives (where both cells have one; a
+        grid node of a radially symmetric field otherwise reads the forward
+        difference, ~14° off in 4D). Between grid lines the multilinear gradient."""
+        val, grad = self._eval_cells_onesided(i, t, want_grad)
+        if not want_grad or len(t) == 0:
+            return val, grad
+        shape = np.array(self.V.shape)
+        for k, per in enumerate(self.periodic):
+            for side, step in ((t[:, k] < NODE_TOL, -1), (t[:, k] > 1.0 - NODE_TOL, 1)):
+                j = np.flatnonzero(side & np.isfinite(grad[:, k]))
+                if not per:
+                    j = j[(i[j, k] + step >= 0) & (i[j, k] + step <= shape[k] - 2)]
+                if j.size == 0:
+                    continue
+                i2, t2 = i[j].copy(), t[j].copy()
+                i2[:, k] += step
+                t2[:, k] = 1.0 if step < 0 else 0.0
+                _, g2 = self._eval_cells_onesided(i2, t2, True)
+                ok = np.isfinite(g2[:, k])
+                grad[j[ok], k] = 0.5 * (grad[j[ok], k] + g2[ok, k])
+        return val, grad
+
+    def _eval_cells_onesided(self, i, t, want_grad=True):
+        """:meth:`_eval_cells` with the derivatives of the given cells only."""
         n = len(t)
         val = np.full(n, np.nan)
         grad = np.full((n, self.dim), np.nan) if want_grad else None

@@ -1,0 +1,89 @@
+"""The user's queries of a mesh field (``value``, ``gradient``, ``value_and_gradient``,
+``control``, one point and batches) bit for bit against golden arrays written by the
+implementation before the compiled query path (commit 82e8045, numpy evaluation and
+the numpy point-in-polygon ``part_at``).
+
+The fields are stored in ``tests/data/golden_fields_p{1,2}.npz`` (femnav's own file,
+so the mesh is the same on every machine) and re-attached to the live World (the
+goal's part test reads it); the points are random inside the box, outside it, in the
+obstacles and the goal, on the walls (boundary vertices and facet midpoints), and a
+NaN. Regenerate (only on purpose) with ``python tests/test_query_golden.py``.
+"""
+
+import dataclasses
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+import femnav as fn
+
+DATA = pathlib.Path(__file__).resolve().parent / "data"
+WORLD = fn.World(fn.box((-1, -1), (1, 1)),
+                 obstacles={"ball": fn.disc((0.1, 0.1), 0.3), "block": fn.box((-0.8, 0.3), (-0.5, 0.7))},
+                 goals={"goal": fn.disc((0.6, 0.6), 0.25)})
+PROBLEM = fn.NavigationProblem(WORLD, sigma=0.5, lam=0.5,
+                               costs={"goal": 0.0, "obstacle": 6.0, "wall": 6.0})
+
+
+def field(order):
+    stored = fn.load_field(DATA / f"golden_fields_p{order}.npz")
+    return dataclasses.replace(stored, problem=PROBLEM)
+
+
+def points(f):
+    rng = np.random.default_rng(7)
+    inside = rng.uniform(-1, 1, (3000, 2))
+    outside = rng.uniform(-1.5, 1.5, (500, 2))
+    r = rng.uniform(0, 1, 300) ** 0.5
+    a = rng.uniform(0, 2 * np.pi, 300)
+    goal = np.c_[0.6 + 0.25 * r * np.cos(a), 0.6 + 0.25 * r * np.sin(a)]
+    ball = np.c_[0.1 + 0.3 * r * np.cos(a), 0.1 + 0.3 * r * np.sin(a)]
+    m = f.mesh
+    bf = m.facets[:, m.boundary_facets()]
+    walls = np.vstack([m.p[:, bf[0]].T, 0.5 * (m.p[:, bf[0]] + m.p[:, bf[1]]).T])
+    return np.vstack([inside, outside, goal, ball, walls, [[np.nan, 0.0]]])
+
+
+def answers(f, X):
+    v, g = f.value_and_gradient(X)
+    out = {"X": X, "value": f.value(X), "gradient": f.gradient(X), "raw": f.gradient(X, smooth=False),
+           "vg_value": v, "vg_gradient": g, "control": f.control(X)}
+    G = np.array([[1.0, 0.2], [0.0, 0.7]])
+    fg = f.with_control_matrix(G, R=G.T @ G)  # matched: λ G R⁻¹ Gᵀ = Σ
+    out["control_G"] = fg.control(X)
+    one = X[::25]
+    out["one_value"] = np.array([f.value(x) for x in one])
+    out["one_gradient"] = np.array([f.gradient(x) for x in one])
+    out["one_control"] = np.array([f.control(x) for x in one])
+    out["one_control_G"] = np.array([fg.control(x) for x in one])
+    return out
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_queries_bit_for_bit(order):
+    f = field(order)
+    with np.load(DATA / f"golden_queries_p{order}.npz") as gold:
+        X = gold["X"]
+        assert np.array_equal(X, points(f), equal_nan=True)
+        new = answers(f, X)
+        for key in gold.files:
+            assert np.array_equal(new[key], gold[key], equal_nan=True), (
+                key, np.nanmax(np.abs(new[key] - gold[key])))
+
+
+def generate():
+    import warnings
+
+    for order in (1, 2):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            f = fn.solve(PROBLEM, h=0.06, order=order)
+        f.save(DATA / f"golden_fields_p{order}.npz")
+        g = field(order)
+        np.savez_compressed(DATA / f"golden_queries_p{order}.npz", **answers(g, points(g)))
+
+
+if __name__ == "__main__":
+    sys.exit(generate())

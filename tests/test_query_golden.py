@@ -87,3 +87,42 @@ def generate():
 
 if __name__ == "__main__":
     sys.exit(generate())
+
+
+def compiled_and_numpy(f, X, monkeypatch):
+    import femnav.fem._field as fem_field
+
+    cells, bary = f.locator.locate(X)
+    ok = cells >= 0
+    a = f.evaluate_located(cells[ok], bary[ok]), f.evaluate_located(cells[ok], bary[ok], False)
+    with monkeypatch.context() as m:
+        m.setattr(fem_field, "AVAILABLE", False)
+        b = f.evaluate_located(cells[ok], bary[ok]), f.evaluate_located(cells[ok], bary[ok], False)
+    return a, b, ok
+
+
+@pytest.mark.parametrize("case", ["screened_2d", "ball_3d"])
+def test_compiled_p1_is_the_numpy_evaluation(case, monkeypatch):
+    """The compiled P1 pass gives the numpy formulas' doubles where the blend θ of the
+    V interpolant is between 0 and 1 (a state cost: κh neither small nor large) and
+    in 3D (4 nodes per cell)."""
+    import femnav.geometry as g3
+
+    rng = np.random.default_rng(3)
+    if case == "screened_2d":
+        pr = fn.NavigationProblem(WORLD, sigma=0.5, lam=0.5, alpha=2.0,
+                                  costs={"goal": 0.0, "obstacle": 6.0, "wall": 6.0})
+        f = fn.solve(pr, h=0.06)
+        X = rng.uniform(-1, 1, (20000, 2))
+        theta = f.vertex_blend
+        assert ((theta > 0) & (theta < 1)).mean() > 0.5
+    else:
+        w = g3.World3D(g3.box3((-1, -1, -1), (1, 1, 1)), obstacles={"b": g3.ball((0.2, 0, 0), 0.3)},
+                       goals={"g": g3.ball((0.6, 0.6, 0.5), 0.25)})
+        f = fn.solve(fn.NavigationProblem(w, sigma=0.5, lam=0.5,
+                                          costs={"g": 0.0, "obstacle": 6.0, "wall": 6.0}), h=0.2)
+        X = rng.uniform(-1, 1, (20000, 3))
+    (vg, v), (vg0, v0), ok = compiled_and_numpy(f, X, monkeypatch)
+    assert ok.sum() > 10000
+    assert np.array_equal(vg[0], vg0[0]) and np.array_equal(vg[1], vg0[1])
+    assert np.array_equal(v[0], v0[0]) and v[1] is None and v0[1] is None

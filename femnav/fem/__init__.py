@@ -10,7 +10,7 @@ from ._assemble_p2 import (p2_diffusion_and_mass)
 from ._assemble import (assemble, assemble_parts, dirichlet_data, exit_vertices, fitted_reaction, wave_vectors, smooth_nodal, p1_diffusion_and_mass)
 from ._field import (NavigationField)
 from ._domain import (RolloutDomain)
-from ._compiled_eval import (AVAILABLE, jit, walk, grad_p1, grad_p2, WALK_STEPS)
+from ._compiled_eval import (AVAILABLE, jit, walk, value_grad_p1, grad_p1, eval_p1, grad_p2, WALK_STEPS)
 from ._compiled import (tables, run_steps, CHUNK)
 from ._resolution import (check_resolution)
 from ._error import (error_estimate)
@@ -19,4 +19,4 @@ from ._superpose import (SuperpositionBasis)
 from ._superpose_solve import (solve_basis)
 from ._adapt import (solve_adaptive)
 
-__all__ = ['PointLocator', 'interpolate_p1', 'p1_cell_gradients', 'average_gradient', 'recover_gradient', 'eval_p2', 'p2_shape', 'p2_jacobian', 'sub_p1', 'P2_EDGES', 'SUB_SIMPLICES', 'LazyBasis', 'P1Basis', 'make_basis', 'p2_diffusion_and_mass', 'assemble', 'assemble_parts', 'dirichlet_data', 'exit_vertices', 'fitted_reaction', 'wave_vectors', 'smooth_nodal', 'p1_diffusion_and_mass', 'NavigationField', 'RolloutDomain', 'AVAILABLE', 'jit', 'walk', 'grad_p1', 'grad_p2', 'WALK_STEPS', 'tables', 'run_steps', 'CHUNK', 'check_resolution', 'error_estimate', 'solve_mesh', 'KH_LIMIT', 'DEFAULT_H_DIVISOR', 'SuperpositionBasis', 'solve_basis', 'solve_adaptive']
+__all__ = ['PointLocator', 'interpolate_p1', 'p1_cell_gradients', 'average_gradient', 'recover_gradient', 'eval_p2', 'p2_shape', 'p2_jacobian', 'sub_p1', 'P2_EDGES', 'SUB_SIMPLICES', 'LazyBasis', 'P1Basis', 'make_basis', 'p2_diffusion_and_mass', 'assemble', 'assemble_parts', 'dirichlet_data', 'exit_vertices', 'fitted_reaction', 'wave_vectors', 'smooth_nodal', 'p1_diffusion_and_mass', 'NavigationField', 'RolloutDomain', 'AVAILABLE', 'jit', 'walk', 'value_grad_p1', 'grad_p1', 'eval_p1', 'grad_p2', 'WALK_STEPS', 'tables', 'run_steps', 'CHUNK', 'check_resolution', 'error_estimate', 'solve_mesh', 'KH_LIMIT', 'DEFAULT_H_DIVISOR', 'SuperpositionBasis', 'solve_basis', 'solve_adaptive']

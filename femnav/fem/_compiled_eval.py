@@ -29,7 +29,7 @@ from .._compat import HAVE_NUMBA as AVAILABLE
 from .._compat import jit
 from ..field import PSI_FLOOR
 
-__all__ = ["AVAILABLE", "jit", "walk", "grad_p1", "grad_p2", "WALK_STEPS"]
+__all__ = ["AVAILABLE", "jit", "walk", "value_grad_p1", "grad_p1", "eval_p1", "grad_p2", "WALK_STEPS"]
 
 WALK_STEPS = 24  # neighbour steps of a walk before asking the locator
 _EXP_MAX = 700.0  # as femnav.field._logspace
@@ -76,15 +76,44 @@ def walk(geo, nbr, c, x, out):
 
 
 @jit
+def _einsum_sum(p, n):
+    """``Σₖ p[k]`` in the order numpy's ``einsum("nk,nk->n")`` adds n ≤ 4 products
+    (two lanes: ``(p₀ + p₂) + (p₁ + p₃)``, measured on numpy 2.x), so the compiled
+    values are the numpy evaluation's doubles; in order beyond 4."""
+    if n > 4:
+        s = 0.0
+        for k in range(n):
+            s += p[k]
+        return s
+    even = p[0] + p[2] if n > 2 else p[0]
+    odd = (p[1] + p[3] if n > 3 else p[1]) if n > 1 else 0.0
+    return even + odd
+
+
+@jit
+def _einsum_dot(a, b, n):
+    """``Σₖ a[k] b[k]`` in :func:`_einsum_sum`'s order."""
+    if n > 4:
+        s = 0.0
+        for k in range(n):
+            s += a[k] * b[k]
+        return s
+    even = a[0] * b[0] + a[2] * b[2] if n > 2 else a[0] * b[0]
+    odd = (a[1] * b[1] + a[3] * b[3] if n > 3 else a[1] * b[1]) if n > 1 else 0.0
+    return even + odd
+
+
+@jit
 def _log_weights(Vn, b, lam, w):
     """:func:`femnav.field._logspace.psi_weights` for one point: V, weights into ``w``."""
     n = Vn.shape[0]
     m = Vn[0]
     for k in range(1, n):
         m = min(m, Vn[k])
-    s = 0.0
     for k in range(n):
-        s += max(b[k], 0.0) * math.exp(-(Vn[k] - m) / lam)
+        ek = 1.0 if Vn[k] == m else math.exp(-(Vn[k] - m) / lam)  # exp(−0) = 1: saved
+        w[k] = max(b[k], 0.0) * ek
+    s = _einsum_sum(w, n)
     V = m - lam * math.log(max(s, PSI_FLOOR))
     if not s > 1e-250:  # on the face opposite the smallest V: log-sum-exp
         zmax = -np.inf
@@ -102,16 +131,22 @@ def _log_weights(Vn, b, lam, w):
 
 
 @jit
-def grad_p1(t, V, theta, gpsi, gnod, lam, c, b, g, s_v, s_w, s_g):
-    """P1 smooth ∇V at barycentrics ``b`` of cell ``c`` into ``g : (d,)``
-    (scratch ``s_v, s_w : (d+1,)``, ``s_g : (d,)``)."""
+def value_grad_p1(t, V, theta, gpsi, gnod, lam, c, b, want_grad, g, s_v, s_w, s_g):
+    """P1 V at barycentrics ``b`` of cell ``c`` (returned) and, with ``want_grad``, the
+    smooth ∇V into ``g : (d,)`` (scratch ``s_v, s_w : (d+1,)``, ``s_g : (d,)``): the
+    arithmetic of :meth:`NavigationField.evaluate_located` (no layer rule), in its
+    order, so the same doubles."""
     nv, d = t.shape[1], g.shape[0]
     th = 0.0
     for k in range(nv):
         s_v[k] = V[t[c, k]]
         th += theta[t[c, k]]
     th /= nv
-    _log_weights(s_v, b, lam, s_w)
+    val = _log_weights(s_v, b, lam, s_w)
+    if th > 0.0:  # blended into the interpolant of V (raw barycentrics)
+        val += th * (_einsum_dot(b, s_v, nv) - val)
+    if not want_grad:
+        return val
     for i in range(d):
         g[i] = 0.0
         s_g[i] = 0.0
@@ -127,6 +162,29 @@ def grad_p1(t, V, theta, gpsi, gnod, lam, c, b, g, s_v, s_w, s_g):
     elif th > 0.0:
         for i in range(d):
             g[i] = g[i] + th * (s_g[i] - g[i])
+    return val
+
+
+@jit
+def grad_p1(t, V, theta, gpsi, gnod, lam, c, b, g, s_v, s_w, s_g):
+    """P1 smooth ∇V at barycentrics ``b`` of cell ``c`` into ``g : (d,)``
+    (:func:`value_grad_p1`; the rollout kernel's call)."""
+    value_grad_p1(t, V, theta, gpsi, gnod, lam, c, b, True, g, s_v, s_w, s_g)
+
+
+@jit
+def eval_p1(t, V, theta, gpsi, gnod, lam, cells, bary, want_grad, val, grad):
+    """:func:`value_grad_p1` at located points ``cells : (K,)`` (all ≥ 0), ``bary :
+    (K, d+1)`` into ``val : (K,)`` and (``want_grad``) ``grad : (K, d)``."""
+    nv, d = t.shape[1], gpsi.shape[1]
+    s_v, s_w = np.empty(nv), np.empty(nv)
+    s_g, g = np.empty(d), np.empty(d)
+    for j in range(cells.shape[0]):
+        val[j] = value_grad_p1(t, V, theta, gpsi, gnod, lam, cells[j], bary[j], want_grad,
+                               g, s_v, s_w, s_g)
+        if want_grad:
+            for i in range(d):
+                grad[j, i] = g[i]
 
 
 @jit

@@ -35,6 +35,7 @@ from ..field import P2_FLOOR, FieldMethods, log_p1_one, psi_weights
 from ..mesh import WorldMesh
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
+from ._compiled_eval import AVAILABLE, eval_p1
 from ._domain import RolloutDomain
 from ._layer_eval import layer_values
 from ._locate import PointLocator
@@ -57,7 +58,7 @@ _Z_CAP = 600.0
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad",
-           "_curved", "rollout_domain", "_layer", "_walls")
+           "_curved", "rollout_domain", "_layer", "_walls", "_p1_tables", "_p1_value_tables", "_p1_plain")
 
 # caches that do not depend on V (nor on the boundary costs): shared by with_values
 _V_FREE = ("bounds", "locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain",
@@ -317,6 +318,8 @@ class NavigationField(FieldMethods):
         """
         if self.order == 2:
             return self._eval_p2(cells, bary, want_grad)
+        if smooth and AVAILABLE and self._layer is None and self._walls is None:
+            return self._eval_p1_compiled(cells, bary, want_grad)
         nodes = np.take(self._t, cells, axis=0)
         Vn = np.take(self.V, nodes)
         V, w = psi_weights(Vn, bary, self.lam)
@@ -348,6 +351,41 @@ class NavigationField(FieldMethods):
             g[rgrad[0]] = rgrad[1]
         return V, g
 
+    def _eval_p1_compiled(self, cells, bary, want_grad):
+        """The smooth P1 branch of :meth:`evaluate_located` in one compiled pass
+        (:func:`~femnav.fem._compiled_eval.eval_p1`, the rollout kernel's arithmetic):
+        the same doubles as the numpy formulas."""
+        n, d = len(cells), self.dim
+        val = np.empty(n)
+        grad = np.empty((n, d)) if want_grad else np.empty((0, d))
+        tab = self._p1_tables if want_grad else self._p1_value_tables
+        eval_p1(tab[0], tab[1], tab[2], tab[3], tab[4], float(self.lam),
+                np.ascontiguousarray(cells, dtype=np.int64), np.ascontiguousarray(bary, dtype=float),
+                want_grad, val, grad)
+        return val, (grad if want_grad else None)
+
+    @cached_property
+    def _p1_tables(self):
+        """``t`` and views of one packed node table ``[V, θ, psi_gradient, nodal_gradient]``
+        (a random point's nodes then cost one cache line each, not four)."""
+        d, nv = self.dim, self.mesh.nvertices
+        nt = np.empty((len(self.V), 2 + 2 * d))
+        nt[:, 0], nt[:, 1] = self.V, self.vertex_blend
+        nt[:nv, 2:2 + d], nt[:nv, 2 + d:] = self.psi_gradient, self.nodal_gradient
+        return (np.ascontiguousarray(self._t, dtype=np.int64), nt[:, 0], nt[:, 1], nt[:, 2:2 + d],
+                nt[:, 2 + d:])
+
+    @cached_property
+    def _p1_value_tables(self):
+        """:attr:`_p1_tables` for values only (no gradients recovered)."""
+        if "_p1_tables" in self.__dict__:
+            return self._p1_tables
+        nt = np.zeros((len(self.V), 2 + 2 * self.dim))
+        nt[:, 0], nt[:, 1] = self.V, self.vertex_blend
+        d = self.dim
+        return (np.ascontiguousarray(self._t, dtype=np.int64), nt[:, 0], nt[:, 1], nt[:, 2:2 + d],
+                nt[:, 2 + d:])
+
     def _eval_p2(self, cells, bary, want_grad):
         return eval_p2(self, cells, bary, want_grad)
 
@@ -359,14 +397,19 @@ class NavigationField(FieldMethods):
     def _p1_one(self, c, b, want_grad, smooth):
         """:meth:`evaluate_located` for one P1 point, in Python floats (b a list)."""
         nodes = self._t[c]
-        theta = self.vertex_blend[nodes]
-        if (theta.any() or not (want_grad and smooth) or self._layer is not None
-                or self._walls is not None):
+        if not (want_grad and smooth and self._layer is None and self._walls is None
+                and (self._p1_plain or not self.vertex_blend[nodes].any())):
             v, g = self.evaluate_located(np.array([c]), np.array([b]), want_grad, smooth)
             return v[0], (g[0] if want_grad else None)
         V, w = log_p1_one(self.V[nodes].tolist(), b, self.lam)
         wb = [max(bk, 0.0) * wk for bk, wk in zip(b, w)]
         return V, np.dot(wb, self.psi_gradient[nodes])
+
+    @cached_property
+    def _p1_plain(self):
+        """θ = 0 at every vertex: one point takes :meth:`_p1_one`'s short path without
+        looking at θ."""
+        return not np.asarray(self.vertex_blend).any()
 
     def _goal_values(self, x):
         """For points ``x : (K, d)`` outside the mesh: the cost of the goal each is

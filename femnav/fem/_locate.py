@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._compat import jit
+from .._compat import HAVE_NUMBA, jit
 from ..errors import GeometryError
 from .._simplex import affine_maps as _affine_maps
 from .._simplex import barycentric_columns, interpolate_p1, neighbours
@@ -90,6 +90,97 @@ def _grid_cells(live, i0, i1, shape, strides, origin, h, geo, grad_l1,
                 if k < 0:
                     break
     return offsets, owner, first
+
+
+@jit
+def _cell_bary(x, j, geo, c, lam):  # pragma: no cover - compiled
+    """Barycentrics of point ``x[j]`` in simplex ``c`` into ``lam``; their minimum (the
+    arithmetic of :func:`~femnav._simplex.barycentric_columns`, in its order)."""
+    d = x.shape[1]
+    for i in range(d):
+        acc = geo[c, d + i * d] * (x[j, 0] - geo[c, 0])
+        for k in range(1, d):
+            acc += geo[c, d + i * d + k] * (x[j, k] - geo[c, k])
+        lam[i + 1] = acc
+    acc = lam[1] + lam[2]
+    for i in range(3, d + 1):
+        acc += lam[i]
+    lam[0] = 1.0 - acc
+    mn = lam[0]
+    for i in range(1, d + 1):  # np.minimum: NaN wins
+        if lam[i] < mn or lam[i] != lam[i]:
+            mn = lam[i]
+    return mn
+
+
+@jit
+def _locate_points(x, origin, inv_h, shape, strides, first, geo, nbr, offsets, owner, tol,
+                   n_walk, cells, bary):  # pragma: no cover - compiled
+    """``PointLocator._locate_chunk`` compiled (the same choices: the grid cell's
+    preferred simplex, ``n_walk`` steps across the face of the most negative
+    barycentric, then the candidate with the largest smallest barycentric). In blocks
+    of 32 points: their grid cells, then their preferred simplices' barycentrics (loads
+    independent across the block: random points are bound by memory latency), then
+    the walks of the misses."""
+    d = x.shape[1]
+    lam = np.empty(d + 1)
+    B = 32
+    gs = np.empty(B, np.int64)
+    cs = np.empty(B, np.int64)
+    mns = np.empty(B)
+    lams = np.empty((B, d + 1))
+    n = x.shape[0]
+    for j0 in range(0, n, B):
+        nb = min(B, n - j0)
+        for q in range(nb):
+            j = j0 + q
+            g = 0
+            for k in range(d):
+                s = (x[j, k] - origin[k]) * inv_h
+                if not (s >= 0 and s < shape[k]):
+                    g = -1
+                    break
+                g += int(s) * strides[k]
+            gs[q] = g
+            cs[q] = first[g] if g >= 0 else -1
+        for q in range(nb):
+            if cs[q] >= 0:
+                mns[q] = _cell_bary(x, j0 + q, geo, cs[q], lams[q])
+        for q in range(nb):
+            c = cs[q]
+            if c < 0:
+                continue
+            j, g = j0 + q, gs[q]
+            mn = mns[q]
+            for i in range(d + 1):
+                lam[i] = lams[q, i]
+            found = mn >= 0
+            step = 0
+            while not found:
+                if step == n_walk:
+                    break
+                face = 0
+                for i in range(d, 0, -1):
+                    if lam[i] == mn:
+                        face = i
+                c = nbr[c, face]
+                if c < 0:
+                    break
+                step += 1
+                mn = _cell_bary(x, j, geo, c, lam)
+                found = mn >= 0
+            if not found:
+                best, c = -np.inf, -1
+                for r in range(offsets[g], offsets[g + 1]):
+                    mn = _cell_bary(x, j, geo, owner[r], lam)
+                    if mn > best:
+                        best, c = mn, owner[r]
+                if c < 0 or not best >= -tol:
+                    continue
+                mn = _cell_bary(x, j, geo, c, lam)
+            cells[j] = c
+            for i in range(d + 1):
+                bary[j, i] = lam[i]
 
 
 class PointLocator:
@@ -190,10 +281,13 @@ class PointLocator:
         if x.ndim != 2 or x.shape[1] != self.dim:
             raise GeometryError(f"x: expected shape (N, {self.dim}) or ({self.dim},), "
                                 f"got {x.shape}")
-        if x.shape[0] <= _SMALL:
+        if x.shape[0] <= _SMALL and not HAVE_NUMBA:
             return self._locate_small(x)
         cells = np.full(x.shape[0], -1, dtype=np.intp)
         bary = np.full((x.shape[0], self.dim + 1), np.nan)
+        if HAVE_NUMBA:  # compiled, any batch (one point: ~2× the pure-python twin's speed)
+            self._locate_compiled(x, cells, bary)
+            return cells, bary
         for s in range(0, x.shape[0], _CHUNK):
             self._locate_chunk(x[s:s + _CHUNK], cells[s:s + _CHUNK], bary[s:s + _CHUNK])
         return cells, bary
@@ -234,6 +328,20 @@ class PointLocator:
         win = win[np.r_[True, rep[win[1:]] != rep[win[:-1]]]] if win.size else win
         cells_out[pts[rep[win]]] = cand[win]
         bary_out[pts[rep[win]]] = np.column_stack([lm[win] for lm in lam])
+
+    def _locate_compiled(self, x, cells, bary):
+        """:meth:`_locate_chunk` compiled (:func:`_locate_points`) into ``cells, bary``."""
+        if self._geo_rows is None:
+            self._geo_rows = np.ascontiguousarray(self._geo.T)
+            self._nbr64 = np.ascontiguousarray(self._nbr, dtype=np.int64)
+            self._args = (np.asarray(self._origin, float), float(self._inv_h),
+                          self._shape.astype(np.int64), self._strides.astype(np.int64),
+                          np.ascontiguousarray(self._first, dtype=np.int64))
+        o, ih, sh, st, fi = self._args
+        _locate_points(np.ascontiguousarray(x, dtype=float), o, ih, sh, st, fi, self._geo_rows,
+                       self._nbr64, self._offsets, self._cells, self._tol, _WALK, cells, bary)
+
+    _geo_rows = None
 
     def _locate_small(self, x):
         """Pure-python twin of ``_locate_chunk`` (same arithmetic as

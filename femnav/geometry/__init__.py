@@ -4,6 +4,7 @@ Modules here are private; this package's public names are the ones below."""
 
 from ._parts import CLASS_NAMES, WorldParts
 from ._polyops import (
+    ContourIndex,
     contour_edges,
     convex_hull,
     cross2,
@@ -80,6 +81,7 @@ __all__ = [
     "edges_cross",
     "in_convex",
     "inside_contours",
+    "ContourIndex",
     "is_convex",
     "points_in_polygons",
     "segment_distance",

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._compat import HAVE_NUMBA, jit
 from .._simplex import closest_on_segment
 
-__all__ = ["contour_edges", "cross2", "is_convex", "convex_hull", "points_in_polygons",
+__all__ = ["ContourIndex", "contour_edges", "cross2", "is_convex", "convex_hull", "points_in_polygons",
            "inside_contours", "edges_cross", "segment_distance", "in_convex"]
 
 _BLOCK = 1 << 21  # point × edge pairs per batch of inside_contours (bounds the memory)
@@ -97,6 +98,75 @@ def inside_contours(x, contours) -> np.ndarray:
             sel = cand[s:s + step]
             count[sel] += points_in_polygons(x[None, sel], a, b)[0]
     return count % 2 == 1
+
+
+class ContourIndex:
+    """:func:`inside_contours` for one region, built once: its edges bucketed in
+    horizontal slabs, and a compiled ray count over the slab of each point.
+
+    The same even-odd rule and the same arithmetic per edge as
+    :func:`points_in_polygons` (so the same answers, bit for bit): a point's ray can
+    only cross the edges whose y-range holds it, which are all in its slab.
+    Without numba, :func:`inside_contours` itself.
+
+    Parameters
+    ----------
+    contours : list of (n, 2) float
+    """
+
+    def __init__(self, contours):
+        self.contours = [np.asarray(c, float) for c in contours]
+        a, b = contour_edges([c for c in self.contours if len(c) >= 2])
+        self.a, self.b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+        m = len(a)
+        ylo = np.minimum(a[:, 1], b[:, 1])
+        yhi = np.maximum(a[:, 1], b[:, 1])
+        self.ylo = float(ylo.min()) if m else 0.0
+        self.yhi = float(yhi.max()) if m else -1.0
+        ns = int(np.clip(m // 2, 1, 1 << 16))
+        span = self.yhi - self.ylo
+        self.inv_dy = ns / span if span > 0 else 0.0
+        k0 = np.clip(np.floor((ylo - self.ylo) * self.inv_dy), 0, ns - 1).astype(np.int64)
+        k1 = np.clip(np.floor((yhi - self.ylo) * self.inv_dy), 0, ns - 1).astype(np.int64)
+        reps = k1 - k0 + 1
+        edge = np.repeat(np.arange(m, dtype=np.int64), reps)
+        slab = np.repeat(k0, reps) + (np.arange(len(edge)) - np.repeat(np.cumsum(reps) - reps, reps))
+        order = np.argsort(slab, kind="stable")
+        self.edges = np.ascontiguousarray(edge[order])
+        self.start = np.zeros(ns + 1, np.int64)
+        np.cumsum(np.bincount(slab, minlength=ns), out=self.start[1:])
+
+    def contains(self, x) -> np.ndarray:
+        """Even-odd membership ``(N,) bool`` of ``x : (N, 2)`` (NaN points: False)."""
+        x = np.ascontiguousarray(np.asarray(x, float).reshape(-1, 2))
+        if not HAVE_NUMBA:
+            return inside_contours(x, self.contours)
+        out = np.zeros(len(x), np.bool_)
+        if len(self.a):
+            _ray_counts(x, self.a, self.b, self.start, self.edges, self.ylo, self.yhi,
+                        self.inv_dy, out)
+        return out
+
+
+@jit
+def _ray_counts(x, a, b, start, edges, ylo, yhi, inv_dy, out):
+    """Odd crossings of the rightward ray from each point (see :class:`ContourIndex`)."""
+    ns = start.shape[0] - 1
+    for i in range(x.shape[0]):
+        px, py = x[i, 0], x[i, 1]
+        if not (py >= ylo and py <= yhi and px == px):
+            continue
+        k = int((py - ylo) * inv_dy)
+        k = min(max(k, 0), ns - 1)
+        c = 0
+        for j in range(start[k], start[k + 1]):
+            e = edges[j]
+            ax, ay, bx, by = a[e, 0], a[e, 1], b[e, 0], b[e, 1]
+            if (ay > py) != (by > py):
+                xint = ax + (py - ay) * (bx - ax) / (by - ay)
+                if px < xint:
+                    c += 1
+        out[i] = c % 2 == 1
 
 
 def edges_cross(pa, pb, qa, qb) -> np.ndarray:

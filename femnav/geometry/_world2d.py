@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import GeometryError
 from ._parts import WorldParts
-from ._polyops import inside_contours
+from ._polyops import ContourIndex
 from ._shapes2d import Shape
 from ._solids import Solid
 from ._world3d import World3D
@@ -83,7 +83,12 @@ class World(WorldParts):
 
     def _contains(self, shape, x, h):
         seg = h or self.scale / 2000
-        return inside_contours(x, shape.section(seg).to_polygons())
+        # the shape's realised contours and their edge index, built once per (shape, h)
+        cache = self.__dict__.setdefault("_contour_index", {})
+        hit = cache.get((id(shape), seg))
+        if hit is None or hit[0] is not shape:
+            hit = cache[(id(shape), seg)] = (shape, ContourIndex(shape.section(seg).to_polygons()))
+        return hit[1].contains(x)
 
     def part_at(self, x: ArrayLike, h: float | None = None,
                 segment_length: float | None = None) -> NDArray[np.intp]:

@@ -174,12 +174,18 @@ def grad_p1(t, V, theta, gpsi, gnod, lam, c, b, g, s_v, s_w, s_g):
 
 @jit
 def eval_p1(t, V, theta, gpsi, gnod, lam, cells, bary, want_grad, val, grad):
-    """:func:`value_grad_p1` at located points ``cells : (K,)`` (all ≥ 0), ``bary :
-    (K, d+1)`` into ``val : (K,)`` and (``want_grad``) ``grad : (K, d)``."""
+    """:func:`value_grad_p1` at located points ``cells : (K,)``, ``bary : (K, d+1)`` into
+    ``val : (K,)`` and (``want_grad``) ``grad : (K, d)``; NaN where ``cells < 0``."""
     nv, d = t.shape[1], gpsi.shape[1]
     s_v, s_w = np.empty(nv), np.empty(nv)
     s_g, g = np.empty(d), np.empty(d)
     for j in range(cells.shape[0]):
+        if cells[j] < 0:  # outside: NaN
+            val[j] = np.nan
+            if want_grad:
+                for i in range(d):
+                    grad[j, i] = np.nan
+            continue
         val[j] = value_grad_p1(t, V, theta, gpsi, gnod, lam, cells[j], bary[j], want_grad,
                                g, s_v, s_w, s_g)
         if want_grad:

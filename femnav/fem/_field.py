@@ -318,7 +318,7 @@ class NavigationField(FieldMethods):
         """
         if self.order == 2:
             return self._eval_p2(cells, bary, want_grad)
-        if smooth and AVAILABLE and self._layer is None and self._walls is None:
+        if self._compiled_p1(smooth):
             return self._eval_p1_compiled(cells, bary, want_grad)
         nodes = np.take(self._t, cells, axis=0)
         Vn = np.take(self.V, nodes)
@@ -350,6 +350,11 @@ class NavigationField(FieldMethods):
         if rgrad is not None:  # the layer rule's own gradient
             g[rgrad[0]] = rgrad[1]
         return V, g
+
+    def _compiled_p1(self, smooth):
+        """Whether :meth:`evaluate_located` takes the compiled P1 pass."""
+        return (self.order == 1 and smooth and AVAILABLE and self._layer is None
+                and self._walls is None)
 
     def _eval_p1_compiled(self, cells, bary, want_grad):
         """The smooth P1 branch of :meth:`evaluate_located` in one compiled pass
@@ -448,6 +453,14 @@ class NavigationField(FieldMethods):
         ok = cells >= 0
         if ok.all():
             return self.evaluate_located(cells, bary, want_grad, smooth)
+        if self._compiled_p1(smooth):  # NaN outside in the same pass: no gather / scatter
+            out, grad = self._eval_p1_compiled(cells, bary, want_grad)
+            miss = np.flatnonzero(~ok)
+            val, in_goal = self._goal_values(x[miss])
+            out[miss] = val
+            if want_grad:
+                grad[miss[in_goal]] = 0.0
+            return out, grad
         val, in_goal = self._goal_values(x[~ok])
         out = np.full(n, np.nan)
         out[~ok] = val

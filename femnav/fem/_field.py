@@ -371,25 +371,19 @@ class NavigationField(FieldMethods):
 
     @cached_property
     def _p1_tables(self):
-        """``t`` and views of one packed node table ``[V, θ, psi_gradient, nodal_gradient]``
-        (a random point's nodes then cost one cache line each, not four)."""
-        d, nv = self.dim, self.mesh.nvertices
-        nt = np.empty((len(self.V), 2 + 2 * d))
-        nt[:, 0], nt[:, 1] = self.V, self.vertex_blend
-        nt[:nv, 2:2 + d], nt[:nv, 2 + d:] = self.psi_gradient, self.nodal_gradient
-        return (np.ascontiguousarray(self._t, dtype=np.int64), nt[:, 0], nt[:, 1], nt[:, 2:2 + d],
-                nt[:, 2 + d:])
+        """``t, V, θ, psi_gradient, nodal_gradient`` C-contiguous (the rollout kernel's
+        types: one compiled signature serves both)."""
+        c = np.ascontiguousarray
+        return (c(self._t, dtype=np.int64), c(self.V, dtype=float), c(self.vertex_blend, dtype=float),
+                self.psi_gradient, self.nodal_gradient)
 
     @cached_property
     def _p1_value_tables(self):
         """:attr:`_p1_tables` for values only (no gradients recovered)."""
         if "_p1_tables" in self.__dict__:
             return self._p1_tables
-        nt = np.zeros((len(self.V), 2 + 2 * self.dim))
-        nt[:, 0], nt[:, 1] = self.V, self.vertex_blend
-        d = self.dim
-        return (np.ascontiguousarray(self._t, dtype=np.int64), nt[:, 0], nt[:, 1], nt[:, 2:2 + d],
-                nt[:, 2 + d:])
+        c, z = np.ascontiguousarray, np.zeros((1, self.dim))
+        return c(self._t, dtype=np.int64), c(self.V, dtype=float), c(self.vertex_blend, dtype=float), z, z
 
     def _eval_p2(self, cells, bary, want_grad):
         return eval_p2(self, cells, bary, want_grad)

@@ -116,71 +116,46 @@ def _cell_bary(x, j, geo, c, lam):  # pragma: no cover - compiled
 @jit
 def _locate_points(x, origin, inv_h, shape, strides, first, geo, nbr, offsets, owner, tol,
                    n_walk, cells, bary):  # pragma: no cover - compiled
-    """``PointLocator._locate_chunk`` compiled (the same choices: the grid cell's
-    preferred simplex, ``n_walk`` steps across the face of the most negative
-    barycentric, then the candidate with the largest smallest barycentric). In blocks
-    of 32 points: their grid cells, then their preferred simplices' barycentrics (loads
-    independent across the block: random points are bound by memory latency), then
-    the walks of the misses."""
+    """``PointLocator._locate_chunk`` compiled, one point at a time (the same choices:
+    the grid cell's preferred simplex, ``n_walk`` steps across the face of the most
+    negative barycentric, then the candidate with the largest smallest barycentric)."""
     d = x.shape[1]
     lam = np.empty(d + 1)
-    B = 32
-    gs = np.empty(B, np.int64)
-    cs = np.empty(B, np.int64)
-    mns = np.empty(B)
-    lams = np.empty((B, d + 1))
-    n = x.shape[0]
-    for j0 in range(0, n, B):
-        nb = min(B, n - j0)
-        for q in range(nb):
-            j = j0 + q
-            g = 0
-            for k in range(d):
-                s = (x[j, k] - origin[k]) * inv_h
-                if not (s >= 0 and s < shape[k]):
-                    g = -1
-                    break
-                g += int(s) * strides[k]
-            gs[q] = g
-            cs[q] = first[g] if g >= 0 else -1
-        for q in range(nb):
-            if cs[q] >= 0:
-                mns[q] = _cell_bary(x, j0 + q, geo, cs[q], lams[q])
-        for q in range(nb):
-            c = cs[q]
+    for j in range(x.shape[0]):
+        g = 0
+        for k in range(d):
+            s = (x[j, k] - origin[k]) * inv_h
+            if not (s >= 0 and s < shape[k]):
+                g = -1
+                break
+            g += int(s) * strides[k]
+        if g < 0 or first[g] < 0:
+            continue
+        c = first[g]
+        mn = _cell_bary(x, j, geo, c, lam)
+        step = 0
+        while not mn >= 0 and step < n_walk:
+            face = 0
+            for i in range(d, 0, -1):
+                if lam[i] == mn:
+                    face = i
+            c = nbr[c, face]
             if c < 0:
+                break
+            step += 1
+            mn = _cell_bary(x, j, geo, c, lam)
+        if not (c >= 0 and mn >= 0):
+            best, c = -np.inf, -1
+            for r in range(offsets[g], offsets[g + 1]):
+                mn = _cell_bary(x, j, geo, owner[r], lam)
+                if mn > best:
+                    best, c = mn, owner[r]
+            if c < 0 or not best >= -tol:
                 continue
-            j, g = j0 + q, gs[q]
-            mn = mns[q]
-            for i in range(d + 1):
-                lam[i] = lams[q, i]
-            found = mn >= 0
-            step = 0
-            while not found:
-                if step == n_walk:
-                    break
-                face = 0
-                for i in range(d, 0, -1):
-                    if lam[i] == mn:
-                        face = i
-                c = nbr[c, face]
-                if c < 0:
-                    break
-                step += 1
-                mn = _cell_bary(x, j, geo, c, lam)
-                found = mn >= 0
-            if not found:
-                best, c = -np.inf, -1
-                for r in range(offsets[g], offsets[g + 1]):
-                    mn = _cell_bary(x, j, geo, owner[r], lam)
-                    if mn > best:
-                        best, c = mn, owner[r]
-                if c < 0 or not best >= -tol:
-                    continue
-                mn = _cell_bary(x, j, geo, c, lam)
-            cells[j] = c
-            for i in range(d + 1):
-                bary[j, i] = lam[i]
+            mn = _cell_bary(x, j, geo, c, lam)
+        cells[j] = c
+        for i in range(d + 1):
+            bary[j, i] = lam[i]
 
 
 class PointLocator:

@@ -26,6 +26,7 @@ from ..field import FieldMethods, ProblemControls
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._domain import GridDomain
+from ._eval import HAVE_NUMBA, grid_eval
 
 __all__ = ["GridFieldND"]
 
@@ -139,7 +140,37 @@ class GridFieldND(ProblemControls, FieldMethods):
         return val, grad
 
     def _eval_cells_onesided(self, i, t, want_grad=True):
-        """:meth:`_eval_cells` with the derivatives of the given cells only."""
+        """:meth:`_eval_cells` with the derivatives of the given cells only (compiled,
+        :func:`~femnav.grid._eval.grid_eval`; the cells a surface cuts by the numpy
+        formulas and the layer rule)."""
+        if not HAVE_NUMBA or len(t) == 0:
+            return self._eval_cells_numpy(i, t, want_grad)
+        n, d = len(t), self.dim
+        val = np.empty(n)
+        grad = np.empty((n, d)) if want_grad else np.empty((0, d))
+        cut = np.empty(n, np.bool_)
+        grid_eval(*self._eval_tables, float(self.lam), np.ascontiguousarray(i, dtype=np.int64),
+                  np.ascontiguousarray(t, dtype=float), want_grad, val, grad, cut)
+        rows = np.flatnonzero(cut)
+        if rows.size:
+            v, g = self._eval_cells_numpy(i[rows], t[rows], want_grad)
+            val[rows] = v
+            if want_grad:
+                grad[rows] = g
+        return val, (grad if want_grad else None)
+
+    @cached_property
+    def _eval_tables(self):
+        """The flat arrays :func:`~femnav.grid._eval.grid_eval` reads."""
+        c = np.ascontiguousarray
+        sign = np.zeros(0, np.int8) if self.sign is None else c(self.sign.ravel(), dtype=np.int8)
+        lpart = np.zeros(0, np.int8) if self.layer is None else c(self.layer[1], dtype=np.int8)
+        return (c(self.V.ravel(), dtype=float), c(self.free.ravel(), dtype=np.bool_), sign, lpart,
+                np.array(self.V.shape, np.int64), np.array(self.periodic, np.bool_),
+                np.asarray(self.h, float))
+
+    def _eval_cells_numpy(self, i, t, want_grad=True):
+        """The numpy formulas of :meth:`_eval_cells_onesided` (and the layer rule)."""
         n = len(t)
         val = np.full(n, np.nan)
         grad = np.full((n, self.dim), np.nan) if want_grad else None

@@ -25,7 +25,8 @@ import warnings
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
+if "PYTHONPATH" not in __import__("os").environ:
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
 
 import femnav as fn  # noqa: E402
 

@@ -19,19 +19,43 @@ import numpy as np
 
 from .._compat import HAVE_NUMBA, jit
 
-__all__ = ["HAVE_NUMBA", "grid_eval"]
+__all__ = ["HAVE_NUMBA", "grid_eval", "node_table"]
+
+
+def node_table(V, free, sign=None, part=None) -> np.ndarray:
+    """``(n_nodes, 2)``: V and the flags of :func:`grid_eval` per node (flat, C order).
+
+    Parameters
+    ----------
+    V, free : arrays of the grid's shape
+    sign : same shape int, optional
+        −1 at ghosts of negative Ψ.
+    part : (n_nodes,) int, optional
+        The distance part containing a node, −1 none (the layer's).
+    """
+    nt = np.empty((V.size, 2))
+    nt[:, 0] = V.ravel()
+    fl = free.ravel().astype(np.int64)
+    if sign is not None:
+        fl |= (sign.ravel() < 0).astype(np.int64) << 1
+    if part is not None:
+        fl |= (np.asarray(part).ravel() >= 0).astype(np.int64) << 2
+    nt[:, 1] = fl
+    return nt
 
 
 @jit
-def grid_eval(V, free, sign, lpart, shape, periodic, h, lam, i, t, want_grad, val, grad,
+def grid_eval(nt, shape, periodic, h, lam, i, t, want_grad, val, grad,
               cut):  # pragma: no cover - compiled
     """V into ``val : (K,)``, ∇V into ``grad : (K, n)`` (``want_grad``) at cells ``i :
     (K, n)``, fractions ``t : (K, n)``; NaN where no corner is free; ``cut[p]`` True
-    where a corner is inside a distance part (``lpart ≥ 0``; ``lpart`` of length 0:
-    no layer). ``sign`` of length 0: Ψ > 0 at every node."""
+    where a corner is inside a part given by a distance (when the field has a layer).
+
+    ``nt : (n_nodes, 2)`` per node (flat index): V and its flags (bit 0 free, bit 1
+    ghost of negative Ψ, bit 2 inside a distance part), one cache line per corner
+    (:func:`node_table`)."""
     K, n = i.shape
     nc = 1 << n
-    has_sign, has_layer = sign.shape[0] > 0, lpart.shape[0] > 0
     cidx = np.empty(nc, np.int64)
     w = np.empty(nc)
     e = np.empty(nc)
@@ -47,9 +71,10 @@ def grid_eval(V, free, sign, lpart, shape, periodic, h, lam, i, t, want_grad, va
                     ik = ik % shape[k]
                 flat = flat * shape[k] + ik
             cidx[c] = flat
-            if free[flat]:
+            fl = int(nt[flat, 1])
+            if fl & 1:
                 anyfree = True
-            if has_layer and lpart[flat] >= 0:
+            if fl & 4:
                 iscut = True
         cut[p] = iscut
         if not anyfree:
@@ -66,17 +91,20 @@ def grid_eval(V, free, sign, lpart, shape, periodic, h, lam, i, t, want_grad, va
                 f[c, k] = fk
                 wc = fk if k == 0 else wc * fk
             w[c] = wc
-            m = min(m, V[cidx[c]])
+            m = min(m, nt[cidx[c], 0])
+        neg = False
         for c in range(nc):
-            e[c] = math.exp(-(V[cidx[c]] - m) / lam)
-        if has_sign:
+            e[c] = math.exp(-(nt[cidx[c], 0] - m) / lam)
+            if int(nt[cidx[c], 1]) & 2:
+                neg = True
+        if neg:
             se, sa = 0.0, 0.0
             for c in range(nc):
                 sa += w[c] * e[c]
-                se += w[c] * (-e[c] if sign[cidx[c]] < 0 else e[c])
+                se += w[c] * (-e[c] if int(nt[cidx[c], 1]) & 2 else e[c])
             bad = se <= 1e-9 * sa
             for c in range(nc):
-                if sign[cidx[c]] < 0:
+                if int(nt[cidx[c], 1]) & 2:
                     e[c] = 0.0 if bad else -e[c]
         s = 0.0
         for c in range(nc):

@@ -26,7 +26,7 @@ from ..field import FieldMethods, ProblemControls
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._domain import GridDomain
-from ._eval import HAVE_NUMBA, grid_eval
+from ._eval import HAVE_NUMBA, grid_eval, node_table
 
 __all__ = ["GridFieldND"]
 
@@ -161,12 +161,9 @@ class GridFieldND(ProblemControls, FieldMethods):
 
     @cached_property
     def _eval_tables(self):
-        """The flat arrays :func:`~femnav.grid._eval.grid_eval` reads."""
-        c = np.ascontiguousarray
-        sign = np.zeros(0, np.int8) if self.sign is None else c(self.sign.ravel(), dtype=np.int8)
-        lpart = np.zeros(0, np.int8) if self.layer is None else c(self.layer[1], dtype=np.int8)
-        return (c(self.V.ravel(), dtype=float), c(self.free.ravel(), dtype=np.bool_), sign, lpart,
-                np.array(self.V.shape, np.int64), np.array(self.periodic, np.bool_),
+        """The arrays :func:`~femnav.grid._eval.grid_eval` reads."""
+        nt = node_table(self.V, self.free, self.sign, None if self.layer is None else self.layer[1])
+        return (nt, np.array(self.V.shape, np.int64), np.array(self.periodic, np.bool_),
                 np.asarray(self.h, float))
 
     def _eval_cells_numpy(self, i, t, want_grad=True):

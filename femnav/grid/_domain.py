@@ -236,14 +236,19 @@ class GridDomain:
 
 
 def _gradient(world, name, X, eps):
-    """Central-difference gradient ``(K, n)`` of a part's function at ``X : (K, n)``."""
-    n = X.shape[1]
+    """Central-difference gradient ``(K, n)`` of a part's function at ``X : (K, n)`` (one
+    call of the function on the stacked shifted points: it is row-wise)."""
+    K, n = X.shape
     g = np.empty(X.shape)
+    Y = np.empty((2 * n, K, n))  # the 2n shifted copies, in one call of the user's function
     for k in range(n):
         e = np.zeros(n)
         e[k] = eps[k]
-        g[:, k] = (world.evaluate(name, world.wrap(X + e))
-                   - world.evaluate(name, world.wrap(X - e))) / (2 * eps[k])
+        Y[2 * k] = world.wrap(X + e)
+        Y[2 * k + 1] = world.wrap(X - e)
+    f = world.evaluate(name, Y.reshape(-1, n)).reshape(2 * n, K)
+    for k in range(n):
+        g[:, k] = (f[2 * k] - f[2 * k + 1]) / (2 * eps[k])
     return g
 
 

@@ -92,16 +92,26 @@ def layer_values(fld, i, t, ci, w, dws, e, m):
     dx = np.empty(len(sel))
     gdx = np.empty((len(sel), x.shape[1])) if dws is not None else None
     eps = 1e-4 * np.asarray(fld.h)
+    n = x.shape[1]
     for p in np.unique(p0):
         r = np.flatnonzero(p0 == p)
-        dx[r] = world.distance(names[p], world.wrap(x[r].copy()))
-        if gdx is not None:  # ∇d(x): central differences of the user's function
-            for k in range(x.shape[1]):
-                y = x[r].copy()
-                y[:, k] += eps[k]
-                hi = world.distance(names[p], world.wrap(y))
-                y[:, k] -= 2 * eps[k]
-                gdx[r, k] = (hi - world.distance(names[p], world.wrap(y))) / (2 * eps[k])
+        if gdx is None:
+            dx[r] = world.distance(names[p], world.wrap(x[r].copy()))
+            continue
+        # d and ∇d(x) (central differences) in one call of the user's function on the
+        # stacked points (it is row-wise): x, then x ± eps per axis as before
+        Y = np.empty((2 * n + 1, r.size, n))
+        Y[0] = world.wrap(x[r].copy())
+        for k in range(n):
+            y = x[r].copy()
+            y[:, k] += eps[k]
+            Y[1 + 2 * k] = world.wrap(y)
+            y[:, k] -= 2 * eps[k]
+            Y[2 + 2 * k] = world.wrap(y)
+        f = world.distance(names[p], Y.reshape(-1, n)).reshape(2 * n + 1, r.size)
+        dx[r] = f[0]
+        for k in range(n):
+            gdx[r, k] = (f[1 + 2 * k] - f[2 + 2 * k]) / (2 * eps[k])
     psi = psib + dx * Sx
     ok &= (dx > 0) & (psi > 0) & (Sx > 0)
     keep = np.flatnonzero(ok)

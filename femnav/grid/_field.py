@@ -26,8 +26,12 @@ from ..field import FieldMethods, ProblemControls
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._domain import GridDomain
+from ._eval import HAVE_NUMBA, grid_eval, node_table
 
 __all__ = ["GridFieldND"]
+
+#: a point within this fraction of a cell from a grid line is on it (central differences)
+NODE_TOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,7 +113,61 @@ class GridFieldND(ProblemControls, FieldMethods):
 
     def _eval_cells(self, i, t, want_grad=True):
         """V ``(K,)`` and ∇V ``(K, n)`` in the cells with lower corners ``i : (K, n)``
-        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner."""
+        at fractional coordinates ``t : (K, n)``; NaN in cells without a free corner.
+
+        On an axis where the point lies on a grid line (``t`` within ``NODE_TOL`` of
+        0 or 1) that component of ∇V is the central difference: the average of the
+        two adjacent cells' one-sided derivatives (where both cells have one; a
+        grid node of a radially symmetric field otherwise reads the forward
+        difference, ~14° off in 4D). Between grid lines the multilinear gradient."""
+        val, grad = self._eval_cells_onesided(i, t, want_grad)
+        if not want_grad or len(t) == 0:
+            return val, grad
+        shape = np.array(self.V.shape)
+        for k, per in enumerate(self.periodic):
+            for side, step in ((t[:, k] < NODE_TOL, -1), (t[:, k] > 1.0 - NODE_TOL, 1)):
+                j = np.flatnonzero(side & np.isfinite(grad[:, k]))
+                if not per:
+                    j = j[(i[j, k] + step >= 0) & (i[j, k] + step <= shape[k] - 2)]
+                if j.size == 0:
+                    continue
+                i2, t2 = i[j].copy(), t[j].copy()
+                i2[:, k] += step
+                t2[:, k] = 1.0 if step < 0 else 0.0
+                _, g2 = self._eval_cells_onesided(i2, t2, True)
+                ok = np.isfinite(g2[:, k])
+                grad[j[ok], k] = 0.5 * (grad[j[ok], k] + g2[ok, k])
+        return val, grad
+
+    def _eval_cells_onesided(self, i, t, want_grad=True):
+        """:meth:`_eval_cells` with the derivatives of the given cells only (compiled,
+        :func:`~femnav.grid._eval.grid_eval`; the cells a surface cuts by the numpy
+        formulas and the layer rule)."""
+        if not HAVE_NUMBA or len(t) == 0:
+            return self._eval_cells_numpy(i, t, want_grad)
+        n, d = len(t), self.dim
+        val = np.empty(n)
+        grad = np.empty((n, d)) if want_grad else np.empty((0, d))
+        cut = np.empty(n, np.bool_)
+        grid_eval(*self._eval_tables, float(self.lam), np.ascontiguousarray(i, dtype=np.int64),
+                  np.ascontiguousarray(t, dtype=float), want_grad, val, grad, cut)
+        rows = np.flatnonzero(cut)
+        if rows.size:
+            v, g = self._eval_cells_numpy(i[rows], t[rows], want_grad)
+            val[rows] = v
+            if want_grad:
+                grad[rows] = g
+        return val, (grad if want_grad else None)
+
+    @cached_property
+    def _eval_tables(self):
+        """The arrays :func:`~femnav.grid._eval.grid_eval` reads."""
+        nt = node_table(self.V, self.free, self.sign, None if self.layer is None else self.layer[1])
+        return (nt, np.array(self.V.shape, np.int64), np.array(self.periodic, np.bool_),
+                np.asarray(self.h, float))
+
+    def _eval_cells_numpy(self, i, t, want_grad=True):
+        """The numpy formulas of :meth:`_eval_cells_onesided` (and the layer rule)."""
         n = len(t)
         val = np.full(n, np.nan)
         grad = np.full((n, self.dim), np.nan) if want_grad else None

@@ -61,16 +61,36 @@ def answers(f, X):
     return out
 
 
+def same_cpu() -> bool:
+    """Whether numpy here has the vector features of the CPU the goldens were written on
+    (``tests/data/golden_cpu.json``): numpy's summation order, and so the last bit of the
+    old implementation's own answers, follows the vector width."""
+    import json
+
+    from numpy._core._multiarray_umath import __cpu_features__ as features
+
+    here = sorted(k for k, v in features.items() if v)
+    return here == json.loads((DATA / "golden_cpu.json").read_text())["numpy_cpu_features"]
+
+
 @pytest.mark.parametrize("order", [1, 2])
 def test_queries_bit_for_bit(order):
+    """Bit for bit on the goldens' CPU; within 4 units in the last place elsewhere (where
+    even the old implementation would not reproduce its own last bits)."""
     f = field(order)
+    exact = same_cpu()
     with np.load(DATA / f"golden_queries_p{order}.npz") as gold:
         X = gold["X"]
         assert np.array_equal(X, points(f), equal_nan=True)
         new = answers(f, X)
         for key in gold.files:
-            assert np.array_equal(new[key], gold[key], equal_nan=True), (
-                key, np.nanmax(np.abs(new[key] - gold[key])))
+            if exact:
+                assert np.array_equal(new[key], gold[key], equal_nan=True), (
+                    key, np.nanmax(np.abs(new[key] - gold[key])))
+            else:
+                assert np.array_equal(np.isnan(new[key]), np.isnan(gold[key])), key
+                ok = ~np.isnan(gold[key])
+                np.testing.assert_array_max_ulp(new[key][ok], gold[key][ok], maxulp=4)
 
 
 def generate():

@@ -247,3 +247,20 @@ def test_gmsh_from_threads_matches_serial():
         threaded = list(ex.map(lambda h: mesh_world(WORLD, h, mesher="gmsh").mesh.nelements,
                                (0.5, 0.4, 0.5, 0.4)))
     assert threaded == serial * 2
+
+
+def test_gmsh_leaves_sigpipe_ignored():
+    """gmsh's initialize/finalize reset SIGPIPE to "terminate": after a gmsh mesh a write to
+    a closed pipe killed the process (the docs' browser test died with exit 141 after the
+    gmsh mesher tests). femnav restores Python's "ignore", so the write raises
+    BrokenPipeError instead. Run in a child process, which a regression would kill."""
+    import subprocess
+    import sys
+
+    code = ("import os, femnav as fn\n"
+            "w = fn.World(fn.box((0, 0), (1, 1)), {}, {'g': fn.disc((0.5, 0.5), 0.1)})\n"
+            "fn.mesh_world(w, 0.2, mesher='gmsh')\n"
+            "r, wr = os.pipe(); os.close(r)\n"
+            "try:\n    os.write(wr, b'x')\nexcept BrokenPipeError:\n    print('raised')\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and "raised" in run.stdout, (run.returncode, run.stderr[-2000:])

@@ -23,6 +23,7 @@ handler or terminal output and finalised again when femnav initialised it
 
 from __future__ import annotations
 
+import signal
 import threading
 from contextlib import contextmanager
 from itertools import count as _count
@@ -46,6 +47,36 @@ _LOCK = threading.Lock()
 _IDS = _count()
 
 
+def _sigpipe_ignored() -> bool | None:
+    """Whether the process ignores SIGPIPE at the C level (Linux: /proc), None elsewhere."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("SigIgn:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGPIPE - 1) & 1)
+    except OSError:
+        pass
+    return None
+
+
+@contextmanager
+def _keep_sigpipe():
+    """Undo gmsh's reset of SIGPIPE to its default action (which kills the process on a
+    write to a closed pipe or socket: a browser closing a connection to a test server, a
+    ROS node's peer going away). Python ignores SIGPIPE (and raises BrokenPipeError
+    instead); gmsh's initialize and finalize set it back to "terminate". Restored at the
+    C level through libc, which works from any thread (``signal.signal`` only from the
+    main one)."""
+    before = _sigpipe_ignored()
+    try:
+        yield
+    finally:
+        if before and _sigpipe_ignored() is False:
+            import ctypes
+
+            ctypes.CDLL(None).signal(signal.SIGPIPE, ctypes.c_void_p(1))  # SIG_IGN
+
+
 @contextmanager
 def _session(opts):
     """A fresh gmsh model with ``opts`` (name → number); gmsh errors → :class:`MeshError`."""
@@ -54,7 +85,8 @@ def _session(opts):
     with _LOCK:
         mine = not gmsh.isInitialized()
         if mine:
-            gmsh.initialize(readConfigFiles=False, interruptible=False)
+            with _keep_sigpipe():
+                gmsh.initialize(readConfigFiles=False, interruptible=False)
         opts = {"General.Terminal": 0, **opts}
         before = {k: gmsh.option.getNumber(k) for k in opts}  # a caller's own gmsh settings
         current = None if mine else gmsh.model.getCurrent()
@@ -73,7 +105,8 @@ def _session(opts):
                 gmsh.model.remove()
         finally:
             if mine:
-                gmsh.finalize()
+                with _keep_sigpipe():
+                    gmsh.finalize()
             else:
                 for k, v in before.items():
                     gmsh.option.setNumber(k, v)

@@ -176,6 +176,8 @@ def solve_horizon(problem: NavigationProblem, h: float | None = None, *, dt: flo
                             "sweeps": 0, "bdf2_rows_as_euler": 0, "bytes": need}
     _check_goal_reachable(problem, wm, x, times)
     per_step: list[float] = []
+    fixed = np.zeros(n, bool)  # the static Dirichlet nodes
+    fixed[bd_static] = True
     store: dict = {}  # factorization / multigrid kept across steps while the matrix is the same
     key = None
     t0 = time.perf_counter()
@@ -190,8 +192,6 @@ def solve_horizon(problem: NavigationProblem, h: float | None = None, *, dt: flo
             if problem.moving:
                 mask, cost, _ = covered_parts(problem, x, t)
                 if mask.any():
-                    fixed = np.zeros(n, bool)
-                    fixed[bd_static] = True
                     extra = np.flatnonzero(mask & ~fixed)
                     bd = np.concatenate([bd_static, extra])
                     phi = np.concatenate([phi_static, cost[extra]])
@@ -203,7 +203,7 @@ def solve_horizon(problem: NavigationProblem, h: float | None = None, *, dt: flo
                 ghosts = np.concatenate([V, prev])
             else:
                 ghosts = V
-            free = np.ones(n, bool)
+            free = ~fixed
             free[bd] = False
             interior = np.flatnonzero(free)
             # the same matrix as the last step: the same key (then its LU / multigrid is reused)
@@ -221,7 +221,7 @@ def solve_horizon(problem: NavigationProblem, h: float | None = None, *, dt: flo
             W[bd] = phi
             Vn, sinfo = sweep_solve(A, interior, bdofs, phis, W, lam,
                                     max_sweeps=opts.max_sweeps, what="the time step",
-                                    hint="take a smaller dt or scheme='euler'",
+                                    hint="take a smaller dt or time_scheme='euler'",
                                     solver=opts.solver, tol=opts.tol, maxiter=opts.maxiter,
                                     amg=opts.amg, dim3=problem.dim == 3, reuse=store)
             info["reused"] = info.get("reused", 0) + int(bool(sinfo.get("reused")))

@@ -35,7 +35,7 @@ _LAZY = {
     **dict.fromkeys(["NavigationField", "RolloutDomain", "solve_basis", "SuperpositionBasis",
                      "TimeField"],
                     ".fem"),
-    "GridFieldND": ".grid",
+    **dict.fromkeys(["GridFieldND", "GridTimeField"], ".grid"),
     **dict.fromkeys(["CSpace", "CSpaceField", "RigidRobot", "solve_cspace"], ".cspace"),
     **dict.fromkeys(["solve", "descend", "simulate", "feynman_kac", "certify",
                      "solve_implicit"], ".facade"),
@@ -76,7 +76,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real names
     from .geometry import (ImplicitWorld, MapFrame, Shape, Solid, World, World3D, ball, box, box3, capsule,
                            corridor_world, cylinder, disc, ellipse, maze_world, mesh_from_file,
                            polygon, rectangle, star, two_corridor_world)
-    from .grid import GridFieldND
+    from .grid import GridFieldND, GridTimeField
     from .io import load_field, load_map, load_scene, parse_scene, read_map, read_places, write_map
     from .linalg import SolverOptions
     from .mesh import WorldMesh, grid_mesh, load_mesh, mesh_world, mesh_world3d

@@ -50,6 +50,7 @@ SLOW_MODULES = {
     "test_min_time.py",  # 13 s, 3 tests: the maze fixture 9.1 s, shared by two of them
     "test_compare.py",  # 21 s at 47f602e, 5 tests: the sphere_run fixture 16.9 s, used by 3
     "test_horizon.py",  # 68 s, 9 tests: Feynman-Kac 12 s, closed loop ~30 s, rates 5 s each
+    # (beside other jobs: Feynman-Kac 37 s, closed loop 35 s, rates 3.5 s)
     # the documentation: every python block of README.md and docs/ in its own process
     # (about 35 blocks, 3–40 s each beside other jobs), and the Sphinx build with part of
     # the gallery plus headless Chromium (3–6 min)
@@ -60,6 +61,7 @@ SLOW_MODULES = {
 
 #: single tests in the slow lane (``module::function``, every parameter): seconds
 SLOW_TESTS = {
+    "test_cli_warm.py::test_warm_then_demo_compiles_nothing",  # a cold compile: 30-90 s
     "test_cli_robust.py::test_signals_one_line_and_no_temporary_files",  # 12.6 + 8.7
     "test_voxels.py::test_voxelised_box_keeps_its_faces_and_matches_the_exact_box_world",  # 26
     "test_voxels.py::test_voxelised_sphere_matches_the_exact_shell_within_a_voxel",  # 13.6
@@ -93,6 +95,9 @@ SLOW_TESTS = {
     "test_adapt.py::test_adaptive_beats_uniform_with_the_same_unknowns",  # 33.3
     "test_adapt.py::test_mean_norm_reaches_its_tolerance_against_the_exact_mean_error",  # 16.1
     "test_store_cspace.py::test_box_domain_round_trip",  # 8.8
+    # the grid route over a horizon (beside three other jobs)
+    "test_horizon_grid.py::test_closed_loop_certificate_and_the_person_avoided",  # 78
+    "test_horizon_grid.py::test_feynman_kac_with_a_moving_implicit_obstacle",  # 10
 }
 
 

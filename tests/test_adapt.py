@@ -76,10 +76,13 @@ def test_adaptive_beats_uniform_with_the_same_unknowns():
     while (u := fn.solve(problem(), h=h)).mesh.nvertices < n:
         h /= 1.25
     err_u = errors(u, x, r)
-    # measured: 21k unknowns, 2.5e-3 (at r = 2.99) against 3.7e-3 (uniform, 32k, at the
+    # measured: 21k unknowns, 2.7e-3 (at r = 2.99) against 3.7e-3 (uniform, 32k, at the
     # goal); before curved chords were split to the size field (mesh_world) the loop
-    # stopped one mesh later, 29k and 1.6e-3
-    assert err < 0.7 * err_u, (n, err, u.mesh.nvertices, err_u)
+    # stopped one mesh later, 29k and 1.6e-3. (2.4e-3 without the curved-wall shift of
+    # V between the nodes, on by default since 0.3: at 0.01 from the wall the chord's
+    # sagitta is 2e-5 and the shift moves V by ~λ·sagitta/d, here against the log
+    # layer's own first-order error)
+    assert err < 0.75 * err_u, (n, err, u.mesh.nvertices, err_u)
     # the error fell along the sequence and the estimate tracks it (effectivity band)
     first = errors(steps[0], x, r)
     assert err < 0.2 * first

@@ -60,3 +60,21 @@ def test_the_check_can_be_turned_off_and_keeps_its_numbers():
         warnings.simplefilter("error", fn.FemnavWarning)
         field = fn.solve(problem(10.0), 0.5, n_theta=8, check_layer=False)
     assert not field.info["wall_layer"]["resolved"]
+
+
+def test_the_warning_names_a_collision_cost_the_mesh_resolves():
+    """The unresolved warning's ``cost_resolved`` (median of V_f + λℓ/ρ) is within 20 % of
+    the cost the same mesh resolves: solved again at 0.8 of it the layer check is quiet,
+    at 1.2 of it not (measured: resolved at 0.6, not at 0.69; the estimate from φ = 10 is
+    0.74, V_f being higher there). 10 is far out of reach (ratio < 0.1), and the message
+    says to lower the cost rather than refine."""
+    with pytest.warns(fn.FemnavWarning, match="beyond reach: lower the cost") as rec:
+        field = fn.solve(problem(10.0), 0.5, n_theta=8)
+    layer = field.info["wall_layer"]
+    assert 0.3 < layer["cost_resolved"] < 10.0 and f"{layer['cost_resolved']:.2g}" in str(rec[0].message)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", fn.FemnavWarning)
+        ok = fn.solve(problem(0.8 * layer["cost_resolved"]), 0.5, n_theta=8)
+    assert ok.info["wall_layer"]["resolved"]
+    with pytest.warns(fn.FemnavWarning, match="cannot resolve"):
+        fn.solve(problem(1.2 * layer["cost_resolved"]), 0.5, n_theta=8)

@@ -59,7 +59,7 @@ def test_corner_error_is_scale_invariant_and_the_margin_estimate_tracks_the_rest
         far.append(err[inside & (dw >= 0.1)].max())
         e = error_estimate(f, "max", margin=0.1)
         est.append(e["estimate"])
-        assert 0.5 <= est[-1] / far[-1] <= 5.0, (h, est[-1], far[-1])
+        assert 1.0 <= est[-1] / far[-1] <= 10.0, (h, est[-1], far[-1])  # effectivity in [1, 10]
         # the cells at the corner vertex are excluded (also without a margin)
         e0 = error_estimate(f, "max")
         p, t = f.mesh.p.T, f.mesh.t.T

@@ -190,7 +190,9 @@ def test_three_d_queries_on_a_tet_mesh():
     c = np.array([1.0, -2.0, 0.5])
     field = NavigationField(problem, WorldMesh(mesh, {"wall": "wall"}), basis,
                             V=-np.log(3.0 + mesh.p.T @ c))
-    x = np.array([[0.3, 0.4, 0.5], [0.9, 0.1, 0.2], [2.0, 0.5, 0.5], [np.nan, 0, 0]])
+    # (in cells with a free vertex: a bare cell, every vertex on the wall, takes ∇V of the
+    # V recovery, see test_bare_corner_cells_have_bounded_controls)
+    x = np.array([[0.3, 0.4, 0.5], [0.7, 0.3, 0.3], [2.0, 0.5, 0.5], [np.nan, 0, 0]])
     v, g = field.value_and_gradient(x)
     psi = 3.0 + x[:2] @ c
     assert np.allclose(v[:2], -np.log(psi)) and np.isnan(v[2:]).all()
@@ -199,3 +201,37 @@ def test_three_d_queries_on_a_tet_mesh():
     assert field.control(x[0]).shape == (3,)
     assert np.allclose(field.control(x[0]), c / psi[0])  # R = λΣ⁻¹ = I
     assert field.contains(x).tolist() == [True, True, False, False]
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0])
+def test_bare_corner_cells_have_bounded_controls(alpha):
+    """A cell whose every vertex is on a wall (the corner of a box) has Ψ_h = e^{−φ/λ}
+    at each vertex; the Ψ-weighted recovered gradient there was −λ∇Ψ_rec/e^{−φ/λ}, and
+    u* reached 1.5e20 at φ/λ = 50. Now ∇V there is the V recovery: no larger than the
+    steepest ∇V met anywhere else in the free space, and u* points away from the corner;
+    the one-point, batch and numpy paths agree."""
+    w = fn.World(fn.box((0, 0), (3, 1)), goals={"dock": fn.disc((2.7, 0.5), 0.15)})
+    pr = fn.NavigationProblem(w, sigma=0.2, lam=0.2, alpha=alpha, costs={"dock": 0.0, "wall": 10.0})
+    f = fn.solve(pr, h=0.05)
+    assert f._bare.any()
+    rng = np.random.default_rng(0)
+    X = np.c_[rng.uniform(0, 3, 200_000), rng.uniform(0, 1, 200_000)]
+    cells = f.locator.locate(X)[0]
+    bare = (cells >= 0) & f._bare[np.maximum(cells, 0)]
+    assert bare.sum() > 10
+    u = f.control(X)
+    rest = np.nanmax(np.linalg.norm(u[~bare], axis=1))
+    ub = u[bare]
+    assert np.all(np.isfinite(ub)) and np.linalg.norm(ub, axis=1).max() <= rest
+    corner = np.round(X[bare])  # the box corner each point is next to
+    assert np.all(np.einsum("nd,nd->n", ub, X[bare] - corner) >= 0)
+    one = np.array([f.control(x) for x in X[bare][:5]])
+    assert np.array_equal(one, ub[:5])
+    import femnav.fem._field_tables as ft
+
+    old, ft.AVAILABLE = ft.AVAILABLE, False
+    try:
+        f2 = fn.solve(pr, h=0.05)
+        np.testing.assert_allclose(f2.control(X[bare]), ub, rtol=1e-12, atol=1e-12)
+    finally:
+        ft.AVAILABLE = old

@@ -80,6 +80,23 @@ def test_closed_loop_cost_within_the_certificate_and_no_collision():
     assert np.all(coll <= bound + 3 * np.sqrt(bound * (1 - bound) / 300)), coll
 
 
+def test_p1_closed_loop_next_to_costly_walls_holds_the_certificate():
+    """P1 at κh = 0.7 (Σ = 0.2, λ = 0.2, α = 1, walls 30, h = 0.1): V between the nodes
+    and u* in the cells on walls by the layer rule, the nodal ∇V recovered without
+    those cells. The closed-loop mean cost from every place is V within 3 SE + the
+    discretisation term |V_h − V_2h| (certify). Measured: office_b 11.63 ± 0.13
+    against V = 11.46. With V linear across the wall cells (the rule off) the robot
+    paid (φ − V)/h ≈ 200 in |∇V| there: 15.7 ± 0.3, which fails (checked below)."""
+    w = _world()
+    costs = {"obstacle": 30.0, "wall": 30.0, "goal": 0.0}
+    f = fn.solve(fn.NavigationProblem(w, sigma=0.2, lam=0.2, alpha=1.0, costs=costs), h=0.1)
+    x0 = np.array([PLACES[n][:2] for n in STARTS])
+    c = fn.certify(f, x0, n_paths=300, seed=0, feynman_kac=False)
+    assert list(c.verdict()) == ["holds"] * len(STARTS), (c.value, c.mean_cost, c.cost_stderr)
+    off = fn.certify(f.with_wall_layer_eval(False), x0, n_paths=300, seed=0, feynman_kac=False)
+    assert "holds" not in off.verdict(), (off.value, off.mean_cost)
+
+
 def test_cli_solves_the_sample_and_plots_the_map_under_v(tmp_path):
     out, png = tmp_path / "f.npz", tmp_path / "f.png"
     res = subprocess.run([sys.executable, "-m", "femnav", "solve", str(MAP), "--place", "lab",

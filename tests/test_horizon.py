@@ -9,6 +9,7 @@ cost, so every edge carries Ψ = A), Laplace with Σ = σI,
 solves −∂Ψ/∂t = ½σΔΨ with Ψ = A on the boundary and Ψ(·, T) = A + B sin sin.
 """
 
+import dataclasses
 import functools
 import math
 
@@ -146,6 +147,26 @@ def test_closed_loop_certificate_and_the_person_avoided():
     assert rb.share("person") > r.share("person") + 0.05, (rb, r)
 
 
+def test_certify_a_time_field():
+    """fn.certify on a time field: the closed loop's mean cost against V(x0, t0) (every
+    path ends by T, so none times out); "holds" within |V_h − V_2h|, and "fails" for the
+    same field with V raised by 1 at every level (a field that promises less than it
+    delivers). Before the last step took level L−1's ∇V alone, 4 of these 400 paths paid
+    200–870 in the last 1 % of the horizon (u* ≈ 10⁵ from the terminal data's jump at the
+    dock) and the mean cost was 9.97 ± 2.70 against V = 5.23."""
+    prob, fine, coarse = crossing_fields()
+    x0 = np.array([[0.8, 0.5]])
+    tol = np.abs(fine.value(x0, 0.0) - coarse.value(x0, 0.0))
+    cert = fn.certify(fine, x0, n_paths=400, dt=0.0025, seed=5, feynman_kac=False)
+    assert cert.timeout[0] == 0 and cert.verdict(tol)[0] == "holds", (str(cert), tol)
+    assert cert.cost_stderr[0] < 0.2, str(cert)  # no heavy tail
+    wrong = dataclasses.replace(fine, levels=fine.levels + 1.0)
+    bad = fn.certify(wrong, x0, n_paths=400, dt=0.0025, seed=5, feynman_kac=False)
+    assert bad.verdict(tol)[0] == "fails", str(bad)
+    with pytest.raises(fn.ProblemError, match="feynman_kac"):
+        fn.feynman_kac(fine, x0[0])
+
+
 # -- bad input -----------------------------------------------------------------------
 def test_bad_horizons_and_steps():
     world = fn.World(fn.box((0, 0), (1, 1)), {}, {"g": fn.disc((0.8, 0.8), 0.1)})
@@ -208,3 +229,42 @@ def test_save_and_load(tmp_path):
         h.simulate([0.5, 0.5], 0.45, 5)
     with pytest.raises(fn.ProblemError, match="npz"):
         f.save(tmp_path / "crossing.vtu")
+
+
+def test_3d_moving_solid_feynman_kac():
+    """A 3D moving part (a ball carried across a box toward the start): Ψ(x0, 0) of the
+    solve against the Monte Carlo mean over the passive process, which meets the ball
+    where it is at each time, within 3 SE + |Ψ_h − Ψ_2h|; a solve without the ball
+    fails the same check. Inside the ball at time t, V is the ball's cost."""
+    import femnav.geometry as g3
+
+    world = g3.World3D(g3.box3((0, 0, 0), (2, 1, 1)), {},
+                       {"dock": g3.ball((1.75, 0.5, 0.5), 0.2)})
+    ball = fn.moving(g3.ball((0, 0, 0), 0.25), path=lambda t: (1.5 - 1.0 * t, 0.5, 0.5))
+    costs = {"dock": 0.0, "wall": 4.0, "ball": 4.0}
+    prob = fn.NavigationProblem(world, sigma=0.4, lam=0.8, horizon=1.0, terminal_cost=4.0,
+                                costs=costs, moving={"ball": ball})
+    fine, coarse = fn.solve(prob, h=0.1, dt=0.02), fn.solve(prob, h=0.2, dt=0.04)
+    assert float(fine.value(np.array([1.0, 0.5, 0.5]), 0.5)) == pytest.approx(4.0)
+    x0 = np.array([0.7, 0.5, 0.5])
+    psi = float(fine.desirability(x0, 0.0))
+    disc = abs(psi - float(coarse.desirability(x0, 0.0)))
+    mc, se = fine.feynman_kac(x0, 0.0, n_paths=2000, dt=0.002, seed=3)
+    assert abs(mc - psi) <= 3 * se + disc, (mc, se, psi, disc)
+    blind = fn.solve(fn.NavigationProblem(world, sigma=0.4, lam=0.8, horizon=1.0,
+                                          terminal_cost=4.0, costs={"dock": 0.0, "wall": 4.0}),
+                     h=0.1, dt=0.02)
+    assert abs(mc - float(blind.desirability(x0, 0.0))) > 3 * se + disc
+
+
+def test_moving_part_dimension_must_match_the_world():
+    import femnav.geometry as g3
+
+    world = g3.World3D(g3.box3((0, 0, 0), (2, 1, 1)), {}, {"dock": g3.ball((1.75, 0.5, 0.5), 0.2)})
+    with pytest.raises(fn.ProblemError, match=r"2D part \(a Shape\) in a 3D world: use a Solid"):
+        fn.NavigationProblem(world, sigma=0.4, lam=0.8, horizon=1.0, terminal_cost=4.0,
+                             moving={"p": fn.moving(fn.disc((0, 0), 0.2), path=lambda t: (t, 0.5))})
+    m3 = fn.moving(g3.ball((0, 0, 0), 0.2), path=lambda t: (t, 0.5))  # 2 numbers for a 3D part
+    with pytest.raises(fn.ProblemError, match=r"expected finite \(x, y, z\) or \(x, y, z, theta\)"):
+        fn.NavigationProblem(world, sigma=0.4, lam=0.8, horizon=1.0, terminal_cost=4.0,
+                             moving={"p": m3})

@@ -113,7 +113,7 @@ def test_bad_worlds_and_problems():
     with pytest.raises(fn.GeometryError, match="lo < hi"):
         fn.ImplicitWorld(bounds=[(1, 0), (0, 1)], goals={"g": lambda X: X[:, 0]})
     with pytest.raises(fn.GeometryError, match="at least one goal"):
-        fn.ImplicitWorld(bounds=[(0, 1), (0, 1)])
+        fn.NavigationProblem(fn.ImplicitWorld(bounds=[(0, 1), (0, 1)]))
     w = fn.ImplicitWorld(bounds=[(0, 1), (0, 1)], goals={"g": lambda X: X[:, :1]})
     with pytest.raises(fn.GeometryError, match="shape"):
         fn.solve(fn.NavigationProblem(w), 0.1)

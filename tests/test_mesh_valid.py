@@ -158,8 +158,9 @@ def test_enough_crowded_worlds_were_meshed():
     assert len(CROWDED_MESHED) >= 200, len(CROWDED_MESHED)
 
 
-def test_anisotropic_goal_refinement_on_a_cluttered_world_solves():
-    """h = 0.3, goal_h = 0.03, Σ ratio 100 (was: "1 DOFs are not connected to any boundary":
+@pytest.mark.parametrize("ratio", [10.0, 100.0])
+def test_anisotropic_goal_refinement_on_a_cluttered_world_solves(ratio):
+    """h = 0.3, goal_h = 0.03, Σ ratio 10 and 100 (was: "1 DOFs are not connected to any boundary":
     Triangle's list kept a duplicate input vertex that no triangle used)."""
     rng = np.random.default_rng(1)
     obs = {}
@@ -172,7 +173,7 @@ def test_anisotropic_goal_refinement_on_a_cluttered_world_solves():
             obs[f"r{k}"] = fn.rectangle(tuple(c - w), tuple(c + w))
     world = fn.World(domain=fn.box((0, 0), (10, 10)), obstacles=obs,
                      goals={"g": fn.disc((0.4, 0.4), 0.2)})
-    pr = fn.NavigationProblem(world, sigma=np.diag([1.0, 100.0]), lam=1.0,
+    pr = fn.NavigationProblem(world, sigma=np.diag([1.0, ratio]), lam=1.0,
                               costs={"g": 0.0, "obstacle": 10.0, "wall": 10.0})
     field = fn.solve(pr, h=0.3, goal_h=0.03)
     used = np.zeros(field.mesh.nvertices, bool)

@@ -73,24 +73,75 @@ def same_cpu() -> bool:
     return here == json.loads((DATA / "golden_cpu.json").read_text())["numpy_cpu_features"]
 
 
+BATCH_OF = {"one_value": "value", "one_gradient": "gradient", "one_control": "control",
+            "one_control_G": "control_G"}
+
+
+def answer_size(a: np.ndarray, lam: float) -> np.ndarray:
+    """The size each answer's rounding is measured against: ``max(|V|, λ)`` for values
+    (V is near 0 in the goal, where its last bits are not its accuracy), and for
+    vectors the row's largest component (floored at 1e-6 of the largest row)."""
+    if a.ndim == 1:
+        return np.maximum(np.abs(a), lam)
+    row = np.abs(a).max(axis=-1, keepdims=True)
+    return np.maximum(row, 1e-6 * row.max())
+
+
+# off the goldens' CPU: numpy's vector width changes its summation order, so the old
+# implementation's last bits move by up to ~250 ulp of the answer's size (measured on
+# another x86 CPU: P2 control_G 247, gradient 173; P1 raw 32); 2^-40 relative leaves a
+# factor of ~16 above that and is 1e-4 of the P1/P2 discretisation error it guards
+OFF_CPU = 2.0 ** -40
+
+
+def mismatch(new: np.ndarray, gold: np.ndarray, lam: float, rel: float) -> float:
+    """Largest ``|new − gold| / size`` in units of ``rel`` (≤ 1 passes); NaN must match."""
+    assert np.array_equal(np.isnan(new), np.isnan(gold))
+    rows = ~np.isnan(gold) if gold.ndim == 1 else ~np.isnan(gold).any(axis=-1)
+    if not rows.any():
+        return 0.0
+    size = answer_size(gold[rows], lam)
+    return float(np.max(np.abs(new[rows] - gold[rows]) / (rel * size)))
+
+
 @pytest.mark.parametrize("order", [1, 2])
 def test_queries_bit_for_bit(order):
-    """Bit for bit on the goldens' CPU; within 4 units in the last place elsewhere (where
-    even the old implementation would not reproduce its own last bits)."""
+    """Bit for bit on the goldens' CPU; within 2^-40 of each answer's size elsewhere
+    (where even the old implementation would not reproduce its own last bits). One P1
+    point is located and evaluated in one compiled call with the batch pass's
+    arithmetic (femnav.fem._one_point): V and ∇V bit for bit the batch's answer at that
+    point, and all four within 8 units of 2^-52 of each answer's size (measured 5 for
+    the gradient against its row's largest component) of the old single-point path (a
+    Python-float twin summing in another order) on the goldens' CPU."""
     f = field(order)
     exact = same_cpu()
+    lam = PROBLEM.lam
     with np.load(DATA / f"golden_queries_p{order}.npz") as gold:
         X = gold["X"]
         assert np.array_equal(X, points(f), equal_nan=True)
         new = answers(f, X)
         for key in gold.files:
-            if exact:
+            one_p1 = order == 1 and key in BATCH_OF
+            if one_p1 and key in ("one_value", "one_gradient"):  # u = −R⁻¹Gᵀ∇V: a matrix-vector product
+                assert np.array_equal(new[key], new[BATCH_OF[key]][::25], equal_nan=True), key
+            if exact and not one_p1:
                 assert np.array_equal(new[key], gold[key], equal_nan=True), (
                     key, np.nanmax(np.abs(new[key] - gold[key])))
             else:
-                assert np.array_equal(np.isnan(new[key]), np.isnan(gold[key])), key
-                ok = ~np.isnan(gold[key])
-                np.testing.assert_array_max_ulp(new[key][ok], gold[key][ok], maxulp=4)
+                rel = 8 * 2.0 ** -52 if exact else OFF_CPU
+                assert mismatch(new[key], gold[key], lam, rel) <= 1, (key, mismatch(new[key], gold[key], lam, rel))
+
+
+def test_off_cpu_tolerance_catches_a_changed_formula():
+    """The off-CPU tolerance is not a pass for everything: V scaled by 1 + 1e-10 (a
+    constant slipped into the formula) and a gradient off by 1e-10 relative both fail."""
+    f = field(1)
+    with np.load(DATA / "golden_queries_p1.npz") as gold:
+        v, g = gold["value"], gold["gradient"]
+        assert mismatch(v, v, PROBLEM.lam, OFF_CPU) == 0
+        assert mismatch(v * (1 + 1e-10), v, PROBLEM.lam, OFF_CPU) > 1
+        assert mismatch(g + 1e-10 * np.nanmax(np.abs(g)), g, PROBLEM.lam, OFF_CPU) > 1
+        assert mismatch(f.value(gold["X"]), v, PROBLEM.lam, OFF_CPU) <= 1
 
 
 def generate():
@@ -110,7 +161,7 @@ if __name__ == "__main__":
 
 
 def compiled_and_numpy(f, X, monkeypatch):
-    import femnav.fem._field as fem_field
+    import femnav.fem._field_tables as fem_field
 
     cells, bary = f.locator.locate(X)
     ok = cells >= 0
@@ -144,5 +195,12 @@ def test_compiled_p1_is_the_numpy_evaluation(case, monkeypatch):
         X = rng.uniform(-1, 1, (20000, 3))
     (vg, v), (vg0, v0), ok = compiled_and_numpy(f, X, monkeypatch)
     assert ok.sum() > 10000
-    assert np.array_equal(vg[0], vg0[0]) and np.array_equal(vg[1], vg0[1])
-    assert np.array_equal(v[0], v0[0]) and v[1] is None and v0[1] is None
+    # the layer rule's cells (screened: next to the walls) to rounding, the rest bit for bit
+    rule = f._layer
+    lay = np.zeros(ok.sum(), bool) if rule is None else rule.use[f.locator.locate(X)[0][ok]]
+    assert lay.mean() > 0.5 if case == "screened_2d" else not lay.any()
+    assert np.array_equal(vg[0][~lay], vg0[0][~lay]) and np.array_equal(vg[1][~lay], vg0[1][~lay])
+    assert np.array_equal(v[0][~lay], v0[0][~lay]) and v[1] is None and v0[1] is None
+    np.testing.assert_allclose(vg[0][lay], vg0[0][lay], rtol=1e-12)
+    np.testing.assert_allclose(v[0][lay], v0[0][lay], rtol=1e-12)
+    np.testing.assert_allclose(vg[1][lay], vg0[1][lay], rtol=1e-9, atol=1e-9)

@@ -37,6 +37,7 @@ def fields():
         out[order] = fn.solve(problem, h=0.25, order=order)
     screened = fn.NavigationProblem(README, sigma=2.0, lam=1.0, alpha=1.0, costs=COSTS)
     out["alpha"] = fn.solve(screened, h=0.25)  # θ > 0: P1's ∇V blends two recoveries
+    assert out["alpha"]._layer.wall.any()  # the layer rule and its wall cells are compiled too
     return out
 
 
@@ -159,17 +160,18 @@ def test_walk_finds_the_locators_cell(fields):
 
 
 def assert_compiled_gradient(f, c, b):
-    """grad_p1 / grad_p2 at located points equal ``f.evaluate_located`` to rounding."""
+    """grad_p1 / grad_p2 at located points equal ``f.evaluate_located`` to rounding (P1:
+    its numpy formulas, layer rule included)."""
     tab = f.compiled_tables()
-    g_ref = f.evaluate_located(c, b)[1]
+    g_ref = f._eval_p1_numpy(c, b, True, True)[1] if f.order == 1 else f.evaluate_located(c, b)[1]
     g = np.empty_like(g_ref)
     d = f.dim
     nv, nl = d + 1, (d + 1) * (d + 2) // 2
     if tab["order"] == 1:
-        s = (np.empty(nv), np.empty(nv), np.empty(d))
+        s = (np.empty(nv), np.empty(nv), np.empty(d), np.empty(2 * d + 2 * nv))
         for i in range(len(c)):
             grad_p1(tab["t"], tab["V"], tab["theta"], tab["psi_gradient"], tab["nodal_gradient"],
-                    tab["lam"], c[i], b[i], g[i], *s)
+                    tab["layer"], tab["lam"], c[i], b[i], g[i], *s)
     else:
         s = (np.empty(nv), np.empty((nv, d)), np.empty(nl), np.empty((nl, nv)), np.empty(nl),
              np.empty(nl), np.empty((d, d)), np.empty((d, d)), np.empty(d), np.empty(nl),

@@ -258,7 +258,9 @@ def test_node_over_dds(ros_python, tmp_path):
     v = np.c_[np.cos(yaw) * tw[:, 4] - np.sin(yaw) * tw[:, 5],
               np.sin(yaw) * tw[:, 4] + np.cos(yaw) * tw[:, 5]]
     g = f_a.gradient(tw[:, 1:3])
-    ok = np.all(np.isfinite(g), axis=1)
+    # not in the goal, where ∇V = 0: the driver records each twist with the pose it moved
+    # the robot to, one tick after the pose the node answered (outside the goal)
+    ok = np.all(np.isfinite(g), axis=1) & (np.hypot(*(tw[:, 1:3] - GOAL).T) > RADIUS)
     cos = np.sum(v[ok] * -g[ok], axis=1) / (np.linalg.norm(v[ok], axis=1) *
                                             np.linalg.norm(g[ok], axis=1))
     assert np.median(cos) > 0.98 and np.mean(cos > 0.8) > 0.95, np.quantile(cos, [0, .05, .5])

@@ -48,7 +48,7 @@ def test_wall_layer_values(phi, alpha, order):
     assert inside.mean() > 0.995 and np.all(r[~inside] > B - H)
     err = np.abs(v - exact_v(r, phi, alpha))[inside]
     assert err.max() <= 20 * nodal, (err.max(), nodal)
-    if order == 1:  # off (the default) it missed by 380–9000× the nodal error at walls 30, 100
+    if order == 1:  # off (the default before 0.3) it missed by 380–9000× the nodal error at walls 30, 100
         off = np.abs(field.with_wall_layer_eval(False).value(x) - exact_v(r, phi, alpha))[inside]
         assert phi == 5 or off.max() > 100 * nodal
     # the nodes keep their values
@@ -56,7 +56,7 @@ def test_wall_layer_values(phi, alpha, order):
 
 
 @pytest.mark.parametrize("alpha", [0.0, 2.0])
-@pytest.mark.parametrize("phi", [5.0, 30.0])
+@pytest.mark.parametrize("phi", [5.0, 30.0, 100.0])
 def test_error_estimate_effectivity(phi, alpha):
     """error_estimate (max norm) / max |V − V_h| at the random points: in [1, 10] at
     h = 0.16, 0.08, 0.04 (0.16–0.69 when V between the nodes missed the wall layer;

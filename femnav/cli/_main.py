@@ -1,5 +1,5 @@
 """The ``femnav`` command: ``femnav demo``, ``femnav solve SCENE.toml``, ``femnav compare``,
-``femnav sweep``, ``femnav info``; also ``python -m femnav``.
+``femnav sweep``, ``femnav info``, ``femnav warm``; also ``python -m femnav``.
 
 Exit codes: 0 success, 2 bad input (a :class:`~femnav.FemnavError`, message on
 stderr), 3 internal failure (any other exception; ``--verbose`` shows the trace),
@@ -14,9 +14,10 @@ import re
 import sys
 import traceback
 
-from ._commands import (BACKENDS, METHODS_DEFAULT, cmd_compare, cmd_demo, cmd_export, cmd_info,
-                        cmd_solve, cmd_sweep)
+from ._commands import (BACKENDS, METHODS_DEFAULT, cmd_compare, cmd_demo, cmd_export, cmd_solve,
+                        cmd_sweep)
 from ._mapcmd import MAP_DEFAULTS
+from ._warm import cmd_info, cmd_warm
 
 __all__ = ["main", "build_parser", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
            "EXIT_TERMINATED", "BACKENDS"]
@@ -226,7 +227,14 @@ def build_parser():
                    "(default: the largest V)")
     sub.add_parser("info", formatter_class=fmt,
                        help="print femnav's version, Python and each backend's version and "
-                       "licence")
+                       "licence, and whether the compiled-kernel cache is warm")
+    sub.add_parser("warm", formatter_class=fmt,
+                   help="compile femnav's kernels once and write numba's cache (run after "
+                   "installing: the first solve then does not wait ~20 s)",
+                   description="Run the demo's solve, a mesh field's queries and rollouts and "
+                   "a small 3D grid field's solve, queries and rollouts in a temporary folder, "
+                   "so that their numba kernels are compiled and cached beside the sources "
+                   "(or in NUMBA_CACHE_DIR); femnav info then reports the cache warm.")
     return p
 
 
@@ -253,7 +261,8 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
     cmd = {"demo": cmd_demo, "solve": cmd_solve, "compare": cmd_compare,
-           "sweep": cmd_sweep, "export": cmd_export, "info": cmd_info}[args.command]
+           "sweep": cmd_sweep, "export": cmd_export, "info": cmd_info,
+           "warm": cmd_warm}[args.command]
 
     def _on_term(signum, frame):
         raise _Terminated()

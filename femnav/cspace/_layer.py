@@ -70,12 +70,16 @@ def wall_layer(cmesh, V: np.ndarray, lam: float, h: float | None = None) -> dict
         ``resolution``: ρ; ``ratio``: width/ρ; ``resolved``: ratio ≥ 1; ``edges``:
         their number; ``h_needed`` and ``n_theta_needed``: the mesh that makes ρ
         equal to the width (a necessary condition, not a sufficient one: on a finer
-        mesh the free node is closer to the wall and the width is measured again).
+        mesh the free node is closer to the wall and the width is measured again);
+        ``cost_resolved``: the collision cost this mesh resolves, ``median(V_f + λ ℓ/ρ)``
+        over those edges (the cost at which the median width is ρ with V_f as solved; V_f
+        falls with the cost, so it is an upper estimate; inf without such edges).
     """
     fi, oi, ell = _obstacle_edges(cmesh, V)
     rho = float(cmesh.resolution)
-    width = np.inf
+    width = cost_ok = np.inf
     if fi.size:
+        cost_ok = float(np.median(V[fi] + lam * ell / rho))
         rise = V[oi] - V[fi]
         w = np.where(rise > 0, lam * ell / np.where(rise > 0, rise, 1.0), np.inf)
         width = float(np.median(w))
@@ -83,7 +87,7 @@ def wall_layer(cmesh, V: np.ndarray, lam: float, h: float | None = None) -> dict
     h = float(cmesh.h_xy if h is None else h)
     f = min(ratio, 1.0)
     return dict(width=width, resolution=rho, ratio=ratio, resolved=bool(ratio >= 1.0),
-                edges=int(fi.size), h_needed=h * f,
+                edges=int(fi.size), h_needed=h * f, cost_resolved=cost_ok,
                 n_theta_needed=int(np.ceil(cmesh.n_theta / f)) if f > 0 else None)
 
 
@@ -98,11 +102,15 @@ def check_wall_layer(layer: dict[str, Any], costs: str = "") -> None:
     if layer["resolved"]:
         return
     n = layer["n_theta_needed"]
+    far = layer["ratio"] < 0.1  # a mesh 10× finer in x, y and θ: lower the cost instead
     warnings.warn(
         f"the C-space mesh cannot resolve the collision cost{costs}: the wall layer next to "
         f"the C-obstacles is {layer['width']:.3g} wide (λ ℓ/(φ − V) over {layer['edges']} "
         f"obstacle edges, median) but node labels are only right to within ρ = "
         f"{layer['resolution']:.3g}; closed-loop rollouts will collide more and cost more "
         f"than V says. Needs at least h ≈ {layer['h_needed']:.2g} and n_theta ≈ {n} "
-        "(ρ ≤ width; the layer is measured again on the finer mesh), or a lower collision "
-        "cost; field.info['wall_layer'] has the numbers", FemnavWarning, stacklevel=4)
+        "(ρ ≤ width; the layer is measured again on the finer mesh), or a collision cost "
+        f"below ≈ {layer['cost_resolved']:.2g} on this mesh (an upper estimate from this "
+        "solve: solve again to check)"
+        + (" (the finer mesh is beyond reach: lower the cost)" if far else "")
+        + "; field.info['wall_layer'] has the numbers", FemnavWarning, stacklevel=4)

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 from ..errors import ProblemError, warn_deprecated
 from ..fem import RolloutDomain
 from ..field import Field
-from ..paths import Certificate, FeynmanKac, PathDomain, Rollouts
+from ..paths import Certificate, FeynmanKac, PathDomain, Rollouts, TimeFieldMethods, TimeRollouts
 from ..paths import certify as paths_certify
 from ..paths import feynman_kac as paths_feynman_kac
 from ..paths import simulate as paths_simulate
@@ -20,8 +20,12 @@ from ..problem import NavigationProblem
 __all__ = ["descend", "simulate", "feynman_kac", "certify", "rollouts"]
 
 
-def _field(field: Any, what: str) -> Field:
-    if not isinstance(field, Field):
+def _field(field: Any, what: str) -> Any:
+    """``field`` if it is a :class:`~femnav.field.Field` or a time field, else a ProblemError."""
+    if isinstance(field, TimeFieldMethods) and what == "feynman_kac":
+        raise ProblemError("feynman_kac: a time field answers field.feynman_kac(x0, t0, "
+                           "n_paths) (Ψ(x0, t0) and its standard error)")
+    if not isinstance(field, (Field, TimeFieldMethods)):
         raise ProblemError(f"{what}: field must be a femnav field (the result of fn.solve or "
                            f"fn.load_field), got {type(field).__name__}")
     return field
@@ -47,7 +51,7 @@ def descend(field: Field, x0: ArrayLike, **kwargs: Any) -> Any:
 
 
 def simulate(field: Field | NavigationProblem, x0: ArrayLike, n_paths: int = 1000,
-             **kwargs: Any) -> Rollouts:
+             **kwargs: Any) -> Rollouts | TimeRollouts:
     """Closed-loop stochastic rollouts from ``x0 : (K, d)``: ``field.simulate(x0, ...)``.
 
     Parameters
@@ -72,7 +76,8 @@ def simulate(field: Field | NavigationProblem, x0: ArrayLike, n_paths: int = 100
     if isinstance(field, NavigationProblem):
         dom = _problem_domain(field, kwargs.pop("domain", None), kwargs.pop("h", None))
         return paths_simulate(field, x0, n_paths, domain=dom, **kwargs)
-    return _field(field, "simulate").simulate(x0, n_paths=n_paths, **kwargs)
+    out: Rollouts | TimeRollouts = _field(field, "simulate").simulate(x0, n_paths=n_paths, **kwargs)
+    return out
 
 
 def feynman_kac(field_or_problem: Field | NavigationProblem, x0: ArrayLike,
@@ -88,8 +93,12 @@ def feynman_kac(field_or_problem: Field | NavigationProblem, x0: ArrayLike,
 
 
 def certify(field: Field, x0: ArrayLike, n_paths: int = 2000, **kwargs: Any) -> Certificate:
-    """The optimality certificate of any field (see :func:`femnav.paths.certify`)."""
-    return paths_certify(_field(field, "certify"), x0, n_paths, **kwargs)
+    """The optimality certificate of any field (see :func:`femnav.paths.certify`); a time
+    field's is :meth:`~femnav.paths.TimeFieldMethods.certify` (``t0=`` among the keywords)."""
+    f = _field(field, "certify")
+    if isinstance(f, TimeFieldMethods):
+        return f.certify(x0, n_paths=n_paths, **kwargs)
+    return paths_certify(f, x0, n_paths, **kwargs)
 
 
 def rollouts(field: Field, x0: ArrayLike, n_paths: int = 1000, **kwargs: Any) -> Rollouts:
@@ -102,4 +111,7 @@ def rollouts(field: Field, x0: ArrayLike, n_paths: int = 1000, **kwargs: Any) ->
         kwargs["controlled"] = False
     elif callable(policy):
         kwargs["policy"] = policy
-    return simulate(field, x0, n_paths, **kwargs)
+    out = simulate(field, x0, n_paths, **kwargs)
+    if not isinstance(out, Rollouts):  # a time field's paths: the deprecated name never took one
+        raise ProblemError("fn.rollouts takes a stationary field; use fn.simulate(field, x0, t0=...)")
+    return out

@@ -9,7 +9,7 @@ from ..errors import ProblemError
 from ..fem import DEFAULT_H_DIVISOR, NavigationField, TimeField, solve_adaptive, solve_horizon, solve_mesh
 from ..field import Field
 from ..geometry import ImplicitWorld
-from ..grid import GridField, solve_fdm, solve_implicit
+from ..grid import GridField, GridTimeField, solve_fdm, solve_horizon_grid, solve_implicit
 from ..linalg import SOLVER_OPTION_NAMES, SolverOptions, options_from
 from ..mesh import WorldMesh
 from ..problem import NavigationProblem
@@ -64,7 +64,8 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
 
 def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
           mesh: WorldMesh | CSpaceMesh | None = None, options: SolverOptions | None = None,
-          adapt: dict[str, Any] | None = None, **kwargs: Any) -> Field | GridField | TimeField:
+          adapt: dict[str, Any] | None = None, **kwargs: Any
+          ) -> Field | GridField | TimeField | GridTimeField:
     """Solve a navigation problem; return its field (see :class:`femnav.field.Field`).
 
     The problem's world chooses the discretisation:
@@ -194,8 +195,25 @@ def solve(problem: NavigationProblem, h: Any = None, *, order: int = 1,
 
 
 def _horizon(problem: NavigationProblem, h: Any, kind: str, order: int, mesh: Any,
-             opts: SolverOptions, adapt: Any, kwargs: dict[str, Any]) -> TimeField:
-    """``solve`` of a problem with a horizon: :func:`~femnav.fem.solve_horizon`."""
+             opts: SolverOptions, adapt: Any, kwargs: dict[str, Any]
+             ) -> TimeField | GridTimeField:
+    """``solve`` of a problem with a horizon: :func:`~femnav.fem.solve_horizon` (meshes) or
+    :func:`~femnav.grid.solve_horizon_grid` (ImplicitWorlds)."""
+    if kind == "grid":
+        if mesh is not None or order != 1 or adapt is not None:
+            raise ProblemError("an ImplicitWorld is solved on a Cartesian grid: no mesh=, "
+                               "order=1, no adapt=")
+        accepted = ("dt", "time_scheme", "max_bytes", "max_nodes", "shortley_weller",
+                    "ghost_nodes")
+        bad = sorted(set(kwargs) - set(accepted))
+        if bad:
+            raise ProblemError(f"solve got the keyword {bad[0]!r}; a problem with a horizon "
+                               f"on an ImplicitWorld accepts h, options, {', '.join(accepted)}")
+        scheme = kwargs.pop("time_scheme", "euler")
+        grid_field: GridTimeField = solve_horizon_grid(
+            problem, problem.world.scale / DEFAULT_H_DIVISOR if h is None else h,
+            options=opts, scheme=scheme, **kwargs)
+        return grid_field
     if kind != "mesh":
         raise ProblemError(f"a horizon is solved on meshes of 2D and 3D Worlds; a "
                            f"{type(problem.world).__name__} has no finite-horizon solve yet")

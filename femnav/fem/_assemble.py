@@ -25,6 +25,8 @@ import scipy.sparse as sp
 import skfem
 from skfem import BilinearForm, asm
 
+from .._compat import jit
+from .._simplex import signed_volumes
 from ..errors import ProblemError
 from ..mesh import WorldMesh, outward_normals
 from ._assemble_p2 import p2_diffusion_and_mass
@@ -152,13 +154,32 @@ def fitted_reaction(D, x: np.ndarray, k: np.ndarray, fallback: np.ndarray) -> np
     -------
     (n,) float
     """
-    C = D.tocoo()
-    off = C.row != C.col
-    i, j, K = C.row[off], C.col[off], -C.data[off]
-    arg = -np.einsum("nd,nd->n", k[i], x[j] - x[i])
-    r = np.bincount(i, K * np.expm1(np.minimum(arg, 700.0)), minlength=len(x))
-    use = np.any(k != 0, axis=1) & (r > 0)
-    return np.where(use, r, fallback)
+    D = sp.csr_matrix(D)
+    return _fitted(D.indptr, D.indices, D.data, np.ascontiguousarray(x, dtype=float),
+                   np.ascontiguousarray(k, dtype=float),
+                   np.ascontiguousarray(fallback, dtype=float))
+
+
+@jit
+def _fitted(indptr, indices, data, x, k, fallback):  # pragma: no cover - compiled
+    """:func:`fitted_reaction` row by row over the CSR diffusion (one pass, no temporaries)."""
+    n, d = x.shape
+    out = np.empty(n)
+    for i in range(n):
+        wave = False
+        for a in range(d):
+            wave = wave or k[i, a] != 0
+        r = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j == i:
+                continue
+            arg = 0.0
+            for a in range(d):
+                arg -= k[i, a] * (x[j, a] - x[i, a])
+            r += -data[p] * np.expm1(min(arg, 700.0))
+        out[i] = r if wave and r > 0 else fallback[i]
+    return out
 
 
 def smooth_nodal(mesh, g: np.ndarray) -> np.ndarray:
@@ -174,12 +195,34 @@ def smooth_nodal(mesh, g: np.ndarray) -> np.ndarray:
     (n_vertices, k) float
     """
     p, t = mesh.p.T, mesh.t.T
-    d = p.shape[1]
-    vol = np.abs(np.linalg.det(p[t[:, 1:]] - p[t[:, :1]]))
-    E = sp.csr_matrix((np.ones(t.size), (np.repeat(np.arange(len(t)), d + 1), t.ravel())),
-                      shape=(len(t), len(p)))
-    ge = (E @ g) / (d + 1)
-    return (E.T @ (ge * vol[:, None])) / (E.T @ vol)[:, None]
+    vol = np.abs(signed_volumes(p, t))  # d!·volume: only ratios enter
+    g = np.asarray(g, dtype=float).reshape(len(p), -1)
+    return _smooth(np.ascontiguousarray(t), vol, np.ascontiguousarray(g))
+
+
+@jit
+def _smooth(t, vol, g):  # pragma: no cover - compiled
+    """:func:`smooth_nodal`'s two means in one pass over the cells."""
+    n, k = g.shape
+    m, c1 = t.shape
+    num = np.zeros((n, k))
+    den = np.zeros(n)
+    mean = np.empty(k)
+    for c in range(m):
+        for a in range(k):
+            acc = 0.0
+            for v in range(c1):
+                acc += g[t[c, v], a]
+            mean[a] = acc / c1 * vol[c]
+        for v in range(c1):
+            i = t[c, v]
+            den[i] += vol[c]
+            for a in range(k):
+                num[i, a] += mean[a]
+    for i in range(n):
+        for a in range(k):
+            num[i, a] /= den[i]
+    return num
 
 
 def wave_vectors(problem: NavigationProblem, x: np.ndarray, grad: np.ndarray,

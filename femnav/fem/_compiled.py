@@ -51,7 +51,9 @@ def tables(dom, problem, fld, controlled, policy):
     P2 = (_empty(0, 0, dtype=np.int64), _empty(0, 0, 0), _empty(0, dtype=np.bool_),
           _empty(0, 0), _empty(0, 0), _empty(0, 0, 0), _empty(0, 0, dtype=np.int64),
           _empty(0, 0, dtype=np.int64), 1.0)
-    P1 = (_empty(0), _empty(0, 0), _empty(0, 0))
+    LAY = (_empty(0, dtype=np.int8), _empty(0, d), _empty(0, d), _empty(0, d, d), _empty(0, 2),
+           _empty(0, d + 1, d + 1))
+    P1 = (_empty(0), _empty(0, 0), _empty(0, 0), LAY)
     if not controlled:
         return (0, 1.0, dom.t.astype(np.int64), _empty(0)) + P1 + P2, _empty(d, d), _empty(0, d)
     tab = fld.compiled_tables() if fld.dim == d else None
@@ -59,7 +61,7 @@ def tables(dom, problem, fld, controlled, policy):
         return None  # no tables (a callable G, another evaluation): the numpy steps call it
     head = (tab["order"], tab["lam"], tab["t"], tab["V"])
     if tab["order"] == 1:
-        ev = head + (tab["theta"], tab["psi_gradient"], tab["nodal_gradient"]) + P2
+        ev = head + (tab["theta"], tab["psi_gradient"], tab["nodal_gradient"], tab["layer"]) + P2
     else:
         ev = head + P1 + (tab["dofs"], tab["lambda_grad"], tab["curved"], tab["doflocs"], tab["p"],
                           tab["sub_maps"], tab["sub_simplices"], tab["edges"], tab["floor"])
@@ -84,7 +86,7 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
            slot):
     """Advance the running paths (see the module notes); returns
     ``(status, n_pending)``: 0 finished, 1 chunk done, 2 points to locate in Python."""
-    (order, lam, t, V, theta, gpsi, gnod, dofs, lgs, curved, doflocs, pts, subm, subs, edges,
+    (order, lam, t, V, theta, gpsi, gnod, lay, dofs, lgs, curved, doflocs, pts, subm, subs, edges,
      floor) = ev
     dt, t_max, alpha, drift_step, wall_step, h, noisy, s2, floor_dt, wall_noise = (
         par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7], par[8], par[9])
@@ -94,7 +96,7 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
     d, r, nv = X.shape[1], L.shape[0], bary.shape[1]
     nl = max(dofs.shape[1], nv)
     z, vel, u, g, xi = np.empty(r), np.zeros(d), np.empty(gain.shape[0]), np.empty(d), np.empty(d)
-    s_v, s_w, s_g = np.empty(nv), np.empty(nv), np.empty(d)
+    s_v, s_w, s_g, s_l = np.empty(nv), np.empty(nv), np.empty(d), np.empty(2 * d + 2 * nv)
     b_, lg_, N_, dl_ = np.empty(nv), np.empty((nv, d)), np.empty(nl), np.empty((nl, nv))
     Vd_, e_, J_, Ji_, sv_ = np.empty(nl), np.empty(nl), np.empty((d, d)), np.empty((d, d)), \
         np.empty(nl)
@@ -114,7 +116,8 @@ def _steps(rng, ev, gain, GT, R, geo, nbr, tt, T, L, par, flag, st_i, idx, X, ce
                     vel[a] = 0.0
                 if controlled:
                     if order == 1:
-                        grad_p1(t, V, theta, gpsi, gnod, lam, cells[i], bary[i], g, s_v, s_w, s_g)
+                        grad_p1(t, V, theta, gpsi, gnod, lay, lam, cells[i], bary[i], g, s_v, s_w,
+                                s_g, s_l)
                     else:
                         grad_p2(t, dofs, V, lgs, curved, doflocs, pts, subm, subs, edges, lam,
                                 floor, cells[i], bary[i], g, b_, lg_, N_, dl_, Vd_, e_, J_, Ji_,

@@ -29,7 +29,8 @@ from .._compat import HAVE_NUMBA as AVAILABLE
 from .._compat import jit
 from ..field import PSI_FLOOR
 
-__all__ = ["AVAILABLE", "jit", "walk", "value_grad_p1", "grad_p1", "eval_p1", "grad_p2", "WALK_STEPS"]
+__all__ = ["AVAILABLE", "jit", "walk", "layer_p1", "value_grad_p1", "grad_p1", "eval_p1", "grad_p2",
+           "WALK_STEPS"]
 
 WALK_STEPS = 24  # neighbour steps of a walk before asking the locator
 _EXP_MAX = 700.0  # as femnav.field._logspace
@@ -131,11 +132,81 @@ def _log_weights(Vn, b, lam, w):
 
 
 @jit
-def value_grad_p1(t, V, theta, gpsi, gnod, lam, c, b, want_grad, g, s_v, s_w, s_g):
+def _phi(s, m1, m2):
+    """φ₀(s), φ₁(s) of :mod:`femnav.fem._layer_eval` for one point (stable for μ₁ → μ₂)."""
+    dz = (m1 - m2) * s
+    if abs(dz) < 1e-9:
+        ratio = 1.0 + 0.5 * dz
+    else:
+        ratio = math.expm1(min(dz, _EXP_MAX)) / dz
+    e2 = math.exp(min(max(m2 * s, -_EXP_MAX), _EXP_MAX))
+    p1 = e2 * s * ratio
+    return e2 - m2 * p1, p1
+
+
+@jit
+def layer_p1(lay, t, c, b, Vn, lam, want_grad, g, s_l):
+    """V by the layer rule (:meth:`femnav.fem._layer_eval.LayerRule.values`) at
+    barycentrics ``b`` of cell ``c`` with vertex values ``Vn``, NaN where its Ψ is
+    not safely positive; with ``want_grad`` the rule's ∇V into ``g : (d,)``.
+    ``lay`` = ``(flag, p, origin, frame, mu, coef)`` (:attr:`NavigationField._layer_tables`),
+    ``s_l : (2d + 2(d+1),)`` scratch."""
+    _, p, org, frm, mu, coef = lay
+    nv, d = t.shape[1], p.shape[1]
+    s_x, s_b, s_e = s_l[:d], s_l[d:d + nv], s_l[d + nv:d + 2 * nv]
+    for a in range(d):
+        x = 0.0
+        for k in range(nv):
+            x += b[k] * p[t[c, k], a]
+        s_x[a] = x - org[c, a]
+    loc0 = 0.0
+    for a in range(d):
+        loc0 += s_x[a] * frm[c, 0, a]
+    for j in range(1, d):
+        s = 0.0
+        for a in range(d):
+            s += s_x[a] * frm[c, j, a]
+        s_b[j + 1] = s
+    m1, m2 = mu[c, 0], mu[c, 1]
+    p0, p1 = _phi(loc0, m1, m2)
+    s_b[0], s_b[1] = p0, p1
+    m = Vn[0]
+    for k in range(1, nv):
+        m = min(m, Vn[k])
+    tot, tot_abs = 0.0, 0.0
+    for k in range(nv):
+        n_k = 0.0
+        for j in range(nv):
+            n_k += s_b[j] * coef[c, j, k]
+        s_e[k] = math.exp(-(Vn[k] - m) / lam)
+        tot += n_k * s_e[k]
+        tot_abs += abs(n_k) * s_e[k]
+    if not (tot > 1e-3 * tot_abs) or not math.isfinite(tot):  # _layer_eval._FLOOR
+        return np.nan
+    val = m - lam * math.log(tot)
+    if want_grad:
+        e1 = math.exp(min(max(m1 * loc0, -_EXP_MAX), _EXP_MAX))
+        d0, d1 = -m1 * m2 * p1, e1 + m2 * p1  # φ₀', φ₁'
+        for a in range(d):
+            s = 0.0
+            for k in range(nv):
+                dn = (d0 * coef[c, 0, k] + d1 * coef[c, 1, k]) * frm[c, 0, a]
+                for j in range(1, d):
+                    dn += frm[c, j, a] * coef[c, j + 1, k]
+                s += dn * s_e[k]
+            g[a] = -lam * s / tot
+    return val
+
+
+@jit
+def value_grad_p1(t, V, theta, gpsi, gnod, lay, lam, c, b, want_grad, g, s_v, s_w, s_g, s_l):
     """P1 V at barycentrics ``b`` of cell ``c`` (returned) and, with ``want_grad``, the
-    smooth ∇V into ``g : (d,)`` (scratch ``s_v, s_w : (d+1,)``, ``s_g : (d,)``): the
-    arithmetic of :meth:`NavigationField.evaluate_located` (no layer rule), in its
-    order, so the same doubles."""
+    smooth ∇V into ``g : (d,)`` (scratch ``s_v, s_w : (d+1,)``, ``s_g : (d,)``,
+    ``s_l``: :func:`layer_p1`'s): the arithmetic of
+    :meth:`NavigationField.evaluate_located` in its order (the same doubles
+    outside layer-rule cells), the layer rule ``lay`` where its flag is 1 (V) or
+    2 (V and ∇V: a wall cell), and in bare cells (3, or 4 with the rule's V: no free
+    vertex) ∇V of the V recovery; no curved-wall shift."""
     nv, d = t.shape[1], g.shape[0]
     th = 0.0
     for k in range(nv):
@@ -143,7 +214,13 @@ def value_grad_p1(t, V, theta, gpsi, gnod, lam, c, b, want_grad, g, s_v, s_w, s_
         th += theta[t[c, k]]
     th /= nv
     val = _log_weights(s_v, b, lam, s_w)
-    if th > 0.0:  # blended into the interpolant of V (raw barycentrics)
+    flag = lay[0][c] if lay[0].shape[0] > 0 else 0
+    s_r, rule_g = s_l[s_l.shape[0] - d:], False
+    if flag == 1 or flag == 2 or flag == 4:  # the layer rule's V (no blend into V's interpolant)
+        vr = layer_p1(lay, t, c, b, s_v, lam, want_grad and flag == 2, s_r, s_l)
+        if vr == vr:
+            val, rule_g = vr, flag == 2
+    elif th > 0.0:  # blended into the interpolant of V (raw barycentrics)
         val += th * (_einsum_dot(b, s_v, nv) - val)
     if not want_grad:
         return val
@@ -162,23 +239,29 @@ def value_grad_p1(t, V, theta, gpsi, gnod, lam, c, b, want_grad, g, s_v, s_w, s_
     elif th > 0.0:
         for i in range(d):
             g[i] = g[i] + th * (s_g[i] - g[i])
+    if rule_g:  # a wall cell: the rule's own gradient
+        for i in range(d):
+            g[i] = s_r[i]
+    elif flag >= 3:  # a bare cell (every vertex on a wall): the V recovery
+        for i in range(d):
+            g[i] = s_g[i]
     return val
 
 
 @jit
-def grad_p1(t, V, theta, gpsi, gnod, lam, c, b, g, s_v, s_w, s_g):
+def grad_p1(t, V, theta, gpsi, gnod, lay, lam, c, b, g, s_v, s_w, s_g, s_l):
     """P1 smooth ∇V at barycentrics ``b`` of cell ``c`` into ``g : (d,)``
     (:func:`value_grad_p1`; the rollout kernel's call)."""
-    value_grad_p1(t, V, theta, gpsi, gnod, lam, c, b, True, g, s_v, s_w, s_g)
+    value_grad_p1(t, V, theta, gpsi, gnod, lay, lam, c, b, True, g, s_v, s_w, s_g, s_l)
 
 
 @jit
-def eval_p1(t, V, theta, gpsi, gnod, lam, cells, bary, want_grad, val, grad):
+def eval_p1(t, V, theta, gpsi, gnod, lay, lam, cells, bary, want_grad, val, grad):
     """:func:`value_grad_p1` at located points ``cells : (K,)``, ``bary : (K, d+1)`` into
     ``val : (K,)`` and (``want_grad``) ``grad : (K, d)``; NaN where ``cells < 0``."""
     nv, d = t.shape[1], gpsi.shape[1]
     s_v, s_w = np.empty(nv), np.empty(nv)
-    s_g, g = np.empty(d), np.empty(d)
+    s_g, g, s_l = np.empty(d), np.empty(d), np.empty(2 * d + 2 * nv)
     for j in range(cells.shape[0]):
         if cells[j] < 0:  # outside: NaN
             val[j] = np.nan
@@ -186,8 +269,8 @@ def eval_p1(t, V, theta, gpsi, gnod, lam, cells, bary, want_grad, val, grad):
                 for i in range(d):
                     grad[j, i] = np.nan
             continue
-        val[j] = value_grad_p1(t, V, theta, gpsi, gnod, lam, cells[j], bary[j], want_grad,
-                               g, s_v, s_w, s_g)
+        val[j] = value_grad_p1(t, V, theta, gpsi, gnod, lay, lam, cells[j], bary[j], want_grad,
+                               g, s_v, s_w, s_g, s_l)
         if want_grad:
             for i in range(d):
                 grad[j, i] = g[i]

@@ -6,14 +6,16 @@ points) give NaN and ``contains`` False; they never raise.
 
 Everything a query needs is built once per field and cached: the point
 locator, the recovered nodal gradient and the interpolation tables, and
-``R⁻¹Gᵀ``. A single point takes a short path (pure-python location, one
-small gather) so that ``control(x)`` costs about 10–20 µs (P1 and P2).
+``R⁻¹Gᵀ``. One P1 point is located and evaluated in one compiled call
+(``_one_point``) so that ``control(x)`` costs about 10 µs; one P2 point about 100 µs.
 
 The module is over 450 lines on purpose: it is the one query object of the
-package (value, gradient, control, contains, goals, control matrices and the
-cached tables they share); its kernels live beside it (``_logspace``: Ψ_h in log
-space; ``_layer_eval``: P1 between nodes on screened / drifted problems and at
-curved walls; ``_p2``: isoparametric P2 evaluation; ``_locate``; ``_recover``).
+package (value, gradient, control, contains, goals, control matrices); its pieces
+live beside it (``_field_tables``: the compiled tables and the compiled P1 pass;
+``_vertex_tables``: per-vertex gradients, blend and rates; ``_p1_eval``: the numpy
+P1 evaluation; ``_layer_eval``: P1 between nodes on screened / drifted problems, in
+wall cells and at curved walls; ``_logspace``: Ψ_h in log space; ``_p2``:
+isoparametric P2 evaluation; ``_locate``; ``_recover``).
 """
 
 from __future__ import annotations
@@ -26,20 +28,23 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._simplex import lambda_gradients, longest_edges
+from .._simplex import lambda_gradients
 from .._validate import MATCHED_NOISE_TOL, matched_noise_residual
 from .._validate import points as _points
 from .._validate import spd as _spd
 from ..errors import FemnavWarning, ProblemError
-from ..field import P2_FLOOR, FieldMethods, log_p1_one, psi_weights
+from ..field import FieldMethods, log_p1_one
 from ..mesh import WorldMesh
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
-from ._compiled_eval import AVAILABLE, eval_p1
+from ._field_tables import CompiledTables
 from ._domain import RolloutDomain
-from ._layer_eval import layer_values
 from ._locate import PointLocator
-from ._p2 import _SUB_MAPS, P2_EDGES, SUB_SIMPLICES, eval_p2
+from ._one_point import p1_one
+from ._p1_eval import bare_cells, eval_p1_numpy
+from ._p2 import P2_EDGES, eval_p2
+from ._vertex_tables import (psi_gradient, recovered_v_gradient, vertex_blend, vertex_rates,
+                             wall_vertices)
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -50,15 +55,20 @@ if TYPE_CHECKING:
 
 __all__ = ["NavigationField"]
 
-#: |V − c|/λ cap of the scaled Ψ in :attr:`NavigationField.psi_gradient`: a band spans
-#: ±300 (600 λ wide), its neighbours up to ±600, so Ψ ≤ e^600 ≈ 1e260 leaves the patch
-#: recovery (gradients ~Ψ/h, slopes ~Ψ/h²) 1e48 of headroom; e^700 overflowed to NaN ∇V
-#: where a patch straddled two bands on a fine mesh
-_Z_CAP = 600.0
+_F64 = np.dtype(np.float64)
+
+
+def _plain_point(x: Any, d: int) -> bool:
+    """Whether ``x`` is already one C-contiguous float64 ``(d,)`` point (the
+    one-point calls then skip :func:`~femnav._validate.points`'s checks and copy)."""
+    return (type(x) is np.ndarray and x.shape == (d,) and x.dtype == _F64
+            and x.flags.c_contiguous)
 
 # caches that do not depend on the control matrix: shared by with_control_matrix
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad",
-           "_curved", "rollout_domain", "_layer", "_walls", "_p1_tables", "_p1_value_tables", "_p1_plain")
+           "_curved", "rollout_domain", "_layer", "_bare", "_walls", "_layer_tables", "_one_args", "_p1_tables",
+           "_p1_value_tables",
+           "_p1_plain")
 
 # caches that do not depend on V (nor on the boundary costs): shared by with_values
 _V_FREE = ("bounds", "locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad", "_curved", "rollout_domain",
@@ -66,7 +76,7 @@ _V_FREE = ("bounds", "locator", "vertex_blend", "_t", "_cell_dofs", "_lambda_gra
 
 
 @dataclass(frozen=True, eq=False)
-class NavigationField(FieldMethods):
+class NavigationField(CompiledTables, FieldMethods):
     """Solution of a navigation problem on a mesh.
 
     Attributes
@@ -87,11 +97,15 @@ class NavigationField(FieldMethods):
     blend : None or (n_vertices,) float
         The per-vertex blend of :attr:`vertex_blend` when it cannot be computed
         from the problem (a loaded field, whose drift and q are not stored).
+    rates : None or (n_vertices, 1 + d) float
+        The state cost q and the drift f at the vertices (:attr:`vertex_rates`)
+        when they cannot be computed from the problem (a loaded field).
     wall_layer_eval : bool
-        P1: evaluate V between the nodes by the per-cell layer rule and the
-        curved-wall shift (:mod:`._layer_eval`; see :meth:`with_wall_layer_eval`).
-        Off by default: a saved field does not store what the rule needs (the
-        curves, q and the drift), so a loaded one would answer differently.
+        P1: evaluate V (and, in cells on a wall or obstacle, ∇V) between the nodes
+        by the per-cell layer rule and the curved-wall shift (:mod:`._layer_eval`;
+        see :meth:`with_wall_layer_eval`). On by default; a saved field stores
+        what the rule needs (:attr:`vertex_rates`, the curves), so a loaded one
+        answers the same.
     """
 
     problem: NavigationProblem
@@ -102,7 +116,8 @@ class NavigationField(FieldMethods):
     G: object = None
     R: object = None
     blend: np.ndarray | None = field(default=None, repr=False)
-    wall_layer_eval: bool = field(default=False, repr=False)
+    rates: np.ndarray | None = field(default=None, repr=False)
+    wall_layer_eval: bool = field(default=True, repr=False)
 
     # -- basic properties -------------------------------------------------
     @property
@@ -145,65 +160,58 @@ class NavigationField(FieldMethods):
 
     @cached_property
     def nodal_gradient(self) -> np.ndarray:
-        """Recovered continuous ∇V at the mesh vertices, ``(n_vertices, d)``.
-
-        Patch recovery of the P1 interpolant of V (not of Ψ: ``−λ∇Ψ/Ψ`` loses
-        accuracy where Ψ is tiny).
-        """
-        from ._recover import recover_gradient
-
-        nv = self.mesh.nvertices
+        """Recovered continuous ∇V at the mesh vertices, ``(n_vertices, d)``
+        (:func:`~femnav.fem._vertex_tables.recovered_v_gradient`: patch recovery of V,
+        without the layer rule's wall cells and the bare cells where a vertex has others)."""
+        rule, nv = self._layer, self.mesh.nvertices
         live = np.isfinite(self._lambda_grad[:, 0, 0])  # zero-area simplices carry no data
-        return np.ascontiguousarray(recover_gradient(self.mesh.p.T[:nv], self._t[live], self.V[:nv]))
+        # bare cells (V = φ at every vertex: ∇V_h = 0) out of the patches too: they set the
+        # recovery of a vertex whose other cells are the rule's wall cells to 0, and with
+        # it u* in the bare cell itself
+        skip = self._bare if rule is None else (rule.wall | self._bare)
+        return recovered_v_gradient(self.mesh.p.T[:nv], self._t, self.V[:nv], live,
+                                    skip if skip.any() else None)
 
     @cached_property
     def psi_gradient(self) -> np.ndarray:
-        """``−λ ∇Ψ_rec / Ψ`` at the mesh vertices ``(n_vertices, d)``: patch recovery
-        of ∇Ψ_h, in bands of V of width 600 λ (Ψ scaled per band, no underflow)."""
-        from ._recover import recover_gradient
-
+        """``−λ ∇Ψ_rec / Ψ`` at the mesh vertices ``(n_vertices, d)``
+        (:func:`~femnav.fem._vertex_tables.psi_gradient`)."""
         nv = self.mesh.nvertices
         live = np.isfinite(self._lambda_grad[:, 0, 0])
-        V, lam, p, t = self.V[:nv], self.lam, self.mesh.p.T[:nv], self._t[live]
-        out = np.empty((nv, self.dim))
-        lo = V.min()
-        band = np.floor((V - lo) / (600 * lam)).astype(int)
-        for j in np.unique(band):
-            c = lo + (j + 0.5) * 600 * lam
-            z = np.clip((V - c) / lam, -_Z_CAP, _Z_CAP)
-            g = recover_gradient(p, t, np.exp(-z))
-            sel = band == j
-            out[sel] = -lam * g[sel] * np.exp(z[sel])[:, None]
-        return np.ascontiguousarray(out)
+        return psi_gradient(self.mesh.p.T[:nv], self._t[live], self.V[:nv], self.lam)
 
     @cached_property
     def vertex_blend(self) -> np.ndarray:
         """``(n_vertices,)`` in [0, 1]: how far V, rather than Ψ, is linear near a vertex
-        (:attr:`blend` when given, as by a loaded field).
-
-        From the local ``κh + |f|h/σ²_min`` (κ = √(2q/(λσ²_min)), h the vertex's
-        mean cell size): 0 below 0.1 (Ψ smooth on the mesh: wall layers,
-        Laplace), 1 above 0.5 (Ψ far from linear across a cell, the plane waves the
-        fitted reaction is exact for: V is linear).
-        """
+        (:attr:`blend` when given, as by a loaded field; else
+        :func:`~femnav.fem._vertex_tables.vertex_blend`)."""
         if self.blend is not None:
             return np.asarray(self.blend, dtype=float)
-        nv, x = self.mesh.nvertices, self.mesh.p.T[:self.mesh.nvertices]
-        pr = self.problem
-        if pr.singular or type(self).nodal_gradient is not NavigationField.nodal_gradient:
-            return np.ones(nv)  # degenerate noise / own (e.g. periodic) recovery: V interpolant
-        if pr.drift is None and pr.q is None and pr.alpha == 0:
-            return np.zeros(nv)
-        ev = np.linalg.eigvalsh(pr.sigma)
-        smin = ev[ev > 1e-12 * ev[-1]][0]
-        rate = np.sqrt(2 * pr.state_cost(x) / (pr.lam * smin))
-        if pr.drift is not None:
-            rate = rate + np.linalg.norm(pr.drift_at(x), axis=1) / smin
-        t = self._t
-        size = longest_edges(x, t)
-        hn = np.bincount(t.ravel(), np.repeat(size, t.shape[1]), nv) / np.maximum(
-            np.bincount(t.ravel(), minlength=nv), 1)
-        return np.clip((rate * hn - 0.1) / 0.4, 0.0, 1.0)
+        nv = self.mesh.nvertices
+        if type(self).nodal_gradient is not NavigationField.nodal_gradient:
+            return np.ones(nv)  # own (e.g. periodic) recovery: the V interpolant
+        return vertex_blend(self.problem, self.mesh.p.T[:nv], self._t)
+
+    @cached_property
+    def vertex_rates(self) -> np.ndarray | None:
+        """``(n_vertices, 1 + d)``: q (α included) and the drift f at the vertices, the
+        layer rule's exponents (:attr:`rates` when given, as by a loaded field; else
+        :func:`~femnav.fem._vertex_tables.vertex_rates`); None for Laplace without drift."""
+        if self.rates is not None:
+            return np.asarray(self.rates, dtype=float)
+        if self.blend is not None:  # loaded from a file without them (femnav 0.2)
+            return None
+        return vertex_rates(self.problem, self.mesh.p.T[:self.mesh.nvertices])
+
+    @cached_property
+    def wall_vertices(self) -> np.ndarray:
+        """``(n_vertices,) bool``: the vertices on a wall or obstacle (not a goal)."""
+        return wall_vertices(self.wmesh)
+
+    @cached_property
+    def _bare(self) -> np.ndarray:
+        """``(n_cells,) bool``: cells with no free vertex (:func:`~femnav.fem._p1_eval.bare_cells`)."""
+        return bare_cells(self._t, self.wall_vertices)
 
     @property
     def cell_vertices(self) -> np.ndarray:
@@ -247,6 +255,12 @@ class NavigationField(FieldMethods):
         return curved_walls(self) if self._own_rules and self.wall_layer_eval else None
 
     @property
+    def _plain_eval(self):
+        """This class's own :meth:`_eval` and :class:`PointLocator` (one point may take
+        the compiled call of :mod:`._one_point`)."""
+        return type(self)._eval is NavigationField._eval and isinstance(self.locator, PointLocator)
+
+    @property
     def _own_rules(self):
         """P1 with this class's nodal gradient (a subclass's own, e.g. periodic, keeps
         the log-space linear Ψ blended into the V interpolant)."""
@@ -262,41 +276,6 @@ class NavigationField(FieldMethods):
         if callable(self.G):
             return None
         return self._Rinv if self.G is None else self._Rinv @ np.asarray(self.G).T
-
-    def compiled_tables(self) -> dict | None:
-        """The arrays :meth:`evaluate_located` reads (∇V, smooth), C-contiguous, for the
-        compiled rollout kernel (:mod:`femnav.fem._compiled_eval`), or None for a
-        callable G (the kernel then calls :meth:`evaluate_located` and
-        :meth:`control_from_gradient`).
-
-        Keys: ``order``, ``lam``, ``t``, ``V``, ``gain`` (R⁻¹Gᵀ, ``(m, d)``), ``GT``
-        (Gᵀ, ``(m, d)``; ``(0, d)`` for G = I); P1 ``theta``, ``psi_gradient``,
-        ``nodal_gradient``; P2 ``dofs``, ``lambda_grad``, ``curved``, ``doflocs``,
-        ``p``, ``sub_maps``, ``sub_simplices``, ``edges``, ``floor``. A subclass that
-        changes :meth:`evaluate_located` returns None here.
-        """
-        if self._gain is None:
-            return None
-        return self._tables
-
-    @cached_property
-    def _tables(self) -> dict:
-        c = np.ascontiguousarray
-        d = self.dim
-        GT = np.zeros((0, d)) if self.G is None else c(np.asarray(self.G, float).T)
-        out = {"order": self.order, "lam": float(self.lam), "t": c(self._t, dtype=np.int64),
-               "V": c(self.V, dtype=float), "gain": c(self._gain, dtype=float), "GT": GT}
-        if self.order == 1:
-            out.update(theta=c(self.vertex_blend, dtype=float), psi_gradient=c(self.psi_gradient),
-                       nodal_gradient=c(self.nodal_gradient))
-            return out
-        nv = self.dim + 1
-        out.update(dofs=c(self._cell_dofs, dtype=np.int64), lambda_grad=c(self._lambda_grad),
-                   curved=c(self._curved, dtype=np.bool_), doflocs=c(self.basis.doflocs.T, float),
-                   p=c(self.mesh.p.T, dtype=float), sub_maps=c(_SUB_MAPS[nv]),
-                   sub_simplices=np.array(SUB_SIMPLICES[nv], np.int64),
-                   edges=np.array(P2_EDGES[nv], np.int64), floor=float(P2_FLOOR))
-        return out
 
     # -- evaluation at located points ---------------------------------------
     def evaluate_located(self, cells: np.ndarray, bary: np.ndarray, want_grad: bool = True,
@@ -320,70 +299,12 @@ class NavigationField(FieldMethods):
             return self._eval_p2(cells, bary, want_grad)
         if self._compiled_p1(smooth):
             return self._eval_p1_compiled(cells, bary, want_grad)
-        nodes = np.take(self._t, cells, axis=0)
-        Vn = np.take(self.V, nodes)
-        V, w = psi_weights(Vn, bary, self.lam)
-        theta = np.take(self.vertex_blend, nodes).mean(axis=1)
-        lin = np.flatnonzero(theta > 0)  # κh not small: blend in the interpolant of V
-        rgrad = None
-        if self._layer is not None or self._walls is not None:  # V by the layer rule
-            rgrad = layer_values(self, cells, bary, Vn, V, theta, lin, want_grad and not smooth)
-        elif lin.size:
-            V[lin] += theta[lin] * (np.einsum("nk,nk->n", bary[lin], Vn[lin]) - V[lin])
-        if not want_grad:
-            return V, None
-        if smooth:  # (1 − θ) Ψ-weighted psi_gradient + θ plain nodal_gradient
-            b = np.maximum(bary, 0.0)
-            if not lin.size:
-                return V, np.einsum("nk,nkd->nd", w * b, np.take(self.psi_gradient, nodes, axis=0))
-            g = np.einsum("nk,nkd->nd", b, np.take(self.nodal_gradient, nodes, axis=0))
-            psi = np.flatnonzero(theta < 1)
-            if psi.size:  # weighted separately: psi_gradient is huge at costly walls
-                gp = np.einsum("nk,nkd->nd", (w * b)[psi],
-                               np.take(self.psi_gradient, nodes[psi], axis=0))
-                g[psi] = gp + theta[psi, None] * (g[psi] - gp)
-            return V, g
-        lg = np.take(self._lambda_grad, cells, axis=0)
-        g = -self.lam * np.einsum("nk,nkd->nd", w, lg)
-        if lin.size:
-            g[lin] += theta[lin, None] * (np.einsum("nk,nkd->nd", Vn[lin], lg[lin]) - g[lin])
-        if rgrad is not None:  # the layer rule's own gradient
-            g[rgrad[0]] = rgrad[1]
-        return V, g
+        return self._eval_p1_numpy(cells, bary, want_grad, smooth)
 
-    def _compiled_p1(self, smooth):
-        """Whether :meth:`evaluate_located` takes the compiled P1 pass."""
-        return (self.order == 1 and smooth and AVAILABLE and self._layer is None
-                and self._walls is None)
-
-    def _eval_p1_compiled(self, cells, bary, want_grad):
-        """The smooth P1 branch of :meth:`evaluate_located` in one compiled pass
-        (:func:`~femnav.fem._compiled_eval.eval_p1`, the rollout kernel's arithmetic):
-        the same doubles as the numpy formulas."""
-        n, d = len(cells), self.dim
-        val = np.empty(n)
-        grad = np.empty((n, d)) if want_grad else np.empty((0, d))
-        tab = self._p1_tables if want_grad else self._p1_value_tables
-        eval_p1(tab[0], tab[1], tab[2], tab[3], tab[4], float(self.lam),
-                np.ascontiguousarray(cells, dtype=np.int64), np.ascontiguousarray(bary, dtype=float),
-                want_grad, val, grad)
-        return val, (grad if want_grad else None)
-
-    @cached_property
-    def _p1_tables(self):
-        """``t, V, θ, psi_gradient, nodal_gradient`` C-contiguous (the rollout kernel's
-        types: one compiled signature serves both)."""
-        c = np.ascontiguousarray
-        return (c(self._t, dtype=np.int64), c(self.V, dtype=float), c(self.vertex_blend, dtype=float),
-                self.psi_gradient, self.nodal_gradient)
-
-    @cached_property
-    def _p1_value_tables(self):
-        """:attr:`_p1_tables` for values only (no gradients recovered)."""
-        if "_p1_tables" in self.__dict__:
-            return self._p1_tables
-        c, z = np.ascontiguousarray, np.zeros((1, self.dim))
-        return c(self._t, dtype=np.int64), c(self.V, dtype=float), c(self.vertex_blend, dtype=float), z, z
+    def _eval_p1_numpy(self, cells, bary, want_grad, smooth):
+        """:meth:`evaluate_located` for P1 in numpy (:func:`~femnav.fem._p1_eval.eval_p1_numpy`):
+        the reference the compiled pass is checked against."""
+        return eval_p1_numpy(self, cells, bary, want_grad, smooth)
 
     def _eval_p2(self, cells, bary, want_grad):
         return eval_p2(self, cells, bary, want_grad)
@@ -396,7 +317,9 @@ class NavigationField(FieldMethods):
     def _p1_one(self, c, b, want_grad, smooth):
         """:meth:`evaluate_located` for one P1 point, in Python floats (b a list)."""
         nodes = self._t[c]
-        if not (want_grad and smooth and self._layer is None and self._walls is None
+        if not (want_grad and smooth and (self._layer is None or not self._layer.use[c])
+                and not self._bare[c]
+                and (self._walls is None or self._walls.cell[c] < 0)
                 and (self._p1_plain or not self.vertex_blend[nodes].any())):
             v, g = self.evaluate_located(np.array([c]), np.array([b]), want_grad, smooth)
             return v[0], (g[0] if want_grad else None)
@@ -428,8 +351,22 @@ class NavigationField(FieldMethods):
                 val[sel] = np.broadcast_to(phi(x[sel]) if callable(phi) else phi, (sel.sum(),))
         return val, np.isfinite(val)
 
-    def _eval(self, x, want_grad, smooth=True):
-        x, single = _points(x, self.dim)
+    def _eval(self, x, want_grad, smooth=True, want_value=True):
+        one = self._one_args
+        if one is not None and smooth and _plain_point(x, one[3]):  # a float (d,) array
+            x, single = x[None], True  # as _points gives it, without its checks and copy
+        else:
+            x, single = _points(x, self.dim)
+        if single and smooth and one is not None:  # one compiled call
+            loc, lay, lam, _ = one
+            tab = self._p1_tables if want_grad else self._p1_value_tables
+            c, v, g, _ = p1_one(x[0], loc, tab, lay, lam, want_grad, self._no_gain)
+            if c < 0:
+                v = self._goal_values(x)[0][0]
+                g = np.full(self.dim, np.nan if np.isnan(v) else 0.0)
+            elif want_value and self._walls is not None and self._walls.cell[c] >= 0:  # V moved
+                v = self._eval_p1_compiled(np.array([c]), self.locator.locate(x)[1], False)[0][0]
+            return v, (g if want_grad else None)
         cells, bary = self.locator.locate(x)
         n, d = len(x), self.dim
         if single:  # fast path: no masks, no copies
@@ -496,7 +433,7 @@ class NavigationField(FieldMethods):
         piecewise-constant one; P2: the (isoparametric) element gradient.
         ``scaled`` has no effect (a mesh field has no scaled coordinates).
         """
-        return self._eval(x, True, smooth)[1]
+        return self._eval(x, True, smooth, want_value=False)[1]
 
     def value_and_gradient(self, x: ArrayLike, *, scaled: bool = False) -> tuple[Any, Any]:
         """V ``(N,)`` and ∇V ``(N, d)`` at ``x : (N, d)``, locating the points once."""
@@ -534,7 +471,15 @@ class NavigationField(FieldMethods):
         u : (N, m) float, or (m,) for one point
             NaN rows outside the free space. ``m = d`` for ``G = I``.
         """
-        g = self._eval(x, True)[1]
+        one = self._one_args
+        if one is not None and self._gain is not None and np.ndim(x) == 1:
+            # one P1 point: u in the same compiled call
+            xa = x if _plain_point(x, one[3]) else _points(x, self.dim)[0][0]
+            loc, lay, lam, _ = one
+            c, _, _, u = p1_one(xa, loc, self._p1_tables, lay, lam, True, self._gain_c)
+            if c >= 0:
+                return u
+        g = self._eval(x, True, want_value=False)[1]
         if np.ndim(g) == 1:
             gain = self._gain
             if gain is not None:
@@ -578,14 +523,18 @@ class NavigationField(FieldMethods):
     def with_wall_layer_eval(self, on: bool = True) -> NavigationField:
         """The same field with :attr:`wall_layer_eval` set (sharing V and the caches).
 
-        P1 with it on: V between the nodes of a screened or drifted problem by the
-        cell's 1-D layer rule instead of θ's blend into the V interpolant, and
-        points in cells on curved walls moved to their distance from the curve
-        (:mod:`._layer_eval`); the element gradient (``smooth=False``) is the
-        rule's where θ < 1. The smooth gradient, the compiled rollout kernel and
-        V at the nodes are unchanged. On the annulus with a costly wall (cost 30,
+        On (the default), P1: V between the nodes of a screened or drifted problem
+        by the cell's 1-D layer rule instead of θ's blend into the V interpolant
+        (where θ < 1, and in every cell on a wall or obstacle at any θ), and points
+        in cells on curved walls moved to their distance from the curve
+        (:mod:`._layer_eval`). The element gradient (``smooth=False``) is the
+        rule's in those cells; the smooth gradient (u*, the rollouts) is the
+        rule's in the wall cells, and the nodal ∇V is recovered without them. V
+        at the nodes is unchanged. On the annulus with a costly wall (cost 30,
         h = 0.16) the error between nodes falls from 380× (Laplace) and 2300×
-        (α = 2) the nodal error to 3–5×.
+        (α = 2) the nodal error to 3–5×; on the floor plan (walls 30, κh = 0.7)
+        the P1 closed loop from office_b costs 11.63 ± 0.13 against V = 11.46,
+        and 15.7 ± 0.3 with the rule off. Off is the evaluation of femnav 0.2.
 
         Parameters
         ----------

@@ -40,7 +40,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CurvedWalls", "LayerRule", "curved_walls", "layer_rule", "layer_values", "linear_values"]
+__all__ = ["CurvedWalls", "LayerRule", "curved_values", "curved_walls", "layer_rule", "layer_values",
+           "linear_values"]
 
 _FLOOR = 1e-3  # as P2_FLOOR: the interpolant must be this share of Σ|Nₖ|eₖ
 _EXP = 700.0
@@ -66,8 +67,12 @@ class LayerRule:
     Attributes
     ----------
     use : (n_cells,) bool
-        Cells evaluated by the rule: θ < 1 (the rest keep θ's blend of log-space
-    linear Ψ into the V interpolant; θ = 1 is the V interpolant).
+        Cells evaluated by the rule: θ < 1, and every cell with a vertex on a wall or
+        obstacle (the rest keep θ's blend of log-space linear Ψ into the V
+        interpolant; θ = 1 is the V interpolant).
+    wall : (n_cells,) bool
+        The cells of :attr:`use` with a vertex on a wall or obstacle: their smooth
+        ∇V is the rule's own too.
     origin : (n_cells, d) float
     frame : (n_cells, d, d) float
         Rows ``n, t₁, …``.
@@ -76,21 +81,39 @@ class LayerRule:
         Inverse of the nodal collocation matrix: coefficients = ``coef @ e``.
     """
 
+    #: cells per chunk of the tables' construction (its temporaries are ~1.3 KB per 3D cell)
+    CHUNK = 1 << 17
+
     def __init__(self, field: Any):
         p = field.mesh.p.T
         t = field._t
+        nc, nv, d = t.shape[0], t.shape[1], p.shape[1]
+        self.use = np.zeros(nc, bool)
+        self.wall = np.zeros(nc, bool)
+        self.origin = np.zeros((nc, d))
+        self.frame = np.zeros((nc, d, d))
+        self.mu = np.zeros((nc, 2))
+        self.coef = np.zeros((nc, nv, nv))
+        self._p, self._t = p, t
+        for a in range(0, nc, self.CHUNK):  # row by row the same arithmetic as in one pass
+            self._build(field, slice(a, min(a + self.CHUNK, nc)))
+
+    def _build(self, field: Any, rows: slice) -> None:
+        """The tables of the cells ``rows`` (see the class docstring)."""
+        p = self._p
+        t = self._t[rows]
         lam, pr = field.lam, field.problem
         X = p[t]  # (nc, d+1, d)
         nc, nv, d = X.shape
         Vn = field.V[t]
         e = np.exp(-(Vn - Vn.min(axis=1, keepdims=True)) / lam)
-        lg = field._lambda_grad
+        lg = field._lambda_grad[rows]
         g = np.einsum("nk,nkd->nd", e, np.nan_to_num(lg))
         gn = np.linalg.norm(g, axis=1)
         live = np.isfinite(lg[:, 0, 0]) & (gn > 0)
         n = np.where(live[:, None], g / np.where(gn > 0, gn, 1.0)[:, None], 0.0)
         n[~live, 0] = 1.0
-        frame = np.zeros((nc, d, d))
+        frame = self.frame[rows]
         frame[:, 0] = n
         if d == 2:
             frame[:, 1] = np.c_[-n[:, 1], n[:, 0]]
@@ -100,27 +123,37 @@ class LayerRule:
             t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
             frame[:, 1], frame[:, 2] = t1, np.cross(n, t1)
         xc = X.mean(axis=1)
-        q = np.maximum(pr.state_cost(xc), 0.0) if (pr.q is not None or pr.alpha) else np.zeros(nc)
-        fn_ = np.einsum("nd,nd->n", pr.drift_at(xc), n) if pr.drift is not None else np.zeros(nc)
+        rates = field.vertex_rates[t].mean(axis=1)  # q and f at the cell: the vertices' mean
+        q, fn_ = rates[:, 0], np.einsum("nd,nd->n", rates[:, 1:], n)
         sn = np.einsum("na,ab,nb->n", n, pr.sigma, n)
         disc = np.sqrt(fn_ ** 2 + 2 * sn * q / lam)
         mu = np.stack([(-fn_ + disc) / sn, (-fn_ - disc) / sn], 1)
         loc = np.einsum("nkd,njd->nkj", X - xc[:, None], frame)  # (nc, nv, d): s, t…
         p0, p1 = _phi(loc[:, :, 0], mu[:, :1], mu[:, 1:])
         M = np.concatenate([p0[..., None], p1[..., None], loc[:, :, 1:]], axis=2)
-        cond = np.full(nc, np.inf)
         ok = live & np.isfinite(M).all(axis=(1, 2)) & (mu != 0).any(axis=1)
-        if ok.any():
-            cond[ok] = np.linalg.cond(M[ok])
-        ok &= cond < 1e10
-        # θ = 1 (κh ≥ 0.5 at every vertex: plane waves, V linear): the V interpolant stays;
-        # there the rule, along the P1 ∇Ψ_h direction, missed by 17× more at κh = 5 (channel)
-        ok &= field.vertex_blend[t].mean(axis=1) < 1.0
-        coef = np.zeros((nc, nv, nv))
-        if ok.any():
-            coef[ok] = np.linalg.inv(M[ok])
-        self.use, self.origin, self.frame, self.mu, self.coef = ok, xc, frame, mu, coef
-        self._X = X
+        # θ = 1 (κh ≥ 0.5 at every vertex: plane waves, V linear): the V interpolant stays,
+        # except in wall cells; there the rule, along the P1 ∇Ψ_h direction, missed by 17×
+        # more at κh = 5 (channel). In a cell on a costly wall log Ψ is far from linear at
+        # any κh: V linear across it put ∇V ≈ (φ − V)/h (200 where λ/d ≈ 4 on the floor
+        # plan, h = 0.1), and the closed loop paid 1.9× V in control effort
+        wall = field.wall_vertices[t].any(axis=1)
+        ok &= (field.vertex_blend[t].mean(axis=1) < 1.0) | wall
+        coef = self.coef[rows]
+        if ok.any():  # the Frobenius condition number ‖M‖‖M⁻¹‖ (≥ the 2-norm one), < 1e10
+            sel = np.flatnonzero(ok)
+            sel = sel[np.linalg.det(M[sel]) != 0]  # exactly singular: no inverse
+            inv = np.linalg.inv(M[sel])
+            with np.errstate(over="ignore", invalid="ignore"):
+                cond = np.linalg.norm(M[sel], axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
+            good = np.isfinite(cond) & (cond < 1e10)
+            coef[sel[good]] = inv[good]
+            ok[:] = False
+            ok[sel[good]] = True
+        self.wall[rows] = ok & wall
+        self.use[rows] = ok
+        self.origin[rows] = xc
+        self.mu[rows] = mu
 
     def values(self, cells: np.ndarray, bary: np.ndarray, Vn: np.ndarray, lam: float,
                want_grad: bool = False) -> tuple[np.ndarray, np.ndarray] | tuple[
@@ -145,7 +178,7 @@ class LayerRule:
         grad : (K, d) float
             With ``want_grad`` only.
         """
-        x = np.einsum("nk,nkd->nd", bary, self._X[cells])
+        x = np.einsum("nk,nkd->nd", bary, self._p[self._t[cells]])
         loc = np.einsum("nd,njd->nj", x - self.origin[cells], self.frame[cells])
         mu = self.mu[cells]
         p0, p1 = _phi(loc[:, 0], mu[:, 0], mu[:, 1])
@@ -173,13 +206,11 @@ def layer_rule(field: Any) -> LayerRule | None:
     """The :class:`LayerRule` of a P1 field, or None where it does not apply.
 
     None for Laplace problems without drift (the log-space linear Ψ is already
-    exact for their 1-D profile), singular noise, a field with a given
-    :attr:`~NavigationField.blend` (a loaded field: q and the drift are not
-    known); the caller leaves out fields with their own nodal gradient (e.g. periodic).
+    exact for their 1-D profile), singular noise, a loaded field without stored
+    :attr:`~NavigationField.vertex_rates` (an older file); the caller leaves out
+    fields with their own nodal gradient (e.g. periodic).
     """
-    pr = field.problem
-    if (field.order != 1 or field.blend is not None or pr.singular
-            or (pr.drift is None and pr.q is None and pr.alpha == 0)):
+    if field.order != 1 or field.problem.singular or field.vertex_rates is None:
         return None
     rule = LayerRule(field)
     return rule if rule.use.any() else None
@@ -276,7 +307,7 @@ def curved_walls(field: Any) -> CurvedWalls | None:
 
 
 def layer_values(field: Any, cells: np.ndarray, bary: np.ndarray, Vn: np.ndarray, V: np.ndarray,
-                 theta: np.ndarray, lin: np.ndarray, want_grad: bool
+                 theta: np.ndarray, lin: np.ndarray, want_grad: bool, smooth: bool = False
                  ) -> tuple[np.ndarray, np.ndarray] | None:
     """Overwrite the log-space linear ``V : (K,)`` of P1 points by the layer rule and
     the curved-wall shift (in place), for :meth:`NavigationField.evaluate_located`.
@@ -298,15 +329,20 @@ def layer_values(field: Any, cells: np.ndarray, bary: np.ndarray, Vn: np.ndarray
     lin : (K,) int
     want_grad : bool
         Also return the rule's own gradient.
+    smooth : bool
+        Which gradient the caller returns: the smooth one takes the rule's in the
+        rule's wall cells only (:attr:`LayerRule.wall`), the element one wherever
+        θ < 1 too.
 
     Returns
     -------
     None, or ``(points, grad)``: indices into the K points and their ∇V ``(k, d)``
-    by the rule (``want_grad`` only; points with θ < 1: where θ = 1 the element
-    gradient stays the V interpolant's, which the error estimator's recovery of
-    V at κh ≥ 0.5 is compared with).
+    by the rule (``want_grad`` only; element gradient: points with θ < 1 or in a
+    wall cell; where θ = 1 elsewhere the element gradient stays the V
+    interpolant's, which the error estimator's recovery of V at κh ≥ 0.5 is
+    compared with).
     """
-    rule, walls, lam = field._layer, field._walls, field.lam
+    rule, lam = field._layer, field.lam
     out = None
     vlin = lin
     if rule is not None:
@@ -317,18 +353,32 @@ def layer_values(field: Any, cells: np.ndarray, bary: np.ndarray, Vn: np.ndarray
             res = rule.values(cells[idx], bary[idx], Vn[idx], lam, want_grad=want_grad)
             ok = res[1]
             V[idx[ok]] = res[0][ok]
-            keep = ok & (theta[idx] < 1.0)  # θ = 1 (κh ≥ 0.5): the V interpolant's gradient
+            wall = rule.wall[cells[idx]]
+            keep = ok & (wall if smooth else wall | (theta[idx] < 1.0))
             if want_grad:
                 out = (idx[keep], res[2][keep])
     if vlin.size:
         V[vlin] += theta[vlin] * (np.einsum("nk,nk->n", bary[vlin], Vn[vlin]) - V[vlin])
-    if walls is not None:  # cells on a curved wall: the point moved to its distance from the curve
-        jdx = np.flatnonzero(walls.cell[cells] >= 0)
-        if jdx.size:
-            b2 = walls.shifted(cells[jdx], bary[jdx])
-            v, ok = linear_values(b2, Vn[jdx], lam)
-            on = np.zeros(jdx.size, bool) if rule is None else rule.use[cells[jdx]]
-            if on.any():
-                v[on], ok[on] = rule.values(cells[jdx[on]], b2[on], Vn[jdx[on]], lam)
-            V[jdx[ok]] = v[ok]
+    curved_values(field, cells, bary, V, Vn)
     return out
+
+
+def curved_values(field: Any, cells: np.ndarray, bary: np.ndarray, V: np.ndarray,
+                  Vn: np.ndarray | None = None) -> None:
+    """Overwrite ``V : (K,)`` (in place) at the points in cells on a curved wall by V at
+    the point moved to its distance from the curve (:class:`CurvedWalls`), by the
+    layer rule where it applies; ``Vn : (K, d+1)`` V at the cells' vertices
+    (gathered when None)."""
+    rule, walls, lam = field._layer, field._walls, field.lam
+    if walls is None:
+        return
+    jdx = np.flatnonzero(walls.cell[cells] >= 0)
+    if not jdx.size:
+        return
+    Vj = field.V[field._t[cells[jdx]]] if Vn is None else Vn[jdx]
+    b2 = walls.shifted(cells[jdx], bary[jdx])
+    v, ok = linear_values(b2, Vj, lam)
+    on = np.zeros(jdx.size, bool) if rule is None else rule.use[cells[jdx]]
+    if on.any():
+        v[on], ok[on] = rule.values(cells[jdx[on]], b2[on], Vj[on], lam)
+    V[jdx[ok]] = v[ok]

@@ -20,7 +20,7 @@ from .._simplex import barycentric_columns, interpolate_p1, neighbours
 from .._simplex import cell_gradients as _grads
 from ._recover import _DEGENERATE, _check_mesh, _check_nodal, p1_cell_gradients
 
-__all__ = ["PointLocator", "interpolate_p1", "p1_cell_gradients"]
+__all__ = ["locate_points", "PointLocator", "interpolate_p1", "p1_cell_gradients"]
 
 _CHUNK = 1 << 15  # points per vectorised batch (keeps temporaries in cache)
 _SMALL = 4  # batches up to this size take the pure-python path
@@ -156,6 +156,10 @@ def _locate_points(x, origin, inv_h, shape, strides, first, geo, nbr, offsets, o
         cells[j] = c
         for i in range(d + 1):
             bary[j, i] = lam[i]
+
+
+locate_points = _locate_points  # the compiled single-point callers' name
+
 
 
 class PointLocator:
@@ -306,15 +310,20 @@ class PointLocator:
 
     def _locate_compiled(self, x, cells, bary):
         """:meth:`_locate_chunk` compiled (:func:`_locate_points`) into ``cells, bary``."""
+        _locate_points(np.ascontiguousarray(x, dtype=float), *self.compiled_args(), cells, bary)
+
+    def compiled_args(self) -> tuple:
+        """The arrays and numbers :func:`_locate_points` takes after the points
+        (``origin, inv_h, shape, strides, first, geo, nbr, offsets, cells, tol, n_walk``),
+        for compiled callers that locate one point themselves."""
         if self._geo_rows is None:
             self._geo_rows = np.ascontiguousarray(self._geo.T)
             self._nbr64 = np.ascontiguousarray(self._nbr, dtype=np.int64)
             self._args = (np.asarray(self._origin, float), float(self._inv_h),
                           self._shape.astype(np.int64), self._strides.astype(np.int64),
-                          np.ascontiguousarray(self._first, dtype=np.int64))
-        o, ih, sh, st, fi = self._args
-        _locate_points(np.ascontiguousarray(x, dtype=float), o, ih, sh, st, fi, self._geo_rows,
-                       self._nbr64, self._offsets, self._cells, self._tol, _WALK, cells, bary)
+                          np.ascontiguousarray(self._first, dtype=np.int64), self._geo_rows,
+                          self._nbr64, self._offsets, self._cells, self._tol, _WALK)
+        return self._args
 
     _geo_rows = None
 

@@ -225,7 +225,7 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
                               repair_limit=REPAIR_LIMIT, what="the solve", unit="DOFs", hint=hint,
                               solver=solver, tol=tol, maxiter=maxiter, amg=amg,
                               dim3=problem.dim == 3, coarse=basis.coarse_prolongation(),
-                              warm=initial is not None)
+                              warm=initial is not None, coords=x if _round_noise(problem) else None)
         if "monotone_repaired" in info:
             warnings.warn(f"the P1 matrix is not an M-matrix on this mesh and the solve lost "
                           f"positivity; repaired the maximum principle at {info['monotone_repaired']} "
@@ -266,6 +266,15 @@ def _check_initial(initial, problem, field_type) -> None:
             why = str(exc)
     if why is not None:
         raise ProblemError(f"initial= must be a field of the problem's world: {why}")
+
+
+def _round_noise(problem) -> bool:
+    """Whether Σ's eigenvalues are within 100 of each other: the direct solve then orders
+    by nested dissection of the DOF points (:func:`femnav.linalg.nested_dissection`).
+    On a mesh made in the metric of a Σ with eigenvalues 1e6 apart SuperLU did not
+    return in that order (COLAMD's there)."""
+    ev = np.linalg.eigvalsh(np.asarray(problem.sigma, float))
+    return bool(ev[0] > 0 and ev[-1] <= 100 * ev[0])
 
 
 def _kappa_h(problem, mesh, q_over_lam) -> float:

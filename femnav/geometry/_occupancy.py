@@ -26,7 +26,7 @@ from collections.abc import Mapping
 import manifold3d as m3d
 import numpy as np
 
-from .._compat import nonzero_section
+from .._compat import jit, nonzero_section
 from ..errors import FemnavWarning, GeometryError, InputError
 from ._frame import MapFrame
 from ._shapes2d import Shape, disc, polygon, rectangle
@@ -112,29 +112,36 @@ def _threshold(name, v):
     return t
 
 
-def _dp_keep(p, eps):
+@jit
+def _dp_keep(p, eps):  # pragma: no cover - compiled
     """Douglas–Peucker on the open polyline ``p : (n, 2)``: kept-vertex mask ``(n,)``."""
-    keep = np.zeros(len(p), bool)
-    keep[0] = keep[-1] = True
-    stack = [(0, len(p) - 1)]
-    while stack:
-        i, j = stack.pop()
+    n = p.shape[0]
+    keep = np.zeros(n, np.bool_)
+    keep[0] = keep[n - 1] = True
+    stack = np.empty((n + 1, 2), np.int64)  # each split pushes two spans of a vertex kept once
+    stack[0, 0], stack[0, 1] = 0, n - 1
+    top = 1
+    while top > 0:
+        top -= 1
+        i, j = stack[top, 0], stack[top, 1]
         if j <= i + 1:
             continue
-        a, b = p[i], p[j]
-        seg = p[i + 1:j]
-        d = b - a
-        L = math.hypot(d[0], d[1])
-        if L > 0:
-            dist = np.abs(d[0] * (seg[:, 1] - a[1]) - d[1] * (seg[:, 0] - a[0])) / L
-        else:
-            dist = np.hypot(seg[:, 0] - a[0], seg[:, 1] - a[1])
-        k = int(np.argmax(dist))
-        if dist[k] > eps:
-            m = i + 1 + k
-            keep[m] = True
-            stack.append((i, m))
-            stack.append((m, j))
+        ax, ay = p[i, 0], p[i, 1]
+        dx, dy = p[j, 0] - ax, p[j, 1] - ay
+        L = math.hypot(dx, dy)
+        best, k = -1.0, i + 1
+        for q in range(i + 1, j):  # the farthest vertex (the first of equals)
+            if L > 0:
+                dist = abs(dx * (p[q, 1] - ay) - dy * (p[q, 0] - ax)) / L
+            else:
+                dist = math.hypot(p[q, 0] - ax, p[q, 1] - ay)
+            if dist > best:
+                best, k = dist, q
+        if best > eps:
+            keep[k] = True
+            stack[top, 0], stack[top, 1] = i, k
+            stack[top + 1, 0], stack[top + 1, 1] = k, j
+            top += 2
     return keep
 
 
@@ -144,8 +151,8 @@ def simplify_ring(ring, eps):
         return ring
     far = int(np.argmax(np.hypot(*(ring - ring[0]).T)))
     closed = np.vstack([ring, ring[:1]])
-    k1 = _dp_keep(closed[:far + 1], eps)
-    k2 = _dp_keep(closed[far:], eps)
+    k1 = _dp_keep(np.ascontiguousarray(closed[:far + 1], dtype=float), float(eps))
+    k2 = _dp_keep(np.ascontiguousarray(closed[far:], dtype=float), float(eps))
     keep = np.concatenate([k1, k2[1:]])[:-1]
     out = ring[keep]
     return out if len(out) >= 3 else ring

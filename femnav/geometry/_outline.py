@@ -121,8 +121,10 @@ def implicit_twin(world, h: float) -> ImplicitWorld:
     """
     frame = world.frame
     if frame is None or frame.yaw != 0.0:
-        raise GeometryError("route='grid' needs a map whose origin yaw is 0 (the grid's "
-                            "axes are the map's); use route='mesh' for a rotated map")
+        raise GeometryError(f"route='grid' needs a map whose origin yaw is 0 (the grid's "
+                            f"axes are the map's; this map's yaw is "
+                            f"{getattr(frame, 'yaw', None)!r}): use route='mesh' (the same "
+                            "outlines, body-fitted, any yaw), or save the map with yaw 0")
     c = frame.corners()
     bounds = ((float(c[0, 0]), float(c[2, 0])), (float(c[0, 1]), float(c[2, 1])))
     obstacles = {n: OutlineDistance(s.section(h).to_polygons(), h)

@@ -82,11 +82,10 @@ def _check_names(kind, parts, cls):
 
 
 def set_parts(world, obstacles: dict, goals: dict) -> None:
-    """Check that ``world`` (a frozen dataclass) has a goal and no name that is both an
-    obstacle and a goal, then store the checked parts on it."""
-    if not goals:
-        raise GeometryError(f"goals is empty: a {type(world).__name__} needs at least one "
-                            "goal region")
+    """Check that ``world`` (a frozen dataclass) has no name that is both an obstacle and
+    a goal, then store the checked parts on it. A world may have no goal: only a problem
+    with a horizon accepts it (its terminal cost is the target; see
+    :func:`femnav.problem.check_horizon`)."""
     both = set(obstacles) & set(goals)
     if both:
         raise GeometryError(f"names {sorted(both)} are used for both an obstacle and a goal")

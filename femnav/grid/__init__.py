@@ -9,5 +9,7 @@ from ._field import (GridFieldND)
 from ._domain import (GridDomain)
 from ._solve import (solve_implicit)
 from ._fdm import (GridField, solve_fdm, rasterize, grid_parts)
+from ._horizon import (solve_horizon_grid, static_problem, grid_default_dt)
+from ._timefield import (GridTimeField)
 
-__all__ = ['grid_axes', 'grid_rows', 'directions', 'crossings', 'ghost_values', 'THETA_MIN', 'sl_rows', 'sl_steps', 'COURANT', 'NOISE_CELLS', 'SAMPLES', 'layer_values', 'GridFieldND', 'GridDomain', 'solve_implicit', 'GridField', 'solve_fdm', 'rasterize', 'grid_parts']
+__all__ = ['grid_axes', 'grid_rows', 'directions', 'crossings', 'ghost_values', 'THETA_MIN', 'sl_rows', 'sl_steps', 'COURANT', 'NOISE_CELLS', 'SAMPLES', 'layer_values', 'GridFieldND', 'GridDomain', 'solve_implicit', 'GridField', 'solve_fdm', 'rasterize', 'grid_parts', 'solve_horizon_grid', 'static_problem', 'grid_default_dt', 'GridTimeField']

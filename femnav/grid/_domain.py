@@ -31,11 +31,14 @@ first order in h (dt ∝ h²). Predicate parts have no distance: no bridge there
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .._compat import jit
 from ..paths import boundary_crossing
+from ._eval import HAVE_NUMBA, grid_interpolate, grid_locate
 
 __all__ = ["GridDomain"]
 
@@ -112,6 +115,15 @@ class GridDomain:
 
     def locate(self, x: np.ndarray):
         x = self.wrap(np.atleast_2d(x))
+        if HAVE_NUMBA and x.shape[1] == self.field.dim:
+            f = self.field
+            x = np.ascontiguousarray(x, dtype=float)
+            cells = np.empty(len(x), np.int64)
+            t = np.empty(x.shape)
+            grid_locate(x, f.origin_array, f._eval_tables[3], f._eval_tables[1],
+                        f._eval_tables[2], cells, t)
+            cells[self.world.part_at(x) >= 0] = -1
+            return cells, t
         _, ok, i, t = self.field._locate(x)
         free = ok & (self.world.part_at(x) < 0)
         cells = np.full(len(x), -1, np.int64)
@@ -223,6 +235,12 @@ class GridDomain:
 
     def interpolate(self, table, cells, bary):
         f = self.field
+        if HAVE_NUMBA:
+            out = np.empty((len(cells), table.shape[1]))
+            grid_interpolate(np.ascontiguousarray(table, dtype=float), f._eval_tables[1],
+                             f._eval_tables[2], np.ascontiguousarray(cells, dtype=np.int64),
+                             np.ascontiguousarray(bary, dtype=float), out)
+            return out
         i = np.array(np.unravel_index(cells, f.V.shape)).T
         ci = f._corner_index(i)
         C = f._corners
@@ -239,17 +257,12 @@ def _gradient(world, name, X, eps):
     """Central-difference gradient ``(K, n)`` of a part's function at ``X : (K, n)`` (one
     call of the function on the stacked shifted points: it is row-wise)."""
     K, n = X.shape
-    g = np.empty(X.shape)
-    Y = np.empty((2 * n, K, n))  # the 2n shifted copies, in one call of the user's function
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = eps[k]
-        Y[2 * k] = world.wrap(X + e)
-        Y[2 * k + 1] = world.wrap(X - e)
-    f = world.evaluate(name, Y.reshape(-1, n)).reshape(2 * n, K)
-    for k in range(n):
-        g[:, k] = (f[2 * k] - f[2 * k + 1]) / (2 * eps[k])
-    return g
+    E = np.zeros((2 * n, n))  # rows 2k, 2k+1: +eps_k, -eps_k on axis k
+    E[2 * np.arange(n), np.arange(n)] = eps
+    E[2 * np.arange(n) + 1, np.arange(n)] = -np.asarray(eps, dtype=float) * np.ones(n)
+    Y = world.wrap((X[None] + E[:, None, :]).reshape(-1, n))  # the 2n shifted copies
+    f = world.evaluate(name, Y).reshape(2 * n, K)
+    return ((f[0::2] - f[1::2]) / (2 * np.asarray(eps, dtype=float) * np.ones(n))[:, None]).T
 
 
 def _node_table(world, X, h, tab):
@@ -269,13 +282,12 @@ def _node_table(world, X, h, tab):
     b = np.asarray(world.bounds)
     best = np.full(K, np.inf)
     nrm = np.full((K, n), np.nan)
-    for k, per in enumerate(world.periodic):
-        if not per:
-            d = np.minimum(X[:, k] - b[k, 0], b[k, 1] - X[:, k])
-            sel = d < best
-            best[sel] = d[sel]
-            nrm[sel] = np.eye(n)[k]
-            tab[:, 1] = np.minimum(tab[:, 1], d)
+    axes = np.flatnonzero(~np.asarray(world.periodic, bool))
+    if axes.size:  # the nearest box face (the first axis of equal distances)
+        D = np.minimum(X[:, axes] - b[axes, 0], b[axes, 1] - X[:, axes])
+        best = D.min(axis=1)
+        nrm[:] = np.eye(n)[axes[np.argmin(D, axis=1)]]
+        tab[:, 1] = np.minimum(tab[:, 1], best)
     reach = 3 * float(np.max(h))
     stretch = 1.0
     exits = tab[:, 1].copy()  # the boundary distance of the exits: f/|∇f| everywhere
@@ -285,18 +297,22 @@ def _node_table(world, X, h, tab):
         if d is None:
             continue  # a predicate: no distance
         d = np.maximum(d, 0.0)
-        raw = d.copy()
         near = np.flatnonzero(d < reach)
-        g = None
+        g = (_gradient(world, name, X[near], 0.25 * np.asarray(h)) if near.size
+             else np.zeros((0, n)))
+        col = 1 if name in world.obstacles else 2
+        if HAVE_NUMBA:
+            stretch = max(stretch, _part_update(d, near, g, tab, col, name in lower, exits, best,
+                                                nrm))
+            continue
+        raw = d.copy()
         if near.size:
-            g = _gradient(world, name, X[near], 0.25 * np.asarray(h))
             gn = np.linalg.norm(g, axis=1)
             gn = np.clip(gn, 1e-2, 1e2)
             pos = d[near] > 0  # outside the part (inside, d = 0 whatever |∇d|)
             if pos.any():
                 stretch = max(stretch, float(np.max(1 / gn[pos])))
             d[near] = d[near] / gn
-        col = 1 if name in world.obstacles else 2
         # a declared lower bound limits the steps as it is (column 1), not f/|∇f|
         tab[:, col] = np.minimum(tab[:, col], raw if name in lower else d)
         if col == 1:
@@ -304,8 +320,53 @@ def _node_table(world, X, h, tab):
         sel = d < best
         best[sel] = d[sel]
         nrm[sel] = np.nan  # far from the surface: unknown
-        if g is not None:
+        if near.size:
             m = sel[near]
             nrm[near[m]] = g[m] / np.maximum(np.linalg.norm(g[m], axis=1, keepdims=True), 1e-300)
     tab[:, 0] = np.minimum(exits, tab[:, 2])
     return nrm, stretch
+
+
+@jit
+def _part_update(d, near, g, tab, col, lower, exits, best, nrm):  # pragma: no cover - compiled
+    """One part's step of :func:`_node_table` after the user's calls (the numpy lines
+    beside it, in one pass): ``d : (K,)`` its distance (≥ 0) at the points, ``g : (J, n)``
+    its gradient at the points ``near``; updates ``tab``'s column ``col`` (the user's
+    value where ``lower``), ``exits``, ``best`` and ``nrm``; returns the largest
+    ``1/|∇d|`` applied outside the part (1.0 for none)."""
+    K = d.size
+    J, n = g.shape
+    raw = d.copy()
+    stretch = 1.0
+    gn = np.empty(J)
+    for jj in range(J):
+        p = near[jj]
+        acc = 0.0
+        for k in range(n):
+            acc += g[jj, k] * g[jj, k]
+        gn[jj] = min(max(math.sqrt(acc), 1e-2), 1e2)
+        if d[p] > 0:  # outside the part (inside, d = 0 whatever |∇d|)
+            stretch = max(stretch, 1 / gn[jj])
+        d[p] = d[p] / gn[jj]
+    sel = np.zeros(K, np.bool_)
+    for p in range(K):
+        v = raw[p] if lower else d[p]
+        if v < tab[p, col]:
+            tab[p, col] = v
+        if col == 1 and d[p] < exits[p]:
+            exits[p] = d[p]
+        if d[p] < best[p]:
+            best[p] = d[p]
+            sel[p] = True
+            for k in range(n):
+                nrm[p, k] = np.nan  # far from the surface: unknown
+    for jj in range(J):
+        p = near[jj]
+        if sel[p]:
+            acc = 0.0
+            for k in range(n):
+                acc += g[jj, k] * g[jj, k]
+            nn = max(math.sqrt(acc), 1e-300)
+            for k in range(n):
+                nrm[p, k] = g[jj, k] / nn
+    return stretch

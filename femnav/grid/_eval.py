@@ -19,7 +19,8 @@ import numpy as np
 
 from .._compat import HAVE_NUMBA, jit
 
-__all__ = ["HAVE_NUMBA", "grid_eval", "node_table"]
+__all__ = ["HAVE_NUMBA", "grid_eval", "grid_interpolate", "grid_locate", "grid_query",
+           "node_table"]
 
 
 def node_table(V, free, sign=None, part=None) -> np.ndarray:
@@ -45,6 +46,108 @@ def node_table(V, free, sign=None, part=None) -> np.ndarray:
 
 
 @jit
+def _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1,
+                oth):  # pragma: no cover - compiled
+    """V of one cell (corner offsets ``lo``, ``hi`` per axis, fractions ``tp : (n,)``),
+    ∇V into ``g : (n,)`` (``want_grad``); the rest are scratch arrays. Returns
+    ``(V, cut)``: V NaN where no corner is free."""
+    n = lo.size
+    nc = 1 << n
+    # corner c: bit (n-1-k) of c is the offset on axis k (axis 0 the high bit)
+    cidx[0] = 0
+    m2 = 1
+    for k in range(n):
+        for q in range(m2 - 1, -1, -1):
+            b = cidx[q]
+            cidx[2 * q + 1] = b + hi[k]
+            cidx[2 * q] = b + lo[k]
+        m2 *= 2
+    anyfree = False
+    iscut = False
+    m = np.inf
+    for c in range(nc):
+        j = cidx[c]
+        x = nt[j, 0]
+        fc = int(nt[j, 1])
+        vc[c] = x
+        fl[c] = fc
+        if fc & 1:
+            anyfree = True
+        if fc & 4:
+            iscut = True
+        m = min(m, x)
+    if not anyfree:
+        if want_grad:
+            for k in range(n):
+                g[k] = np.nan
+        return np.nan, iscut
+    for k in range(n):
+        f1[k] = tp[k]
+        f0[k] = 1.0 - tp[k]
+    w[0] = 1.0
+    m2 = 1
+    for k in range(n):
+        a0, a1 = f0[k], f1[k]
+        for q in range(m2 - 1, -1, -1):
+            b = w[q]
+            w[2 * q + 1] = b * a1
+            w[2 * q] = b * a0
+        m2 *= 2
+    neg = False
+    for c in range(nc):
+        e[c] = math.exp(-(vc[c] - m) / lam)
+        if fl[c] & 2:
+            neg = True
+    if neg:
+        se, sa = 0.0, 0.0
+        for c in range(nc):
+            sa += w[c] * e[c]
+            se += w[c] * (-e[c] if fl[c] & 2 else e[c])
+        bad = se <= 1e-9 * sa
+        for c in range(nc):
+            if fl[c] & 2:
+                e[c] = 0.0 if bad else -e[c]
+    s = 0.0
+    for c in range(nc):
+        s += w[c] * e[c]
+    s = max(s, 1e-300)
+    v = m - lam * math.log(s)
+    if not want_grad:
+        return v, iscut
+    for k in range(n):
+        # ∂w/∂t_k / h_k over the corners without axis k (index r: the corner's bits
+        # with bit n-1-k removed): the other axes' factors, left to right
+        oth[0] = 1.0
+        m2 = 1
+        for j in range(n):
+            if j == k:
+                continue
+            a0, a1 = f0[j], f1[j]
+            for q in range(m2 - 1, -1, -1):
+                b = oth[q]
+                oth[2 * q + 1] = b * a1
+                oth[2 * q] = b * a0
+            m2 *= 2
+        hk = h[k]
+        for r in range(m2):
+            oth[r] = oth[r] / hk
+        # Σ over the corners in their order: c = (hi, bit k, lo), r = (hi, lo)
+        nlo = 1 << (n - 1 - k)
+        acc = 0.0
+        c = 0
+        for hi in range(nc // (2 * nlo)):
+            r0 = hi * nlo
+            for lo in range(nlo):
+                acc += (-oth[r0 + lo]) * e[c]
+                c += 1
+            for lo in range(nlo):
+                acc += oth[r0 + lo] * e[c]
+                c += 1
+        g[k] = -lam * acc / s
+    return v, iscut
+
+
+@jit
 def grid_eval(nt, shape, periodic, h, lam, i, t, want_grad, val, grad,
               cut):  # pragma: no cover - compiled
     """V into ``val : (K,)``, ∇V into ``grad : (K, n)`` (``want_grad``) at cells ``i :
@@ -56,72 +159,200 @@ def grid_eval(nt, shape, periodic, h, lam, i, t, want_grad, val, grad,
     (:func:`node_table`)."""
     K, n = i.shape
     nc = 1 << n
-    cidx = np.empty(nc, np.int64)
-    w = np.empty(nc)
-    e = np.empty(nc)
-    f = np.empty((nc, n))
+    stride = _strides(shape)
+    cidx, fl = np.empty(nc, np.int64), np.empty(nc, np.int64)
+    vc, w, e, oth = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
+    lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
+    f0, f1, g = np.empty(n), np.empty(n), np.empty(n)
     for p in range(K):
-        anyfree = False
-        iscut = False
-        for c in range(nc):
-            flat = 0
+        for k in range(n):
+            ik = i[p, k]
+            ik1 = ik + 1
+            if periodic[k]:
+                ik = ik % shape[k]
+                ik1 = ik1 % shape[k]
+            lo[k] = ik * stride[k]
+            hi[k] = ik1 * stride[k]
+        v, c = _cell_value(nt, lo, hi, t[p], h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1, oth)
+        val[p] = v
+        cut[p] = c
+        if want_grad:
             for k in range(n):
-                ik = i[p, k] + ((c >> (n - 1 - k)) & 1)
-                if periodic[k]:
-                    ik = ik % shape[k]
-                flat = flat * shape[k] + ik
-            cidx[c] = flat
-            fl = int(nt[flat, 1])
-            if fl & 1:
-                anyfree = True
-            if fl & 4:
-                iscut = True
-        cut[p] = iscut
-        if not anyfree:
+                grad[p, k] = g[k]
+
+
+@jit
+def _strides(shape):  # pragma: no cover - compiled
+    n = shape.size
+    stride = np.empty(n, np.int64)
+    sz = 1
+    for k in range(n - 1, -1, -1):
+        stride[k] = sz
+        sz *= shape[k]
+    return stride
+
+
+@jit
+def _locate(x, origin, h, shape, periodic, node_tol, ii, t):  # pragma: no cover - compiled
+    """The cell ``ii : (n,)`` and fractions ``t : (n,)`` of point ``x : (n,)`` as
+    ``GridFieldND._locate`` finds them. Returns ``(inside, near)``: inside the grid
+    (finite, within the box on the non-periodic axes), ``near`` within ``node_tol``
+    of a grid line on some axis."""
+    n = x.size
+    ok = True
+    near = False
+    for k in range(n):
+        s = (x[k] - origin[k]) / h[k]
+        if not math.isfinite(s):
+            ok = False
+            s = 0.0
+        if periodic[k]:
+            s = np.mod(s, float(shape[k]))  # numpy's float mod (npyfuncs)
+            ik = int(math.floor(s))
+        else:
+            if not (s >= 0 and s <= shape[k] - 1):
+                ok = False
+            ik = min(max(int(math.floor(s)), 0), shape[k] - 2)
+        ii[k] = ik
+        tk = s - ik
+        t[k] = tk
+        if tk < node_tol or tk > 1.0 - node_tol:
+            near = True
+    return ok, near
+
+
+@jit
+def grid_query(nt, shape, periodic, h, origin, lam, X, want_grad, node_tol, sort, val, grad,
+               flag):  # pragma: no cover - compiled
+    """V (and ∇V) at points ``X : (N, n)``: the location of ``GridFieldND._locate`` and
+    :func:`grid_eval` in one pass, NaN outside the grid. ``flag[p]``: 1 where the cell
+    is cut, 2 where ``want_grad`` and the point is within ``node_tol`` of a grid line
+    (the caller evaluates those rows again: the layer rule, the central differences).
+    ``sort``: visit the points in the order of their cells (a counting sort; each
+    point's arithmetic is the same, its cell's corners are then in cache)."""
+    N, n = X.shape
+    nc = 1 << n
+    stride = _strides(shape)
+    nn = nt.shape[0]
+    ii = np.empty(n, np.int64)
+    tp = np.empty(n)
+    cidx, fl = np.empty(nc, np.int64), np.empty(nc, np.int64)
+    vc, w, e, oth = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
+    lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
+    f0, f1, g = np.empty(n), np.empty(n), np.empty(n)
+    if sort:
+        key = np.empty(N, np.int64)
+        count = np.zeros(nn + 1, np.int64)
+        for p in range(N):
+            ok, near = _locate(X[p], origin, h, shape, periodic, node_tol, ii, tp)
+            kk = nn
+            if ok:
+                kk = 0
+                for k in range(n):
+                    kk += ii[k] * stride[k]
+                kk = min(kk, nn - 1)  # a periodic coordinate rounded onto the far node
+            key[p] = kk
+            count[kk] += 1
+        pos = 0
+        for j in range(nn + 1):
+            cnt = count[j]
+            count[j] = pos
+            pos += cnt
+        order = np.empty(N, np.int64)
+        for p in range(N):
+            kk = key[p]
+            order[count[kk]] = p
+            count[kk] += 1
+    else:
+        order = np.arange(N)
+    for q in range(N):
+        p = order[q]
+        ok, near = _locate(X[p], origin, h, shape, periodic, node_tol, ii, tp)
+        if not ok:
             val[p] = np.nan
+            flag[p] = 0
             if want_grad:
                 for k in range(n):
                     grad[p, k] = np.nan
             continue
-        m = np.inf
-        for c in range(nc):
-            wc = 1.0
-            for k in range(n):
-                fk = t[p, k] if (c >> (n - 1 - k)) & 1 else 1.0 - t[p, k]
-                f[c, k] = fk
-                wc = fk if k == 0 else wc * fk
-            w[c] = wc
-            m = min(m, nt[cidx[c], 0])
-        neg = False
-        for c in range(nc):
-            e[c] = math.exp(-(nt[cidx[c], 0] - m) / lam)
-            if int(nt[cidx[c], 1]) & 2:
-                neg = True
-        if neg:
-            se, sa = 0.0, 0.0
-            for c in range(nc):
-                sa += w[c] * e[c]
-                se += w[c] * (-e[c] if int(nt[cidx[c], 1]) & 2 else e[c])
-            bad = se <= 1e-9 * sa
-            for c in range(nc):
-                if int(nt[cidx[c], 1]) & 2:
-                    e[c] = 0.0 if bad else -e[c]
-        s = 0.0
-        for c in range(nc):
-            s += w[c] * e[c]
-        s = max(s, 1e-300)
-        val[p] = m - lam * math.log(s)
-        if not want_grad:
-            continue
         for k in range(n):
+            ik = ii[k]
+            ik1 = ik + 1
+            if periodic[k]:
+                ik = ik % shape[k]
+                ik1 = ik1 % shape[k]
+            lo[k] = ik * stride[k]
+            hi[k] = ik1 * stride[k]
+        v, c = _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1, oth)
+        val[p] = v
+        fp = 1 if c else 0
+        if want_grad:
+            if near:
+                fp |= 2
+            for k in range(n):
+                grad[p, k] = g[k]
+        flag[p] = fp
+
+
+@jit
+def grid_interpolate(table, shape, periodic, cells, bary, out):  # pragma: no cover - compiled
+    """The multilinear interpolant of the node table ``table : (n_nodes, J)`` in cells
+    ``cells : (K,)`` (flat lower corner) at fractions ``bary : (K, n)`` into ``out :
+    (K, J)``; inf where a corner's value is not finite (unknown distances)."""
+    K, n = bary.shape
+    J = table.shape[1]
+    nc = 1 << n
+    stride = _strides(shape)
+    cidx = np.empty(nc, np.int64)
+    w = np.empty(nc)
+    lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
+    for p in range(K):
+        rem = cells[p]
+        for k in range(n - 1, -1, -1):
+            ik = rem % shape[k]
+            rem //= shape[k]
+            ik1 = ik + 1
+            if periodic[k]:
+                ik1 = ik1 % shape[k]
+            lo[k] = ik * stride[k]
+            hi[k] = ik1 * stride[k]
+        cidx[0] = 0
+        w[0] = 1.0
+        m2 = 1
+        for k in range(n):
+            a1 = bary[p, k]
+            a0 = 1.0 - a1
+            for q in range(m2 - 1, -1, -1):
+                b = cidx[q]
+                cidx[2 * q + 1] = b + hi[k]
+                cidx[2 * q] = b + lo[k]
+                wb = w[q]
+                w[2 * q + 1] = wb * a1
+                w[2 * q] = wb * a0
+            m2 *= 2
+        for j in range(J):
             acc = 0.0
+            fin = True
             for c in range(nc):
-                oth = 1.0
-                first = True
-                for j in range(n):
-                    if j != k:
-                        oth = f[c, j] if first else oth * f[c, j]
-                        first = False
-                sg = 1.0 if (c >> (n - 1 - k)) & 1 else -1.0
-                acc += (sg * oth / h[k]) * e[c]
-            grad[p, k] = -lam * acc / s
+                x = table[cidx[c], j]
+                if math.isfinite(x):
+                    acc += w[c] * x
+                else:
+                    fin = False
+            out[p, j] = acc if fin else np.inf
+
+
+@jit
+def grid_locate(X, origin, h, shape, periodic, cells, t):  # pragma: no cover - compiled
+    """``GridFieldND._locate`` of points ``X : (N, n)`` as a rollout domain reads it:
+    ``cells : (N,)`` the flat index of the lower corner (−1 outside the grid), ``t :
+    (N, n)`` the fractions."""
+    N, n = X.shape
+    stride = _strides(shape)
+    ii = np.empty(n, np.int64)
+    for p in range(N):
+        ok, near = _locate(X[p], origin, h, shape, periodic, 0.0, ii, t[p])
+        flat = 0
+        for k in range(n):
+            flat += (ii[k] % shape[k]) * stride[k]
+        cells[p] = flat if ok else -1

@@ -21,17 +21,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import GeometryError, ProblemError
+from .._validate import points
+from ..errors import ProblemError
 from ..field import FieldMethods, ProblemControls
 from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._domain import GridDomain
-from ._eval import HAVE_NUMBA, grid_eval, node_table
+from ._eval import HAVE_NUMBA, grid_eval, grid_query, node_table
 
 __all__ = ["GridFieldND"]
 
 #: a point within this fraction of a cell from a grid line is on it (central differences)
 NODE_TOL = 1e-9
+#: batches of at least this many points are evaluated in the order of their cells
+SORT_MIN = 1 << 14
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,12 +84,7 @@ class GridFieldND(ProblemControls, FieldMethods):
         return np.array(list(product((0, 1), repeat=self.dim)))  # (2ⁿ, n)
 
     def _locate(self, x):
-        x = np.asarray(x, dtype=float)
-        single = x.ndim == 1
-        x = np.atleast_2d(x)
-        if x.ndim != 2 or x.shape[1] != self.dim:
-            raise GeometryError(f"points must have shape (N, {self.dim}) or ({self.dim},), "
-                                f"got {np.shape(x)}")
+        x, single = points(x, self.dim, "points")
         shape = np.array(self.V.shape)
         s = (x - self.origin) / self.h
         ok = np.all(np.isfinite(s), axis=1)
@@ -123,6 +121,8 @@ class GridFieldND(ProblemControls, FieldMethods):
         val, grad = self._eval_cells_onesided(i, t, want_grad)
         if not want_grad or len(t) == 0:
             return val, grad
+        if not ((t < NODE_TOL) | (t > 1.0 - NODE_TOL)).any():
+            return val, grad  # no point on a grid line
         shape = np.array(self.V.shape)
         for k, per in enumerate(self.periodic):
             for side, step in ((t[:, k] < NODE_TOL, -1), (t[:, k] > 1.0 - NODE_TOL, 1)):
@@ -152,11 +152,13 @@ class GridFieldND(ProblemControls, FieldMethods):
         grid_eval(*self._eval_tables, float(self.lam), np.ascontiguousarray(i, dtype=np.int64),
                   np.ascontiguousarray(t, dtype=float), want_grad, val, grad, cut)
         rows = np.flatnonzero(cut)
-        if rows.size:
-            v, g = self._eval_cells_numpy(i[rows], t[rows], want_grad)
-            val[rows] = v
+        if rows.size:  # the layer rule (compiled up to the user's distances)
+            from ._layer import layer_cells
+
+            j, v, g = layer_cells(self, i[rows], t[rows], want_grad)
+            val[rows[j]] = v
             if want_grad:
-                grad[rows] = g
+                grad[rows[j]] = g
         return val, (grad if want_grad else None)
 
     @cached_property
@@ -214,6 +216,34 @@ class GridFieldND(ProblemControls, FieldMethods):
         return val, grad
 
     def _eval(self, x, want_grad=True):
+        if not HAVE_NUMBA:
+            return self._eval_located(x, want_grad)
+        X, single = points(x, self.dim, "points")
+        X = np.ascontiguousarray(X)
+        N = len(X)
+        val = np.empty(N)
+        grad = np.empty((N, self.dim)) if want_grad else np.empty((0, self.dim))
+        flag = np.empty(N, np.int8)
+        grid_query(*self._eval_tables, self.origin_array, float(self.lam), X, want_grad,
+                   NODE_TOL, N >= SORT_MIN, val, grad, flag)
+        rows = np.flatnonzero(flag)  # cut cells, grid lines: the full rule
+        if rows.size:
+            v, g = self._eval_located(X[rows], want_grad)
+            val[rows] = v
+            if want_grad:
+                grad[rows] = g
+        if single:
+            return val[0], (grad[0] if want_grad else None)
+        return val, (grad if want_grad else None)
+
+    @cached_property
+    def origin_array(self) -> np.ndarray:
+        """``(n,)`` float: :attr:`origin` as the compiled query reads it."""
+        return np.ascontiguousarray(self.origin, dtype=float)
+
+    def _eval_located(self, x, want_grad=True):
+        """:meth:`_eval` by :meth:`_locate` and :meth:`_eval_cells` (the rows the
+        compiled query flags, and without numba)."""
         single, ok, i, t = self._locate(x)
         val = np.full(len(t), np.nan)
         grad = np.full((len(t), self.dim), np.nan) if want_grad else None

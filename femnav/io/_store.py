@@ -42,9 +42,8 @@ from ..errors import FemnavError, FemnavWarning, ProblemError, InputError
 from ..field import Field
 from ..grid import GridFieldND
 from ._files import FIELD_FORMATS, atomic_path, check_output_path
-from ..fem import TimeField
 from ._store_grid import grid_meta, load_grid_field
-from ._store_horizon import horizon_meta, load_horizon_field
+from ._store_horizon import TIME_FIELDS, horizon_meta, load_horizon_field
 from ._store_mesh import StoredWorld, cspace_meta, load_cspace_field, load_mesh_field, mesh_meta
 from ._stored import FORMAT, FileKeys, StoredProblem
 from ._vtu import read_vtu, write_paraview
@@ -75,7 +74,7 @@ def save_npz(fld: Field, path: str | Path) -> Path:
         Naming each feature that is a callable and is therefore not stored.
     """
     path = check_output_path(path, (".npz",), "field file")
-    if isinstance(fld, TimeField):
+    if isinstance(fld, TIME_FIELDS):
         meta, arrays = horizon_meta(fld)
     elif isinstance(fld, CSpaceField):
         meta, arrays = cspace_meta(fld)
@@ -177,7 +176,7 @@ def load_field(path: str | Path) -> Field:
         return load_cspace_field(meta, arrays)
     if kind == "grid":
         return load_grid_field(meta, arrays)
-    if kind == "horizon":
+    if kind in ("horizon", "grid_horizon"):
         return load_horizon_field(meta, arrays)
     return load_mesh_field(meta, arrays)
 
@@ -206,7 +205,7 @@ def save_field(field: Field, path: str | Path) -> Path:
     FemnavError
         An unknown ending, a folder that cannot be written, a failed write.
     """
-    if isinstance(field, TimeField) and Path(path).suffix.lower() != ".npz":
+    if isinstance(field, TIME_FIELDS) and Path(path).suffix.lower() != ".npz":
         raise ProblemError(f"field file {str(path)!r}: a finite-horizon field (TimeField) is "
                            f"saved as femnav's own '.npz' only, got {Path(path).suffix!r}")
     if isinstance(field, GridFieldND) and Path(path).suffix.lower() != ".npz":

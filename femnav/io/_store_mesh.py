@@ -18,7 +18,8 @@ import numpy as np
 from .._version import __version__
 from ..cspace import CSpaceField, cspace_arrays, cspace_from_arrays, extruded_mesh
 from ..errors import FemnavError
-from ._stored import (FORMAT, FileKeys, frame_meta, missing_callables, plain_costs,
+from ..geometry import Conic, Surface
+from ._stored import (FORMAT, FileKeys, file_array, frame_meta, missing_callables, plain_costs,
                       stored_frame, stored_problem)
 
 if TYPE_CHECKING:  # annotations only (the loader imports the mesh slice on use)
@@ -138,6 +139,9 @@ def mesh_meta(fld: NavigationField) -> tuple[dict, dict]:
     # the vertices (NavigationField.vertex_blend): store it, so the loaded field answers the same
     # without those callables
     arrays["theta"] = np.asarray(fld.vertex_blend, float)
+    # ... and the layer rule between the nodes on q and the drift at the vertices
+    if fld.vertex_rates is not None:
+        arrays["rates"] = np.asarray(fld.vertex_rates, float)
     if fld.order == 2:
         arrays["p2_doflocs"] = fld.basis.doflocs  # every DOF (a straight mesh: edge midpoints)
         arrays["p2_t"] = fld.basis.mesh.t
@@ -149,7 +153,67 @@ def mesh_meta(fld: NavigationField) -> tuple[dict, dict]:
     frame = frame_meta(problem.world)
     if frame is not None:
         meta["frame"] = frame
+    meta.update(curves_meta(wm))
     return meta, arrays
+
+
+def curves_meta(wm) -> dict:
+    """The curved primitives of ``wm`` (:class:`~femnav.mesh.WorldMesh`) and the vertices
+    of the facets on them, JSON-able (empty when it has none): what the curved-wall
+    shift of V between the nodes needs (:mod:`femnav.fem._layer_eval`)."""
+    idx = np.asarray(wm.curve_facets, int)
+    if not idx.size or not wm.curves:
+        return {}
+    curves = []
+    for c in wm.curves:
+        if isinstance(c, Conic):
+            curves.append({"type": "conic", "center": list(map(float, c.center)),
+                           "matrix": np.asarray(c.matrix, float).tolist()})
+        else:
+            curves.append({"type": "surface", "kind": str(c.kind), "length": float(c.length),
+                           "center": list(map(float, c.center)),
+                           "matrix": np.asarray(c.matrix, float).tolist()})
+    return {"curves": curves, "curve_facets": wm.facets[:, idx].T.tolist(),
+            "curve_index": np.asarray(wm.curve_index, int).tolist()}
+
+
+def load_curves(meta: FileKeys, mesh) -> dict:
+    """:func:`curves_meta` read back for ``mesh``: ``curve_facets``, ``curve_index`` and
+    ``curves`` for :class:`~femnav.mesh.WorldMesh` (empty when the file has none).
+
+    Raises
+    ------
+    FemnavError
+        Malformed entries, or facets that are not the mesh's boundary facets.
+    """
+    from ..mesh import facet_index
+
+    if "curves" not in meta:
+        return {}
+    src = meta.source
+    try:
+        curves = []
+        for c in meta["curves"]:
+            center = tuple(float(v) for v in c["center"])
+            matrix = tuple(tuple(float(v) for v in row) for row in c["matrix"])
+            if not np.isfinite(np.asarray(matrix)).all() or abs(np.linalg.det(matrix)) == 0:
+                raise ValueError(f"curve matrix {matrix} is not invertible")
+            curves.append(Conic(center, matrix) if c["type"] == "conic" else
+                          Surface(str(c["kind"]), center, matrix, float(c["length"])))
+        facets = np.asarray(meta["curve_facets"], dtype=np.int64).reshape(-1, mesh.t.shape[0] - 1)
+        index = np.asarray(meta["curve_index"], dtype=np.int64)
+        if index.shape != (len(facets),) or (index.size and not 0 <= index.min() <= index.max()
+                                               < len(curves)):
+            raise ValueError("curve_index does not match the curves and facets")
+        if facets.size and (facets.min() < 0 or facets.max() >= mesh.nvertices):
+            raise ValueError("curve facet vertices out of range")
+    except (KeyError, ValueError, TypeError) as exc:
+        raise FemnavError(f"{src!r}: its curved walls are incomplete or edited "
+                          f"({type(exc).__name__}: {exc})") from None
+    idx = facet_index(mesh, facets)
+    if np.any(idx < 0):
+        raise FemnavError(f"{src!r}: its curved-wall facets do not match the mesh")
+    return {"curve_facets": idx, "curve_index": index, "curves": tuple(curves)}
 
 
 def cspace_meta(fld: CSpaceField) -> tuple[dict, dict]:
@@ -212,7 +276,8 @@ def load_mesh_field(meta: FileKeys, arrays: FileKeys) -> NavigationField:
         bounds[name] = idx
     mesh = mesh.with_boundaries(bounds)
     wm = WorldMesh(mesh, dict(meta["classes"]), stats={"n_elements": mesh.nelements,
-                                                       "n_vertices": mesh.nvertices})
+                                                       "n_vertices": mesh.nvertices},
+                   **load_curves(meta, mesh))
     if meta["order"] == 1:
         basis = make_basis(wm, 1)
     else:
@@ -237,8 +302,12 @@ def load_mesh_field(meta: FileKeys, arrays: FileKeys) -> NavigationField:
         info["loaded_as"] = (f"P1 from the vertex values of a P{meta['stored_order']} field "
                              "(a .vtu holds no edge DOFs; save .npz to keep them)")
     # the stored per-vertex blend (see mesh_meta), when the file has one
+    rates = None
+    if "rates" in arrays:  # q and the drift at the vertices (see mesh_meta)
+        rates = file_array(arrays, "rates", shape=(mesh.nvertices, int(meta["dim"]) + 1),
+                           finite_values=True)
     return NavigationField(problem=problem, wmesh=wm, basis=basis, V=V, info=info,
-                           G=problem.G, blend=arrays.get("theta"))
+                           G=problem.G, blend=arrays.get("theta"), rates=rates)
 
 
 def load_cspace_field(meta: FileKeys, arrays: FileKeys) -> CSpaceField:

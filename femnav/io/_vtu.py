@@ -56,6 +56,8 @@ def write_paraview(field: NavigationField, path: Path) -> Path:
         meta.update(order=1, stored_order=field.order,
                     **{k: arrays[k].tolist() for k in ("sigma", "R", "G") if k in arrays})
         m.point_data["femnav_theta"] = np.asarray(arrays["theta"], float)[:nv]
+        if "rates" in arrays:  # q and the drift at the vertices: the layer rule's
+            m.point_data["femnav_rates"] = np.asarray(arrays["rates"], float)
     with atomic_path(path) as tmp:
         try:
             meshio.write(tmp, m, file_format={".vtu": "vtu", ".vtk": "vtk",
@@ -136,6 +138,8 @@ def read_vtu(path: Path) -> tuple[dict, dict]:
         arrays = {"p": np.ascontiguousarray(m.points[:, :d].T), "t": np.ascontiguousarray(t.T),
                   "V": np.asarray(m.point_data["V"], float),
                   "theta": np.asarray(m.point_data["femnav_theta"], float)}
+        if "femnav_rates" in m.point_data:
+            arrays["rates"] = np.asarray(m.point_data["femnav_rates"], float).reshape(len(m.points), -1)
         for k in ("sigma", "R", "G"):
             if k in meta:
                 arrays[k] = np.asarray(meta.pop(k), float)

@@ -175,19 +175,19 @@ def max_plus_bound(A, bdofs: np.ndarray, phi: np.ndarray, lam: float) -> np.ndar
         ``inf`` where no path of negative off-diagonals reaches a boundary DOF.
     """
     n = A.shape[0]
-    C = sp.csr_matrix(A).tocoo()
-    off = (C.row != C.col) & (C.data < 0)
-    diag = A.diagonal()
-    i, j = C.row[off], C.col[off]
-    w = lam * np.log(np.maximum(diag[i] / -C.data[off], 1.0)) + 1e-12 * lam
+    A = sp.csr_matrix(A)
+    rows = np.repeat(np.arange(n), np.diff(A.indptr))
     isb = np.zeros(n, bool)
     isb[bdofs] = True
-    keep = ~isb[i]  # boundary rows are fixed
+    # the edges j → i of the negative off-diagonals of the rows that are not fixed
+    off = (rows != A.indices) & (A.data < 0) & ~isb[rows]
+    diag = A.diagonal()
+    w = lam * np.log(np.maximum(diag[rows[off]] / -A.data[off], 1.0)) + 1e-12 * lam
+    E = sp.csr_matrix((w, A.indices[off], np.r_[0, np.cumsum(np.bincount(rows[off], minlength=n))]),
+                      shape=(n, n)).T.tocsr()  # row j: the edges j → i (no COO sort)
     pmin = phi.min()
-    rows = np.r_[j[keep], np.full(len(bdofs), n)]
-    cols = np.r_[i[keep], bdofs]
-    vals = np.r_[w[keep], phi - pmin + 1e-12 * lam]
-    G = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+    G = sp.csr_matrix((np.r_[E.data, phi - pmin + 1e-12 * lam], np.r_[E.indices, bdofs],
+                       np.r_[E.indptr, E.nnz + len(bdofs)]), shape=(n + 1, n + 1))
     return pmin + dijkstra(G, directed=True, indices=n)[:n]
 
 

@@ -203,6 +203,12 @@ def conjugated_solve(A, b: np.ndarray, M0, d: np.ndarray, *, name: str, levels: 
                      floor: float) -> tuple[np.ndarray, dict]:
     """BiCGStab from x = 1 preconditioned by ``Δ⁻¹ M₀ Δ``, ``Δ = diag(d)``.
 
+    With an LU (``M₀.solve``) iterative refinement ``x ← x + Δ⁻¹M₀Δ(b − Ax)`` comes
+    first, while each step cuts the residual 4× or more; it stops at ``tol`` (no
+    BiCGStab then) or hands its iterate to BiCGStab. Measured on the floor plan's
+    second sweep (46k unknowns): 7 steps to 1e−10 where BiCGStab took 4 iterations
+    (9 LU solves and the vector products).
+
     A scaled system in new scales is the old one conjugated by Δ (``Ã' = Δ⁻¹ÃΔ``,
     see :func:`~._linear.scaled_solve`), so the old factorization or multigrid
     ``M₀`` (an object with ``solve`` or ``matvec``) conjugated the same way
@@ -235,9 +241,40 @@ def conjugated_solve(A, b: np.ndarray, M0, d: np.ndarray, *, name: str, levels: 
         return z
 
     M = spla.LinearOperator(A.shape, matvec=precondition, dtype=float)
-    return krylov_chain(A, b, [(name, lambda: (M, levels), "bicgstab")], tol=tol,
-                        maxiter=maxiter, accept=10 * tol, budget=budget,
-                        x0=np.ones_like(b), floor=floor)
+    x, its = np.ones_like(b), 0
+    if hasattr(M0, "solve"):  # an LU: iterative refinement while it gains 4× a step
+        nb = _norm2(b)
+        r = b - A @ x
+        nr = _norm2(r)
+        while its < maxiter and nr > tol * nb:
+            xn = x + precondition(r)
+            rn = b - A @ xn
+            nn = _norm2(rn)
+            its += 1
+            if nn < nr:
+                x, r, nr, gain = xn, rn, nn, nn / nr
+            else:
+                gain = 1.0
+            if gain > 0.25:
+                break
+        if nr <= tol * nb:
+            return x, {"method": f"{name}-refinement (scaled)", "iterations": its,
+                       "residual": nr / nb, "levels": levels, "converged": True,
+                       "attempts": [f"{name}-refinement: converged ({its} it)"],
+                       "floor": False, "preconditioner": M}
+    x, info = krylov_chain(A, b, [(name, lambda: (M, levels), "bicgstab")], tol=tol,
+                           maxiter=maxiter, accept=10 * tol, budget=budget, x0=x, floor=floor)
+    info["iterations"] += its
+    return x, info
+
+
+def _norm2(v) -> float:
+    """2-norm by a plain sum (no threaded BLAS call for one vector), without overflow."""
+    m = float(np.max(np.abs(v), initial=0.0))
+    if not (m > 0 and np.isfinite(m)):
+        return m
+    w = v / m
+    return m * float(np.sqrt(np.einsum("i,i->", w, w)))
 
 
 def pointwise_cg(A, b: np.ndarray, M, *, x0: np.ndarray | None = None, tol: float = 1e-10,

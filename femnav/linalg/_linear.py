@@ -15,6 +15,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import ProblemError, SolverError
+from ._dissect import nested_dissection, ordered_splu
 from ._krylov import POINTWISE_ERROR, conjugated_solve, krylov_chain, pointwise_cg
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 from ._sa import sa_hierarchy
@@ -25,6 +26,8 @@ __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D
            "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK", "TIME_BUDGET",
            "REUSE_SPREAD", "REUSE_MAXITER", "DIRECT_LIMIT_SCALED", "DROP"]
 
+#: unknowns from which the direct solve orders by nested dissection (else COLAMD)
+ND_MIN_UNKNOWNS = 20_000
 DIRECT_LIMIT = 200_000  # unknowns up to which solver="auto" uses a direct solve (2D)
 DIRECT_LIMIT_3D = 5_000  # the same in 3D, where sparse LU fills in much more (measured on
 # the shell: LU / AMG 0.15 / 0.02 s at 4.4k unknowns, 1.1–1.7 / 0.2 s at 10.7k; with
@@ -98,7 +101,8 @@ def _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse=None, P=Non
     top = max(float(Wi.max()), float(np.max(phi[np.isfinite(phi)], initial=w0)))
     spread = (top - w0) / lam + np.log(1e3)
     info["spread"] = spread
-    cg_kw = {"tol": tol, "floor": np.exp(-spread)}
+    # (a floor that underflows to 0 would leave 0/0 in the estimate where Ψ underflows)
+    cg_kw = {"tol": tol, "floor": max(float(np.exp(-spread)), float(np.finfo(float).tiny))}
     old = None if reuse is None else reuse.get("sa")
     if old is not None and old.levels[0].A.shape == Aii.shape:
         # the hierarchy of an earlier sweep (a re-fitted matrix differs on the diagonal)
@@ -148,7 +152,8 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
                  lam: float, *, solver: str = "auto", tol: float = 1e-10, maxiter: int = 500,
                  amg: str = "auto", dim3: bool = False,
                  reuse: dict | None = None, coarse=None,
-                 warm: bool = False) -> tuple[np.ndarray, dict]:
+                 warm: bool = False,
+                 coords: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Solve ``A Ψ = 0`` with ``Ψ = exp(−φ/λ)`` on ``bdofs`` in scaled unknowns.
 
     Parameters
@@ -211,6 +216,9 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         ``W`` is an earlier solution (a warm start): the symmetric SA + CG path
         starts from ``Ψ = e^{−W/λ}`` instead of 0. The scaled paths always start
         from Φ = 1, which is that same guess.
+    coords : (ni, d) float, optional
+        The unknowns' points: a sparse LU is then made in their nested-dissection
+        order (:func:`~._dissect.nested_dissection`) instead of SuperLU's COLAMD.
 
     Returns
     -------
@@ -260,14 +268,17 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
             keep = interior[interior < coarse.shape[1]]
             P = sp.csr_matrix(coarse)[interior][:, keep].tocsr()
         return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse, P, warm)
-    AII = Aii.tocoo()
-    data = AII.data * np.exp((Wi[AII.row] - Wi[AII.col]) / lam)
-    At = sp.csr_matrix((data, (AII.row, AII.col)), shape=AII.shape)
+    # Ã = diag(e^{W/λ}) A diag(e^{−W/λ}) on A's own pattern, rows scaled to unit
+    # diagonal (entries of a row then span at most e^{-2κh}..1); entries that are 0
+    # (stored zeros, underflow) are dropped
+    rows = np.repeat(np.arange(n), np.diff(Aii.indptr))
+    At = sp.csr_matrix((Aii.data * np.exp((Wi[rows] - Wi[Aii.indices]) / lam),
+                        Aii.indices.copy(), Aii.indptr.copy()), shape=Aii.shape)
     b = -np.bincount(AIB.row, AIB.data * np.exp((Wi[AIB.row] - phi[AIB.col]) / lam),
                      minlength=n)
-    # rows scaled to unit diagonal (entries of a row then span at most e^{-2κh}..1)
     dinv = 1.0 / At.diagonal()
-    At = (sp.diags(dinv) @ At).tocsr()
+    At.data *= dinv[rows]
+    At.eliminate_zeros()
     b = dinv * b
     if solver not in ("direct", "amg"):
         raise ProblemError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
@@ -277,7 +288,12 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
             return x, info
     Ad = _dropped(At)
     if solver == "direct":
-        x, M = _direct(At, b, info, Ad)
+        # the nested-dissection order pays from tens of thousands of unknowns (the floor
+        # plan's 46k: 0.16 s against COLAMD's 0.25 s); below, COLAMD. SuperLU in that order
+        # did not return on a 300-unknown mesh with Σ's eigenvalues 1e6 apart
+        perm = (None if coords is None or Ad.shape[0] < ND_MIN_UNKNOWNS else
+                nested_dissection(coords, Ad))
+        x, M = _direct(At, b, info, Ad, perm)
     else:
         x, M = _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info, Ad)
     if reuse is not None:
@@ -337,15 +353,16 @@ def _norm(v) -> float:
     return m * float(np.linalg.norm(v / m)) if m > 0 and np.isfinite(m) else m
 
 
-def _direct(At, b, info, Ad=None):
+def _direct(At, b, info, Ad=None, perm=None):
     """Sparse LU of the row-scaled system (diagonal pivots preferred), of ``Ad`` (default
-    ``At``) with one refinement step on ``At``."""
+    ``At``; in the order ``perm`` if given, else COLAMD's) with one refinement step on ``At``."""
     # an M-matrix needs no pivoting, and row interchanges would mix rows of very
     # different scales
     Ad = At if Ad is None else Ad
     try:
-        lu = spla.splu(Ad.tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": False})
+        kw = dict(diag_pivot_thresh=0.0, options={"SymmetricMode": False})
+        lu = (spla.splu(Ad.tocsc(), permc_spec="COLAMD", **kw) if perm is None else
+              ordered_splu(Ad, perm, **kw))
     except RuntimeError as exc:
         raise SolverError(f"the sparse LU failed ({exc}); the scaled system is out of "
                           "range: refine the mesh (κh too large) or keep fitted=True") from None

@@ -69,7 +69,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
                 what: str = "the solve", unit: str = "DOFs", hint: str = "",
                 solver: str = "auto", tol: float = 1e-10, maxiter: int = 500, amg: str = "auto",
                 dim3: bool = False, coarse=None, warm: bool = False,
-                reuse: dict | None = None) -> tuple[np.ndarray, dict]:
+                reuse: dict | None = None, coords: np.ndarray | None = None
+                ) -> tuple[np.ndarray, dict]:
     """V from ``A Ψ = 0``, ``Ψ = exp(−φ/λ)`` on ``bdofs``, by scaled solves in sweeps.
 
     Each sweep solves in the unknowns ``Ψ = exp(−W/λ) Φ`` and sets
@@ -131,6 +132,9 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         :func:`~._linear.scaled_solve`); pass the same dict to later calls on the
         same matrix in other scales (the time steps of a horizon solve) to reuse it
         across calls. Default: a new store for this call's sweeps.
+    coords : (n, d) float, optional
+        The DOFs' points; a sparse LU is made in their nested-dissection order
+        (``scaled_solve(coords=)`` of the interior DOFs).
     warm : bool
         ``W`` is a good estimate of V (a previous field's V, solve's
         ``initial=``): passed to every :func:`~._linear.scaled_solve`, whose
@@ -175,7 +179,8 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         for _attempt in range(_ATTEMPTS):
             Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
                                      maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse,
-                                     coarse=coarse, warm=warm)
+                                     coarse=coarse, warm=warm,
+                                     coords=None if coords is None else coords[interior])
             bad = ~(np.isfinite(Phi) & (Phi > 0))
             if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
                 break
@@ -186,7 +191,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
                 break  # nothing left to repair, or too much for a local repair: raise
             mask |= ring
             A = enforce_m_matrix(A, where=mask)
-        floored = False
+        floored, under = False, np.zeros(0, np.intp)
         if np.any(bad) and sweep + 1 < max_sweeps and np.all(np.isfinite(Phi)):
             # Φ ≤ 0 within the solver's noise (|Φ| ≤ NOISE·max Φ: the scale W was far
             # below V there, Φ = e^{−(V−W)/λ} tiny) is unresolved, not lost: floored, and
@@ -197,6 +202,7 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
             if top > 0 and np.all(Phi[bad] > -_NOISE * top):
                 # every Φ below the floor is as unresolved (a scale for the next sweep
                 # only; flooring just the Φ ≤ 0 took one sweep more on the 30° front)
+                under = interior[bad & (Phi == 0)]  # underflow: V − scale > 745 λ there
                 Phi = np.maximum(Phi, _NOISE * top)
                 floored = True
                 bad[:] = False
@@ -206,6 +212,13 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         logphi = np.log(Phi)
         V = scale.copy()
         V[interior] -= lam * logphi
+        if floored and under.size:  # the floor moves V up by only λ·log(1/NOISE) a sweep;
+            # where Φ underflowed V is above the scale by more than 745 λ: the next scale
+            # goes up 700 λ there (still below V), at most to the matrix's own upper bound
+            # (a node fenced in by C-obstacles at cost 100, λ = 0.1, was 100 above the
+            # graph estimate: 20 sweeps and "lost positivity" before)
+            ub = max_plus_bound(A, bdofs, phi, lam)[under]
+            V[under] = np.maximum(V[under], np.minimum(ub, scale[under] + 700.0 * lam))
         scaled = not floored and (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD)
         if "spread" in info and interior.size and np.ptp(V[interior]) / lam > info["spread"]:
             # the unscaled symmetric solve had relative accuracy for a range of V/λ of

@@ -18,11 +18,11 @@ facet pair, not by the sign of each cell alone.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
+from .._compat import jit
 from ..errors import MeshError
 
 __all__ = ["fold_report", "check_valid", "guarded_moves", "signed_volumes", "FLAT_CELL", "ANGLE_SUM_TOL"]
@@ -45,18 +45,94 @@ def signed_volumes(p: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.einsum("kd,kd->k", np.cross(a, b), p[t[:, 3]] - v0) / 6.0
 
 
-def _side(p: np.ndarray, face: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Signed distance-like orientation of points ``q : (k, d)`` against facets ``face``."""
-    a = p[face[:, 0]]
+@jit
+def _volume(p, t, c):  # pragma: no cover - compiled
+    """d! × the signed volume of cell ``c`` and the product of its edges from vertex 0."""
+    d = p.shape[1]
+    v0 = t[c, 0]
+    prod = 1.0
+    for k in range(1, d + 1):
+        acc = 0.0
+        for a in range(d):
+            e = p[t[c, k], a] - p[v0, a]
+            acc += e * e
+        prod *= np.sqrt(acc)
+    ax, ay = p[t[c, 1], 0] - p[v0, 0], p[t[c, 1], 1] - p[v0, 1]
+    bx, by = p[t[c, 2], 0] - p[v0, 0], p[t[c, 2], 1] - p[v0, 1]
+    if d == 2:
+        return ax * by - ay * bx, prod
+    az, bz = p[t[c, 1], 2] - p[v0, 2], p[t[c, 2], 2] - p[v0, 2]
+    cx, cy, cz = p[t[c, 3], 0] - p[v0, 0], p[t[c, 3], 1] - p[v0, 1], p[t[c, 3], 2] - p[v0, 2]
+    return (ay * bz - az * by) * cx + (az * bx - ax * bz) * cy + (ax * by - ay * bx) * cz, prod
+
+
+@jit
+def _side(p, facets, f, q):  # pragma: no cover - compiled
+    """Orientation of vertex ``q`` against facet ``f`` (the sign of its side)."""
+    a = facets[0, f]
     if p.shape[1] == 2:
-        b = p[face[:, 1]]
-        return (b[:, 0] - a[:, 0]) * (q[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (q[:, 0] - a[:, 0])
-    b, c = p[face[:, 1]], p[face[:, 2]]
-    return np.einsum("kd,kd->k", np.cross(b - a, c - a), q - a)
+        b = facets[1, f]
+        return ((p[b, 0] - p[a, 0]) * (p[q, 1] - p[a, 1])
+                - (p[b, 1] - p[a, 1]) * (p[q, 0] - p[a, 0]))
+    b, c = facets[1, f], facets[2, f]
+    ux, uy, uz = p[b, 0] - p[a, 0], p[b, 1] - p[a, 1], p[b, 2] - p[a, 2]
+    vx, vy, vz = p[c, 0] - p[a, 0], p[c, 1] - p[a, 1], p[c, 2] - p[a, 2]
+    wx, wy, wz = p[q, 0] - p[a, 0], p[q, 1] - p[a, 1], p[q, 2] - p[a, 2]
+    return (uy * vz - uz * vy) * wx + (uz * vx - ux * vz) * wy + (ux * vy - uy * vx) * wz
+
+
+@jit
+def _opposite(t, c, facets, f):  # pragma: no cover - compiled
+    """The vertex of cell ``c`` not on facet ``f``."""
+    s = 0
+    for k in range(t.shape[1]):
+        s += t[c, k]
+    for k in range(facets.shape[0]):
+        s -= facets[k, f]
+    return s
+
+
+@jit
+def _validity(p, t, facets, f2t, flat_tol):  # pragma: no cover - compiled
+    """Flat cells, folded interior facets and (2D) the angle sums at the vertices, in one pass.
+
+    Returns ``flat (m,) bool``, ``folded (nf,) bool``, ``angle (n,)`` (zeros in 3D)
+    and ``interior (n,) bool`` (a vertex of some cell and of no boundary facet)."""
+    n, d, m = p.shape[0], p.shape[1], t.shape[0]
+    flat = np.zeros(m, np.bool_)
+    for c in range(m):
+        vol, prod = _volume(p, t, c)  # d!·signed volume
+        flat[c] = np.abs(vol) <= flat_tol * prod
+    nf = facets.shape[1]
+    folded = np.zeros(nf, np.bool_)
+    interior = np.zeros(n, np.bool_)
+    for c in range(m):
+        for k in range(d + 1):
+            interior[t[c, k]] = True
+    for f in range(nf):
+        c2 = f2t[1, f]
+        if c2 < 0:
+            for k in range(d):
+                interior[facets[k, f]] = False
+            continue
+        s1 = _side(p, facets, f, _opposite(t, f2t[0, f], facets, f))
+        s2 = _side(p, facets, f, _opposite(t, c2, facets, f))
+        # both opposite vertices strictly on one side (a vertex on the facet's line/plane
+        # makes a flat cell, reported as such)
+        folded[f] = np.sign(s1) == np.sign(s2) and s1 != 0
+    angle = np.zeros(n)
+    if d == 2:
+        for c in range(m):
+            for i in range(3):
+                o, u, v = t[c, i], t[c, (i + 1) % 3], t[c, (i + 2) % 3]
+                e1x, e1y = p[u, 0] - p[o, 0], p[u, 1] - p[o, 1]
+                e2x, e2y = p[v, 0] - p[o, 0], p[v, 1] - p[o, 1]
+                angle[o] += np.arctan2(np.abs(e1x * e2y - e1y * e2x), e1x * e2x + e1y * e2y)
+    return flat, folded, angle, interior
 
 
 def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> dict[str, Any]:
-    """The validity of a simplex mesh.
+    """The validity of a simplex mesh (one compiled pass over cells and facets).
 
     Parameters
     ----------
@@ -77,45 +153,25 @@ def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> 
     """
     from ._worldmesh import simplex_entities
 
-    p = np.asarray(p, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float)
     t = np.ascontiguousarray(t, dtype=np.int64)
     d = p.shape[1]
-    vol = signed_volumes(p, t)
-    edges = np.prod([np.linalg.norm(p[t[:, k]] - p[t[:, 0]], axis=1) for k in range(1, d + 1)],
-                    axis=0)
-    flat = np.flatnonzero(np.abs(vol) * math.factorial(d) <= FLAT_CELL * edges)
     if entities is None:
         import skfem
 
         ref = (skfem.MeshTri if d == 2 else skfem.MeshTet).elem.refdom.facets
         entities = simplex_entities(t, ref, len(p))
-    facets, _, f2t = entities
-    face = np.asarray(facets).T.astype(np.int64)
-    inner = np.flatnonzero(np.asarray(f2t)[1] >= 0)
-    face, c1, c2 = face[inner], np.asarray(f2t)[0, inner], np.asarray(f2t)[1, inner]
-    fsum = face.sum(axis=1)
-    q1 = p[t[c1].sum(axis=1) - fsum]  # the vertex of each cell opposite the facet
-    q2 = p[t[c2].sum(axis=1) - fsum]
-    s1, s2 = _side(p, face, q1), _side(p, face, q2)
-    # both opposite vertices strictly on one side (a vertex on the facet's line/plane
-    # makes a flat cell, reported as such)
-    folded = np.flatnonzero((np.sign(s1) == np.sign(s2)) & (s1 != 0))
-    out: dict[str, Any] = {"flat": flat, "folded": np.column_stack([c1[folded], c2[folded]]),
+    facets = np.ascontiguousarray(entities[0], dtype=np.int64)
+    f2t = np.ascontiguousarray(entities[2], dtype=np.int64)
+    flat, folded, ang, interior = _validity(p, t, facets, f2t, FLAT_CELL)
+    folded = np.flatnonzero(folded)
+    out: dict[str, Any] = {"flat": np.flatnonzero(flat),
+                           "folded": np.column_stack([f2t[0, folded], f2t[1, folded]]),
                            "overlap": np.zeros(0, int), "angle_sum": np.zeros(0)}
     if d == 2:
-        ang = np.zeros(len(p))
-        for i in range(3):
-            o, u, v = t[:, i], t[:, (i + 1) % 3], t[:, (i + 2) % 3]
-            e1, e2 = p[u] - p[o], p[v] - p[o]
-            cross = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-            ang += np.bincount(o, np.arctan2(cross, np.einsum("ij,ij->i", e1, e2)), len(p))
-        interior = np.zeros(len(p), bool)
-        interior[t.ravel()] = True
-        bface = np.asarray(facets)[:, np.asarray(f2t)[1] < 0]
-        interior[bface.ravel()] = False
         bad = np.flatnonzero(interior & (np.abs(ang - 2 * np.pi) > ANGLE_SUM_TOL))
         out["overlap"], out["angle_sum"] = bad, ang[bad]
-    out["valid"] = not (len(flat) or len(folded) or len(out["overlap"]))
+    out["valid"] = not (len(out["flat"]) or len(folded) or len(out["overlap"]))
     return out
 
 

@@ -12,6 +12,7 @@ from ._integrate import Descent, integrate
 from ._descent import descend, Track, trajectory
 from ._rollouts import simulate, feynman_kac
 from ._certify import rollouts, certify
+from ._time import TimeRollouts, TimeFieldMethods, mark_hits, mark_moving, EXIT_BISECTIONS, DRIFT_STEP, LAYER_STEP, MAX_SUBSTEPS
 
 __all__ = [
     "PathDomain",
@@ -28,6 +29,14 @@ __all__ = [
     "apply_control_matrix",
     "rollouts",
     "certify",
+    "TimeRollouts",
+    "TimeFieldMethods",
+    "mark_hits",
+    "mark_moving",
+    "EXIT_BISECTIONS",
+    "DRIFT_STEP",
+    "LAYER_STEP",
+    "MAX_SUBSTEPS",
     "trajectory",
     "Certificate",
     "Track",

@@ -5,6 +5,7 @@ Run from the repository root::
 
     python tests/benchmarks/first_use.py            # a copy of femnav/ in a temp dir
     python tests/benchmarks/first_use.py --venv     # a fresh venv (pip install ., needs PyPI)
+    python tests/benchmarks/first_use.py --warm     # ``femnav warm`` first, then the demos
 
 Each ``femnav demo`` runs in its own process with numba's compile events recorded
 (``numba.core.event``): the wall and CPU seconds of the first and second run, their
@@ -39,18 +40,18 @@ class L(ev.Listener):
 ev.register("numba:compile", L())
 w0, c0 = time.perf_counter(), time.process_time()
 from femnav.cli._main import main
-code = main(["demo", "--out", sys.argv[1]])
+code = main(["demo", "--out", sys.argv[1]] if sys.argv[3] == "demo" else ["warm"])
 out = {"wall": time.perf_counter() - w0, "cpu": time.process_time() - c0, "code": code,
        "compiles": sorted(rec, reverse=True)}
 json.dump(out, open(sys.argv[2], "w"))
 '''
 
 
-def run(python, env, out, tag):
+def run(python, env, out, tag, command="demo"):
     res = out / f"{tag}.json"
     # cwd outside the repository: ``python -c`` puts the cwd first on sys.path
-    subprocess.run([python, "-c", RUNNER + "\nprint(__import__('femnav').__file__)", str(out), str(res)],
-                   env=env, check=True, cwd=out)
+    subprocess.run([python, "-c", RUNNER + "\nprint(__import__('femnav').__file__)", str(out), str(res),
+                    command], env=env, check=True, cwd=out)
     import json
     return json.loads(res.read_text())
 
@@ -59,6 +60,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--venv", action="store_true", help="pip install the repository into a fresh venv")
     ap.add_argument("--keep", action="store_true", help="keep the temporary directory")
+    ap.add_argument("--warm", action="store_true", help="run `femnav warm` before the first demo")
     a = ap.parse_args(argv)
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="femnav-first-use-"))
     env = dict(os.environ)
@@ -74,6 +76,10 @@ def main(argv=None):
         python, env["PYTHONPATH"] = sys.executable, str(tmp / "src")
     out = tmp / "out"
     out.mkdir()
+    if a.warm:
+        w = run(python, env, out, "warm", "warm")
+        print(f"femnav warm: wall {w['wall']:6.1f} s, cpu {w['cpu']:6.1f} s "
+              f"({len(w['compiles'])} compiled signatures)")
     first = run(python, env, out, "first")
     second = run(python, env, out, "second")
     femnav_only = [(t, n) for t, n in first["compiles"] if n.startswith("femnav.")]

@@ -183,8 +183,15 @@ def run(n_paths=200, seed=0):
     return out, speed
 
 
-def speed_target():
-    """The plan at 0.02 m (600 × 400 cells): femnav read → field against RTB's plan()."""
+def speed_target(repeat=3):
+    """The plan at 0.02 m (600 × 400 cells): femnav read → field against RTB's plan().
+
+    After one warm-up of each (numba's first compilation, the toolbox's imports), the
+    femnav mesh route at h = 0.05 and the toolbox's plan run ``repeat`` times, in
+    turn; their medians of wall and process CPU seconds (all threads) are returned
+    with the ratios. The CPU ratio holds on a loaded machine, where the wall clock
+    of each depends on what else runs. The h = 0.02 mesh and the grid route run once.
+    """
     from roboticstoolbox import DistanceTransformPlanner
     from roboticstoolbox.mobile.OccGrid import BinaryOccupancyGrid
 
@@ -192,19 +199,35 @@ def speed_target():
     MAP, PLACES = sample_map(tmp, 0.02)
     goal = PLACES["dock"]
     warnings.simplefilter("ignore", fn.FemnavWarning)
-    res = {}
-    for route, h in (("mesh", 0.05), ("mesh", 0.02), ("grid", 0.02)):
-        t = time.perf_counter()
+
+    def femnav_route(route, h):
         w = fn.load_map(MAP, goals="dock", places=PLACES, route=route)
         fn.solve(fn.NavigationProblem(w, sigma=0.2, lam=0.02, alpha=ALPHA, costs=COSTS), h=h)
-        res[f"femnav {route} h = {h:g}"] = time.perf_counter() - t
-    t = time.perf_counter()
-    data, frame, _ = fn.read_map(MAP)
-    dtp = DistanceTransformPlanner(BinaryOccupancyGrid(data != 0, cellsize=0.02,
-                                                       origin=(0.01, 0.01)))
-    dtp.plan(goal=goal[:2])
-    res["Robotics Toolbox plan()"] = time.perf_counter() - t
-    return data.shape, res
+
+    def toolbox():
+        data, frame, _ = fn.read_map(MAP)
+        dtp = DistanceTransformPlanner(BinaryOccupancyGrid(data != 0, cellsize=0.02,
+                                                           origin=(0.01, 0.01)))
+        dtp.plan(goal=goal[:2])
+        return data.shape
+
+    def timed(f, *a):
+        t, c = time.perf_counter(), time.process_time()
+        out = f(*a)
+        return time.perf_counter() - t, time.process_time() - c, out
+
+    femnav_route("mesh", 0.05)
+    shape = toolbox()
+    runs = {"femnav mesh h = 0.05": [], "Robotics Toolbox plan()": []}
+    for _ in range(repeat):
+        runs["femnav mesh h = 0.05"].append(timed(femnav_route, "mesh", 0.05)[:2])
+        runs["Robotics Toolbox plan()"].append(timed(toolbox)[:2])
+    res = {k: tuple(np.median(np.array(v), axis=0)) for k, v in runs.items()}
+    for route, h in (("mesh", 0.02), ("grid", 0.02)):
+        res[f"femnav {route} h = {h:g}"] = timed(femnav_route, route, h)[:2]
+    ref = res["Robotics Toolbox plan()"]
+    ratio = tuple(a / b for a, b in zip(res["femnav mesh h = 0.05"], ref))
+    return shape, res, ratio
 
 
 if __name__ == "__main__":
@@ -218,7 +241,9 @@ if __name__ == "__main__":
     print("|---|---|---|---|---|")
     for name, secs, lo, hi, clear, coll in rows:
         print(f"| {name} | {secs:.1f} | {lo:.3f}–{hi:.3f} | {clear:.3f} | {coll:.1%} |")
-    shape, res = speed_target()
-    print(f"\nspeed target, {shape[1]} × {shape[0]} cells:\n")
-    for k, v in res.items():
-        print(f"- {k}: {v:.1f} s")
+    shape, res, ratio = speed_target()
+    print(f"\nspeed target, {shape[1]} × {shape[0]} cells (wall s, process CPU s; medians of "
+          "3 for the first two):\n")
+    for k, (wall, cpu) in res.items():
+        print(f"- {k}: {wall:.2f} s wall, {cpu:.2f} s CPU")
+    print(f"- femnav mesh h = 0.05 ÷ toolbox: {ratio[0]:.2f} (wall), {ratio[1]:.2f} (CPU)")

@@ -28,12 +28,14 @@ import femnav.grid._field as grid_field  # noqa: E402
 
 
 def median_time(f, repeat=3):
-    ts = []
+    """Median wall and CPU seconds of ``repeat`` calls."""
+    ts, cs = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f()
         ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        cs.append(time.process_time() - c0)
+    return float(np.median(ts)), float(np.median(cs))
 
 
 def main(argv=None):
@@ -43,6 +45,7 @@ def main(argv=None):
     ap.add_argument("--dim", type=int, default=5)
     ap.add_argument("--h", type=float, default=0.125)
     ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--no-numpy", action="store_true", help="skip the numpy formulas' rows")
     a = ap.parse_args(argv)
     n = a.dim
     c = np.r_[0.1, 0.1, np.zeros(n - 2)]
@@ -62,13 +65,15 @@ def main(argv=None):
                       ("value_and_gradient(X) compiled", lambda: f.value_and_gradient(X)),
                       ("map_coordinates(order=1)", lambda: map_coordinates(f.V, coords, order=1))):
         rows.append((name, median_time(fun)))
-    grid_field.HAVE_NUMBA = False
-    for name, fun in (("value(X) numpy (before)", lambda: f.value(X)),
-                      ("value_and_gradient(X) numpy (before)", lambda: f.value_and_gradient(X))):
-        rows.append((name, median_time(fun)))
-    grid_field.HAVE_NUMBA = True
-    for name, t in rows:
-        print(f"  {name:40s} {t:8.3f} s  {a.n / t / 1e6:6.2f} M pts/s")
+    if not a.no_numpy:
+        grid_field.HAVE_NUMBA = False
+        for name, fun in (("value(X) numpy formulas", lambda: f.value(X)),
+                          ("value_and_gradient(X) numpy formulas",
+                           lambda: f.value_and_gradient(X))):
+            rows.append((name, median_time(fun)))
+        grid_field.HAVE_NUMBA = True
+    for name, (t, c) in rows:
+        print(f"  {name:40s} wall {t:8.3f} s  cpu {c:8.3f} s  {a.n / c / 1e6:6.2f} M pts/s (cpu)")
 
 
 if __name__ == "__main__":

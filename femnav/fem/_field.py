@@ -64,6 +64,10 @@ def _plain_point(x: Any, d: int) -> bool:
     return (type(x) is np.ndarray and x.shape == (d,) and x.dtype == _F64
             and x.flags.c_contiguous)
 
+#: batches of at least this many points are located and evaluated in the locator's
+#: tile order (:meth:`PointLocator.spatial_order`; `tests/benchmarks/field_api_speed.py`)
+_SORT_MIN = 1 << 15
+
 # caches that do not depend on the control matrix: shared by with_control_matrix
 _SHARED = ("locator", "nodal_gradient", "psi_gradient", "vertex_blend", "_t", "_cell_dofs", "_lambda_grad",
            "_curved", "rollout_domain", "_layer", "_bare", "_walls", "_layer_tables", "_one_args", "_p1_tables",
@@ -351,7 +355,7 @@ class NavigationField(CompiledTables, FieldMethods):
                 val[sel] = np.broadcast_to(phi(x[sel]) if callable(phi) else phi, (sel.sum(),))
         return val, np.isfinite(val)
 
-    def _eval(self, x, want_grad, smooth=True, want_value=True):
+    def _eval(self, x, want_grad, smooth=True, want_value=True, spatial=True):
         one = self._one_args
         if one is not None and smooth and _plain_point(x, one[3]):  # a float (d,) array
             x, single = x[None], True  # as _points gives it, without its checks and copy
@@ -367,6 +371,17 @@ class NavigationField(CompiledTables, FieldMethods):
             elif want_value and self._walls is not None and self._walls.cell[c] >= 0:  # V moved
                 v = self._eval_p1_compiled(np.array([c]), self.locator.locate(x)[1], False)[0][0]
             return v, (g if want_grad else None)
+        if len(x) >= _SORT_MIN and spatial:
+            order = self.locator.spatial_order(x)
+            if order is not None:  # located and evaluated tile by tile, answered in x's order
+                v, g = self._eval(x[order], want_grad, smooth, want_value, spatial=False)
+                out = np.empty_like(v)
+                out[order] = v
+                if g is not None:
+                    grad = np.empty_like(g)
+                    grad[order] = g
+                    g = grad
+                return out, g
         cells, bary = self.locator.locate(x)
         n, d = len(x), self.dim
         if single:  # fast path: no masks, no copies

@@ -176,7 +176,9 @@ def compiled_and_numpy(f, X, monkeypatch):
 def test_compiled_p1_is_the_numpy_evaluation(case, monkeypatch):
     """The compiled P1 pass gives the numpy formulas' doubles where the blend θ of the
     V interpolant is between 0 and 1 (a state cost: κh neither small nor large) and
-    in 3D (4 nodes per cell)."""
+    in 3D (4 nodes per cell), on the goldens' CPU; elsewhere within :data:`OFF_CPU`
+    (measured on an AVX-512 CPU: 3 ulp in V, 256 ulp of a small ∇V component, on 0.5 %
+    and 5 % of the 3D points)."""
     import femnav.geometry as g3
 
     rng = np.random.default_rng(3)
@@ -199,8 +201,14 @@ def test_compiled_p1_is_the_numpy_evaluation(case, monkeypatch):
     rule = f._layer
     lay = np.zeros(ok.sum(), bool) if rule is None else rule.use[f.locator.locate(X)[0][ok]]
     assert lay.mean() > 0.5 if case == "screened_2d" else not lay.any()
-    assert np.array_equal(vg[0][~lay], vg0[0][~lay]) and np.array_equal(vg[1][~lay], vg0[1][~lay])
-    assert np.array_equal(v[0][~lay], v0[0][~lay]) and v[1] is None and v0[1] is None
+    assert v[1] is None and v0[1] is None
+    pairs = ((vg[0], vg0[0]), (vg[1], vg0[1]), (v[0], v0[0]))
+    if same_cpu():  # the compiled sums follow numpy's order on the goldens' vector width
+        for a, b in pairs:
+            assert np.array_equal(a[~lay], b[~lay])
+    else:  # elsewhere (AVX-512: numpy's einsum adds 4 products in another order) to rounding
+        for a, b in pairs:
+            assert mismatch(a[~lay], b[~lay], f.lam, OFF_CPU) <= 1
     np.testing.assert_allclose(vg[0][lay], vg0[0][lay], rtol=1e-12)
     np.testing.assert_allclose(v[0][lay], v0[0][lay], rtol=1e-12)
     np.testing.assert_allclose(vg[1][lay], vg0[1][lay], rtol=1e-9, atol=1e-9)

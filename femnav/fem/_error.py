@@ -166,7 +166,7 @@ def _wall_distance(field, x) -> np.ndarray:
     walls = [f for name, f in wm.mesh.boundaries.items() if wm.part_class[name] != "goal"]
     if not walls:
         return np.full(len(x), np.inf)
-    nodes = np.unique(wm.mesh.facets[:, np.concatenate(walls)])
+    nodes = np.unique(wm.facets[:, np.concatenate(walls)])
     return cKDTree(wm.mesh.p.T[nodes]).query(x)[0]
 
 

@@ -250,8 +250,10 @@ class CurvedWalls:
         wm = field.wmesh
         mesh = field.mesh
         p, t = mesh.p.T, field._t
-        facets = np.asarray(mesh.facets).T[wm.curve_facets]  # (k, d)
-        owner = np.asarray(mesh.f2t)[0, wm.curve_facets]
+        # the WorldMesh's compiled facet tables (scikit-fem's own, built on first use,
+        # took 1.1 s at 364k tetrahedra): boundary facets have one cell in both
+        facets = np.asarray(wm.facets).T[wm.curve_facets]  # (k, d)
+        owner = np.asarray(wm.f2t)[0, wm.curve_facets]
         self.cell = np.full(len(t), -1)
         keep = np.ones(len(owner), bool)
         _, first = np.unique(owner, return_index=True)

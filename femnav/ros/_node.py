@@ -1,9 +1,21 @@
 """The ``femnav-ros`` node (rclpy): /map in; V costmap, descent path and cmd_vel out.
 
-Needs the ``[ros]`` extra (ROS 2 Kilted wheels, Python ≥ 3.12). Solves run in one
-background thread; the executor keeps serving the control timer, the pose and
-the service meanwhile, and a finished solve replaces the node's state in one
-assignment. See docs/howto/ros2.md for topics and parameters.
+Needs the ``[ros]`` extra (ROS 2 Kilted wheels, Python ≥ 3.12). Threads, each doing
+one kind of work, so that nothing slow stands between a pose and its cmd_vel:
+
+* the main thread spins a single-threaded executor over the inputs (map, goal,
+  pose) and the control timer: each callback is short;
+* solves run in the solver thread, and a finished solve replaces the node's state
+  in one assignment;
+* plans (a descent: seconds on a large map) run in the planner thread;
+* the ``~/solve`` service (it waits for a solve) is served by a second node of the
+  same name plus ``_service`` (the service keeps the name ``<node>/solve``) on its own
+  executor and thread.
+
+rclpy's ``MultiThreadedExecutor`` is not used: with its pool of Python threads the
+executor's own loop took 40 % of a core and cmd_vel fell to 5 Hz (set to 10 Hz) on an
+idle 2-core machine (rclpy 9.1.2); the single-threaded executor holds 10 Hz.
+See docs/howto/ros2.md for topics and parameters.
 """
 
 from __future__ import annotations
@@ -20,8 +32,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from nav_msgs.srv import GetPlan
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -80,26 +91,27 @@ class FemnavNode(Node):
                                                LATCHED)
         self.plan_pub = self.create_publisher(Path, p["plan_topic"], 10)
         self.cmd_pub = self.create_publisher(Twist, p["cmd_vel_topic"], 10)
-        # control, plans and inputs each in their own group: a long descent (a plan on a large
-        # map takes seconds) must not hold back cmd_vel or the next map (rclpy serves ready
-        # timers before subscriptions, so one shared group starves the inputs)
-        fast, control = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
-        plan, slow = MutuallyExclusiveCallbackGroup(), ReentrantCallbackGroup()
-        self.create_subscription(OccupancyGrid, p["map_topic"], self.on_map, LATCHED,
-                                 callback_group=fast)
-        self.create_subscription(PoseStamped, p["goal_topic"], self.on_goal, 10,
-                                 callback_group=fast)
+        # inputs and the control timer on this node's executor (each callback is short); a
+        # descent (a plan on a large map takes seconds) in the planner thread, and the
+        # service, which waits for a solve, on a node of its own (see the module docstring)
+        self.create_subscription(OccupancyGrid, p["map_topic"], self.on_map, LATCHED)
+        self.create_subscription(PoseStamped, p["goal_topic"], self.on_goal, 10)
         if p["pose_source"] == "amcl":
             self.create_subscription(PoseWithCovarianceStamped, p["amcl_topic"],
-                                     lambda m: self.on_pose(m.pose.pose), 10, callback_group=fast)
+                                     lambda m: self.on_pose(m.pose.pose), 10)
         else:
             self.create_subscription(Odometry, p["odom_topic"], lambda m: self.on_pose(m.pose.pose),
-                                     10, callback_group=fast)
-        self.create_timer(1.0 / float(p["rate"]), self.on_control, callback_group=control)
-        self.create_timer(1.0 / float(p["plan_rate"]), self.on_plan, callback_group=plan)
-        self.create_service(GetPlan, "~/solve", self.on_solve, callback_group=slow)
+                                     10)
+        self.create_timer(1.0 / float(p["rate"]), self.on_control)
+        self.service_node = rclpy.create_node(self.get_name() + "_service",
+                                              namespace=self.get_namespace())
+        self.service_node.create_service(GetPlan, self.get_fully_qualified_name() + "/solve",
+                                         self.on_solve)
+        self._halt = threading.Event()  # set by stop(): the planner thread ends
         self._worker = threading.Thread(target=self._solver, name="femnav-solver", daemon=True)
         self._worker.start()
+        self._planner = threading.Thread(target=self._plans, name="femnav-planner", daemon=True)
+        self._planner.start()
         if p["field"]:
             self._load_field(p["field"])
         self.log.info(f"femnav node up: map {p['map_topic']}, goal {p['goal_topic']}"
@@ -259,6 +271,15 @@ class FemnavNode(Node):
             return
         self.plan_pub.publish(self._path(s, pose[:2], False))
 
+    def _plans(self) -> None:
+        """The planner thread: :meth:`on_plan` at ``plan_rate`` until :meth:`stop`."""
+        period = 1.0 / float(self.p["plan_rate"])
+        while not self._halt.wait(period):
+            try:
+                self.on_plan()
+            except Exception as exc:  # a failed plan must not end the node
+                self.log.error(f"plan failed: {type(exc).__name__}: {exc}")
+
     def on_solve(self, req: Any, resp: Any) -> Any:
         """GetPlan: solve for ``req.goal`` on the current map; the plan from ``req.start``
         (or the robot's pose if ``req.start.header.frame_id`` is empty), each pose's
@@ -294,6 +315,7 @@ class FemnavNode(Node):
         return resp
 
     def stop(self) -> None:
+        self._halt.set()
         with self._wake:
             self._stop = True
             self._wake.notify()
@@ -312,15 +334,30 @@ def run(args: list[str] | None = None) -> int:
         print(f"femnav-ros: {exc}")
         rclpy.shutdown()
         return 2
-    ex = MultiThreadedExecutor(num_threads=4)
+    ex, service_ex = SingleThreadedExecutor(), SingleThreadedExecutor()
     ex.add_node(node)
+    service_ex.add_node(node.service_node)
+
+    def serve() -> None:
+        try:
+            while not stop.is_set() and rclpy.ok():
+                service_ex.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:  # pragma: no cover - rclpy shut down under it
+            pass
+
+    server = threading.Thread(target=serve, name="femnav-service", daemon=True)
+    server.start()
     try:
         while not stop.is_set() and rclpy.ok():
             ex.spin_once(timeout_sec=0.1)
     finally:
         node.log.info(f"shutting down ({node.sent} cmd_vel sent)")
+        stop.set()
         node.stop()
+        server.join(timeout=2.0)
         ex.shutdown(timeout_sec=2.0)
+        service_ex.shutdown(timeout_sec=2.0)
+        node.service_node.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -14,19 +14,26 @@ Reported, each the median of 3 batches (1e4 calls for one point):
 * the raw kernels: ``locator.locate`` alone, and locate + the evaluation at the
   located points (``field.evaluate_located``), and the goal test of the points
   outside (``world.part_at``), so the gap between the user's call and its kernels
-  stays visible.
+  stays visible; ``locate`` and ``evaluate_located`` in the locator's tile order
+  (``locator.spatial_order``, which batches of 32 768 points or more use);
+* the same-run reference: pyamg SA + CG on a 5-point Poisson matrix of 1e6 unknowns
+  (median of 3, one BLAS thread; ``--no-reference`` to skip).
 """
 
 import argparse
+import os
 import pathlib
 import sys
 import time
 import warnings
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the reference (see reference.py)
 
-if "PYTHONPATH" not in __import__("os").environ:
+import numpy as np  # noqa: E402
+
+if "PYTHONPATH" not in os.environ:
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
 import femnav as fn  # noqa: E402
 
@@ -52,6 +59,7 @@ def main(argv=None):
     ap.add_argument("--h", type=float, default=0.0081)
     ap.add_argument("--order", type=int, default=1)
     ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--no-reference", action="store_true")
     a = ap.parse_args(argv)
     pr = fn.NavigationProblem(world(), sigma=0.5, lam=0.5,
                               costs={"goal": 0.0, "obstacle": 6.0, "wall": 6.0})
@@ -99,6 +107,22 @@ def main(argv=None):
     row("evaluate_located only (inside)",
         median_time(lambda: f.evaluate_located(cells[ok], bary[ok])), int(ok.sum()))
     row("world.part_at (outside points)", median_time(lambda: pr.world.part_at(out)), len(out))
+    order = f.locator.spatial_order(X)
+    if order is not None:
+        row("spatial_order(X)", median_time(lambda: f.locator.spatial_order(X)), a.n)
+        Xs = X[order]
+        row("locator.locate, tile order", median_time(lambda: f.locator.locate(Xs)), a.n)
+        cs, bs = f.locator.locate(Xs)
+        ins = cs >= 0
+        cs, bs = cs[ins], bs[ins]
+        row("evaluate_located only (inside), tile order",
+            median_time(lambda: f.evaluate_located(cs, bs)), int(ins.sum()))
+    if not a.no_reference:
+        from reference import reference_seconds
+
+        ref = reference_seconds(1e6)["total"]
+        print(f"reference: pyamg SA + CG, 5-point Poisson, 1e6 unknowns: {ref:.2f} s "
+              f"(median of 3); value_and_gradient(X) took {rows[0][1] / ref:.3f} x that")
     return rows
 
 

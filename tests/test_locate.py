@@ -329,3 +329,28 @@ def test_simplex_module_geometry_facts(kind):
     assert np.all(np.isin(face, t[nb[c, i]]).reshape(len(c), d).all(axis=1))
     assert np.all((nb[nb[c, i]] == c[:, None]).any(axis=1))  # symmetric
     assert (nb < 0).sum() == len(m.boundary_facets())
+
+
+@pytest.mark.parametrize("kind", ["circle", "tet"])
+def test_facet_neighbours_are_the_sorted_faces_neighbours(kind):
+    """The neighbours from the mesh's facet tables (the field's locator) are the array
+    the face sort gives, and each pair of neighbours shares the face opposite the
+    vertex (and a boundary face has −1)."""
+    from femnav._simplex import neighbours
+    from femnav.fem._locate import facet_neighbours
+
+    m, p, t = _mesh(kind)
+    nbr = facet_neighbours(m.t2f, m.f2t, m.elem.refdom.facets)
+    assert np.array_equal(nbr, neighbours(t))
+    for c in range(0, len(t), 7):
+        for i in range(t.shape[1]):
+            face = set(np.delete(t[c], i))
+            if nbr[c, i] >= 0:
+                assert face <= set(t[nbr[c, i]]) and nbr[nbr[c, i]].tolist().count(c) == 1
+            else:
+                assert sum(face <= set(row) for row in t) == 1
+    loc = PointLocator(p, t, neighbours=nbr)
+    x = _random_points(p, 2000, 4)
+    assert np.array_equal(loc.locate(x)[0], PointLocator(p, t).locate(x)[0])
+    with pytest.raises(GeometryError, match="neighbours"):
+        PointLocator(p, t, neighbours=nbr[:, :2])

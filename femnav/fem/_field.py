@@ -39,7 +39,7 @@ from ..paths import descend as paths_descend
 from ..paths import simulate as paths_simulate
 from ._field_tables import CompiledTables
 from ._domain import RolloutDomain
-from ._locate import PointLocator
+from ._locate import PointLocator, facet_neighbours
 from ._one_point import p1_one
 from ._p1_eval import bare_cells, eval_p1_numpy
 from ._p2 import P2_EDGES, eval_p2
@@ -155,7 +155,9 @@ class NavigationField(CompiledTables, FieldMethods):
     @cached_property
     def locator(self) -> PointLocator:
         """The :class:`~femnav.fem.PointLocator` of the (straight-sided) mesh."""
-        return PointLocator(self.mesh.p.T, self.mesh.t.T)
+        wm = self.wmesh
+        nbr = facet_neighbours(wm.t2f, wm.f2t, self.mesh.elem.refdom.facets)
+        return PointLocator(self.mesh.p.T, self.mesh.t.T, neighbours=nbr)
 
     @cached_property
     def rollout_domain(self) -> RolloutDomain:

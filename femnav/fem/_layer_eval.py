@@ -275,14 +275,14 @@ class CurvedWalls:
         self.cell[owner] = np.arange(len(owner))
         self.normal, self.anchor, self.off, self.curve = nrm, F[:, 0], off, ci
         self.curves = tuple(wm.curves)
-        self._X = p[t]
-        self._lg = field._lambda_grad
+        self._p, self._t = p, t  # the cells' vertices gathered per query: p[t] whole was
+        self._lg = field._lambda_grad  # 0.6 GB at 6.6M tetrahedra
 
     def shifted(self, cells: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """Barycentrics ``(K, d+1)`` of the moved points ``x'`` (points in ``cells``,
         all with :attr:`cell` ≥ 0); they may be slightly negative."""
         row = self.cell[cells]
-        x = np.einsum("nk,nkd->nd", bary, self._X[cells])
+        x = np.einsum("nk,nkd->nd", bary, self._p[self._t[cells]])
         nu = self.normal[row]
         dh = np.einsum("nd,nd->n", x - self.anchor[row], nu)
         dist = np.zeros(len(x))

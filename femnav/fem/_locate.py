@@ -19,8 +19,9 @@ from .._simplex import affine_maps as _affine_maps
 from .._simplex import barycentric_columns, interpolate_p1, neighbours
 from .._simplex import cell_gradients as _grads
 from ._recover import _DEGENERATE, _check_mesh, _check_nodal, p1_cell_gradients
+from ._locate_order import facet_neighbours, tile_order
 
-__all__ = ["locate_points", "PointLocator", "interpolate_p1", "p1_cell_gradients"]
+__all__ = ["locate_points", "PointLocator", "facet_neighbours", "interpolate_p1", "p1_cell_gradients"]
 
 _CHUNK = 1 << 15  # points per vectorised batch (keeps temporaries in cache)
 _SMALL = 4  # batches up to this size take the pure-python path
@@ -161,39 +162,6 @@ def _locate_points(x, origin, inv_h, shape, strides, first, geo, nbr, offsets, o
 locate_points = _locate_points  # the compiled single-point callers' name
 
 
-@jit
-def _tile_order(x, origin, inv_h, shape, tile):  # pragma: no cover - compiled
-    """A stable counting sort of the points ``x : (N, d)`` by the tile of ``tile``
-    grid cells per axis they fall in (row-major over the tiles; points off the grid
-    or NaN last): the permutation ``(N,)``."""
-    n, d = x.shape
-    tstr = np.empty(d, np.int64)
-    nt = 1
-    for k in range(d - 1, -1, -1):
-        tstr[k] = nt
-        nt *= (shape[k] + tile - 1) // tile
-    key = np.empty(n, np.int64)
-    start = np.zeros(nt + 2, np.int64)
-    for j in range(n):
-        g = 0
-        for k in range(d):
-            s = (x[j, k] - origin[k]) * inv_h
-            if not (s >= 0 and s < shape[k]):
-                g = nt
-                break
-            g += (int(s) // tile) * tstr[k]
-        key[j] = g
-        start[g + 1] += 1
-    for g in range(nt + 1):
-        start[g + 1] += start[g]
-    order = np.empty(n, np.int64)
-    for j in range(n):
-        order[start[key[j]]] = j
-        start[key[j]] += 1
-    return order
-
-
-
 class PointLocator:
     """Locate points in a triangle (2-D) or tetrahedron (3-D) mesh.
 
@@ -207,6 +175,9 @@ class PointLocator:
         A point is in a simplex when all its barycentrics are ``>= -tol``.
     grid_factor : float, optional
         Grid spacing over the mean simplex bounding-box size.
+    neighbours : (n_cells, d+1) int, optional
+        The simplex across the face opposite each vertex, −1 on the boundary, when the
+        caller has it (:func:`facet_neighbours`); computed from ``t`` otherwise.
 
     Attributes
     ----------
@@ -218,7 +189,7 @@ class PointLocator:
         ``d``.
     """
 
-    def __init__(self, p, t, *, tol=1e-10, grid_factor=0.5):
+    def __init__(self, p, t, *, tol=1e-10, grid_factor=0.5, neighbours=None):
         p, t = _check_mesh(p, t)
         d = self.dim = p.shape[1]
         if not (np.isfinite(tol) and tol >= 0):
@@ -232,7 +203,12 @@ class PointLocator:
             raise GeometryError("t: all simplices have zero volume")
         # one column per simplex: v0 (d rows), then tinv row-major (d*d rows)
         self._geo = np.ascontiguousarray(np.hstack([v0, self._tinv.reshape(-1, d * d)]).T)
-        self._nbr = _neighbours(t)
+        if neighbours is None:
+            self._nbr = _neighbours(t)
+        else:
+            self._nbr = np.array(neighbours, dtype=np.intp)
+            if self._nbr.shape != t.shape:
+                raise GeometryError(f"neighbours: expected shape {t.shape}, got {self._nbr.shape}")
         self._nbr[self._degenerate[self._nbr] & (self._nbr >= 0)] = -1  # never walk into them
         self._build_grid(np.flatnonzero(~self._degenerate), float(grid_factor))
 
@@ -355,7 +331,7 @@ class PointLocator:
         """
         if not HAVE_NUMBA:
             return None
-        return _tile_order(np.ascontiguousarray(x, dtype=float), np.asarray(self._origin, float),
+        return tile_order(np.ascontiguousarray(x, dtype=float), np.asarray(self._origin, float),
                            float(self._inv_h), self._shape.astype(np.int64),
                            int(self._TILE.get(self.dim, 4)))
 

@@ -57,6 +57,17 @@ def peak_gb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
 
 
+def rss_gb() -> float:
+    """The process's resident set now (GiB, as :func:`peak_gb`; from /proc, NaN without it)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024**2  # kB, as peak_gb: GiB
+    except OSError:
+        pass
+    return float("nan")
+
+
 def throughput(world, hs):
     print("TetGen throughput on the room (quality q2.0/10°, max volume from h):")
     print(f"{'h':>6} {'tets':>9} {'vertices':>9} {'tetgen s':>9} {'tets/s':>9} {'mesher s':>9}")
@@ -81,7 +92,7 @@ def big_solve(problem, h, route, profile, amg="auto", reference=False, parts=Non
     t0 = time.perf_counter()
     if prof:
         prof.enable()
-    field = fn.solve(problem, mesh=wm, amg=amg)
+    field = fn.solve(problem, mesh=wm, options=fn.SolverOptions(amg=amg))
     if prof:
         prof.disable()
     t_solve = time.perf_counter() - t0
@@ -94,7 +105,11 @@ def big_solve(problem, h, route, profile, amg="auto", reference=False, parts=Non
     if parts is not None:
         print("  solve stage: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()), flush=True)
     x = np.array([[0.6, 0.4, 1.2], [2.4, 2.0, 1.6]])
-    print(f"  V at two points: {np.round(field.value(x), 4)}")
+    rss0 = rss_gb()
+    t0 = time.perf_counter()
+    v = field.value(x)  # the first query builds the field's evaluation tables
+    print(f"  V at two points: {np.round(v, 4)}; first query {time.perf_counter() - t0:.1f} s, "
+          f"RSS {rss0:.2f} -> {rss_gb():.2f} GB, peak RSS {peak_gb():.1f} GB", flush=True)
     if prof:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
     if reference:

@@ -357,7 +357,7 @@ class NavigationField(CompiledTables, FieldMethods):
                 val[sel] = np.broadcast_to(phi(x[sel]) if callable(phi) else phi, (sel.sum(),))
         return val, np.isfinite(val)
 
-    def _eval(self, x, want_grad, smooth=True, want_value=True, spatial=True):
+    def _eval(self, x, want_grad, smooth=True, want_value=True):
         one = self._one_args
         if one is not None and smooth and _plain_point(x, one[3]):  # a float (d,) array
             x, single = x[None], True  # as _points gives it, without its checks and copy
@@ -373,17 +373,20 @@ class NavigationField(CompiledTables, FieldMethods):
             elif want_value and self._walls is not None and self._walls.cell[c] >= 0:  # V moved
                 v = self._eval_p1_compiled(np.array([c]), self.locator.locate(x)[1], False)[0][0]
             return v, (g if want_grad else None)
-        if len(x) >= _SORT_MIN and spatial:
-            order = self.locator.spatial_order(x)
-            if order is not None:  # located and evaluated tile by tile, answered in x's order
-                v, g = self._eval(x[order], want_grad, smooth, want_value, spatial=False)
-                out = np.empty_like(v)
-                out[order] = v
-                if g is not None:
-                    grad = np.empty_like(g)
-                    grad[order] = g
-                    g = grad
-                return out, g
+        order = self.locator.spatial_order(x) if len(x) >= _SORT_MIN else None
+        if order is None:
+            return self._eval_points(x, single, want_grad, smooth)
+        v, g = self._eval_points(x[order], False, want_grad, smooth)  # tile by tile
+        out = np.empty_like(v)  # answered in x's order
+        out[order] = v
+        if g is not None:
+            grad = np.empty_like(g)
+            grad[order] = g
+            g = grad
+        return out, g
+
+    def _eval_points(self, x, single, want_grad, smooth):
+        """:meth:`_eval` at checked points ``x : (N, d)`` (``single``: one point)."""
         cells, bary = self.locator.locate(x)
         n, d = len(x), self.dim
         if single:  # fast path: no masks, no copies

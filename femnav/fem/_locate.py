@@ -330,8 +330,8 @@ class PointLocator:
         the locator's grid (None without numba).
 
         Located and evaluated in this order, neighbouring points meet the same simplices
-        and vertices: on a 190k-triangle mesh, 1e6 uniform points were located 2.3× and
-        evaluated 1.7× faster than in random order. Each point's arithmetic does not
+        and vertices: on a 189k-triangle mesh, 1e6 uniform points were located 5× and
+        evaluated 1.8× faster than in random order. Each point's arithmetic does not
         depend on the order, so the results are the same doubles.
         """
         if not HAVE_NUMBA:

@@ -42,7 +42,6 @@ def tile_order(x, origin, inv_h, shape, tile):  # pragma: no cover - compiled
     return order
 
 
-
 def facet_neighbours(t2f: np.ndarray, f2t: np.ndarray, local: np.ndarray) -> np.ndarray:
     """The neighbours of :func:`femnav._simplex.neighbours` from a mesh's facet tables.
 

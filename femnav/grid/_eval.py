@@ -46,6 +46,25 @@ def node_table(V, free, sign=None, part=None) -> np.ndarray:
 
 
 @jit
+def _corner_products(f0, f1, n, skip, w):  # pragma: no cover - compiled
+    """Into ``w``: for each corner of the axes other than ``skip`` (−1: all ``n`` axes;
+    axis order as the corner's bits, the first axis the high bit) the product of ``f0[k]``
+    or ``f1[k]`` per axis; returns the number of corners."""
+    w[0] = 1.0
+    m2 = 1
+    for j in range(n):
+        if j == skip:
+            continue
+        a0, a1 = f0[j], f1[j]
+        for q in range(m2 - 1, -1, -1):
+            b = w[q]
+            w[2 * q + 1] = b * a1
+            w[2 * q] = b * a0
+        m2 *= 2
+    return m2
+
+
+@jit
 def _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1,
                 oth):  # pragma: no cover - compiled
     """V of one cell (corner offsets ``lo``, ``hi`` per axis, fractions ``tp : (n,)``),
@@ -84,15 +103,7 @@ def _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1
     for k in range(n):
         f1[k] = tp[k]
         f0[k] = 1.0 - tp[k]
-    w[0] = 1.0
-    m2 = 1
-    for k in range(n):
-        a0, a1 = f0[k], f1[k]
-        for q in range(m2 - 1, -1, -1):
-            b = w[q]
-            w[2 * q + 1] = b * a1
-            w[2 * q] = b * a0
-        m2 *= 2
+    _corner_products(f0, f1, n, -1, w)
     neg = False
     for c in range(nc):
         e[c] = math.exp(-(vc[c] - m) / lam)
@@ -117,17 +128,7 @@ def _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1
     for k in range(n):
         # ∂w/∂t_k / h_k over the corners without axis k (index r: the corner's bits
         # with bit n-1-k removed): the other axes' factors, left to right
-        oth[0] = 1.0
-        m2 = 1
-        for j in range(n):
-            if j == k:
-                continue
-            a0, a1 = f0[j], f1[j]
-            for q in range(m2 - 1, -1, -1):
-                b = oth[q]
-                oth[2 * q + 1] = b * a1
-                oth[2 * q] = b * a0
-            m2 *= 2
+        m2 = _corner_products(f0, f1, n, k, oth)
         hk = h[k]
         for r in range(m2):
             oth[r] = oth[r] / hk

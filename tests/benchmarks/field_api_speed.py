@@ -15,7 +15,8 @@ Reported, each the median of 3 batches (1e4 calls for one point):
   located points (``field.evaluate_located``), and the goal test of the points
   outside (``world.part_at``), so the gap between the user's call and its kernels
   stays visible; ``locate`` and ``evaluate_located`` in the locator's tile order
-  (``locator.spatial_order``, which batches of 32 768 points or more use);
+  (``locator.spatial_order``, which batches of 32 768 points or more use), and
+  ``value_and_gradient`` with that order off (the points in the caller's order);
 * the same-run reference: pyamg SA + CG on a 5-point Poisson matrix of 1e6 unknowns
   (median of 3, one BLAS thread; ``--no-reference`` to skip).
 """
@@ -83,6 +84,11 @@ def main(argv=None):
 
     print("user API")
     row("value_and_gradient(X)", median_time(lambda: f.value_and_gradient(X)), a.n)
+    import femnav.fem._field as fem_field
+
+    sort_min, fem_field._SORT_MIN = fem_field._SORT_MIN, 1 << 62  # batches in the caller's order
+    row("value_and_gradient(X), random order", median_time(lambda: f.value_and_gradient(X)), a.n)
+    fem_field._SORT_MIN = sort_min
     row("value(X)", median_time(lambda: f.value(X)), a.n)
     row("control(X)", median_time(lambda: f.control(X)), a.n)
     x1 = X[cells >= 0][:10_000]

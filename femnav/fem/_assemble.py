@@ -182,20 +182,23 @@ def _fitted(indptr, indices, data, x, k, fallback):  # pragma: no cover - compil
     return out
 
 
-def smooth_nodal(mesh, g: np.ndarray) -> np.ndarray:
+def smooth_nodal(mesh, g: np.ndarray, *, volumes: np.ndarray | None = None) -> np.ndarray:
     """One smoothing pass of nodal values: vertex → cell mean → volume-weighted vertex mean.
 
     Parameters
     ----------
     mesh : skfem.Mesh (simplices)
     g : (n_vertices, k) float
+    volumes : (n_cells,) float, optional
+        The cells' volumes (any common factor), when the caller has them.
 
     Returns
     -------
     (n_vertices, k) float
     """
     p, t = mesh.p.T, mesh.t.T
-    vol = np.abs(signed_volumes(p, t))  # d!·volume: only ratios enter
+    # d!·volume: only ratios enter
+    vol = np.abs(signed_volumes(p, t)) if volumes is None else np.asarray(volumes, float)
     g = np.asarray(g, dtype=float).reshape(len(p), -1)
     return _smooth(np.ascontiguousarray(t), vol, np.ascontiguousarray(g))
 

@@ -23,7 +23,7 @@ from .._simplex import cell_gradients as _grads
 from .._simplex import cross3 as _cross
 from ..errors import GeometryError
 
-__all__ = ["average_gradient", "p1_cell_gradients", "recover_gradient"]
+__all__ = ["average_gradient", "gradient_averager", "p1_cell_gradients", "recover_gradient"]
 
 _DEGENERATE = 1e-12  # |det| / prod(|edge|) below this: zero-volume simplex
 _MIN_ISOTROPY = 1e-3  # det(C) / (tr(C)/d)^d of the centroid covariance C below this: ill-posed fit
@@ -124,8 +124,43 @@ def average_gradient(p, t, u) -> np.ndarray:
     GeometryError
         Malformed arrays, non-finite ``u`` or zero-volume simplices.
     """
-    p, t, _, grad, vol = _prepare(p, t, u)
-    return _average(t, p.shape[0], grad, vol)
+    return gradient_averager(p, t)(u)
+
+
+def gradient_averager(p, t):
+    """:func:`average_gradient` on one mesh for many ``u``: its maps computed once.
+
+    Parameters
+    ----------
+    p : (n_nodes, d) float
+    t : (n_cells, d+1) int
+
+    Returns
+    -------
+    callable
+        ``average(u : (n_nodes,) float) -> (n_nodes, d) float``, the same as
+        ``average_gradient(p, t, u)`` (the refitted sweeps of a solve call it once per sweep).
+
+    Raises
+    ------
+    GeometryError
+        Malformed arrays or zero-volume simplices (here); non-finite ``u`` (from the callable).
+    """
+    p, t = _check_mesh(p, t)
+    _, tinv, det, degenerate = _affine_maps(p, t, _DEGENERATE)
+    if degenerate.any():
+        bad = np.flatnonzero(degenerate)
+        raise GeometryError(f"t: {bad.size} simplices have zero volume (first: cell {bad[0]})")
+    vol = np.abs(det) / math.factorial(p.shape[1])
+    n = p.shape[0]
+
+    def average(u):
+        u = _check_nodal(u, n, "u", vector=False)
+        if not np.isfinite(u).all():
+            raise GeometryError("u: nodal values must be finite, got NaN or inf")
+        return _average(t, n, _grads(t, tinv, u), vol)
+
+    return average
 
 
 def recover_gradient(p, t, u) -> np.ndarray:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._progress import stage
-from .._simplex import longest_edge
+from .._simplex import longest_edge, signed_volumes
 from .._validate import positive_number
 from ..errors import FemnavWarning, MeshError, ProblemError, SolverError
 from ..geometry import ImplicitWorld
@@ -208,10 +208,15 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
         # plane-wave fitting only matters where κh is not small
         fit = fitted and p1 and parts["M"] is not None and kh > fit_kh
 
-        def refit(W):
-            from ._recover import average_gradient
+        maps = {}  # the mesh's gradient maps and volumes, made by the first refit
 
-            g = smooth_nodal(mesh.mesh, average_gradient(mesh.mesh.p.T, mesh.mesh.t.T, W))
+        def refit(W):
+            from ._recover import gradient_averager
+
+            if not maps:
+                pm, tm = mesh.mesh.p.T, mesh.mesh.t.T
+                maps.update(grad=gradient_averager(pm, tm), vol=np.abs(signed_volumes(pm, tm)))
+            g = smooth_nodal(mesh.mesh, maps["grad"](W), volumes=maps["vol"])
             return assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]),
                             monotone=monotone is True)
 

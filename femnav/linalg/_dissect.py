@@ -1,14 +1,22 @@
 """Nested dissection by coordinates: the fill-reducing order of the scaled system's sparse LU.
 
 The unknowns of a finite-element (or grid) system sit at points. Cutting the
-points at the median of their widest coordinate, taking the nodes of the smaller
-side that touch the other side as the separator, and numbering both halves
-(recursively) before it, gives a nested-dissection order: the LU of a mesh's
-matrix then fills in like ``n log n`` (2D), and its elimination tree is short
-and wide. Measured on the 46k-unknown scaled system of the 600 × 400-cell floor
-plan (P1, h = 0.05): SuperLU took 0.25 s CPU with its own COLAMD order (3.20M
-factor entries, the ordering included) and 0.135 s with this one (2.96M), the
-same triangular-solve cost.
+points by a plane normal to one axis, taking the nodes of the smaller side that
+touch the other side as the separator, and numbering both halves (recursively)
+before it, gives a nested-dissection order: the LU of a mesh's matrix then fills
+in like ``n log n`` (2D), and its elimination tree is short and wide.
+
+The plane is the one, on any axis and at any of 256 positions leaving at least
+30 % of the block on each side, that crosses the fewest edges per balance
+(``crossed · m² / (m_left · m_right)``, counted for all positions in one pass
+over the block's edges); blocks under :data:`CUT_SEARCH` unknowns are cut at
+the median of their widest axis. In a floor plan the searched cuts go through
+the doors and along the walls instead of across the rooms. Measured on the
+46k-unknown scaled system of the 600 × 400-cell floor plan (P1, h = 0.05,
+``tests/benchmarks/floor_plan_peers.py``): SuperLU's own COLAMD order gave
+3.20M factor entries, the median cuts 2.94M, the searched cuts 2.20M (the
+factorization 0.166 → 0.120 s, a triangular solve 12.0 → 10.6 ms, the order
+itself 0.025 → 0.06 s).
 """
 
 from __future__ import annotations
@@ -22,7 +30,11 @@ __all__ = ["nested_dissection", "ordered_splu", "ND_LEAF"]
 #: blocks of at most this many unknowns are not cut further (best of 8 / 16 / 32 / 64 on
 #: the floor plan)
 ND_LEAF = 8
-_BINS = 256  # the median of a block's points, to 1/_BINS of its width
+_BINS = 256  # cuts are placed between bins of 1/_BINS of a block's width
+#: blocks of at least this many unknowns are cut where the fewest edges cross (a ratio
+#: cut on either axis); smaller ones at the median of their widest axis
+CUT_SEARCH = 64
+_BALANCE = 0.3  # each side of a searched cut holds at least this share of the block
 
 
 @jit
@@ -34,7 +46,11 @@ def _dissect(x, indptr, indices, leaf):  # pragma: no cover - compiled
     side = np.zeros(n, np.int8)
     touch = np.zeros(n, np.bool_)
     n_sep = np.zeros(3, np.int64)
-    hist = np.zeros(_BINS, np.int64)
+    hist = np.zeros((d, _BINS), np.int64)
+    cross = np.zeros((d, _BINS), np.int64)
+    lo_a = np.zeros(d)
+    scale = np.zeros(d)
+    bins = np.empty((n, d), np.int32)
     stack = np.empty((2 * n + 2, 2), np.int64)
     stack[0, 0], stack[0, 1] = 0, n
     top, serial = 1, 0
@@ -44,30 +60,72 @@ def _dissect(x, indptr, indices, leaf):  # pragma: no cover - compiled
         m = hi - lo
         if m <= leaf:
             continue
-        # the widest axis of the block, and its median to 1/256 of the width (a histogram)
-        best, axis, lo_x = -1.0, 0, 0.0
+        serial += 1
+        for k in range(lo, hi):
+            stamp[perm[k]] = serial
+        # the block's extent on each axis
         for a in range(d):
             mn, mx = np.inf, -np.inf
             for k in range(lo, hi):
                 v = x[perm[k], a]
                 mn, mx = min(mn, v), max(mx, v)
-            if mx - mn > best:
-                best, axis, lo_x = mx - mn, a, mn
+            lo_a[a], scale[a] = mn, 0.0
+            if mx > mn:
+                scale[a] = min(_BINS, m) / (mx - mn)
         nb = min(_BINS, m)
-        hist[:nb] = 0
-        scale = nb / best if best > 0 else 0.0
+        # per axis and bin: the points, and the edges whose ends lie in different bins
+        # (+1 at the lower end's bin, −1 at the upper's: the prefix sum after bin b is the
+        # number of edges a cut after bin b crosses)
+        hist[:, :nb] = 0
+        cross[:, :nb] = 0
         for k in range(lo, hi):
-            hist[min(int((x[perm[k], axis] - lo_x) * scale), nb - 1)] += 1
-        acc, b = 0, 0
-        while b < nb - 1 and acc + hist[b] < m // 2:
-            acc += hist[b]
-            b += 1
-        med = lo_x + (b + 1) / scale if scale > 0 else lo_x
-        serial += 1
+            v = perm[k]
+            for a in range(d):
+                b = min(int((x[v, a] - lo_a[a]) * scale[a]), nb - 1)
+                bins[v, a] = b
+                hist[a, b] += 1
+        if m >= CUT_SEARCH:
+            for k in range(lo, hi):
+                v = perm[k]
+                for p in range(indptr[v], indptr[v + 1]):
+                    w = indices[p]
+                    if w > v and stamp[w] == serial:
+                        for a in range(d):
+                            b, c = bins[v, a], bins[w, a]
+                            if b != c:
+                                cross[a, min(b, c)] += 1
+                                cross[a, max(b, c)] -= 1
+        axis, med, best = -1, 0.0, np.inf
+        if m >= CUT_SEARCH:
+            # the cut of fewest crossed edges per balance (a ratio cut, sides of at least
+            # _BALANCE of the block): through the doors between rooms, not across a room
+            for a in range(d):
+                if scale[a] == 0.0:
+                    continue
+                acc, c = 0, 0
+                for b in range(nb - 1):
+                    acc += hist[a, b]
+                    c += cross[a, b]
+                    if acc < _BALANCE * m or acc > (1.0 - _BALANCE) * m:
+                        continue
+                    score = c * (m / acc) * (m / (m - acc))
+                    if score < best:
+                        best, axis, med = score, a, lo_a[a] + (b + 1) / scale[a]
+        if axis < 0:  # small blocks: the median of the widest axis (to 1/nb of the width)
+            wide = -1.0
+            for a in range(d):
+                if scale[a] > 0.0 and nb / scale[a] > wide:
+                    wide, axis = nb / scale[a], a
+            if axis < 0:
+                axis = 0
+            acc, b = 0, 0
+            while b < nb - 1 and acc + hist[axis, b] < m // 2:
+                acc += hist[axis, b]
+                b += 1
+            med = lo_a[axis] + (b + 1) / scale[axis] if scale[axis] > 0 else lo_a[axis]
         n_left = 0
         for k in range(lo, hi):
             v = perm[k]
-            stamp[v] = serial
             left = x[v, axis] <= med
             side[v] = 1 if left else 2
             n_left += left

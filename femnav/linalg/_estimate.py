@@ -176,19 +176,54 @@ def max_plus_bound(A, bdofs: np.ndarray, phi: np.ndarray, lam: float) -> np.ndar
     """
     n = A.shape[0]
     A = sp.csr_matrix(A)
-    rows = np.repeat(np.arange(n), np.diff(A.indptr))
-    isb = np.zeros(n, bool)
+    isb = np.zeros(n, np.bool_)
     isb[bdofs] = True
-    # the edges j → i of the negative off-diagonals of the rows that are not fixed
-    off = (rows != A.indices) & (A.data < 0) & ~isb[rows]
-    diag = A.diagonal()
-    w = lam * np.log(np.maximum(diag[rows[off]] / -A.data[off], 1.0)) + 1e-12 * lam
-    E = sp.csr_matrix((w, A.indices[off], np.r_[0, np.cumsum(np.bincount(rows[off], minlength=n))]),
-                      shape=(n, n)).T.tocsr()  # row j: the edges j → i (no COO sort)
     pmin = phi.min()
-    G = sp.csr_matrix((np.r_[E.data, phi - pmin + 1e-12 * lam], np.r_[E.indices, bdofs],
-                       np.r_[E.indptr, E.nnz + len(bdofs)]), shape=(n + 1, n + 1))
+    bdofs = np.asarray(bdofs, np.int64)
+    indptr, indices, w = _max_plus_graph(A.indptr, A.indices, A.data, isb, bdofs,
+                                         phi - pmin + 1e-12 * lam)
+    edges = slice(0, indptr[n])  # the matrix's edges; then the source's
+    w[edges] = lam * np.log(np.maximum(w[edges], 1.0)) + 1e-12 * lam
+    G = sp.csr_matrix((w, indices, indptr), shape=(n + 1, n + 1))
     return pmin + dijkstra(G, directed=True, indices=n)[:n]
+
+
+@jit
+def _max_plus_graph(indptr, indices, data, isb, bdofs, source):  # pragma: no cover - compiled
+    """:func:`max_plus_bound`'s graph in CSR, ``n + 1`` rows: row j holds the edges
+    j → i of every negative off-diagonal ``aᵢⱼ`` of a row i that is not fixed, with
+    ``aᵢᵢ/|aᵢⱼ|`` as the weight (the caller takes λ log of it); row n (the source)
+    the edges to ``bdofs`` of weight ``source``. A counting sort by column."""
+    n = len(indptr) - 1
+    diag = np.zeros(n)
+    count = np.zeros(n + 2, np.int64)
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j == i:
+                diag[i] += data[p]
+            elif data[p] < 0 and not isb[i]:
+                count[j + 1] += 1
+    count[n + 1] = len(bdofs)
+    for j in range(n + 1):
+        count[j + 1] += count[j]
+    out_ptr = count.copy()
+    out_idx = np.empty(count[n + 1], np.int64)
+    out_w = np.empty(count[n + 1])
+    for i in range(n):
+        if isb[i]:
+            continue
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j != i and data[p] < 0:
+                q = count[j]
+                out_idx[q] = i
+                out_w[q] = diag[i] / -data[p]
+                count[j] = q + 1
+    for k in range(len(bdofs)):
+        out_idx[count[n] + k] = bdofs[k]
+        out_w[count[n] + k] = source[k]
+    return out_ptr, out_idx, out_w
 
 
 def warm_value(initial, x: np.ndarray, bdofs: np.ndarray, phi: np.ndarray) -> np.ndarray:

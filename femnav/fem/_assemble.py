@@ -232,12 +232,12 @@ def wave_vectors(problem: NavigationProblem, x: np.ndarray, grad: np.ndarray,
                  qdof: np.ndarray) -> np.ndarray:
     """Plane-wave vectors ``k`` along ``grad`` with ``½kᵀΣk = q/λ`` (0 where grad ≈ 0)."""
     S = problem.sigma
-    gs = np.einsum("na,ab,nb->n", grad, S, grad)
+    gs = np.einsum("na,na->n", grad @ S, grad)
     scale = np.sqrt(2 * problem.lam * np.maximum(qdof, 0))  # |∇V|_Σ of the eikonal
     ok = gs > (1e-3 * scale) ** 2
-    k = np.zeros_like(grad)
-    k[ok] = grad[ok] * np.sqrt(2 * qdof[ok] / np.maximum(gs[ok], 1e-300))[:, None]
-    return k
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factor = np.where(ok, np.sqrt(2 * qdof / np.maximum(gs, 1e-300)), 0.0)
+    return grad * factor[:, None]
 
 
 def assemble(problem: NavigationProblem, basis, *, lumped: bool = True, upwind: bool = True,

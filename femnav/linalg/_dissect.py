@@ -25,7 +25,7 @@ import numpy as np
 
 from .._compat import jit
 
-__all__ = ["nested_dissection", "ordered_splu", "ND_LEAF"]
+__all__ = ["nested_dissection", "order_in_background", "ordered_splu", "ND_LEAF"]
 
 #: blocks of at most this many unknowns are not cut further (best of 8 / 16 / 32 / 64 on
 #: the floor plan)
@@ -194,6 +194,53 @@ def nested_dissection(x: np.ndarray, A, leaf: int = ND_LEAF) -> np.ndarray:
     A = sp.csr_matrix(A)
     return _dissect(np.ascontiguousarray(x, dtype=float), A.indptr.astype(np.int64),
                     A.indices.astype(np.int64), int(leaf))
+
+
+def order_in_background(A, interior: np.ndarray, x: np.ndarray):
+    """:func:`nested_dissection` of ``A[interior][:, interior]`` in a thread.
+
+    The order depends only on the pattern and the points, so a solve can start it
+    before its matrix's values are final (the refitted sweeps of
+    :func:`~._sweeps.sweep_solve`) and do its other work meanwhile: the compiled
+    dissection runs without the GIL, on the second core. Measured on the floor
+    plan's 46k unknowns: 0.04 s of its 0.05 s were hidden behind the first refit.
+
+    Parameters
+    ----------
+    A : (n, n) sparse
+    interior : (ni,) int
+    x : (ni, d) float
+        The points of the interior unknowns.
+
+    Returns
+    -------
+    callable
+        ``result() -> (ni,) int``: waits for the thread, returns the order (or raises
+        what the thread raised).
+    """
+    import threading
+
+    import scipy.sparse as sp
+
+    box = {}
+
+    def work():
+        try:
+            Aii = sp.csr_matrix(A)[interior][:, interior]
+            box["perm"] = nested_dissection(x, Aii)
+        except BaseException as exc:  # handed to the caller by result()
+            box["error"] = exc
+
+    thread = threading.Thread(target=work, name="femnav-dissection", daemon=True)
+    thread.start()
+
+    def result():
+        thread.join()
+        if "error" in box:
+            raise box["error"]
+        return box["perm"]
+
+    return result
 
 
 class _OrderedLU:

@@ -10,6 +10,8 @@ does not).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -153,7 +155,8 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
                  amg: str = "auto", dim3: bool = False,
                  reuse: dict | None = None, coarse=None,
                  warm: bool = False,
-                 coords: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+                 coords: np.ndarray | None = None,
+                 order: Callable[[], np.ndarray] | None = None) -> tuple[np.ndarray, dict]:
     """Solve ``A Ψ = 0`` with ``Ψ = exp(−φ/λ)`` on ``bdofs`` in scaled unknowns.
 
     Parameters
@@ -219,6 +222,10 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     coords : (ni, d) float, optional
         The unknowns' points: a sparse LU is then made in their nested-dissection
         order (:func:`~._dissect.nested_dissection`) instead of SuperLU's COLAMD.
+    order : callable, optional
+        ``order() -> (ni,) int``: that order, made elsewhere (from the pattern of the
+        same unknowns, e.g. :func:`~._dissect.order_in_background`); called only
+        where the LU takes it (with ``coords``, from :data:`ND_MIN_UNKNOWNS` unknowns).
 
     Returns
     -------
@@ -292,7 +299,7 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         # plan's 46k: 0.16 s against COLAMD's 0.25 s); below, COLAMD. SuperLU in that order
         # did not return on a 300-unknown mesh with Σ's eigenvalues 1e6 apart
         perm = (None if coords is None or Ad.shape[0] < ND_MIN_UNKNOWNS else
-                nested_dissection(coords, Ad))
+                nested_dissection(coords, Ad) if order is None else order())
         x, M = _direct(At, b, info, Ad, perm)
     else:
         x, M = _amg_chain(At, b, Wi, amg, dim3, tol, maxiter, info, Ad)

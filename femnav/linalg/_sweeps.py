@@ -21,7 +21,8 @@ from .._progress import advance, logger
 from ..errors import FemnavWarning, ProblemError, SolverError
 from ._mmatrix import enforce_m_matrix
 from ._estimate import max_plus_bound
-from ._linear import scaled_solve
+from ._dissect import order_in_background
+from ._linear import DIRECT_LIMIT, ND_MIN_UNKNOWNS, scaled_solve
 
 __all__ = ["sweep_solve", "REPAIR_LIMIT", "LOG_SPREAD"]
 
@@ -134,7 +135,11 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
         across calls. Default: a new store for this call's sweeps.
     coords : (n, d) float, optional
         The DOFs' points; a sparse LU is made in their nested-dissection order
-        (``scaled_solve(coords=)`` of the interior DOFs).
+        (``scaled_solve(coords=)`` of the interior DOFs). Where the LU is likely
+        (2D, :data:`~._linear.ND_MIN_UNKNOWNS` to :data:`~._linear.DIRECT_LIMIT`
+        unknowns) the order of ``A``'s pattern is made in a thread while the first
+        sweep refits (:func:`~._dissect.order_in_background`), and every LU of the
+        sweeps takes it.
     warm : bool
         ``W`` is a good estimate of V (a previous field's V, solve's
         ``initial=``): passed to every :func:`~._linear.scaled_solve`, whose
@@ -167,103 +172,115 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     if reuse is None:
         reuse = {}  # the last fresh factorization / multigrid, reused across sweeps
     stalled = False
-    for sweep in range(max_sweeps):
-        scale = x
-        if refit is not None:
-            A = refit(x)
-            if mask is not None and mask.any():
+    order = None
+    if (coords is not None and solver in ("auto", "direct") and not dim3
+            and ND_MIN_UNKNOWNS <= len(interior) <= DIRECT_LIMIT):
+        # the LU's order (pattern and points only) in a thread, behind the first refit
+        order = order_in_background(A, interior, coords[interior])
+    try:
+        for sweep in range(max_sweeps):
+            scale = x
+            if refit is not None:
+                A = refit(x)
+                if mask is not None and mask.any():
+                    A = enforce_m_matrix(A, where=mask)
+                # the scaling only (the solution does not depend on it): the max-plus
+                # bound of the new matrix where x is far above the new solution
+                scale = np.minimum(x, max_plus_bound(A, bdofs, phi, lam))
+            for _attempt in range(_ATTEMPTS):
+                Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
+                                         maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse,
+                                         coarse=coarse, warm=warm, order=order,
+                                         coords=None if coords is None else coords[interior])
+                bad = ~(np.isfinite(Phi) & (Phi > 0))
+                if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
+                    break
+                ring = np.zeros(n, bool)
+                ring[interior[bad]] = True
+                ring |= (abs(A) @ ring.astype(float)) > 0
+                if not np.any(ring & ~mask) or (mask | ring).sum() > repair_limit * n:
+                    break  # nothing left to repair, or too much for a local repair: raise
+                mask |= ring
                 A = enforce_m_matrix(A, where=mask)
-            # the scaling only (the solution does not depend on it): the max-plus
-            # bound of the new matrix where x is far above the new solution
-            scale = np.minimum(x, max_plus_bound(A, bdofs, phi, lam))
-        for _attempt in range(_ATTEMPTS):
-            Phi, info = scaled_solve(A, interior, bdofs, phi, scale, lam, solver=solver, tol=tol,
-                                     maxiter=maxiter, amg=amg, dim3=dim3, reuse=reuse,
-                                     coarse=coarse, warm=warm,
-                                     coords=None if coords is None else coords[interior])
-            bad = ~(np.isfinite(Phi) & (Phi > 0))
-            if mask is None or not np.any(bad) or not np.all(np.isfinite(Phi)):
+            floored, under = False, np.zeros(0, np.intp)
+            if np.any(bad) and sweep + 1 < max_sweeps and np.all(np.isfinite(Phi)):
+                # Φ ≤ 0 within the solver's noise (|Φ| ≤ NOISE·max Φ: the scale W was far
+                # below V there, Φ = e^{−(V−W)/λ} tiny) is unresolved, not lost: floored, and
+                # the next sweep solves again at the new scale, where a true loss of
+                # positivity is O(1). A 30° transport front (φ jumps by 10 across it, the
+                # graph estimate took the cheaper side): min Φ −1.3e−13 on the first sweep.
+                top = float(np.max(Phi))
+                if top > 0 and np.all(Phi[bad] > -_NOISE * top):
+                    # every Φ below the floor is as unresolved (a scale for the next sweep
+                    # only; flooring just the Φ ≤ 0 took one sweep more on the 30° front)
+                    under = interior[bad & (Phi == 0)]  # underflow: V − scale > 745 λ there
+                    Phi = np.maximum(Phi, _NOISE * top)
+                    floored = True
+                    bad[:] = False
+            if np.any(bad):
+                raise SolverError(f"{what} lost positivity at {bad.sum()} of {len(Phi)} {unit} "
+                                  f"(min Φ = {np.nanmin(Phi):.3g})" + (f"; {hint}" if hint else ""))
+            logphi = np.log(Phi)
+            V = scale.copy()
+            V[interior] -= lam * logphi
+            if floored and under.size:  # the floor moves V up by only λ·log(1/NOISE) a sweep;
+                # where Φ underflowed V is above the scale by more than 745 λ: the next scale
+                # goes up 700 λ there (still below V), at most to the matrix's own upper bound
+                # (a node fenced in by C-obstacles at cost 100, λ = 0.1, was 100 above the
+                # graph estimate: 20 sweeps and "lost positivity" before)
+                ub = max_plus_bound(A, bdofs, phi, lam)[under]
+                V[under] = np.maximum(V[under], np.minimum(ub, scale[under] + 700.0 * lam))
+            scaled = not floored and (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD)
+            if "spread" in info and interior.size and np.ptp(V[interior]) / lam > info["spread"]:
+                # the unscaled symmetric solve had relative accuracy for a range of V/λ of
+                # info["spread"] (that of W and of φ, and 3 decades); V spans more (e.g. a
+                # superposition basis function, which no graph estimate foresees), so its
+                # smallest Ψ may have lost accuracy: one more sweep, scaled by this V
+                scaled = False
+            if refit is None:  # the same matrix: a sweep only re-scales
+                history.append(lam * np.max(np.abs(logphi), initial=0.0))
+                x = V
+                if scaled:
+                    break
+                continue
+            # the fixed point x = F(x) of "re-assemble from x, solve": its residual
+            r = V[interior] - x[interior]
+            history.append(float(np.max(np.abs(r), initial=0.0)))
+            logger.info("%s: sweep %d changed V by %.3g", what, sweep + 1, history[-1])
+            advance(1, sweep=sweep + 1, change=f"{history[-1]:.3g}")
+            tol_ = fit_rtol * max(np.ptp(V), lam)
+            if scaled and sweep > 0 and history[-1] <= tol_:
+                x = V
                 break
-            ring = np.zeros(n, bool)
-            ring[interior[bad]] = True
-            ring |= (abs(A) @ ring.astype(float)) > 0
-            if not np.any(ring & ~mask) or (mask | ring).sum() > repair_limit * n:
-                break  # nothing left to repair, or too much for a local repair: raise
-            mask |= ring
-            A = enforce_m_matrix(A, where=mask)
-        floored, under = False, np.zeros(0, np.intp)
-        if np.any(bad) and sweep + 1 < max_sweeps and np.all(np.isfinite(Phi)):
-            # Φ ≤ 0 within the solver's noise (|Φ| ≤ NOISE·max Φ: the scale W was far
-            # below V there, Φ = e^{−(V−W)/λ} tiny) is unresolved, not lost: floored, and
-            # the next sweep solves again at the new scale, where a true loss of
-            # positivity is O(1). A 30° transport front (φ jumps by 10 across it, the
-            # graph estimate took the cheaper side): min Φ −1.3e−13 on the first sweep.
-            top = float(np.max(Phi))
-            if top > 0 and np.all(Phi[bad] > -_NOISE * top):
-                # every Φ below the floor is as unresolved (a scale for the next sweep
-                # only; flooring just the Φ ≤ 0 took one sweep more on the 30° front)
-                under = interior[bad & (Phi == 0)]  # underflow: V − scale > 745 λ there
-                Phi = np.maximum(Phi, _NOISE * top)
-                floored = True
-                bad[:] = False
-        if np.any(bad):
-            raise SolverError(f"{what} lost positivity at {bad.sum()} of {len(Phi)} {unit} "
-                              f"(min Φ = {np.nanmin(Phi):.3g})" + (f"; {hint}" if hint else ""))
-        logphi = np.log(Phi)
-        V = scale.copy()
-        V[interior] -= lam * logphi
-        if floored and under.size:  # the floor moves V up by only λ·log(1/NOISE) a sweep;
-            # where Φ underflowed V is above the scale by more than 745 λ: the next scale
-            # goes up 700 λ there (still below V), at most to the matrix's own upper bound
-            # (a node fenced in by C-obstacles at cost 100, λ = 0.1, was 100 above the
-            # graph estimate: 20 sweeps and "lost positivity" before)
-            ub = max_plus_bound(A, bdofs, phi, lam)[under]
-            V[under] = np.maximum(V[under], np.minimum(ub, scale[under] + 700.0 * lam))
-        scaled = not floored and (logphi.size == 0 or np.ptp(logphi) < LOG_SPREAD)
-        if "spread" in info and interior.size and np.ptp(V[interior]) / lam > info["spread"]:
-            # the unscaled symmetric solve had relative accuracy for a range of V/λ of
-            # info["spread"] (that of W and of φ, and 3 decades); V spans more (e.g. a
-            # superposition basis function, which no graph estimate foresees), so its
-            # smallest Ψ may have lost accuracy: one more sweep, scaled by this V
-            scaled = False
-        if refit is None:  # the same matrix: a sweep only re-scales
-            history.append(lam * np.max(np.abs(logphi), initial=0.0))
-            x = V
-            if scaled:
+            if _stalled(history):
+                x, stalled = V, True
                 break
-            continue
-        # the fixed point x = F(x) of "re-assemble from x, solve": its residual
-        r = V[interior] - x[interior]
-        history.append(float(np.max(np.abs(r), initial=0.0)))
-        logger.info("%s: sweep %d changed V by %.3g", what, sweep + 1, history[-1])
-        advance(1, sweep=sweep + 1, change=f"{history[-1]:.3g}")
-        tol_ = fit_rtol * max(np.ptp(V), lam)
-        if scaled and sweep > 0 and history[-1] <= tol_:
+            x = _anderson(anderson, V, r, interior) if sweep > 0 else V
+            if sweep == 0:
+                anderson.append((V[interior] - r, r))
+        else:
             x = V
-            break
-        if _stalled(history):
-            x, stalled = V, True
-            break
-        x = _anderson(anderson, V, r, interior) if sweep > 0 else V
-        if sweep == 0:
-            anderson.append((V[interior] - r, r))
-    else:
-        x = V
-    W = x
-    if refit is not None and (stalled or len(history) == max_sweeps) and not (
-            scaled and len(history) > 1 and history[-1] <= tol_):
-        why = (f"the change stopped falling after {len(history)} sweeps" if stalled else
-               f"stopped at max_sweeps={max_sweeps}")
-        warnings.warn(f"{what} did not converge ({why}): the last sweep changed V by "
-                      f"{history[-1]:.3g} (tolerance {tol_:.3g}); raise max_sweeps or refine "
-                      "the mesh", FemnavWarning, stacklevel=3)
-    elif refit is None and not scaled:
-        warnings.warn(f"{what} stopped at max_sweeps={max_sweeps} without converging: the last "
-                      f"sweep changed V by {history[-1]:.3g} (log Φ still spans "
-                      f"{np.ptp(logphi):.3g} > {LOG_SPREAD:g}); raise max_sweeps or refine the "
-                      "mesh", FemnavWarning, stacklevel=3)
-    info["sweeps"] = len(history)
-    info["sweep_change"] = history
-    if mask is not None and mask.any():
-        info["monotone_repaired"] = int(mask.sum())
-    return W, info
+        W = x
+        if refit is not None and (stalled or len(history) == max_sweeps) and not (
+                scaled and len(history) > 1 and history[-1] <= tol_):
+            why = (f"the change stopped falling after {len(history)} sweeps" if stalled else
+                   f"stopped at max_sweeps={max_sweeps}")
+            warnings.warn(f"{what} did not converge ({why}): the last sweep changed V by "
+                          f"{history[-1]:.3g} (tolerance {tol_:.3g}); raise max_sweeps or refine "
+                          "the mesh", FemnavWarning, stacklevel=3)
+        elif refit is None and not scaled:
+            warnings.warn(f"{what} stopped at max_sweeps={max_sweeps} without converging: the last "
+                          f"sweep changed V by {history[-1]:.3g} (log Φ still spans "
+                          f"{np.ptp(logphi):.3g} > {LOG_SPREAD:g}); raise max_sweeps or refine the "
+                          "mesh", FemnavWarning, stacklevel=3)
+        info["sweeps"] = len(history)
+        info["sweep_change"] = history
+        if mask is not None and mask.any():
+            info["monotone_repaired"] = int(mask.sum())
+        return W, info
+    finally:
+        if order is not None:  # never leave the thread running
+            try:
+                order()
+            except Exception:  # noqa: S110 - an order nobody used; a used one raised already
+                pass

@@ -10,7 +10,7 @@ does not).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import collections.abc
 
 import numpy as np
 import scipy.sparse as sp
@@ -23,17 +23,15 @@ from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 from ._sa import sa_hierarchy
 from ._scatter import asymmetry, row_signs
 
-__all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D",
-           "DIRECT_LIMIT_SYMMETRIC",
-           "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK", "TIME_BUDGET",
-           "REUSE_SPREAD", "REUSE_MAXITER", "DIRECT_LIMIT_SCALED", "DROP"]
+__all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D", "DROP",
+           "DIRECT_LIMIT_SYMMETRIC", "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK",
+           "TIME_BUDGET", "REUSE_SPREAD", "REUSE_MAXITER", "DIRECT_LIMIT_SCALED"]
 
 #: unknowns from which the direct solve orders by nested dissection (else COLAMD)
 ND_MIN_UNKNOWNS = 20_000
 DIRECT_LIMIT = 200_000  # unknowns up to which solver="auto" uses a direct solve (2D)
-DIRECT_LIMIT_3D = 5_000  # the same in 3D, where sparse LU fills in much more (measured on
-# the shell: LU / AMG 0.15 / 0.02 s at 4.4k unknowns, 1.1–1.7 / 0.2 s at 10.7k; with
-# drift 0.09 / 0.20 s at 4.4k and 1.43 / 0.22 s at 10.7k)
+DIRECT_LIMIT_3D = 5_000  # the same in 3D, where LU fills in much more (the shell, LU / AMG: 0.15 /
+# 0.02 s at 4.4k unknowns, 1.1–1.7 / 0.2 s at 10.7k; with drift 0.09 / 0.20, 1.43 / 0.22 s)
 DIRECT_LIMIT_SYMMETRIC = 20_000  # 2D: the same where the unscaled SA + CG path applies
 # (no drift, W within SYMMETRIC_SPREAD·λ): measured on the corridor, Laplace and α = 1,
 # LU / SA + CG 0.39 / 0.30 s at 20k, 1.10 / 0.77 s at 49k, 6.0 / 3.1 s at 155k, V within 5e−6
@@ -156,20 +154,16 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
                  reuse: dict | None = None, coarse=None,
                  warm: bool = False,
                  coords: np.ndarray | None = None,
-                 order: Callable[[], np.ndarray] | None = None) -> tuple[np.ndarray, dict]:
+                 order: collections.abc.Callable[[], np.ndarray] | None = None) -> tuple[np.ndarray, dict]:
     """Solve ``A Ψ = 0`` with ``Ψ = exp(−φ/λ)`` on ``bdofs`` in scaled unknowns.
 
     Parameters
     ----------
     A : (n, n) sparse
-    interior : (ni,) int
-        The unknowns.
-    bdofs : (nb,) int
-        The Dirichlet DOFs.
-    phi : (nb,) float
-    W : (n,) float
-        Estimate of V; ``W[bdofs]`` must equal ``phi``.
-    lam : float
+    interior, bdofs : (ni,) int, (nb,) int
+        The unknowns and the Dirichlet DOFs.
+    phi, W, lam : (nb,) float, (n,) float, float
+        Boundary values, the estimate of V (``W[bdofs]`` must equal ``phi``), λ.
     solver : {"auto", "direct", "amg"}
         ``"auto"``: sparse LU where :func:`direct_is_cheaper` predicts it
         (:data:`DIRECT_LIMIT` P1 unknowns in 2D, :data:`DIRECT_LIMIT_3D` in 3D,
@@ -223,9 +217,7 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         The unknowns' points: a sparse LU is then made in their nested-dissection
         order (:func:`~._dissect.nested_dissection`) instead of SuperLU's COLAMD.
     order : callable, optional
-        ``order() -> (ni,) int``: that order, made elsewhere (from the pattern of the
-        same unknowns, e.g. :func:`~._dissect.order_in_background`); called only
-        where the LU takes it (with ``coords``, from :data:`ND_MIN_UNKNOWNS` unknowns).
+        ``order() -> (ni,) int``: that order, made elsewhere (see ``sweep_solve(coords=)``).
 
     Returns
     -------

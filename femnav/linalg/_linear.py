@@ -21,7 +21,8 @@ from ._dissect import nested_dissection, ordered_splu
 from ._krylov import POINTWISE_ERROR, conjugated_solve, krylov_chain, pointwise_cg
 from ._ordered import TRIANGULAR_WEIGHT, ordered_gauss_seidel, upper_weight
 from ._sa import sa_hierarchy
-from ._scatter import asymmetry, row_signs
+from ._scaled import scaled_system
+from ._scatter import row_signs
 
 __all__ = ["scaled_solve", "direct_is_cheaper", "DIRECT_LIMIT", "DIRECT_LIMIT_3D", "DROP",
            "DIRECT_LIMIT_SYMMETRIC", "STAGNATION_RESIDUAL", "SYMMETRIC_SPREAD", "DIRECT_FALLBACK",
@@ -237,28 +238,26 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         message lists the attempts and what to change.
     """
     Wi = W[interior]
-    Aint = sp.csr_matrix(A)[interior]
-    Aii = Aint[:, interior].tocsr()
-    AIB = Aint[:, bdofs].tocoo()
     n = len(interior)
     info = {"solver": solver, "unknowns": n}
     if n == 0:
         return np.zeros(0), info
-    worst, big = asymmetry(Aii)
+    # the scaled, row-normalised system Ã Φ = b (see scaled_system) and A_II's asymmetry
+    worst, big, nnz, At, b = scaled_system(A, interior, bdofs, W, phi, lam)
     no_drift = worst <= 1e-12 * big
     symmetric = no_drift and float(np.ptp(Wi)) / lam <= SYMMETRIC_SPREAD
     if solver == "direct":
         reuse = None  # asked for: a fresh LU every time
     if solver == "auto":
         if symmetric or dim3:
-            cheap = direct_is_cheaper(n, Aii.nnz, dim3,
+            cheap = direct_is_cheaper(n, nnz, dim3,
                                       limit=DIRECT_LIMIT_SYMMETRIC if not dim3 else None)
         else:  # 2D scaled (nonsymmetric) systems: LU to DIRECT_LIMIT unknowns at any row
             # density (P2 with drift, LU / RS + BiCGStab: 1.7 / 3.3 s at 79k, 9.7 / 25 s at 250k)
             cheap = n <= DIRECT_LIMIT
         if no_drift and not (cheap or symmetric or dim3):  # the scaled system of a large
             # spread (minimum time): LU is cheaper further (drift keeps the AMG limit)
-            cheap = direct_is_cheaper(n, Aii.nnz, dim3, limit=DIRECT_LIMIT_SCALED)
+            cheap = direct_is_cheaper(n, nnz, dim3, limit=DIRECT_LIMIT_SCALED)
         solver = "direct" if cheap else "amg"
         info["solver"] = solver
     if solver == "amg" and symmetric:
@@ -266,19 +265,9 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
         if coarse is not None:
             keep = interior[interior < coarse.shape[1]]
             P = sp.csr_matrix(coarse)[interior][:, keep].tocsr()
-        return _symmetric_amg(Aii, AIB, Wi, phi, lam, tol, maxiter, info, reuse, P, warm)
-    # Ã = diag(e^{W/λ}) A diag(e^{−W/λ}) on A's own pattern, rows scaled to unit
-    # diagonal (entries of a row then span at most e^{-2κh}..1); entries that are 0
-    # (stored zeros, underflow) are dropped
-    rows = np.repeat(np.arange(n), np.diff(Aii.indptr))
-    At = sp.csr_matrix((Aii.data * np.exp((Wi[rows] - Wi[Aii.indices]) / lam),
-                        Aii.indices.copy(), Aii.indptr.copy()), shape=Aii.shape)
-    b = -np.bincount(AIB.row, AIB.data * np.exp((Wi[AIB.row] - phi[AIB.col]) / lam),
-                     minlength=n)
-    dinv = 1.0 / At.diagonal()
-    At.data *= dinv[rows]
-    At.eliminate_zeros()
-    b = dinv * b
+        Aint = sp.csr_matrix(A)[interior]
+        return _symmetric_amg(Aint[:, interior].tocsr(), Aint[:, bdofs].tocoo(), Wi, phi, lam,
+                              tol, maxiter, info, reuse, P, warm)
     if solver not in ("direct", "amg"):
         raise ProblemError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
     if reuse is not None:

@@ -190,7 +190,10 @@ def speed_target(repeat=3):
     femnav mesh route at h = 0.05 and the toolbox's plan run ``repeat`` times, in
     turn; their medians of wall and process CPU seconds (all threads) are returned
     with the ratios. The CPU ratio holds on a loaded machine, where the wall clock
-    of each depends on what else runs. The h = 0.02 mesh and the grid route run once.
+    of each depends on what else runs (femnav's CPU counts the thread that orders the
+    LU beside the first refit). The h = 0.02 mesh and the grid route run once, and the
+    same-run reference (pyamg SA + CG on a 5-point Poisson matrix with as many unknowns
+    as the h = 0.05 mesh, median of 3) last.
     """
     from roboticstoolbox import DistanceTransformPlanner
     from roboticstoolbox.mobile.OccGrid import BinaryOccupancyGrid
@@ -202,7 +205,8 @@ def speed_target(repeat=3):
 
     def femnav_route(route, h):
         w = fn.load_map(MAP, goals="dock", places=PLACES, route=route)
-        fn.solve(fn.NavigationProblem(w, sigma=0.2, lam=0.02, alpha=ALPHA, costs=COSTS), h=h)
+        f = fn.solve(fn.NavigationProblem(w, sigma=0.2, lam=0.02, alpha=ALPHA, costs=COSTS), h=h)
+        return len(f.V)
 
     def toolbox():
         data, frame, _ = fn.read_map(MAP)
@@ -216,7 +220,7 @@ def speed_target(repeat=3):
         out = f(*a)
         return time.perf_counter() - t, time.process_time() - c, out
 
-    femnav_route("mesh", 0.05)
+    dofs = femnav_route("mesh", 0.05)
     shape = toolbox()
     runs = {"femnav mesh h = 0.05": [], "Robotics Toolbox plan()": []}
     for _ in range(repeat):
@@ -227,6 +231,10 @@ def speed_target(repeat=3):
         res[f"femnav {route} h = {h:g}"] = timed(femnav_route, route, h)[:2]
     ref = res["Robotics Toolbox plan()"]
     ratio = tuple(a / b for a, b in zip(res["femnav mesh h = 0.05"], ref))
+    from reference import reference_seconds
+
+    amg = reference_seconds(dofs)["total"]
+    res[f"pyamg SA + CG, 5-point Poisson, {dofs} unknowns (reference)"] = (amg, amg)
     return shape, res, ratio
 
 

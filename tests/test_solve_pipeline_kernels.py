@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from femnav.linalg import nested_dissection, ordered_splu
+from femnav.linalg import nested_dissection, order_in_background, ordered_splu, scaled_system
 from femnav.mesh import fold_report
 
 
@@ -95,3 +95,67 @@ def test_grid_route_of_a_yawed_map_is_an_error_that_says_what_to_do(tmp_path):
     assert isinstance(fn.load_map(tmp_path / "m.yaml", goals=goals), fn.World)  # the mesh route
     with pytest.raises(fn.GeometryError, match=r"yaw is 0.*route='mesh'"):
         fn.load_map(tmp_path / "m.yaml", goals=goals, route="grid")
+
+
+def _room_and_door(nx=60, ny=40, wall=20, door=(19, 21)):
+    """5-point graph of an nx × ny grid with a wall at column ``wall`` open in rows ``door``."""
+    keep = np.array([[not (i == wall and not door[0] <= j < door[1]) for j in range(ny)]
+                     for i in range(nx)]).ravel()
+    A, X = _grid_laplacian_rect(nx, ny)
+    idx = np.flatnonzero(keep)
+    return A[idx][:, idx].tocsr(), X[idx]
+
+
+def _grid_laplacian_rect(nx, ny):
+    Tx = sp.diags([-np.ones(nx - 1), 2 * np.ones(nx), -np.ones(nx - 1)], [-1, 0, 1])
+    Ty = sp.diags([-np.ones(ny - 1), 2 * np.ones(ny), -np.ones(ny - 1)], [-1, 0, 1])
+    A = (sp.kron(Tx, sp.identity(ny)) + sp.kron(sp.identity(nx), Ty)).tocsr()
+    X = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1).reshape(-1, 2)
+    return A, X.astype(float)
+
+
+def test_nested_dissection_cuts_through_the_door_not_across_the_room():
+    # a 60 × 40 grid split by a wall at x = 20 with a door of 2 cells: the top separator
+    # (numbered last) is the 2 door nodes (a third of the nodes on one side, within the
+    # 30 % balance), not the 40 nodes a median cut at x = 30 would take
+    A, X = _room_and_door()
+    perm = nested_dissection(X, A)
+    assert np.array_equal(np.sort(perm), np.arange(len(X)))
+    top = X[perm[-2:]]
+    assert np.all(np.abs(top[:, 0] - 20) <= 1) and np.all((top[:, 1] >= 19) & (top[:, 1] < 21))
+    # and it fills less than the room-crossing order would
+    lu = ordered_splu(A, perm, diag_pivot_thresh=0.0)
+    b = np.ones(len(X))
+    assert np.linalg.norm(A @ lu.solve(b) - b) <= 1e-10 * np.linalg.norm(b)
+
+
+def test_the_background_order_is_the_dissection_of_the_interior_block():
+    A, X = _grid_laplacian(60)
+    interior = np.flatnonzero((X[:, 0] > 0) & (X[:, 1] > 0))
+    got = order_in_background(A, interior, X[interior])()
+    want = nested_dissection(X[interior], A[interior][:, interior])
+    assert np.array_equal(got, want)
+    # what the thread raises, the caller gets
+    with pytest.raises(Exception):
+        order_in_background(A, interior, X[interior][:, :1].ravel())()
+
+
+def test_scaled_system_is_the_row_scaled_conjugated_block():
+    # an asymmetric matrix: the dense definition, entry by entry
+    rng = np.random.default_rng(3)
+    n = 80
+    A = (sp.random(n, n, 0.1, random_state=4, format="csr") - sp.random(n, n, 0.1, random_state=5)
+         + 6 * sp.identity(n)).tocsr()
+    interior, bdofs = np.arange(0, n, 3), np.setdiff1d(np.arange(n), np.arange(0, n, 3))
+    W, lam = 5 * rng.random(n), 0.3
+    phi = W[bdofs] + rng.random(len(bdofs))
+    worst, big, nnz, At, b = scaled_system(A, interior, bdofs, W, phi, lam)
+    D = A.toarray()
+    Aii, Aib = D[np.ix_(interior, interior)], D[np.ix_(interior, bdofs)]
+    Wi = W[interior]
+    want = Aii * np.exp((Wi[:, None] - Wi[None, :]) / lam) / np.diag(Aii)[:, None]
+    np.testing.assert_allclose(At.toarray(), want, rtol=1e-13, atol=0)
+    want_b = -(Aib * np.exp((Wi[:, None] - phi[None, :]) / lam)).sum(axis=1) / np.diag(Aii)
+    np.testing.assert_allclose(b, want_b, rtol=1e-12)
+    assert worst == pytest.approx(np.abs(Aii - Aii.T).max(), rel=1e-15)
+    assert big == pytest.approx(np.abs(Aii).max()) and nnz == np.count_nonzero(Aii)

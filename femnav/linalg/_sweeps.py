@@ -22,7 +22,7 @@ from ..errors import FemnavWarning, ProblemError, SolverError
 from ._mmatrix import enforce_m_matrix
 from ._estimate import max_plus_bound
 from ._dissect import order_in_background
-from ._linear import DIRECT_LIMIT, ND_MIN_UNKNOWNS, scaled_solve
+from ._linear import DIRECT_LIMIT, ND_MIN_UNKNOWNS, SYMMETRIC_SPREAD, scaled_solve
 
 __all__ = ["sweep_solve", "REPAIR_LIMIT", "LOG_SPREAD"]
 
@@ -174,8 +174,10 @@ def sweep_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W: 
     stalled = False
     order = None
     if (coords is not None and solver in ("auto", "direct") and not dim3
-            and ND_MIN_UNKNOWNS <= len(interior) <= DIRECT_LIMIT):
+            and ND_MIN_UNKNOWNS <= len(interior) <= DIRECT_LIMIT
+            and (solver == "direct" or np.ptp(x[interior]) > SYMMETRIC_SPREAD * lam)):
         # the LU's order (pattern and points only) in a thread, behind the first refit
+        # (not where the unscaled symmetric multigrid path is likely to take the solve)
         order = order_in_background(A, interior, coords[interior])
     try:
         for sweep in range(max_sweeps):

@@ -16,7 +16,8 @@ the doors and along the walls instead of across the rooms. Measured on the
 ``tests/benchmarks/floor_plan_peers.py``): SuperLU's own COLAMD order gave
 3.20M factor entries, the median cuts 2.94M, the searched cuts 2.20M (the
 factorization 0.166 → 0.120 s, a triangular solve 12.0 → 10.6 ms, the order
-itself 0.025 → 0.06 s).
+itself 0.025 → 0.04–0.06 s, which :func:`order_in_background` hides behind the
+first refit).
 """
 
 from __future__ import annotations

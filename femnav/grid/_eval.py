@@ -65,6 +65,18 @@ def _corner_products(f0, f1, n, skip, w):  # pragma: no cover - compiled
 
 
 @jit
+def _cell_corners(ii, shape, stride, periodic, lo, hi):  # pragma: no cover - compiled
+    """Flat offsets of the low and high node of grid cell ``ii : (n,)`` along each axis
+    into ``lo, hi : (n,)`` (periodic axes wrap)."""
+    for k in range(ii.shape[0]):
+        ik, ik1 = ii[k], ii[k] + 1
+        if periodic[k]:
+            ik, ik1 = ik % shape[k], ik1 % shape[k]
+        lo[k] = ik * stride[k]
+        hi[k] = ik1 * stride[k]
+
+
+@jit
 def _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1,
                 oth):  # pragma: no cover - compiled
     """V of one cell (corner offsets ``lo``, ``hi`` per axis, fractions ``tp : (n,)``),
@@ -166,14 +178,7 @@ def grid_eval(nt, shape, periodic, h, lam, i, t, want_grad, val, grad,
     lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
     f0, f1, g = np.empty(n), np.empty(n), np.empty(n)
     for p in range(K):
-        for k in range(n):
-            ik = i[p, k]
-            ik1 = ik + 1
-            if periodic[k]:
-                ik = ik % shape[k]
-                ik1 = ik1 % shape[k]
-            lo[k] = ik * stride[k]
-            hi[k] = ik1 * stride[k]
+        _cell_corners(i[p], shape, stride, periodic, lo, hi)
         v, c = _cell_value(nt, lo, hi, t[p], h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1, oth)
         val[p] = v
         cut[p] = c
@@ -276,14 +281,7 @@ def grid_query(nt, shape, periodic, h, origin, lam, X, want_grad, node_tol, sort
                 for k in range(n):
                     grad[p, k] = np.nan
             continue
-        for k in range(n):
-            ik = ii[k]
-            ik1 = ik + 1
-            if periodic[k]:
-                ik = ik % shape[k]
-                ik1 = ik1 % shape[k]
-            lo[k] = ik * stride[k]
-            hi[k] = ik1 * stride[k]
+        _cell_corners(ii, shape, stride, periodic, lo, hi)
         v, c = _cell_value(nt, lo, hi, tp, h, lam, want_grad, g, cidx, fl, vc, w, e, f0, f1, oth)
         val[p] = v
         fp = 1 if c else 0

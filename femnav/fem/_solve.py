@@ -208,15 +208,14 @@ def solve_mesh(problem: NavigationProblem, h: float | None = None, *, order: int
         # plane-wave fitting only matters where κh is not small
         fit = fitted and p1 and parts["M"] is not None and kh > fit_kh
 
-        maps = {}  # the mesh's gradient maps and volumes, made by the first refit
-
-        def refit(W):
+        if fit:  # the mesh's gradient maps and cell volumes, once for all refits
             from ._recover import gradient_averager
 
-            if not maps:
-                pm, tm = mesh.mesh.p.T, mesh.mesh.t.T
-                maps.update(grad=gradient_averager(pm, tm), vol=np.abs(signed_volumes(pm, tm)))
-            g = smooth_nodal(mesh.mesh, maps["grad"](W), volumes=maps["vol"])
+            pm, tm = mesh.mesh.p.T, mesh.mesh.t.T
+            nodal_gradient, volumes = gradient_averager(pm, tm), np.abs(signed_volumes(pm, tm))
+
+        def refit(W):
+            g = smooth_nodal(mesh.mesh, nodal_gradient(W), volumes=volumes)
             return assemble(problem, basis, parts=parts, wave=wave_vectors(problem, x, g, parts["q"]),
                             monotone=monotone is True)
 

@@ -204,7 +204,8 @@ def order_in_background(A, interior: np.ndarray, x: np.ndarray):
     before its matrix's values are final (the refitted sweeps of
     :func:`~._sweeps.sweep_solve`) and do its other work meanwhile: the compiled
     dissection runs without the GIL, on the second core. Measured on the floor
-    plan's 46k unknowns: 0.04 s of its 0.05 s were hidden behind the first refit.
+    plan's 46k unknowns: the dissection took 0.050–0.055 s in the thread, and the
+    first LU waited 0.002–0.007 s for it.
 
     Parameters
     ----------

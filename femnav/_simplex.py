@@ -362,7 +362,8 @@ def renumber(p: np.ndarray, t: np.ndarray, *indexed: np.ndarray):
     new = np.empty(len(perm), np.int64)
     new[perm] = np.arange(len(perm))
     t = _map_sort_cells(np.ascontiguousarray(t, dtype=np.int64), new)
-    return (p[perm], t) + tuple(new[np.asarray(a)] for a in indexed)
+    # np.take: p[perm] copies (n, d) rows 6x slower
+    return (np.take(p, perm, axis=0), t) + tuple(new[np.asarray(a)] for a in indexed)
 
 
 @jit

@@ -159,3 +159,36 @@ def test_scaled_system_is_the_row_scaled_conjugated_block():
     np.testing.assert_allclose(b, want_b, rtol=1e-12)
     assert worst == pytest.approx(np.abs(Aii - Aii.T).max(), rel=1e-15)
     assert big == pytest.approx(np.abs(Aii).max()) and nnz == np.count_nonzero(Aii)
+
+
+def test_fold_report_reads_every_layout_alike_and_facet_index_finds_the_boundary():
+    """The validity pass reads mesh.t.T in place (int32, column-major) and copies other
+    layouts; every layout gives the same report. facet_index reads the facet array's
+    sorted columns without a sort: each boundary facet is found, given in any vertex
+    order, and a pair of vertices that is not a facet is −1."""
+    import femnav as fn
+    from femnav.mesh import facet_index, mesh_entities
+
+    world = fn.World(fn.box((0, 0), (2, 1)), obstacles={"o": fn.disc((1.0, 0.5), 0.2)},
+                     goals={"g": fn.disc((1.7, 0.5), 0.15)})
+    m = fn.mesh_world(world, 0.1).mesh
+    p, t = m.p.T.copy(), m.t.T
+    # a fold: an interior vertex pushed across the far edge of one of its triangles
+    bnd = np.unique(m.facets[:, m.boundary_facets()])
+    k = np.setdiff1d(np.arange(len(p)), bnd)[0]
+    cell = t[np.flatnonzero((t == k).any(axis=1))[0]]
+    a, b = (v for v in cell if v != k)
+    mid = 0.5 * (p[a] + p[b])
+    p[k] = mid + 1.5 * (mid - p[k])
+    reports = [fold_report(p, tt) for tt in (t, np.ascontiguousarray(t, dtype=np.int64),
+                                              t.astype(np.int64).tolist())]
+    for r in reports:
+        assert not r["valid"] and len(r["folded"]) > 0 and r["folded"].dtype == np.int64
+        for key in ("flat", "folded", "overlap"):
+            np.testing.assert_array_equal(r[key], reports[0][key])
+    facets = mesh_entities(m)[0]
+    bf = m.boundary_facets()
+    rows = facets[:, bf].T[:, ::-1]  # each boundary edge, its vertices in descending order
+    np.testing.assert_array_equal(facet_index(m, rows, facets), bf)
+    far = np.array([[bnd[0], bnd[len(bnd) // 2]]])  # two boundary vertices far apart
+    assert facet_index(m, far, facets)[0] == -1

@@ -376,14 +376,12 @@ class NavigationField(CompiledTables, FieldMethods):
         order = self.locator.spatial_order(x) if len(x) >= _SORT_MIN else None
         if order is None:
             return self._eval_points(x, single, want_grad, smooth)
-        v, g = self._eval_points(x[order], False, want_grad, smooth)  # tile by tile
-        out = np.empty_like(v)  # answered in x's order
-        out[order] = v
-        if g is not None:
-            grad = np.empty_like(g)
-            grad[order] = g
-            g = grad
-        return out, g
+        # tile by tile, answered in x's order; rows moved by np.take (x[order] and
+        # grad[order] = g copy (N, d) rows 4-7x slower at 1e6 points)
+        v, g = self._eval_points(np.take(x, order, axis=0), False, want_grad, smooth)
+        back = np.empty(len(order), np.intp)
+        back[order] = np.arange(len(order))
+        return np.take(v, back), (None if g is None else np.take(g, back, axis=0))
 
     def _eval_points(self, x, single, want_grad, smooth):
         """:meth:`_eval` at checked points ``x : (N, d)`` (``single``: one point)."""

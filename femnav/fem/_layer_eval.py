@@ -94,7 +94,8 @@ class LayerRule:
         self.frame = np.zeros((nc, d, d))
         self.mu = np.zeros((nc, 2))
         self.coef = np.zeros((nc, nv, nv))
-        self._p, self._t = p, t
+        # rows of a C-ordered copy: np.take of them is 1.5x p[t] of mesh.p.T, 2.3x of a copy
+        self._p, self._t = np.ascontiguousarray(p), t
         for a in range(0, nc, self.CHUNK):  # row by row the same arithmetic as in one pass
             self._build(field, slice(a, min(a + self.CHUNK, nc)))
 
@@ -103,7 +104,7 @@ class LayerRule:
         p = self._p
         t = self._t[rows]
         lam, pr = field.lam, field.problem
-        X = p[t]  # (nc, d+1, d)
+        X = np.take(p, t, axis=0)  # (nc, d+1, d)
         nc, nv, d = X.shape
         Vn = field.V[t]
         e = np.exp(-(Vn - Vn.min(axis=1, keepdims=True)) / lam)
@@ -123,7 +124,7 @@ class LayerRule:
             t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
             frame[:, 1], frame[:, 2] = t1, np.cross(n, t1)
         xc = X.mean(axis=1)
-        rates = field.vertex_rates[t].mean(axis=1)  # q and f at the cell: the vertices' mean
+        rates = np.take(field.vertex_rates, t, axis=0).mean(axis=1)  # q, f: the vertices' mean
         q, fn_ = rates[:, 0], np.einsum("nd,nd->n", rates[:, 1:], n)
         sn = np.einsum("na,ab,nb->n", n, pr.sigma, n)
         disc = np.sqrt(fn_ ** 2 + 2 * sn * q / lam)
@@ -178,7 +179,7 @@ class LayerRule:
         grad : (K, d) float
             With ``want_grad`` only.
         """
-        x = np.einsum("nk,nkd->nd", bary, self._p[self._t[cells]])
+        x = np.einsum("nk,nkd->nd", bary, np.take(self._p, self._t[cells], axis=0))
         loc = np.einsum("nd,njd->nj", x - self.origin[cells], self.frame[cells])
         mu = self.mu[cells]
         p0, p1 = _phi(loc[:, 0], mu[:, 0], mu[:, 1])

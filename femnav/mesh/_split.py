@@ -85,7 +85,7 @@ def red_refine(p: np.ndarray, t: np.ndarray, faces: np.ndarray, fleaf: np.ndarra
     """
     n = np.int64(len(p))
     edges, t2e, _ = simplex_entities(t, TET_EDGES, n)  # (2, ne) in the order of their keys
-    p = np.vstack([p, 0.5 * (p[edges[0]] + p[edges[1]])])
+    p = np.vstack([p, 0.5 * (np.take(p, edges[0], axis=0) + np.take(p, edges[1], axis=0))])
     m = np.ascontiguousarray((t2e + n).T)
     t = _split_cells(np.ascontiguousarray(t, dtype=np.int64), m, p, _DIAGONALS)
     uk = edges[0] * n + edges[1]

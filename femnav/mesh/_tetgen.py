@@ -401,7 +401,8 @@ def p2_mesh3d(wm: WorldMesh) -> skfem.MeshTet2:
         # the 3 edges of each boundary facet, as indices into skfem's (sorted) mesh.edges
         fb = facets[:, bf]
         pairs = np.concatenate([fb[[0, 1]], fb[[1, 2]], fb[[0, 2]]], axis=1).T
-        edge_id = np.searchsorted(_keys(m.edges.T, m.nvertices), _keys(pairs, m.nvertices))
+        ekey = _keys(m.edges, m.nvertices, sorted_columns=True)
+        edge_id = np.searchsorted(ekey, _keys(pairs, m.nvertices))
         dof_f = np.concatenate([fb.ravel(), M.dofs.edge_dofs[0][edge_id]])
         fac = np.tile(bf, 6)
         n = M.doflocs.shape[1]

@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 
 from .._compat import jit
+from .._simplex import signed_volumes
 from ..errors import MeshError
 
-__all__ = ["fold_report", "check_valid", "guarded_moves", "signed_volumes", "FLAT_CELL", "ANGLE_SUM_TOL"]
+__all__ = ["fold_report", "check_valid", "guarded_moves", "FLAT_CELL", "ANGLE_SUM_TOL"]
 
 #: a cell is flat when d!·|signed volume| ≤ this × the product of its edges from vertex 0
 #: (collinear / coplanar vertices up to rounding; as the assembly's test in
@@ -33,16 +34,6 @@ __all__ = ["fold_report", "check_valid", "guarded_moves", "signed_volumes", "FLA
 FLAT_CELL = 1e-12
 #: |Σ angles − 2π| at an interior vertex above this (radians) is an overlap or a gap
 ANGLE_SUM_TOL = 1e-6
-
-
-def signed_volumes(p: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Signed area (2D) or volume (3D) of each cell, ``p : (n, d)``, ``t : (m, d+1)`` → ``(m,)``."""
-    v0 = p[t[:, 0]]
-    a, b = p[t[:, 1]] - v0, p[t[:, 2]] - v0
-    if p.shape[1] == 2:  # the 2 × 2 determinant written out (np.linalg.det is 5× slower)
-        out: np.ndarray = 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
-        return out
-    return np.einsum("kd,kd->k", np.cross(a, b), p[t[:, 3]] - v0) / 6.0
 
 
 @jit
@@ -154,19 +145,25 @@ def fold_report(p: np.ndarray, t: np.ndarray, entities: tuple | None = None) -> 
     from ._worldmesh import simplex_entities
 
     p = np.ascontiguousarray(p, dtype=float)
-    t = np.ascontiguousarray(t, dtype=np.int64)
+    if len(p) >= 2**31:
+        raise MeshError(f"a mesh of {len(p)} vertices is too large for 32-bit vertex indices")
+    # the cells and facets in the layout and dtype scikit-fem and mesh_entities keep them:
+    # mesh.t.T is read in place (int64 copies of the cells and facets took 0.2-0.4 s at
+    # 1e6 vertices, as long as the pass itself)
+    t = np.asfortranarray(t, dtype=np.int32)
     d = p.shape[1]
     if entities is None:
         import skfem
 
         ref = (skfem.MeshTri if d == 2 else skfem.MeshTet).elem.refdom.facets
         entities = simplex_entities(t, ref, len(p))
-    facets = np.ascontiguousarray(entities[0], dtype=np.int64)
-    f2t = np.ascontiguousarray(entities[2], dtype=np.int64)
+    facets = np.ascontiguousarray(entities[0], dtype=np.int32)
+    f2t = np.ascontiguousarray(entities[2], dtype=np.int32)
     flat, folded, ang, interior = _validity(p, t, facets, f2t, FLAT_CELL)
     folded = np.flatnonzero(folded)
     out: dict[str, Any] = {"flat": np.flatnonzero(flat),
-                           "folded": np.column_stack([f2t[0, folded], f2t[1, folded]]),
+                           "folded": np.column_stack([f2t[0, folded],
+                                                      f2t[1, folded]]).astype(np.int64),
                            "overlap": np.zeros(0, int), "angle_sum": np.zeros(0)}
     if d == 2:
         bad = np.flatnonzero(interior & (np.abs(ang - 2 * np.pi) > ANGLE_SUM_TOL))
@@ -223,18 +220,19 @@ def guarded_moves(p0: np.ndarray, p1: np.ndarray, t: np.ndarray, rounds: int = 4
         How many vertices did not reach ``p1``.
     """
     t = np.asarray(t, dtype=np.int64)
-    v0 = signed_volumes(p0, t)  # the mesher's cells, valid
     moved = np.any(p1 != p0, axis=1)
     if not moved.any():
         return p1, 0
-    # only cells with a moved vertex can turn over
+    # only cells with a moved vertex can turn over (d! × the volumes: the test below is
+    # scale free; in 2D the same doubles, twice, as the areas it used to take)
     cand = np.flatnonzero(moved[t].any(axis=1))
-    tc = t[cand]
+    tc = np.ascontiguousarray(t[cand])
+    v0 = signed_volumes(p0, tc)  # the mesher's cells, valid
     p = p1.copy()
     held = np.zeros(len(p0), bool)
     for k in range(rounds + len(p0) + 1):  # halvings, then back to p0 (each pass one more)
         v = signed_volumes(p, tc)
-        bad = ~(v * np.sign(v0[cand]) > 0.1 * np.abs(v0[cand]))
+        bad = ~(v * np.sign(v0) > 0.1 * np.abs(v0))
         if not bad.any():
             break
         verts = np.unique(tc[bad])

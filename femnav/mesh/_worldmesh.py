@@ -236,15 +236,16 @@ def simplex_mesh(p, t) -> skfem.Mesh:
     return skfem.MeshTri(p, np.ascontiguousarray(t.T), sort_t=False)
 
 
-def _keys(nodes, n):
-    """Integer key of each sorted row of ``nodes : (k, m)`` (lexicographic order)."""
-    nodes = np.asarray(nodes)
-    if float(n) ** nodes.shape[1] >= 2.0**63:  # the keys would overflow
+def _keys(nodes, n, sorted_columns=False):
+    """Integer key of each sorted row of ``nodes : (k, m)`` (lexicographic order);
+    with ``sorted_columns``, ``nodes : (m, k)`` whose columns are sorted already (a
+    facet array: no sort, no transposed copy)."""
+    cols = np.asarray(nodes) if sorted_columns else np.sort(np.asarray(nodes), axis=1).T
+    if float(n) ** cols.shape[0] >= 2.0**63:  # the keys would overflow
         raise MeshError(f"a mesh of {n} vertices is too large for 64-bit facet keys")
-    nodes = np.sort(nodes, axis=1).astype(np.int64)
-    key = nodes[:, 0]
-    for c in range(1, nodes.shape[1]):
-        key = key * n + nodes[:, c]
+    key = cols[0].astype(np.int64)
+    for c in range(1, cols.shape[0]):
+        key = key * n + cols[c]
     return key
 
 
@@ -259,7 +260,7 @@ def facet_index(mesh, nodes, facets=None) -> np.ndarray:
         facets = mesh.facets if isinstance(mesh, WorldMesh) else mesh_entities(mesh)[0]
     m = mesh.mesh if isinstance(mesh, WorldMesh) else mesh
     n = m.nvertices
-    fkey = _keys(facets.T, n)  # sorted ascending by construction
+    fkey = _keys(facets, n, sorted_columns=True)  # sorted ascending by construction
     key = _keys(np.asarray(nodes), n)
     pos = np.minimum(np.searchsorted(fkey, key), len(fkey) - 1)
     return np.where(fkey[pos] == key, pos, -1)

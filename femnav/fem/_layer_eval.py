@@ -143,10 +143,12 @@ class LayerRule:
         coef = self.coef[rows]
         if ok.any():  # the Frobenius condition number ‖M‖‖M⁻¹‖ (≥ the 2-norm one), < 1e10
             sel = np.flatnonzero(ok)
-            sel = sel[np.linalg.det(M[sel]) != 0]  # exactly singular: no inverse
-            inv = np.linalg.inv(M[sel])
+            Ms = M[sel] if len(sel) < len(M) else M  # gathered once (not for det, inv, norm)
+            nz = np.linalg.det(Ms) != 0  # exactly singular: no inverse
+            sel, Ms = sel[nz], (Ms if nz.all() else Ms[nz])
+            inv = np.linalg.inv(Ms)
             with np.errstate(over="ignore", invalid="ignore"):
-                cond = np.linalg.norm(M[sel], axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
+                cond = np.linalg.norm(Ms, axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
             good = np.isfinite(cond) & (cond < 1e10)
             coef[sel[good]] = inv[good]
             ok[:] = False

@@ -230,10 +230,17 @@ def simplex_mesh(p, t) -> skfem.Mesh:
     if p.shape[0] == 3:  # (scikit-fem keeps a tet's vertex order, so its orientation)
         return skfem.MeshTet(p, np.ascontiguousarray(t.T, dtype=np.int32))  # one copy
     # each triangle's vertices ascending, as scikit-fem's MeshTri ``sort_t`` makes
-    # them, but sorted along the short rows (scikit-fem sorts the (3, nc) array by
-    # columns: 0.33 s at 1.8M triangles, and again in every ``with_boundaries``)
-    t = np.sort(t, axis=1).astype(np.int32, copy=False)
-    return skfem.MeshTri(p, np.ascontiguousarray(t.T), sort_t=False)
+    # them, but per row (scikit-fem sorts the (3, nc) array by columns: 0.33 s at 1.8M
+    # triangles, and again in every ``with_boundaries``): min, the middle one (by xor,
+    # no overflow) and max written into the (3, nc) array (np.sort of the rows, then
+    # the transposed copy, took 2.7x as long)
+    if t.dtype.kind not in "iu":
+        t = t.astype(np.int64)
+    a, b, c = t[:, 0], t[:, 1], t[:, 2]
+    lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    ts = np.empty((3, len(t)), np.int32)
+    ts[0], ts[1], ts[2] = lo, a ^ b ^ c ^ lo ^ hi, hi
+    return skfem.MeshTri(p, ts, sort_t=False)
 
 
 def _keys(nodes, n, sorted_columns=False):

@@ -6,6 +6,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from femnav.linalg import nested_dissection, order_in_background, ordered_splu, scaled_system
+from femnav.errors import InputError
 from femnav.mesh import fold_report
 
 
@@ -123,10 +124,13 @@ def test_nested_dissection_cuts_through_the_door_not_across_the_room():
     assert np.array_equal(np.sort(perm), np.arange(len(X)))
     top = X[perm[-2:]]
     assert np.all(np.abs(top[:, 0] - 20) <= 1) and np.all((top[:, 1] >= 19) & (top[:, 1] < 21))
-    # and it fills less than the room-crossing order would
+    # and its LU solves, with less fill than SuperLU's own COLAMD order (80.5k / 88.3k
+    # entries measured; the identity order fills ~190k)
     lu = ordered_splu(A, perm, diag_pivot_thresh=0.0)
     b = np.ones(len(X))
     assert np.linalg.norm(A @ lu.solve(b) - b) <= 1e-10 * np.linalg.norm(b)
+    colamd = spla.splu(A.tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0)
+    assert lu.lu.L.nnz + lu.lu.U.nnz < colamd.L.nnz + colamd.U.nnz
 
 
 def test_the_background_order_is_the_dissection_of_the_interior_block():
@@ -136,7 +140,7 @@ def test_the_background_order_is_the_dissection_of_the_interior_block():
     want = nested_dissection(X[interior], A[interior][:, interior])
     assert np.array_equal(got, want)
     # what the thread raises, the caller gets
-    with pytest.raises(Exception):
+    with pytest.raises(InputError, match=r"x of shape \(n, d\)"):
         order_in_background(A, interior, X[interior][:, :1].ravel())()
 
 
@@ -159,6 +163,20 @@ def test_scaled_system_is_the_row_scaled_conjugated_block():
     np.testing.assert_allclose(b, want_b, rtol=1e-12)
     assert worst == pytest.approx(np.abs(Aii - Aii.T).max(), rel=1e-15)
     assert big == pytest.approx(np.abs(Aii).max()) and nnz == np.count_nonzero(Aii)
+    # without values: the same asymmetry and count, no system
+    assert scaled_system(A, interior, bdofs, W, phi, lam, values=False) == (worst, big, nnz,
+                                                                            None, None)
+    # the scaled solve of a symmetric problem within SYMMETRIC_SPREAD (the asymmetry pass
+    # only), by LU: Ã made after the choice, the same Ψ as the dense solve
+    from femnav.linalg import scaled_solve
+
+    S = (A + A.T + 2 * n * sp.identity(n)).tocsr()  # symmetric, diagonally dominant
+    Phi, _ = scaled_solve(S, interior, bdofs, np.zeros(len(bdofs)), np.zeros(n), lam,
+                          solver="direct")
+    Ds = S.toarray()
+    psi = np.linalg.solve(Ds[np.ix_(interior, interior)],
+                          -Ds[np.ix_(interior, bdofs)].sum(axis=1))  # Ψ = 1 on bdofs
+    np.testing.assert_allclose(Phi, psi, rtol=1e-10)
 
 
 def test_fold_report_reads_every_layout_alike_and_facet_index_finds_the_boundary():

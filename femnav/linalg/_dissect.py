@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._compat import jit
+from ..errors import InputError
 
 __all__ = ["nested_dissection", "order_in_background", "ordered_splu", "ND_LEAF"]
 
@@ -189,12 +190,22 @@ def nested_dissection(x: np.ndarray, A, leaf: int = ND_LEAF) -> np.ndarray:
     -------
     perm : (n,) int
         ``perm[k]`` is the unknown numbered k: ``A[perm][:, perm]`` is ordered.
+
+    Raises
+    ------
+    InputError
+        ``x`` is not ``(n, d)`` finite points for the ``n`` rows of a square ``A``.
     """
     import scipy.sparse as sp
 
     A = sp.csr_matrix(A)
-    return _dissect(np.ascontiguousarray(x, dtype=float), A.indptr.astype(np.int64),
-                    A.indices.astype(np.int64), int(leaf))
+    x = np.ascontiguousarray(x, dtype=float)
+    if (x.ndim != 2 or A.shape[0] != A.shape[1] or len(x) != A.shape[0]
+            or not np.isfinite(x).all()):
+        raise InputError(f"nested_dissection needs x of shape (n, d) with finite points for the "
+                         f"n = {A.shape[0]} rows of a square A; got x of shape {x.shape} and A "
+                         f"of shape {A.shape}")
+    return _dissect(x, A.indptr.astype(np.int64), A.indices.astype(np.int64), int(leaf))
 
 
 def order_in_background(A, interior: np.ndarray, x: np.ndarray):

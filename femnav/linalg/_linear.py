@@ -242,10 +242,14 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
     info = {"solver": solver, "unknowns": n}
     if n == 0:
         return np.zeros(0), info
-    # the scaled, row-normalised system Ã Φ = b (see scaled_system) and A_II's asymmetry
-    worst, big, nnz, At, b = scaled_system(A, interior, bdofs, W, phi, lam)
+    # A_II's asymmetry, and the scaled, row-normalised system Ã Φ = b (see scaled_system)
+    # in the same pass unless the unscaled symmetric path may take the solve (within
+    # SYMMETRIC_SPREAD): there Ã is made below only if a direct solve is chosen (its exps
+    # were 0.34 s of a 12 s solve at 966k unknowns, unused by SA + CG)
+    narrow = float(np.ptp(Wi)) / lam <= SYMMETRIC_SPREAD
+    worst, big, nnz, At, b = scaled_system(A, interior, bdofs, W, phi, lam, values=not narrow)
     no_drift = worst <= 1e-12 * big
-    symmetric = no_drift and float(np.ptp(Wi)) / lam <= SYMMETRIC_SPREAD
+    symmetric = no_drift and narrow
     if solver == "direct":
         reuse = None  # asked for: a fresh LU every time
     if solver == "auto":
@@ -270,6 +274,8 @@ def scaled_solve(A, interior: np.ndarray, bdofs: np.ndarray, phi: np.ndarray, W:
                               tol, maxiter, info, reuse, P, warm)
     if solver not in ("direct", "amg"):
         raise ProblemError(f"solver={solver!r} is not one of 'auto', 'direct', 'amg'")
+    if At is None:
+        _, _, _, At, b = scaled_system(A, interior, bdofs, W, phi, lam)
     if reuse is not None:
         x = _reused(At, b, Wi, lam, reuse, tol, info)
         if x is not None:

@@ -90,7 +90,10 @@ def _instrument() -> dict:
         setattr(mod, name, wrapper)
 
     timed(drv, "estimate_value", "V estimate")
-    timed(lin, "asymmetry", "symmetry test")
+    # the symmetry test is scaled_system's pass (with the scaled system where it is used);
+    # trees before it have the separate asymmetry
+    timed(lin, "scaled_system" if hasattr(lin, "scaled_system") else "asymmetry",
+          "symmetry test")
     timed(lin, "sa_hierarchy", "SA setup")
     timed(lin, "pointwise_cg", "CG")
     timed(lin, "_direct", "LU")
